@@ -1,1 +1,108 @@
-#![no_std]
+#![doc = include_str!("../README.md")]
+#![cfg_attr(not(feature = "std"), no_std)]
+#![deny(missing_docs)]
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+)]
+
+#[cfg(feature = "std")]
+extern crate std;
+
+pub mod aba;
+pub mod crba;
+pub mod data;
+pub mod error;
+pub mod friction;
+pub mod joint;
+pub mod kinematics;
+pub mod model;
+pub mod rnea;
+#[cfg(feature = "std")]
+pub mod robots;
+pub mod solve;
+pub mod spatial;
+#[cfg(feature = "std")]
+pub mod urdf;
+
+pub use aba::aba;
+pub use crba::crba;
+pub use data::Data;
+pub use error::{Error, Result};
+pub use joint::JointKind;
+pub use kinematics::{
+    forward_kinematics, jacobian, jdot_qdot, position_jacobian, tip_pose, tip_position,
+};
+pub use model::{BodySpec, JointLimits, Model, TipSpec, BASE, MAX_DOF};
+pub use rnea::{coriolis_matrix, gravity_torque, modified_rnea, rnea};
+pub use spatial::{Force, Inertia, Motion, Se3};
+#[cfg(feature = "std")]
+pub use urdf::{UrdfError, UrdfModel, UrdfOptions};
+
+/// Run an expression with a compile-time DOF chosen from a run-time one
+/// (1 ≤ n ≤ [`MAX_DOF`]): inside, `$N` is a `const usize`. Evaluates to
+/// `Some(expr)`, or `None` when `n` is out of range.
+///
+/// ```
+/// use anat_core::{with_dof, Model, UrdfModel, UrdfOptions};
+/// let urdf = UrdfModel::from_str_labeled(anat_core::robots::ANAT_URDF, "anat",
+///     &anat_core::robots::anat_options(0.0, 0.0)).unwrap();
+/// let mass = with_dof!(urdf.dof(), N => urdf.build::<N>().map(|m| m.total_mass()));
+/// assert!(mass.unwrap().unwrap() > 5.0);
+/// ```
+#[macro_export]
+macro_rules! with_dof {
+    ($n:expr, $N:ident => $body:expr) => {
+        match $n {
+            1 => {
+                const $N: usize = 1;
+                Some($body)
+            }
+            2 => {
+                const $N: usize = 2;
+                Some($body)
+            }
+            3 => {
+                const $N: usize = 3;
+                Some($body)
+            }
+            4 => {
+                const $N: usize = 4;
+                Some($body)
+            }
+            5 => {
+                const $N: usize = 5;
+                Some($body)
+            }
+            6 => {
+                const $N: usize = 6;
+                Some($body)
+            }
+            7 => {
+                const $N: usize = 7;
+                Some($body)
+            }
+            8 => {
+                const $N: usize = 8;
+                Some($body)
+            }
+            9 => {
+                const $N: usize = 9;
+                Some($body)
+            }
+            10 => {
+                const $N: usize = 10;
+                Some($body)
+            }
+            11 => {
+                const $N: usize = 11;
+                Some($body)
+            }
+            12 => {
+                const $N: usize = 12;
+                Some($body)
+            }
+            _ => None,
+        }
+    };
+}

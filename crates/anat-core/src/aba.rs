@@ -1,0 +1,86 @@
+//! Articulated-body algorithm: forward dynamics `q̈ = B⁻¹(τ − C q̇ − G)` in O(N).
+
+use crate::data::Data;
+use crate::model::{Model, BASE};
+use crate::spatial::{Force, Motion};
+use nalgebra::{SVector, Vector6};
+
+#[inline(always)]
+fn motion_of(v: &Vector6<f64>) -> Motion {
+    Motion::new(
+        v.fixed_rows::<3>(0).into_owned(),
+        v.fixed_rows::<3>(3).into_owned(),
+    )
+}
+
+#[inline(always)]
+fn force_of(v: &Vector6<f64>) -> Force {
+    Force::new(
+        v.fixed_rows::<3>(0).into_owned(),
+        v.fixed_rows::<3>(3).into_owned(),
+    )
+}
+
+/// Forward dynamics of the rigid body (no friction): returns `q̈` (also in
+/// `data.ddq`) such that `rnea(q, v, q̈) = τ`.
+pub fn aba<'a, const N: usize>(
+    model: &Model<N>,
+    data: &'a mut Data<N>,
+    q: &SVector<f64, N>,
+    v: &SVector<f64, N>,
+    tau: &SVector<f64, N>,
+) -> &'a SVector<f64, N> {
+    // Pass 1: kinematics, velocity-product accelerations, bias forces.
+    for i in 0..N {
+        let jk = &model.joints[i];
+        let li = jk.placement_at(&model.placements[i], q[i]);
+        data.li_m_i[i] = li;
+        let p = model.parents[i];
+        let vi = if p == BASE {
+            jk.motion(v[i])
+        } else {
+            li.act_inv_motion(&data.v[p]) + jk.motion(v[i])
+        };
+        data.v[i] = vi;
+        data.a[i] = jk.cross_motion(&vi, v[i]); // c_i
+        let y = &model.inertias[i];
+        data.y_a[i] = y.matrix();
+        data.p_a[i] = vi.cross_force(&y.mul_motion(&vi)).to_vector();
+    }
+    // Pass 2: articulated inertias, leaves to root.
+    for i in (0..N).rev() {
+        let jk = &model.joints[i];
+        let s = jk.motion(1.0).to_vector();
+        let u_vec = data.y_a[i] * s;
+        let d = s.dot(&u_vec);
+        let d_inv = if d > 0.0 { 1.0 / d } else { f64::INFINITY };
+        let u = tau[i] - s.dot(&data.p_a[i]);
+        data.u_a[i] = u_vec;
+        data.d_inv[i] = d_inv;
+        data.u[i] = u;
+        let p = model.parents[i];
+        if p != BASE {
+            let ia = data.y_a[i] - u_vec * u_vec.transpose() * d_inv;
+            let c = data.a[i].to_vector();
+            let pa = data.p_a[i] + ia * c + u_vec * (u * d_inv);
+            // Child → parent: I_p += Pᵀ I P with P the parent→child motion transform.
+            let pm = data.li_m_i[i].inverse().motion_matrix();
+            data.y_a[p] += pm.transpose() * ia * pm;
+            let fp = data.li_m_i[i].act_force(&force_of(&pa));
+            data.p_a[p] += fp.to_vector();
+        }
+    }
+    // Pass 3: accelerations, root to leaves.
+    let a0 = Motion::new(-model.gravity, nalgebra::Vector3::zeros());
+    for i in 0..N {
+        let jk = &model.joints[i];
+        let p = model.parents[i];
+        let ap = if p == BASE { a0 } else { data.a[p] };
+        let ai = data.li_m_i[i].act_inv_motion(&ap) + data.a[i];
+        let ai_v = ai.to_vector();
+        let qdd = (data.u[i] - data.u_a[i].dot(&ai_v)) * data.d_inv[i];
+        data.ddq[i] = qdd;
+        data.a[i] = motion_of(&ai_v) + jk.motion(qdd);
+    }
+    &data.ddq
+}

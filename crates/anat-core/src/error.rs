@@ -1,0 +1,124 @@
+//! The crate's error type. Every variant carries the evidence: which argument,
+//! which index, which value.
+
+/// Errors of `anat-core`. No function of this crate panics on user input; it
+/// returns one of these instead.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A slice argument has the wrong length.
+    #[error("`{what}` has length {got}, expected {expected}")]
+    DimensionMismatch {
+        /// The argument.
+        what: &'static str,
+        /// Required length.
+        expected: usize,
+        /// Given length.
+        got: usize,
+    },
+    /// An input contains NaN or ±∞.
+    #[error("`{what}`[{index}] is not finite ({value})")]
+    NonFinite {
+        /// The argument.
+        what: &'static str,
+        /// First offending index.
+        index: usize,
+        /// The value found.
+        value: f64,
+    },
+    /// The model has a different number of active joints than the requested type.
+    #[error("the model has {got} active joints, but a {expected}-DOF model was requested")]
+    DofMismatch {
+        /// DOF of the compile-time model type.
+        expected: usize,
+        /// DOF described by the input.
+        got: usize,
+    },
+    /// A body description is invalid (used by [`crate::Model::from_bodies`]).
+    #[error("body {body}: {reason} (value {value})")]
+    InvalidBody {
+        /// Index of the body, in model order.
+        body: usize,
+        /// What is wrong.
+        reason: &'static str,
+        /// The offending value.
+        value: f64,
+    },
+    /// A matrix that must be invertible is (numerically) singular.
+    #[error("{what} is singular (smallest singular value / pivot {value:e})")]
+    Singular {
+        /// Which matrix.
+        what: &'static str,
+        /// Smallest singular value or pivot found.
+        value: f64,
+    },
+    /// A parameter is out of its valid range.
+    #[error("`{what}` = {value} is out of range: {expected}")]
+    OutOfRange {
+        /// The parameter.
+        what: &'static str,
+        /// The value given.
+        value: f64,
+        /// What was expected.
+        expected: &'static str,
+    },
+    /// A workspace target cannot be reached by the arm.
+    #[error("target ({x:.4}, {y:.4}, {z:.4}) m is unreachable: residual {residual:.3e} m after {iterations} iterations")]
+    Unreachable {
+        /// Target x [m].
+        x: f64,
+        /// Target y [m].
+        y: f64,
+        /// Target z [m].
+        z: f64,
+        /// Distance left [m].
+        residual: f64,
+        /// Iterations spent.
+        iterations: usize,
+    },
+    /// A trajectory violates a joint limit.
+    #[error("trajectory at t = {t:.3} s: joint {joint} {quantity} {value:.4} exceeds its limit {limit:.4}")]
+    LimitViolated {
+        /// Time along the trajectory [s].
+        t: f64,
+        /// Joint index.
+        joint: usize,
+        /// "position", "velocity" or "torque".
+        quantity: &'static str,
+        /// Value reached.
+        value: f64,
+        /// The limit.
+        limit: f64,
+    },
+    /// A URDF problem (parse error or invalid content).
+    #[cfg(feature = "std")]
+    #[error(transparent)]
+    Urdf(#[from] crate::urdf::UrdfError),
+}
+
+/// Result alias of this crate.
+pub type Result<T> = core::result::Result<T, Error>;
+
+/// Check that every entry of `x` is finite.
+#[inline]
+pub fn check_finite(what: &'static str, x: &[f64]) -> Result<()> {
+    for (index, &value) in x.iter().enumerate() {
+        if !value.is_finite() {
+            return Err(Error::NonFinite { what, index, value });
+        }
+    }
+    Ok(())
+}
+
+/// Check a slice length.
+#[inline]
+pub fn check_len(what: &'static str, x: &[f64], expected: usize) -> Result<()> {
+    if x.len() != expected {
+        return Err(Error::DimensionMismatch {
+            what,
+            expected,
+            got: x.len(),
+        });
+    }
+    Ok(())
+}

@@ -1,0 +1,199 @@
+//! Recursive Newton-Euler: inverse dynamics, its "modified" two-velocity form,
+//! gravity torques and the Coriolis matrix.
+
+use crate::data::Data;
+use crate::model::{Model, BASE};
+use crate::spatial::{Force, Inertia, Motion};
+use nalgebra::{SMatrix, SVector};
+
+/// Inverse dynamics `τ = B(q) q̈ + C(q, q̇) q̇ + G(q)` (no friction).
+/// Fills `data.tau` (returned) and the body quantities.
+pub fn rnea<'a, const N: usize>(
+    model: &Model<N>,
+    data: &'a mut Data<N>,
+    q: &SVector<f64, N>,
+    v: &SVector<f64, N>,
+    a: &SVector<f64, N>,
+) -> &'a SVector<f64, N> {
+    let a0 = Motion::new(-model.gravity, nalgebra::Vector3::zeros());
+    for i in 0..N {
+        let jk = &model.joints[i];
+        let li = jk.placement_at(&model.placements[i], q[i]);
+        data.li_m_i[i] = li;
+        let p = model.parents[i];
+        let (vi, ai) = if p == BASE {
+            (jk.motion(v[i]), li.act_inv_motion(&a0) + jk.motion(a[i]))
+        } else {
+            let vi = li.act_inv_motion(&data.v[p]) + jk.motion(v[i]);
+            let ai = li.act_inv_motion(&data.a[p]) + jk.motion(a[i]) + jk.cross_motion(&vi, v[i]);
+            (vi, ai)
+        };
+        let y = &model.inertias[i];
+        data.f[i] = y.mul_motion(&ai) + vi.cross_force(&y.mul_motion(&vi));
+        data.v[i] = vi;
+        data.a[i] = ai;
+    }
+    backward(model, data, 0, N);
+    &data.tau
+}
+
+/// Backward pass over bodies `[start, end)`: τ_i = Sᵀ f_i, and each wrench is
+/// added to its parent (if the parent lies inside the range).
+#[inline(always)]
+fn backward<const N: usize>(model: &Model<N>, data: &mut Data<N>, start: usize, end: usize) {
+    for i in (start..end).rev() {
+        data.tau[i] = model.joints[i].project(&data.f[i]);
+        let p = model.parents[i];
+        if p != BASE && p >= start {
+            let fp = data.li_m_i[i].act_force(&data.f[i]);
+            data.f[p] += fp;
+        }
+    }
+}
+
+/// Body wrench of the modified (Christoffel-consistent) Newton-Euler step:
+/// `f = I α + ½ [v ×* (I w) + w ×* (I v) + I (v × w)]`, which equals
+/// `I α + v ×* (I v)` when `w = v`.
+#[inline(always)]
+pub(crate) fn modified_wrench(y: &Inertia, v: &Motion, w: &Motion, alpha: &Motion) -> Force {
+    let iw = y.mul_motion(w);
+    let iv = y.mul_motion(v);
+    let ivw = y.mul_motion(&v.cross(w));
+    y.mul_motion(alpha) + (v.cross_force(&iw) + w.cross_force(&iv) + ivw) * 0.5
+}
+
+/// One forward step of the modified recursion for body `i`, given its parent's
+/// `(v, w, α)` (or the base's) and the joint's `(q, q̇, w_ref, a_ref)`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn modified_forward_body<const N: usize>(
+    model: &Model<N>,
+    data: &mut Data<N>,
+    i: usize,
+    q: f64,
+    qd: f64,
+    wr: f64,
+    ar: f64,
+    a0: &Motion,
+) {
+    let jk = &model.joints[i];
+    let li = jk.placement_at(&model.placements[i], q);
+    data.li_m_i[i] = li;
+    let p = model.parents[i];
+    let (vi, wi, alpha) = if p == BASE {
+        (
+            jk.motion(qd),
+            jk.motion(wr),
+            li.act_inv_motion(a0) + jk.motion(ar),
+        )
+    } else {
+        let vi = li.act_inv_motion(&data.v[p]) + jk.motion(qd);
+        let wi = li.act_inv_motion(&data.w[p]) + jk.motion(wr);
+        // d/dt of the transported reference twist: w × (S q̇).
+        let alpha = li.act_inv_motion(&data.a[p]) + jk.motion(ar) + jk.cross_motion(&wi, qd);
+        (vi, wi, alpha)
+    };
+    data.f[i] = modified_wrench(&model.inertias[i], &vi, &wi, &alpha);
+    data.v[i] = vi;
+    data.w[i] = wi;
+    data.a[i] = alpha;
+}
+
+/// The modified Newton-Euler recursion (Niemeyer & Slotine):
+/// `τ = B(q) a + C(q, q̇) w + G(q)` with `C` the Christoffel-consistent Coriolis
+/// matrix (`Ḃ − 2C` skew-symmetric) — the kernel of the hierarchical law, eq. (24).
+/// Equals [`rnea`] when `w = q̇`.
+pub fn modified_rnea<'a, const N: usize>(
+    model: &Model<N>,
+    data: &'a mut Data<N>,
+    q: &SVector<f64, N>,
+    qd: &SVector<f64, N>,
+    w: &SVector<f64, N>,
+    a: &SVector<f64, N>,
+) -> &'a SVector<f64, N> {
+    let a0 = Motion::new(-model.gravity, nalgebra::Vector3::zeros());
+    for i in 0..N {
+        modified_forward_body(model, data, i, q[i], qd[i], w[i], a[i], &a0);
+    }
+    backward(model, data, 0, N);
+    &data.tau
+}
+
+/// Generalized gravity `G(q)`, written to and returned from `data.tau`.
+pub fn gravity_torque<'a, const N: usize>(
+    model: &Model<N>,
+    data: &'a mut Data<N>,
+    q: &SVector<f64, N>,
+) -> &'a SVector<f64, N> {
+    let a0 = Motion::new(-model.gravity, nalgebra::Vector3::zeros());
+    for i in 0..N {
+        let jk = &model.joints[i];
+        let li = jk.placement_at(&model.placements[i], q[i]);
+        data.li_m_i[i] = li;
+        let p = model.parents[i];
+        let ai = li.act_inv_motion(if p == BASE { &a0 } else { &data.a[p] });
+        data.f[i] = model.inertias[i].mul_motion(&ai);
+        data.a[i] = ai;
+    }
+    backward(model, data, 0, N);
+    &data.tau
+}
+
+/// The Christoffel-consistent Coriolis matrix `C(q, q̇)` (`Ḃ − 2C` skew),
+/// written to and returned from `data.coriolis`. Column k is the modified
+/// recursion with `w = e_k`, no acceleration, no gravity; the velocity pass is
+/// shared by all columns.
+pub fn coriolis_matrix<'a, const N: usize>(
+    model: &Model<N>,
+    data: &'a mut Data<N>,
+    q: &SVector<f64, N>,
+    qd: &SVector<f64, N>,
+) -> &'a SMatrix<f64, N, N> {
+    for i in 0..N {
+        let jk = &model.joints[i];
+        let li = jk.placement_at(&model.placements[i], q[i]);
+        data.li_m_i[i] = li;
+        let p = model.parents[i];
+        data.v[i] = if p == BASE {
+            jk.motion(qd[i])
+        } else {
+            li.act_inv_motion(&data.v[p]) + jk.motion(qd[i])
+        };
+    }
+    for k in 0..N {
+        // Column k: only the subtree of k has w ≠ 0 and α ≠ 0.
+        let end = model.subtree_end[k];
+        for i in k..end {
+            let jk = &model.joints[i];
+            let li = &data.li_m_i[i];
+            let (wi, alpha) = if i == k {
+                (jk.motion(1.0), jk.cross_motion(&jk.motion(1.0), qd[i]))
+            } else {
+                let p = model.parents[i];
+                let wi = li.act_inv_motion(&data.w[p]);
+                let alpha = li.act_inv_motion(&data.a[p]) + jk.cross_motion(&wi, qd[i]);
+                (wi, alpha)
+            };
+            data.f[i] = modified_wrench(&model.inertias[i], &data.v[i], &wi, &alpha);
+            data.w[i] = wi;
+            data.a[i] = alpha;
+        }
+        // Backward over the subtree, then carry the wrench up through the ancestors.
+        backward(model, data, k, end);
+        for i in 0..N {
+            data.coriolis[(i, k)] = if (k..end).contains(&i) {
+                data.tau[i]
+            } else {
+                0.0
+            };
+        }
+        let mut f = data.f[k];
+        let mut j = k;
+        while model.parents[j] != BASE {
+            f = data.li_m_i[j].act_force(&f);
+            j = model.parents[j];
+            data.coriolis[(j, k)] = model.joints[j].project(&f);
+        }
+    }
+    &data.coriolis
+}

@@ -1,0 +1,727 @@
+//! Building a [`Model`] from URDF (feature `std`).
+//!
+//! Fixed joints and locked joints are folded: the child link's inertia is merged
+//! into the body that carries it, and its child joints are re-anchored. Meshes
+//! and `package://` paths are never read.
+
+use crate::joint::JointKind;
+use crate::model::{self, BodySpec, JointLimits, Model, TipSpec, BASE, DEFAULT_GRAVITY, MAX_DOF};
+use crate::spatial::{Inertia, Se3};
+use nalgebra::{Matrix3, Vector3};
+use std::collections::HashMap;
+use std::format;
+use std::string::{String, ToString};
+use std::vec::Vec;
+
+/// A URDF problem. Every variant names the file and the element.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum UrdfError {
+    /// The file could not be read.
+    #[error("{file}: cannot read: {message}")]
+    Io {
+        /// File.
+        file: String,
+        /// OS error.
+        message: String,
+    },
+    /// The XML is malformed or does not follow the URDF schema.
+    #[error("{file}: malformed URDF: {message}")]
+    Parse {
+        /// File.
+        file: String,
+        /// Parser message.
+        message: String,
+    },
+    /// An attribute has an invalid value.
+    #[error("{file}: {element}: `{attribute}` = {value}: {reason}")]
+    InvalidValue {
+        /// File.
+        file: String,
+        /// E.g. `link 'l1' <inertial>`.
+        element: String,
+        /// E.g. `mass value`.
+        attribute: &'static str,
+        /// The value found.
+        value: String,
+        /// What is wrong.
+        reason: &'static str,
+    },
+    /// Floating, planar or spherical joints.
+    #[error("{file}: joint '{joint}' has unsupported type `{kind}` (supported: revolute, continuous, prismatic, fixed)")]
+    UnsupportedJoint {
+        /// File.
+        file: String,
+        /// Joint.
+        joint: String,
+        /// Its type.
+        kind: String,
+    },
+    /// A joint names a link that does not exist.
+    #[error("{file}: joint '{joint}' names {role} link '{link}', which does not exist")]
+    MissingLink {
+        /// File.
+        file: String,
+        /// Joint.
+        joint: String,
+        /// "parent" or "child".
+        role: &'static str,
+        /// The missing link.
+        link: String,
+    },
+    /// Two links or two joints share a name.
+    #[error("{file}: duplicate {element} name '{name}'")]
+    Duplicate {
+        /// File.
+        file: String,
+        /// "link" or "joint".
+        element: &'static str,
+        /// The name.
+        name: String,
+    },
+    /// A link is the child of two joints.
+    #[error("{file}: link '{link}' is the child of two joints ('{first}' and '{second}')")]
+    TwoParents {
+        /// File.
+        file: String,
+        /// Link.
+        link: String,
+        /// First joint.
+        first: String,
+        /// Second joint.
+        second: String,
+    },
+    /// The joints form a cycle.
+    #[error("{file}: the kinematic graph has a cycle through link '{link}'")]
+    Cycle {
+        /// File.
+        file: String,
+        /// A link on the cycle.
+        link: String,
+    },
+    /// More than one root link, or none.
+    #[error("{file}: expected exactly one root link, found {count}: [{roots}]")]
+    Roots {
+        /// File.
+        file: String,
+        /// Number found.
+        count: usize,
+        /// Their names, comma separated.
+        roots: String,
+    },
+    /// Several leaves and no tip chosen.
+    #[error("{file}: several leaf links [{leaves}]: choose the tip link explicitly")]
+    AmbiguousTip {
+        /// File.
+        file: String,
+        /// Leaf names, comma separated.
+        leaves: String,
+    },
+    /// The requested tip link does not exist.
+    #[error("{file}: tip link '{tip}' does not exist")]
+    UnknownTip {
+        /// File.
+        file: String,
+        /// Requested name.
+        tip: String,
+    },
+    /// A locked joint does not exist or cannot be locked.
+    #[error("{file}: cannot lock joint '{joint}': {reason} (movable joints: [{known}])")]
+    BadLock {
+        /// File.
+        file: String,
+        /// Joint.
+        joint: String,
+        /// Why.
+        reason: &'static str,
+        /// Movable joints, comma separated.
+        known: String,
+    },
+    /// A `<mimic>` joint that is not locked.
+    #[error("{file}: joint '{joint}' mimics '{mimicked}': mimic joints are not supported as free joints; lock it (locked = {{\"{joint}\": <position>}})")]
+    Mimic {
+        /// File.
+        file: String,
+        /// Mimic joint.
+        joint: String,
+        /// Joint it follows.
+        mimicked: String,
+    },
+    /// Too many or no active joints.
+    #[error("{file}: {dof} active joints; supported: 1 to {max}")]
+    Dof {
+        /// File.
+        file: String,
+        /// Active joints found.
+        dof: usize,
+        /// Maximum supported.
+        max: usize,
+    },
+}
+
+/// Options for loading a URDF.
+#[derive(Clone, Debug, PartialEq)]
+pub struct UrdfOptions {
+    /// Tip link (default: the single leaf link).
+    pub tip: Option<String>,
+    /// Joints folded into fixed transforms at the given position [rad or m].
+    pub locked: Vec<(String, f64)>,
+    /// Gravity in the base frame [m/s²].
+    pub gravity: [f64; 3],
+}
+
+impl Default for UrdfOptions {
+    fn default() -> Self {
+        Self {
+            tip: None,
+            locked: Vec::new(),
+            gravity: DEFAULT_GRAVITY,
+        }
+    }
+}
+
+impl UrdfOptions {
+    /// Options with a tip link.
+    pub fn with_tip(mut self, tip: &str) -> Self {
+        self.tip = Some(tip.into());
+        self
+    }
+    /// Options with one more locked joint.
+    pub fn lock(mut self, joint: &str, position: f64) -> Self {
+        self.locked.push((joint.into(), position));
+        self
+    }
+}
+
+/// A parsed and validated URDF whose DOF is known only at run time; turn it into
+/// a [`Model`] with [`UrdfModel::build`] (or dispatch with [`crate::with_dof!`]).
+#[derive(Clone, Debug)]
+pub struct UrdfModel {
+    /// Source label (file path or `<string>`).
+    pub file: String,
+    /// Robot name.
+    pub name: String,
+    /// Bodies in depth-first order.
+    pub bodies: Vec<BodySpec>,
+    /// The tip.
+    pub tip: TipSpec,
+    /// Gravity.
+    pub gravity: [f64; 3],
+    /// Every link: (name, carrying body or [`BASE`], pose in that body).
+    pub links: Vec<(String, usize, Se3)>,
+}
+
+impl UrdfModel {
+    /// Parse a URDF file.
+    pub fn from_file(
+        path: impl AsRef<std::path::Path>,
+        opts: &UrdfOptions,
+    ) -> Result<Self, UrdfError> {
+        let path = path.as_ref();
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| UrdfError::Io {
+            file: file.clone(),
+            message: e.to_string(),
+        })?;
+        Self::from_str_labeled(&text, &file, opts)
+    }
+
+    /// Parse URDF text; `file` labels the errors.
+    pub fn from_str_labeled(text: &str, file: &str, opts: &UrdfOptions) -> Result<Self, UrdfError> {
+        let robot = parse_robot(text, file)?;
+        Loader { file, opts }.load(&robot)
+    }
+
+    /// Number of active joints.
+    pub fn dof(&self) -> usize {
+        self.bodies.len()
+    }
+
+    /// Active joint names in model order.
+    pub fn joint_names(&self) -> Vec<String> {
+        self.bodies
+            .iter()
+            .map(|b| b.name.as_str().to_string())
+            .collect()
+    }
+
+    /// The model with its DOF fixed at compile time.
+    pub fn build<const N: usize>(&self) -> crate::Result<Model<N>> {
+        Model::from_bodies(&self.name, &self.bodies, self.tip.clone(), self.gravity)
+    }
+
+    /// Carrying body and pose in it of a link.
+    pub fn link_frame(&self, link: &str) -> Option<(usize, Se3)> {
+        self.links.iter().find(|l| l.0 == link).map(|l| (l.1, l.2))
+    }
+}
+
+impl<const N: usize> Model<N> {
+    /// Load from URDF text.
+    pub fn from_urdf_str(text: &str, opts: &UrdfOptions) -> crate::Result<Self> {
+        UrdfModel::from_str_labeled(text, "<string>", opts)?.build()
+    }
+    /// Load from a URDF file.
+    pub fn from_urdf_file(
+        path: impl AsRef<std::path::Path>,
+        opts: &UrdfOptions,
+    ) -> crate::Result<Self> {
+        UrdfModel::from_file(path, opts)?.build()
+    }
+}
+
+fn parse_robot(text: &str, file: &str) -> Result<urdf_rs::Robot, UrdfError> {
+    // urdf-rs is not hardened against every malformed input; never let it take
+    // the process down.
+    let res = std::panic::catch_unwind(|| urdf_rs::read_from_string(text));
+    match res {
+        Ok(Ok(r)) => Ok(r),
+        Ok(Err(e)) => Err(UrdfError::Parse {
+            file: file.into(),
+            message: e.to_string(),
+        }),
+        Err(_) => Err(UrdfError::Parse {
+            file: file.into(),
+            message: "the XML parser failed on this input".into(),
+        }),
+    }
+}
+
+struct Loader<'a> {
+    file: &'a str,
+    opts: &'a UrdfOptions,
+}
+
+enum Kind {
+    Fixed,
+    Active(JointKind),
+}
+
+impl Loader<'_> {
+    fn invalid(
+        &self,
+        element: String,
+        attribute: &'static str,
+        value: impl ToString,
+        reason: &'static str,
+    ) -> UrdfError {
+        UrdfError::InvalidValue {
+            file: self.file.into(),
+            element,
+            attribute,
+            value: value.to_string(),
+            reason,
+        }
+    }
+
+    fn finite3(
+        &self,
+        element: &str,
+        attribute: &'static str,
+        v: &[f64; 3],
+    ) -> Result<(), UrdfError> {
+        if v.iter().all(|x| x.is_finite()) {
+            Ok(())
+        } else {
+            Err(self.invalid(
+                element.into(),
+                attribute,
+                format!("{:?}", v),
+                "must be finite",
+            ))
+        }
+    }
+
+    fn pose(&self, element: &str, p: &urdf_rs::Pose) -> Result<Se3, UrdfError> {
+        self.finite3(element, "origin xyz", &p.xyz.0)?;
+        self.finite3(element, "origin rpy", &p.rpy.0)?;
+        Ok(Se3::from_xyz_rpy(p.xyz.0, p.rpy.0))
+    }
+
+    fn load(&self, robot: &urdf_rs::Robot) -> Result<UrdfModel, UrdfError> {
+        let file = self.file;
+        let mut link_idx: HashMap<&str, usize> = HashMap::new();
+        for (i, l) in robot.links.iter().enumerate() {
+            if link_idx.insert(l.name.as_str(), i).is_some() {
+                return Err(UrdfError::Duplicate {
+                    file: file.into(),
+                    element: "link",
+                    name: l.name.clone(),
+                });
+            }
+        }
+        if robot.links.is_empty() {
+            return Err(UrdfError::Roots {
+                file: file.into(),
+                count: 0,
+                roots: String::new(),
+            });
+        }
+        let mut joint_names: HashMap<&str, ()> = HashMap::new();
+        let mut parent_joint: Vec<Option<usize>> = vec![None; robot.links.len()];
+        let mut children: Vec<Vec<usize>> = vec![Vec::new(); robot.links.len()];
+        for (ji, j) in robot.joints.iter().enumerate() {
+            if joint_names.insert(j.name.as_str(), ()).is_some() {
+                return Err(UrdfError::Duplicate {
+                    file: file.into(),
+                    element: "joint",
+                    name: j.name.clone(),
+                });
+            }
+            let p =
+                *link_idx
+                    .get(j.parent.link.as_str())
+                    .ok_or_else(|| UrdfError::MissingLink {
+                        file: file.into(),
+                        joint: j.name.clone(),
+                        role: "parent",
+                        link: j.parent.link.clone(),
+                    })?;
+            let c = *link_idx
+                .get(j.child.link.as_str())
+                .ok_or_else(|| UrdfError::MissingLink {
+                    file: file.into(),
+                    joint: j.name.clone(),
+                    role: "child",
+                    link: j.child.link.clone(),
+                })?;
+            if let Some(first) = parent_joint[c] {
+                return Err(UrdfError::TwoParents {
+                    file: file.into(),
+                    link: j.child.link.clone(),
+                    first: robot.joints[first].name.clone(),
+                    second: j.name.clone(),
+                });
+            }
+            if p == c {
+                return Err(UrdfError::Cycle {
+                    file: file.into(),
+                    link: j.child.link.clone(),
+                });
+            }
+            parent_joint[c] = Some(ji);
+            children[p].push(ji);
+        }
+        let roots: Vec<usize> = (0..robot.links.len())
+            .filter(|&l| parent_joint[l].is_none())
+            .collect();
+        if roots.len() != 1 {
+            if roots.is_empty() {
+                return Err(UrdfError::Cycle {
+                    file: file.into(),
+                    link: robot.links[0].name.clone(),
+                });
+            }
+            let names: Vec<&str> = roots
+                .iter()
+                .map(|&r| robot.links[r].name.as_str())
+                .collect();
+            return Err(UrdfError::Roots {
+                file: file.into(),
+                count: roots.len(),
+                roots: names.join(", "),
+            });
+        }
+        // Locked joints.
+        let movable: Vec<&str> = robot
+            .joints
+            .iter()
+            .filter(|j| {
+                matches!(
+                    j.joint_type,
+                    urdf_rs::JointType::Revolute
+                        | urdf_rs::JointType::Continuous
+                        | urdf_rs::JointType::Prismatic
+                )
+            })
+            .map(|j| j.name.as_str())
+            .collect();
+        let mut locked: HashMap<&str, f64> = HashMap::new();
+        for (name, pos) in &self.opts.locked {
+            let Some(j) = robot.joints.iter().find(|j| &j.name == name) else {
+                return Err(UrdfError::BadLock {
+                    file: file.into(),
+                    joint: name.clone(),
+                    reason: "no such joint",
+                    known: movable.join(", "),
+                });
+            };
+            if !movable.contains(&j.name.as_str()) {
+                return Err(UrdfError::BadLock {
+                    file: file.into(),
+                    joint: name.clone(),
+                    reason: "it is not a revolute, continuous or prismatic joint",
+                    known: movable.join(", "),
+                });
+            }
+            if !pos.is_finite() {
+                return Err(UrdfError::BadLock {
+                    file: file.into(),
+                    joint: name.clone(),
+                    reason: "the lock position is not finite",
+                    known: movable.join(", "),
+                });
+            }
+            locked.insert(j.name.as_str(), *pos);
+        }
+        if let Some(g) = self.opts.gravity.iter().find(|x| !x.is_finite()) {
+            return Err(self.invalid("options".into(), "gravity", g, "must be finite"));
+        }
+
+        // Depth-first pre-order walk: a body is created when its link is popped,
+        // so bodies come parents-first and every subtree is contiguous.
+        let root = roots[0];
+        let mut final_frame: Vec<(usize, Se3)> = vec![(BASE, Se3::IDENTITY); robot.links.len()];
+        let mut bodies: Vec<BodySpec> = Vec::new();
+        let mut stack: Vec<usize> = vec![root];
+        let mut visited = vec![false; robot.links.len()];
+        while let Some(l) = stack.pop() {
+            if visited[l] {
+                return Err(UrdfError::Cycle {
+                    file: file.into(),
+                    link: robot.links[l].name.clone(),
+                });
+            }
+            visited[l] = true;
+            if let Some(ji) = parent_joint[l] {
+                let j = &robot.joints[ji];
+                let (parent_body, parent_pose) = final_frame[link_idx[j.parent.link.as_str()]];
+                let el = format!("joint '{}'", j.name);
+                let origin = parent_pose.compose(&self.pose(&el, &j.origin)?);
+                final_frame[l] = match (self.joint_kind(j, &el)?, locked.get(j.name.as_str())) {
+                    (Kind::Fixed, _) => (parent_body, origin),
+                    (Kind::Active(k), Some(&pos)) => (parent_body, k.placement_at(&origin, pos)),
+                    (Kind::Active(kind), None) => {
+                        if let Some(m) = &j.mimic {
+                            return Err(UrdfError::Mimic {
+                                file: file.into(),
+                                joint: j.name.clone(),
+                                mimicked: m.joint.clone(),
+                            });
+                        }
+                        let limits = self.limits(j, &el)?;
+                        let (damping, friction) = match &j.dynamics {
+                            Some(d) => (d.damping, d.friction),
+                            None => (0.0, 0.0),
+                        };
+                        if !damping.is_finite() || damping < 0.0 {
+                            return Err(self.invalid(
+                                el,
+                                "dynamics damping",
+                                damping,
+                                "must be finite and >= 0",
+                            ));
+                        }
+                        if !friction.is_finite() || friction < 0.0 {
+                            return Err(self.invalid(
+                                el,
+                                "dynamics friction",
+                                friction,
+                                "must be finite and >= 0",
+                            ));
+                        }
+                        bodies.push(BodySpec {
+                            name: model::name(&j.name),
+                            parent: parent_body,
+                            joint: kind,
+                            placement: origin,
+                            inertia: Inertia::ZERO,
+                            limits,
+                            damping,
+                            friction,
+                        });
+                        (bodies.len() - 1, Se3::IDENTITY)
+                    }
+                };
+            }
+            for &ji in children[l].iter().rev() {
+                stack.push(link_idx[robot.joints[ji].child.link.as_str()]);
+            }
+        }
+        if let Some(l) = (0..robot.links.len()).find(|&l| !visited[l]) {
+            return Err(UrdfError::Cycle {
+                file: file.into(),
+                link: robot.links[l].name.clone(),
+            });
+        }
+        if bodies.is_empty() || bodies.len() > MAX_DOF {
+            return Err(UrdfError::Dof {
+                file: file.into(),
+                dof: bodies.len(),
+                max: MAX_DOF,
+            });
+        }
+        // Inertias, merged into the carrying body.
+        for (l, link) in robot.links.iter().enumerate() {
+            let (body, pose) = final_frame[l];
+            let y = self.link_inertia(link)?;
+            if body != BASE {
+                let yb = pose.act_inertia(&y);
+                bodies[body].inertia = bodies[body].inertia.add(&yb);
+            }
+        }
+        // Tip.
+        let tip_link = match &self.opts.tip {
+            Some(t) => *link_idx
+                .get(t.as_str())
+                .ok_or_else(|| UrdfError::UnknownTip {
+                    file: file.into(),
+                    tip: t.clone(),
+                })?,
+            None => {
+                let leaves: Vec<usize> = (0..robot.links.len())
+                    .filter(|&l| children[l].is_empty())
+                    .collect();
+                if leaves.len() != 1 {
+                    let names: Vec<&str> = leaves
+                        .iter()
+                        .map(|&l| robot.links[l].name.as_str())
+                        .collect();
+                    return Err(UrdfError::AmbiguousTip {
+                        file: file.into(),
+                        leaves: names.join(", "),
+                    });
+                }
+                leaves[0]
+            }
+        };
+        let (tb, tp) = final_frame[tip_link];
+        let tip = TipSpec {
+            name: model::name(&robot.links[tip_link].name),
+            body: tb,
+            placement: tp,
+        };
+        let links = robot
+            .links
+            .iter()
+            .enumerate()
+            .map(|(l, link)| (link.name.clone(), final_frame[l].0, final_frame[l].1))
+            .collect();
+        Ok(UrdfModel {
+            file: file.into(),
+            name: robot.name.clone(),
+            bodies,
+            tip,
+            gravity: self.opts.gravity,
+            links,
+        })
+    }
+
+    fn joint_kind(&self, j: &urdf_rs::Joint, el: &str) -> Result<Kind, UrdfError> {
+        use urdf_rs::JointType as T;
+        let axis = || -> Result<Vector3<f64>, UrdfError> {
+            let a = j.axis.xyz.0;
+            self.finite3(el, "axis xyz", &a)?;
+            let v = Vector3::from(a);
+            let n = v.norm();
+            if n < 1e-9 {
+                return Err(self.invalid(
+                    el.into(),
+                    "axis xyz",
+                    format!("{:?}", a),
+                    "the axis must be non-zero",
+                ));
+            }
+            Ok(v / n)
+        };
+        Ok(match j.joint_type {
+            T::Fixed => Kind::Fixed,
+            T::Revolute | T::Continuous => Kind::Active(JointKind::revolute(axis()?)),
+            T::Prismatic => Kind::Active(JointKind::prismatic(axis()?)),
+            ref other => {
+                return Err(UrdfError::UnsupportedJoint {
+                    file: self.file.into(),
+                    joint: j.name.clone(),
+                    kind: format!("{:?}", other).to_lowercase(),
+                })
+            }
+        })
+    }
+
+    fn limits(&self, j: &urdf_rs::Joint, el: &str) -> Result<JointLimits, UrdfError> {
+        let l = &j.limit;
+        let mut out = JointLimits::default();
+        for (v, attr) in [
+            (l.lower, "limit lower"),
+            (l.upper, "limit upper"),
+            (l.effort, "limit effort"),
+            (l.velocity, "limit velocity"),
+        ] {
+            if v.is_nan() {
+                return Err(self.invalid(el.into(), attr, v, "must be a number"));
+            }
+        }
+        if j.joint_type != urdf_rs::JointType::Continuous {
+            let unset = l.lower == 0.0 && l.upper == 0.0;
+            if !unset {
+                if l.lower > l.upper {
+                    return Err(self.invalid(
+                        el.into(),
+                        "limit lower",
+                        l.lower,
+                        "lower limit is above the upper limit",
+                    ));
+                }
+                out.lower = l.lower;
+                out.upper = l.upper;
+            }
+        }
+        // Zero or absent effort/velocity means "not specified": no saturation.
+        if l.effort < 0.0 {
+            return Err(self.invalid(el.into(), "limit effort", l.effort, "must be >= 0"));
+        }
+        if l.velocity < 0.0 {
+            return Err(self.invalid(el.into(), "limit velocity", l.velocity, "must be >= 0"));
+        }
+        if l.effort > 0.0 {
+            out.effort = l.effort;
+        }
+        if l.velocity > 0.0 {
+            out.velocity = l.velocity;
+        }
+        Ok(out)
+    }
+
+    fn link_inertia(&self, link: &urdf_rs::Link) -> Result<Inertia, UrdfError> {
+        let el = format!("link '{}' <inertial>", link.name);
+        let i = &link.inertial;
+        let m = i.mass.value;
+        if !m.is_finite() || m < 0.0 {
+            return Err(self.invalid(el, "mass value", m, "mass must be finite and >= 0"));
+        }
+        let t = &i.inertia;
+        let vals = [t.ixx, t.ixy, t.ixz, t.iyy, t.iyz, t.izz];
+        if let Some(v) = vals.iter().find(|v| !v.is_finite()) {
+            return Err(self.invalid(el, "inertia", v, "must be finite"));
+        }
+        let ic = Matrix3::new(
+            t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz,
+        );
+        let eig = ic.symmetric_eigenvalues();
+        let min = eig.iter().cloned().fold(f64::INFINITY, f64::min);
+        let scale = 1e-12 * (1.0 + ic.norm());
+        if min < -scale {
+            return Err(self.invalid(
+                el,
+                "inertia",
+                format!("eigenvalue {min:e}"),
+                "inertia tensor is not positive semi-definite",
+            ));
+        }
+        let sum: f64 = eig.iter().sum();
+        if let Some(e) = eig.iter().find(|&&e| e > sum - e + 1e-9 * (1.0 + sum)) {
+            return Err(self.invalid(
+                el,
+                "inertia",
+                format!("principal moment {e:e}"),
+                "principal moments violate the triangle inequality",
+            ));
+        }
+        let origin = self.pose(&el, &i.origin)?;
+        Ok(Inertia::new(
+            m,
+            origin.trans,
+            origin.rot * ic * origin.rot.transpose(),
+        ))
+    }
+}
