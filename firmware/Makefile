@@ -1,0 +1,82 @@
+# ANAT motor-node firmware (ATmega16 @ 16 MHz), its host-side tests and the simavr harness.
+#
+#   make          firmware: build/anat_node.elf (+ .hex), prints flash / RAM use
+#   make test     host gcc: protocol codec against ../crates/anat-hw/tests/data/vectors.txt
+#   make sim      the simulation harness build/anat_sim
+#   make check    everything above + the tests in the simulated chip (installs the
+#                 toolchain with apt-get when missing and we are root on Debian)
+
+MCU      := atmega16
+F_CPU    := 16000000UL
+BUILD    := build
+AVRCC    ?= avr-gcc
+AVRSIZE  ?= avr-size
+AVROBJCOPY ?= avr-objcopy
+CC       ?= gcc
+VECTORS  ?= ../crates/anat-hw/tests/data/vectors.txt
+
+FW_SRC   := src/main.c src/node.c src/protocol.c src/hal_avr.c
+FW_HDR   := $(wildcard src/*.h)
+AVRFLAGS := -mmcu=$(MCU) -DF_CPU=$(F_CPU) -Os -std=gnu99 -Wall -Wextra -Werror \
+            -ffunction-sections -fdata-sections -fshort-enums -flto
+AVRLDFLAGS := -Wl,--gc-sections
+
+HOSTFLAGS := -std=c99 -O2 -g -Wall -Wextra -Werror -Isrc
+SIM_CFLAGS := -std=gnu99 -O2 -g -Wall -Wextra -Isrc -Isim $(shell pkg-config --cflags simavr 2>/dev/null || echo -I/usr/include/simavr)
+SIM_LIBS  := $(shell pkg-config --libs --static simavr 2>/dev/null || echo -lsimavr -lelf -lz) -lutil -lm
+
+# flash 16 KiB, SRAM 1 KiB: keep a margin (the stack lives above .data + .bss)
+FLASH_LIMIT := 14336
+RAM_LIMIT   := 768
+
+.PHONY: all firmware test sim check clean size toolchain
+all: firmware
+
+firmware: $(BUILD)/anat_node.elf $(BUILD)/anat_node.hex size
+
+$(BUILD):
+	mkdir -p $(BUILD)
+
+$(BUILD)/anat_node.elf: $(FW_SRC) $(FW_HDR) Makefile | $(BUILD)
+	$(AVRCC) $(AVRFLAGS) $(AVRLDFLAGS) -o $@ $(FW_SRC)
+
+$(BUILD)/anat_node.hex: $(BUILD)/anat_node.elf
+	$(AVROBJCOPY) -O ihex -R .eeprom $< $@
+
+size: $(BUILD)/anat_node.elf
+	@$(AVRSIZE) -A $< | awk -v fl=$(FLASH_LIMIT) -v rl=$(RAM_LIMIT) ' \
+	  $$1==".text"{t=$$2} $$1==".data"{d=$$2} $$1==".bss"{b=$$2} $$1==".noinit"{n=$$2} \
+	  END{ f=t+d; r=d+b+n; \
+	       printf "anat_node.elf: flash %d B of 16384 (%.1f%%), RAM %d B of 1024 (%.1f%%) static (.data %d + .bss %d)\n", \
+	              f, 100*f/16384, r, 100*r/1024, d, b+n; \
+	       if (f > fl || r > rl) { printf "over budget: flash limit %d, RAM limit %d\n", fl, rl; exit 1 } }'
+
+# ---------------------------------------------------------------- host tests
+$(BUILD)/test_protocol: test/test_protocol.c src/protocol.c src/protocol.h | $(BUILD)
+	$(CC) $(HOSTFLAGS) -o $@ test/test_protocol.c src/protocol.c
+
+$(BUILD)/test_node: test/test_node.c src/node.c src/node.h src/protocol.c src/protocol.h src/hal.h | $(BUILD)
+	$(CC) $(HOSTFLAGS) -o $@ test/test_node.c src/node.c src/protocol.c
+
+test: $(BUILD)/test_protocol $(BUILD)/test_node
+	$(BUILD)/test_protocol $(VECTORS)
+	$(BUILD)/test_node
+
+# ---------------------------------------------------------------- simulation
+$(BUILD)/anat_sim: sim/anat_sim.c sim/motor.c sim/motor.h | $(BUILD)
+	$(CC) $(SIM_CFLAGS) -o $@ sim/anat_sim.c sim/motor.c $(SIM_LIBS)
+
+$(BUILD)/sim_tests: test/sim_tests.c test/simlink.c test/simlink.h src/protocol.c src/protocol.h | $(BUILD)
+	$(CC) $(HOSTFLAGS) -D_GNU_SOURCE -Itest -o $@ test/sim_tests.c test/simlink.c src/protocol.c -lm
+
+sim: $(BUILD)/anat_sim
+
+toolchain:
+	@sh test/ensure_toolchain.sh
+
+check: toolchain
+	@$(MAKE) --no-print-directory firmware test sim $(BUILD)/sim_tests
+	$(BUILD)/sim_tests --sim $(BUILD)/anat_sim --elf $(BUILD)/anat_node.elf --vectors $(VECTORS)
+
+clean:
+	rm -rf $(BUILD)

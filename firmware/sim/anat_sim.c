@@ -1,0 +1,654 @@
+/*
+ * anat_sim - runs the motor-node firmware on simulated ATmega16s (simavr, 16 MHz) and
+ * closes the physical loop around them.
+ *
+ *   host  <-- pty -->  RS-485 bus  <-->  node 0 (addr A)   bridge 0 -> joint 0, bridge 1 -> joint 1
+ *                                  <-->  node 1 (addr A+1) bridge 0 -> joint 2, ...
+ *
+ * Every 10 us of simulated time each joint's motor model (motor.c) reads its bridge's
+ * duty from the Timer1 compare register (OCR1A / OCR1B over ICR1, with the COM bits,
+ * DDR and the DIR / EN pins), advances, raises the quadrature edges it passed on the
+ * encoder pins (spread in time, never two at once) and sets the current-sensor
+ * voltage on the ADC input. Host bytes go onto the bus at the 1 Mbaud line rate; the
+ * nodes' replies are forwarded frame by frame (up to each 0x00 delimiter) so two
+ * nodes never interleave. Simulated time is paced to wall-clock (--speed).
+ *
+ * The first line of stdout is "pty: /dev/pts/N". Diagnostics go to stderr. The pty
+ * survives host reconnects: while no host has it open, node output is discarded.
+ */
+#define _GNU_SOURCE
+#include <errno.h>
+#include <fcntl.h>
+#include <getopt.h>
+#include <math.h>
+#include <poll.h>
+#include <pty.h>
+#include <signal.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <termios.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <avr_adc.h>
+#include <avr_eeprom.h>
+#include <avr_ioport.h>
+#include <avr_uart.h>
+#include <sim_avr.h>
+#include <sim_elf.h>
+#include <sim_irq.h>
+
+#include "motor.h"
+
+/* ATmega16 data-space addresses (I/O address + 0x20), from avr/iom16.h */
+#define R_PINA 0x39
+#define R_PORTB 0x38
+#define R_DDRB 0x37
+#define R_PORTC 0x35
+#define R_DDRC 0x34
+#define R_PORTD 0x32
+#define R_DDRD 0x31
+#define R_OCR1AL 0x4A
+#define R_OCR1AH 0x4B
+#define R_OCR1BL 0x48
+#define R_OCR1BH 0x49
+#define R_ICR1L 0x46
+#define R_ICR1H 0x47
+#define R_TCCR1A 0x4F
+#define R_TCCR1B 0x4E
+
+#define F_CPU 16000000u
+#define PHYS_CYCLES 160u   /* 10 us physics step */
+#define BYTE_CYCLES 160u   /* 10 bits at 1 Mbaud */
+#define CHUNK_CYCLES 1600u /* 100 us between host I/O and pacing */
+#define MAX_NODES 8
+#define MAX_JOINTS (2 * MAX_NODES)
+#define WIRE_SIZE (1u << 16)
+#define OUTQ_SIZE (1u << 16)
+#define NODE_FRAME_MAX 1024
+
+typedef struct joint {
+    int present;
+    motor_state_t st;
+    int64_t quad_emitted; /* quadrature index currently on the pins */
+    int64_t quad_target;
+    uint8_t a_bit, b_bit; /* channel A on PORTD, channel B on PORTB */
+    uint8_t pwm_reg_lo, pwm_reg_hi, com_shift, oc_bit, dir_bit, en_bit, adc_ch;
+    double duty_applied;
+    int en_applied;
+} joint_t;
+
+typedef struct node {
+    avr_t *avr;
+    int index;
+    int addr;
+    joint_t j[2];
+    avr_irq_t *irq_uart_in;
+    avr_irq_t *irq_portd[8];
+    avr_irq_t *irq_portb[8];
+    avr_irq_t *irq_adc[2];
+    uint32_t wire_rd; /* next byte of the shared host wire to deliver */
+    uint8_t frame[NODE_FRAME_MAX];
+    size_t frame_len;
+    uint64_t bytes_out, bytes_de_low, resets;
+    uint64_t rng;
+    /* reply timing: from the end of a request's delimiter to the node's first byte */
+    uint64_t delim_end;     /* cycle the last delimiter from the host finished arriving */
+    int awaiting_first;     /* no byte sent yet since that delimiter */
+    uint64_t last_tx_cycle; /* cycle of the previous byte written to UDR */
+    uint64_t replies;
+    uint64_t lat_max, lat_sum; /* cycles */
+    uint64_t gap_max;          /* largest interval between two bytes of one burst, cycles */
+} node_t;
+
+static struct {
+    node_t node[MAX_NODES];
+    int n_nodes, n_joints;
+    motor_params_t mp;
+    uint8_t wire[WIRE_SIZE]; /* host -> bus bytes */
+    uint32_t wire_wr;
+    uint8_t outq[OUTQ_SIZE]; /* bus -> host bytes */
+    size_t outq_len;
+    int master;
+    int connected;
+    uint64_t dropped_out, host_bytes_in, host_bytes_out;
+    FILE *trace;
+    uint64_t trace_every, next_trace;
+    FILE *events;
+    int verbose;
+} G;
+
+static volatile sig_atomic_t g_stop;
+static void on_signal(int s) { (void)s; g_stop = 1; }
+
+static void logf_(const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    fputs("anat_sim: ", stderr);
+    vfprintf(stderr, fmt, ap);
+    va_end(ap);
+}
+
+static void sim_logger(avr_t *avr, const int level, const char *format, va_list ap)
+{
+    (void)avr;
+    if (level <= LOG_ERROR && G.verbose) {
+        fputs("simavr: ", stderr);
+        vfprintf(stderr, format, ap);
+    }
+}
+
+/* xorshift64* + Box-Muller, deterministic per node */
+static double rng_uniform(uint64_t *s)
+{
+    uint64_t x = *s;
+    x ^= x >> 12;
+    x ^= x << 25;
+    x ^= x >> 27;
+    *s = x;
+    return ((x * 2685821657736338717ull) >> 11) * (1.0 / 9007199254740992.0);
+}
+static double rng_gauss(uint64_t *s)
+{
+    double u1 = rng_uniform(s), u2 = rng_uniform(s);
+    if (u1 < 1e-300)
+        u1 = 1e-300;
+    return sqrt(-2.0 * log(u1)) * cos(2.0 * M_PI * u2);
+}
+
+/* ------------------------------------------------------------------ bus, host -> nodes */
+static avr_cycle_count_t wire_pump(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+    node_t *n = param;
+    (void)avr;
+    if (n->wire_rd != G.wire_wr) {
+        uint8_t b = G.wire[n->wire_rd & (WIRE_SIZE - 1)];
+        avr_raise_irq(n->irq_uart_in, b);
+        n->wire_rd++;
+        if (b == 0x00) {
+            /* the byte starts now and its stop bit ends BYTE_CYCLES later */
+            n->delim_end = when + BYTE_CYCLES;
+            n->awaiting_first = 1;
+            if (G.events)
+                fprintf(G.events, "%.3f node %d rx_delimiter\n",
+                        (double)n->delim_end * 1e6 / F_CPU, n->addr);
+        }
+    }
+    return when + BYTE_CYCLES;
+}
+
+/* ------------------------------------------------------------------ bus, nodes -> host */
+static void outq_push(const uint8_t *p, size_t n)
+{
+    if (!G.connected) {
+        G.dropped_out += n;
+        return;
+    }
+    if (G.outq_len + n > OUTQ_SIZE) {
+        G.dropped_out += n;
+        return;
+    }
+    memcpy(G.outq + G.outq_len, p, n);
+    G.outq_len += n;
+}
+
+static void uart_out_hook(avr_irq_t *irq, uint32_t value, void *param)
+{
+    node_t *n = param;
+    (void)irq;
+    uint8_t b = (uint8_t)value;
+    uint64_t now = n->avr->cycle;
+    n->bytes_out++;
+    if (n->awaiting_first && now >= n->delim_end) {
+        uint64_t lat = now - n->delim_end;
+        n->awaiting_first = 0;
+        n->replies++;
+        n->lat_sum += lat;
+        if (getenv("DBG_LAT")) fprintf(stderr, "lat %llu cycles at %llu\n", (unsigned long long)lat, (unsigned long long)now);
+        if (lat > n->lat_max)
+            n->lat_max = lat;
+    } else if (n->bytes_out > 1 && now - n->last_tx_cycle < 100 * BYTE_CYCLES) {
+        if (now - n->last_tx_cycle > n->gap_max)
+            n->gap_max = now - n->last_tx_cycle;
+    }
+    n->last_tx_cycle = now;
+    /* RS-485: a byte sent with the driver disabled never reaches the bus */
+    if (!(n->avr->data[R_PORTB] & (1 << 2)) || !(n->avr->data[R_DDRB] & (1 << 2))) {
+        n->bytes_de_low++;
+        return;
+    }
+    if (n->frame_len < NODE_FRAME_MAX)
+        n->frame[n->frame_len++] = b;
+    if (b == 0x00 || n->frame_len == NODE_FRAME_MAX) {
+        outq_push(n->frame, n->frame_len);
+        n->frame_len = 0;
+    }
+}
+
+/* ------------------------------------------------------------------ joints */
+static const uint8_t quad_ab[4] = {0x0, 0x1, 0x3, 0x2}; /* bit0 = A, bit1 = B: 00 10 11 01 */
+
+static void quad_put(node_t *n, joint_t *j, int64_t idx, int force)
+{
+    uint8_t now = quad_ab[idx & 3];
+    uint8_t was = quad_ab[j->quad_emitted & 3];
+    if (force || ((now ^ was) & 1))
+        avr_raise_irq(n->irq_portd[j->a_bit], now & 1);
+    if (force || ((now ^ was) & 2))
+        avr_raise_irq(n->irq_portb[j->b_bit], (now >> 1) & 1);
+    j->quad_emitted = idx;
+}
+
+typedef struct {
+    node_t *n;
+    joint_t *j;
+} edge_ctx_t;
+static edge_ctx_t g_edge_ctx[MAX_NODES][2];
+
+static avr_cycle_count_t edge_pump(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+    edge_ctx_t *c = param;
+    (void)avr;
+    joint_t *j = c->j;
+    int64_t d = j->quad_target - j->quad_emitted;
+    if (d == 0)
+        return 0;
+    quad_put(c->n, j, j->quad_emitted + (d > 0 ? 1 : -1), 0);
+    d = j->quad_target - j->quad_emitted;
+    if (d == 0)
+        return 0;
+    /* spread the remaining edges over the next physics step, >= 1 us apart */
+    uint64_t gap = PHYS_CYCLES / (uint64_t)(d > 0 ? d : -d);
+    if (gap < 16)
+        gap = 16;
+    return when + gap;
+}
+
+static double read_duty(node_t *n, joint_t *j, int *enabled)
+{
+    uint8_t *d = n->avr->data;
+    uint16_t top = (uint16_t)(d[R_ICR1L] | (d[R_ICR1H] << 8));
+    uint16_t ocr = (uint16_t)(d[j->pwm_reg_lo] | (d[j->pwm_reg_hi] << 8));
+    uint8_t com = (d[R_TCCR1A] >> j->com_shift) & 3;
+    uint8_t running = d[R_TCCR1B] & 7;
+    double duty;
+    if (!(d[R_DDRD] & (1 << j->oc_bit)))
+        duty = 0.0; /* PWM pin is an input: gate drive pulled low */
+    else if (com == 2 && running && top > 0)
+        duty = ocr >= top ? 1.0 : (double)ocr / top;
+    else if (com == 3 && running && top > 0)
+        duty = ocr >= top ? 0.0 : 1.0 - (double)ocr / top;
+    else
+        duty = (d[R_PORTD] & (1 << j->oc_bit)) ? 1.0 : 0.0;
+    int dir = (d[R_DDRC] & (1 << j->dir_bit)) && (d[R_PORTC] & (1 << j->dir_bit));
+    *enabled = (d[R_DDRC] & (1 << j->en_bit)) && (d[R_PORTC] & (1 << j->en_bit));
+    return dir ? -duty : duty;
+}
+
+static avr_cycle_count_t physics_step(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+    node_t *n = param;
+    (void)avr;
+    const double dt = (double)PHYS_CYCLES / F_CPU;
+    for (int k = 0; k < 2; k++) {
+        joint_t *j = &n->j[k];
+        if (!j->present)
+            continue;
+        int en;
+        double duty = read_duty(n, j, &en);
+        if (G.events && en != j->en_applied)
+            fprintf(G.events, "%.3f node %d bridge %d en %d\n", (double)when * 1e6 / F_CPU,
+                    n->addr, k, en);
+        j->duty_applied = duty;
+        j->en_applied = en;
+        motor_step(&G.mp, &j->st, duty, en, dt);
+        avr_raise_irq(n->irq_adc[k], motor_sense_mv(&G.mp, &j->st, rng_gauss(&n->rng)));
+        j->quad_target = motor_quad_index(&G.mp, &j->st);
+        if (j->quad_target != j->quad_emitted &&
+            avr_cycle_timer_status(n->avr, edge_pump, &g_edge_ctx[n->index][k]) == 0)
+            avr_cycle_timer_register(n->avr, 1, edge_pump, &g_edge_ctx[n->index][k]);
+    }
+    return when + PHYS_CYCLES;
+}
+
+/* ------------------------------------------------------------------ setup */
+static int node_setup(node_t *n, int index, int addr, const char *elf_path, int joints_here)
+{
+    elf_firmware_t fw;
+    memset(&fw, 0, sizeof fw);
+    if (elf_read_firmware(elf_path, &fw) != 0) {
+        logf_("cannot read firmware %s\n", elf_path);
+        return -1;
+    }
+    n->avr = avr_make_mcu_by_name("atmega16");
+    if (!n->avr) {
+        logf_("simavr has no atmega16 core\n");
+        return -1;
+    }
+    avr_init(n->avr);
+    n->avr->frequency = F_CPU;
+    n->avr->log = LOG_ERROR;
+    avr_load_firmware(n->avr, &fw);
+    n->avr->frequency = F_CPU;
+    n->avr->vcc = n->avr->avcc = n->avr->aref = 5000; /* 5 V supply, ADC reference AVCC */
+    n->index = index;
+    n->addr = addr;
+    n->rng = 0x9E3779B97F4A7C15ull ^ (uint64_t)(index + 1) * 0xD1B54A32D192ED03ull;
+
+    /* node identity in EEPROM (src/node.h): address, ~address, channels, ~channels */
+    uint8_t ee[4] = {(uint8_t)addr, (uint8_t)~addr, (uint8_t)joints_here, (uint8_t)~joints_here};
+    avr_eeprom_desc_t desc = {.ee = ee, .offset = 0, .size = 4};
+    avr_ioctl(n->avr, AVR_IOCTL_EEPROM_SET, &desc);
+
+    uint32_t flags = 0; /* no stdio echo, no usleep on polled UCSRA */
+    avr_ioctl(n->avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
+    n->irq_uart_in = avr_io_getirq(n->avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
+    avr_irq_register_notify(avr_io_getirq(n->avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT),
+                            uart_out_hook, n);
+    for (int b = 0; b < 8; b++)
+    {
+        n->irq_portd[b] = avr_io_getirq(n->avr, AVR_IOCTL_IOPORT_GETIRQ('D'), b);
+        n->irq_portb[b] = avr_io_getirq(n->avr, AVR_IOCTL_IOPORT_GETIRQ('B'), b);
+    }
+    n->irq_adc[0] = avr_io_getirq(n->avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC0);
+    n->irq_adc[1] = avr_io_getirq(n->avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC1);
+
+    for (int k = 0; k < 2; k++) {
+        joint_t *j = &n->j[k];
+        memset(j, 0, sizeof *j);
+        j->present = k < joints_here;
+        j->a_bit = k ? 3 : 2;
+        j->b_bit = k ? 1 : 0;
+        j->pwm_reg_lo = k ? R_OCR1BL : R_OCR1AL;
+        j->pwm_reg_hi = k ? R_OCR1BH : R_OCR1AH;
+        j->com_shift = k ? 4 : 6; /* COM1B1:0 at bits 5:4, COM1A1:0 at bits 7:6 */
+        j->oc_bit = k ? 4 : 5;
+        j->dir_bit = k ? 1 : 0;
+        j->en_bit = k ? 7 : 6;
+        j->adc_ch = (uint8_t)k;
+        g_edge_ctx[index][k].n = n;
+        g_edge_ctx[index][k].j = j;
+        quad_put(n, j, 0, 1);
+        avr_raise_irq(n->irq_adc[k], motor_sense_mv(&G.mp, &j->st, 0.0));
+    }
+    /* address straps left open: the pull-ups read 1 = no jumper */
+    n->avr->sleep = NULL;
+    avr_cycle_timer_register(n->avr, PHYS_CYCLES, physics_step, n);
+    avr_cycle_timer_register(n->avr, BYTE_CYCLES, wire_pump, n);
+    return 0;
+}
+
+static void sleep_noop(avr_t *avr, avr_cycle_count_t howLong)
+{
+    (void)avr;
+    (void)howLong;
+}
+
+/* ------------------------------------------------------------------ host pty */
+static int pty_open(char *name, size_t name_len)
+{
+    int m, s;
+    if (openpty(&m, &s, NULL, NULL, NULL) < 0)
+        return -1;
+    struct termios t;
+    if (tcgetattr(s, &t) == 0) {
+        cfmakeraw(&t);
+        cfsetispeed(&t, B1000000);
+        cfsetospeed(&t, B1000000);
+        tcsetattr(s, TCSANOW, &t);
+    }
+    if (ttyname_r(s, name, name_len) != 0)
+        snprintf(name, name_len, "?");
+    close(s); /* the host opens it by name; closing ours lets us see when it goes away */
+    fcntl(m, F_SETFL, fcntl(m, F_GETFL) | O_NONBLOCK);
+    return m;
+}
+
+/* Read what the host sent, write what the nodes said; returns 1 if the host is there. */
+static void pty_service(void)
+{
+    struct pollfd p = {.fd = G.master, .events = POLLIN | (G.outq_len ? POLLOUT : 0)};
+    if (poll(&p, 1, 0) < 0)
+        return;
+    if (p.revents & (POLLHUP | POLLERR | POLLNVAL)) {
+        if (G.connected) {
+            if (G.verbose)
+                logf_("host closed the pty\n");
+            G.connected = 0;
+            G.dropped_out += G.outq_len;
+            G.outq_len = 0;
+        }
+        return;
+    }
+    if (!G.connected) {
+        if (G.verbose)
+            logf_("host opened the pty\n");
+        G.connected = 1;
+    }
+    if (p.revents & POLLIN) {
+        uint8_t buf[4096];
+        for (;;) {
+            /* never let the bus backlog exceed what the line could carry in ~50 ms */
+            uint32_t backlog = G.wire_wr - G.node[0].wire_rd;
+            for (int i = 1; i < G.n_nodes; i++) {
+                uint32_t b = G.wire_wr - G.node[i].wire_rd;
+                if (b > backlog)
+                    backlog = b;
+            }
+            if (backlog > 5000)
+                break;
+            ssize_t r = read(G.master, buf, sizeof buf);
+            if (r <= 0)
+                break;
+            for (ssize_t i = 0; i < r; i++)
+                G.wire[(G.wire_wr++) & (WIRE_SIZE - 1)] = buf[i];
+            G.host_bytes_in += (uint64_t)r;
+        }
+    }
+    if (G.outq_len) {
+        ssize_t w = write(G.master, G.outq, G.outq_len);
+        if (w > 0) {
+            memmove(G.outq, G.outq + w, G.outq_len - (size_t)w);
+            G.outq_len -= (size_t)w;
+            G.host_bytes_out += (uint64_t)w;
+        }
+    }
+}
+
+static double now_s(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
+static void write_trace(double t)
+{
+    fprintf(G.trace, "%.6f", t);
+    for (int i = 0; i < G.n_nodes; i++)
+        for (int k = 0; k < 2; k++) {
+            joint_t *j = &G.node[i].j[k];
+            if (!j->present)
+                continue;
+            fprintf(G.trace, ",%.7f,%.6f,%.4f,%.4f,%.4f,%d", j->st.q, j->st.qd, j->st.i,
+                    j->st.v, j->duty_applied, j->en_applied);
+        }
+    fputc('\n', G.trace);
+}
+
+static void usage(FILE *f)
+{
+    fprintf(f,
+            "usage: anat_sim [options] [firmware.elf]\n"
+            "  --elf PATH        firmware ELF (default build/anat_node.elf)\n"
+            "  --addr N          address of the first node (default 1); node k gets N+k\n"
+            "  --joints J        joints to simulate, 1..%d (default 2); two per node\n"
+            "  --duration S      stop after S simulated seconds (default 0 = run until killed)\n"
+            "  --speed X         simulated seconds per wall-clock second (default 1; 0 = flat out)\n"
+            "  --trace FILE      CSV of every joint's state every --trace-ms ms of simulated time\n"
+            "  --trace-ms MS     trace period (default 1)\n"
+            "  --events FILE     log of timed events (request delimiters, bridge enable changes)\n"
+            "  --verbose         log host (dis)connects and simavr errors on stderr\n",
+            MAX_JOINTS);
+}
+
+int main(int argc, char **argv)
+{
+    const char *elf = "build/anat_node.elf";
+    const char *trace_path = NULL, *events_path = NULL;
+    int addr0 = 1;
+    double duration = 0.0, speed = 1.0, trace_ms = 1.0;
+    G.n_joints = 2;
+    static const struct option opts[] = {
+        {"elf", required_argument, 0, 'e'},      {"addr", required_argument, 0, 'a'},
+        {"joints", required_argument, 0, 'j'},   {"duration", required_argument, 0, 'd'},
+        {"speed", required_argument, 0, 's'},    {"trace", required_argument, 0, 't'},
+        {"trace-ms", required_argument, 0, 'T'}, {"verbose", no_argument, 0, 'v'},
+        {"events", required_argument, 0, 'E'},
+        {"help", no_argument, 0, 'h'},           {0, 0, 0, 0}};
+    int c;
+    while ((c = getopt_long(argc, argv, "e:a:j:d:s:t:T:vh", opts, NULL)) != -1) {
+        switch (c) {
+        case 'e': elf = optarg; break;
+        case 'a': addr0 = atoi(optarg); break;
+        case 'j': G.n_joints = atoi(optarg); break;
+        case 'd': duration = atof(optarg); break;
+        case 's': speed = atof(optarg); break;
+        case 't': trace_path = optarg; break;
+        case 'T': trace_ms = atof(optarg); break;
+        case 'v': G.verbose = 1; break;
+        case 'E': events_path = optarg; break;
+        case 'h': usage(stdout); return 0;
+        default: usage(stderr); return 2;
+        }
+    }
+    if (optind < argc)
+        elf = argv[optind];
+    if (G.n_joints < 1 || G.n_joints > MAX_JOINTS || addr0 < 0 || speed < 0 || trace_ms <= 0) {
+        usage(stderr);
+        return 2;
+    }
+    G.n_nodes = (G.n_joints + 1) / 2;
+    if (addr0 + G.n_nodes - 1 > 255) {
+        logf_("addresses %d..%d do not fit in a byte\n", addr0, addr0 + G.n_nodes - 1);
+        return 2;
+    }
+    motor_default_params(&G.mp);
+    avr_global_logger_set(sim_logger);
+
+    for (int i = 0; i < G.n_nodes; i++) {
+        int here = G.n_joints - 2 * i >= 2 ? 2 : 1;
+        if (node_setup(&G.node[i], i, addr0 + i, elf, here) != 0)
+            return 1;
+        G.node[i].avr->sleep = sleep_noop;
+    }
+    char name[128];
+    G.master = pty_open(name, sizeof name);
+    if (G.master < 0) {
+        logf_("openpty: %s\n", strerror(errno));
+        return 1;
+    }
+    printf("pty: %s\n", name);
+    fflush(stdout);
+    if (trace_path) {
+        G.trace = fopen(trace_path, "w");
+        if (!G.trace) {
+            logf_("cannot write %s\n", trace_path);
+            return 1;
+        }
+        fprintf(G.trace, "t");
+        for (int j = 0; j < G.n_joints; j++)
+            fprintf(G.trace, ",q%d,qd%d,i%d,v%d,duty%d,en%d", j, j, j, j, j, j);
+        fputc('\n', G.trace);
+        G.trace_every = (uint64_t)llround(trace_ms * 1e-3 * F_CPU);
+        G.next_trace = 0;
+    }
+    if (events_path) {
+        G.events = fopen(events_path, "w");
+        if (!G.events) {
+            logf_("cannot write %s\n", events_path);
+            return 1;
+        }
+    }
+    signal(SIGINT, on_signal);
+    signal(SIGTERM, on_signal);
+    signal(SIGPIPE, SIG_IGN);
+    if (G.verbose)
+        logf_("%d node(s), %d joint(s), addresses %d..%d, joint inertia %.3f kg m^2\n",
+              G.n_nodes, G.n_joints, addr0, addr0 + G.n_nodes - 1, motor_joint_inertia(&G.mp));
+
+    uint64_t cycle_end = duration > 0 ? (uint64_t)llround(duration * F_CPU) : UINT64_MAX;
+    uint64_t target = 0;
+    double t0 = now_s();
+    double max_lag = 0.0;
+    while (!g_stop && target < cycle_end) {
+        target += CHUNK_CYCLES;
+        for (int i = 0; i < G.n_nodes; i++) {
+            node_t *n = &G.node[i];
+            while (n->avr->cycle < target) {
+                int st = avr_run(n->avr);
+                if (st == cpu_Done || st == cpu_Crashed) {
+                    logf_("node %d %s at cycle %llu (pc 0x%04x): resetting it\n", i,
+                          st == cpu_Done ? "stopped" : "crashed", (unsigned long long)n->avr->cycle,
+                          (unsigned)n->avr->pc);
+                    avr_reset(n->avr);
+                    n->resets++;
+                    n->frame_len = 0;
+                    for (int k = 0; k < 2; k++)
+                        quad_put(n, &n->j[k], n->j[k].quad_emitted, 1);
+                }
+            }
+        }
+        while (G.trace && G.next_trace <= target) {
+            write_trace((double)G.next_trace / F_CPU);
+            G.next_trace += G.trace_every;
+        }
+        pty_service();
+        if (speed > 0) {
+            double sim_t = (double)target / F_CPU / speed;
+            double wall = now_s() - t0;
+            double ahead = sim_t - wall;
+            if (ahead > 0) {
+                struct timespec ts = {.tv_sec = (time_t)ahead,
+                                      .tv_nsec = (long)((ahead - (time_t)ahead) * 1e9)};
+                if (G.connected) {
+                    struct pollfd p = {.fd = G.master, .events = POLLIN};
+                    ppoll(&p, 1, &ts, NULL); /* wake early if the host writes */
+                } else {
+                    nanosleep(&ts, NULL);
+                }
+            } else if (-ahead > max_lag) {
+                max_lag = -ahead;
+            }
+        }
+    }
+    pty_service();
+    double wall = now_s() - t0;
+    double simt = (double)G.node[0].avr->cycle / F_CPU;
+    logf_("simulated %.3f s in %.3f s wall (%.2fx real time), max lag %.1f ms, host in %llu B, "
+          "out %llu B, dropped %llu B\n",
+          simt, wall, wall > 0 ? simt / wall : 0.0, max_lag * 1e3,
+          (unsigned long long)G.host_bytes_in, (unsigned long long)G.host_bytes_out,
+          (unsigned long long)G.dropped_out);
+    for (int i = 0; i < G.n_nodes; i++) {
+        node_t *n = &G.node[i];
+        if (n->replies)
+            logf_("node %d (addr %d): %llu replies, first byte %.1f us after the request's "
+                  "delimiter (mean), %.1f us (max); largest byte interval in a burst %.1f us\n",
+                  i, n->addr, (unsigned long long)n->replies,
+                  (double)n->lat_sum / n->replies * 1e6 / F_CPU, (double)n->lat_max * 1e6 / F_CPU,
+                  (double)n->gap_max * 1e6 / F_CPU);
+        if (n->bytes_de_low || n->resets)
+            logf_("node %d: %llu byte(s) sent with DE low, %llu reset(s)\n", i,
+                  (unsigned long long)n->bytes_de_low, (unsigned long long)n->resets);
+    }
+    if (G.trace)
+        fclose(G.trace);
+    if (G.events)
+        fclose(G.events);
+    return 0;
+}

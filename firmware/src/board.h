@@ -1,0 +1,88 @@
+/*
+ * board.h - pin map and clocking of one ANAT motor node (ATmega16, 16 MHz crystal).
+ *
+ * Each node drives two sign-magnitude H-bridges (PWM + DIR + EN per bridge), reads
+ * two quadrature encoders and two current sensors, and talks to the PC over a
+ * half-duplex RS-485 bus at 1 Mbaud (DE pin drives the transceiver's driver enable).
+ *
+ *   PD0  RXD          UART receive (from RS-485 transceiver RO)
+ *   PD1  TXD          UART transmit (to transceiver DI)
+ *   PD2  INT0         encoder 0 channel A (interrupt on any edge)
+ *   PD3  INT1         encoder 1 channel A (interrupt on any edge)
+ *   PD4  OC1B         PWM of bridge 1
+ *   PD5  OC1A         PWM of bridge 0
+ *   PD6  ICP1         free: with ICR1 as PWM TOP the input capture is off on the chip,
+ *                     but simavr still captures on PD6 edges, so nothing may toggle it
+ *   PD7               H-bridge fault input, active low, wired-OR of both bridges' flags
+ *   PC0               DIR of bridge 0 (1 = negative duty)
+ *   PC1               DIR of bridge 1
+ *   PC6               EN of bridge 0 (1 = bridge driven, 0 = all switches off, coast)
+ *   PC7               EN of bridge 1
+ *   PA0  ADC0         current sensor of bridge 0 (ACS712-05B: 2.5 V + 0.185 V/A)
+ *   PA1  ADC1         current sensor of bridge 1
+ *   PA4..PA7          node address straps ADDR0..ADDR3 (pull-up; jumper to GND = 1)
+ *   PB0               encoder 0 channel B
+ *   PB1               encoder 1 channel B
+ *   PB2               RS-485 DE (driver enable, high while transmitting)
+ *   PB3               fault LED (high = fault latched)
+ *   PB5..PB7          ISP (MOSI, MISO, SCK), left free
+ *   PC2..PC5          JTAG (disabled at start-up with MCUCSR.JTD), left free
+ */
+#ifndef ANAT_BOARD_H
+#define ANAT_BOARD_H
+
+#ifndef F_CPU
+#define F_CPU 16000000UL
+#endif
+
+/* UART: 1 Mbaud exact with U2X = 1, UBRR = 1 at 16 MHz. */
+#define UART_UBRR 1
+
+/* Timer1, mode 10 (phase-correct PWM, TOP = ICR1), no prescaler:
+ * f_pwm = F_CPU / (2 * TOP) = 20 kHz, above hearing; 400 steps of duty. */
+#define PWM_TOP 400u
+
+/* Timer2 CTC tick: F_CPU / 64 / (OCR2 + 1) = 1 kHz. */
+#define TICK_OCR2 249u
+#define TICK_HZ 1000u
+
+/* Encoder pins: channel A on port D (INT0/INT1), channel B on port B. */
+#define ENC0_A_BIT 2 /* PD2 / INT0 */
+#define ENC1_A_BIT 3 /* PD3 / INT1 */
+#define ENC0_B_BIT 0 /* PB0 */
+#define ENC1_B_BIT 1 /* PB1 */
+
+/* Bridge control pins (port C). */
+#define DIR0_BIT 0
+#define DIR1_BIT 1
+#define EN0_BIT 6
+#define EN1_BIT 7
+
+/* Address straps on PA4..PA7. */
+#define ADDR_SHIFT 4
+#define ADDR_MASK 0xF0
+
+/* H-bridge fault input (port D, active low, pull-up). */
+#define DRV_FAULT_BIT 7
+
+/* Current sensor: ACS712-05B, 2.5 V at 0 A, 185 mV/A, 10-bit ADC on AVCC = 5 V:
+ * 1 count = 4.883 mV = 26.39 mA. CUR_MA_Q12 = 26.39 * 4096 / 4 (the HAL sums 4 samples). */
+#define CUR_MA_Q12 27026L
+/* mA -> counts: counts = mA * 0.037888 = mA * 2483 / 65536 */
+#define CUR_COUNTS_PER_MA_Q16 2483UL
+#define CUR_ZERO_NOMINAL 512
+#define CUR_ZERO_TOLERANCE 60 /* a calibrated zero further off than this is not trusted */
+/* consecutive conversions over the limit before a trip: 5 x 208 us = 1.04 ms */
+#define CUR_TRIP_SAMPLES 5
+
+/* Port B. */
+#define DE_BIT 2
+#define LED_FAULT_BIT 3
+
+/* ADC channels of the current sensors. */
+#define ADC_CH_CUR0 0
+#define ADC_CH_CUR1 1
+
+#define NUM_BRIDGES 2
+
+#endif

@@ -1,0 +1,37 @@
+/*
+ * node.h - the protocol side of a motor node (docs/protocol.md sections 3-5): the byte-wise
+ * receiver, the Disabled / Enabled / Fault state machine, the command watchdog, replies.
+ *
+ * Plain C on top of hal.h: the same file runs on the chip and in the host unit test
+ * (test/test_node.c) with a fake HAL.
+ */
+#ifndef ANAT_NODE_H
+#define ANAT_NODE_H
+
+#include <stdint.h>
+
+#define NODE_FW_VERSION 0x0100 /* major << 8 | minor */
+
+/* EEPROM layout of the node identity (written by a configuration tool or the simulator):
+ *   0: address (1..254)        1: ~address
+ *   2: populated channels (1..2) 3: ~channels
+ * A byte pair that does not check falls back to: address = 1 + straps (PA4..PA7),
+ * channels = 2. */
+#define NODE_EE_ADDR 0
+#define NODE_EE_CHANNELS 2
+
+enum { NODE_DISABLED = 0, NODE_ENABLED = 1, NODE_FAULT = 2 };
+
+/* Reads the identity, starts Disabled with the default configuration. */
+void node_init(void);
+/* Feed one received byte (main loop). Replies are queued on the UART from here. */
+void node_rx_byte(uint8_t b);
+/* Periodic work of the main loop (fault LED). */
+void node_poll(void);
+
+/* Introspection for tests. */
+uint8_t node_address(void);
+uint8_t node_state(void);
+uint16_t node_status(void);
+
+#endif

@@ -1,0 +1,627 @@
+/*
+ * sim_tests - the firmware ELF running in the simulator (build/anat_sim), driven over its
+ * pty exactly as the Rust host would drive a serial port.
+ *
+ *   vectors      every host->node frame of vectors.txt sent byte for byte to three
+ *                simulated nodes (addresses 1..3), replies checked against the state
+ *                machine of docs/protocol.md section 5; every INVALID frame dropped
+ *                (no reply or the Nack the spec asks for) and counted in Stats; garbage
+ *                and a host reconnect survived; reply timing measured by the simulator
+ *   watchdog     host goes silent: PWM off within the timeout (+1 ms), FAULT_WATCHDOG
+ *                in the next State, latched until Disable + Enable
+ *   closed_loop  one joint tracking a smooth trajectory with a host-side PD at 1 kHz
+ *
+ * Output: one line per check, then "N passed, N failed". Exit status 1 on any failure.
+ */
+#include "protocol.h"
+#include "simlink.h"
+
+#include <getopt.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+static int passed, failed;
+static const char *g_sim = "build/anat_sim", *g_elf = "build/anat_node.elf";
+static const char *g_vectors = "../crates/anat-hw/tests/data/vectors.txt";
+
+#define CHECK(cond, ...)                                                                      \
+    do {                                                                                      \
+        if (cond) {                                                                           \
+            passed++;                                                                         \
+        } else {                                                                              \
+            failed++;                                                                         \
+            printf("  FAIL %s:%d: ", __FILE__, __LINE__);                                     \
+            printf(__VA_ARGS__);                                                              \
+            printf("\n");                                                                     \
+        }                                                                                     \
+    } while (0)
+
+/* ---------------------------------------------------------------- helpers */
+static void msg(proto_msg_t *m, uint8_t addr, uint8_t type, uint8_t seq)
+{
+    memset(m, 0, sizeof *m);
+    m->addr = addr;
+    m->type = type;
+    m->seq = seq;
+}
+
+/* Send a frame (raw wire bytes) and return the reply (1) or none within timeout (0). */
+static int xfer_raw(sim_t *s, const uint8_t *frame, int n, proto_msg_t *r, int timeout_ms)
+{
+    uint8_t z = 0;
+    sim_write(s, &z, 1);
+    sim_write(s, frame, n);
+    return sim_recv(s, r, timeout_ms);
+}
+
+static int xfer(sim_t *s, const proto_msg_t *m, proto_msg_t *r, int timeout_ms)
+{
+    sim_send_msg(s, m);
+    return sim_recv(s, r, timeout_ms);
+}
+
+static int is_reply(const proto_msg_t *r, uint8_t addr, uint8_t type, uint8_t seq)
+{
+    return r->addr == addr && r->type == type && r->seq == seq;
+}
+
+#define EXPECT_ACK(r, got, a, sq, req)                                                        \
+    CHECK((got) && is_reply(r, a, PROTO_ACK, sq) && (r)->u.ack_request == (req),               \
+          "expected Ack(0x%02X) from %d seq %d, got %s from %d", req, a, sq,                  \
+          (got) ? proto_type_name((r)->type) : "nothing", (got) ? (r)->addr : -1)
+#define EXPECT_NACK(r, got, a, sq, req, code_, arg_)                                          \
+    CHECK((got) && is_reply(r, a, PROTO_NACK, sq) && (r)->u.nack.request == (req) &&           \
+              (r)->u.nack.code == (code_) && (r)->u.nack.arg == (arg_),                       \
+          "expected Nack(0x%02X, code %d, arg %d) from %d seq %d, got %s code %d arg %d", req, \
+          code_, arg_, a, sq, (got) ? proto_type_name((r)->type) : "nothing",                 \
+          (got) ? (r)->u.nack.code : -1, (got) ? (r)->u.nack.arg : -1)
+#define EXPECT_STATE(r, got, a, sq, st)                                                       \
+    CHECK((got) && is_reply(r, a, PROTO_STATE, sq) && (r)->u.state.status == (st),             \
+          "expected State(status 0x%04X) from %d seq %d, got %s status 0x%04X", st, a, sq,    \
+          (got) ? proto_type_name((r)->type) : "nothing", (got) ? (r)->u.state.status : 0)
+#define EXPECT_NOTHING(got, r, what)                                                          \
+    CHECK(!(got), "%s: expected no reply, got %s from %d", what,                              \
+          proto_type_name((r)->type), (r)->addr)
+
+static const vector_t *vec(const vector_t *v, int n, const char *name)
+{
+    const vector_t *x = find_vector(v, n, name);
+    if (!x) {
+        printf("  FAIL: vector %s missing from %s\n", name, g_vectors);
+        failed++;
+        exit(1);
+    }
+    return x;
+}
+
+/* ---------------------------------------------------------------- vectors test */
+static double parse_stat(const char *path, int node, const char *key)
+{
+    /* "node 0 (addr 1): N replies, first byte X us ... (mean), Y us (max); ... Z us" */
+    FILE *f = fopen(path, "r");
+    if (!f)
+        return -1;
+    char line[512];
+    double v = -1;
+    char tag[32];
+    snprintf(tag, sizeof tag, "node %d (addr", node);
+    while (fgets(line, sizeof line, f)) {
+        char *p = strstr(line, tag);
+        if (!p)
+            continue;
+        double mean, max, gap;
+        unsigned long long n;
+        char *q = strchr(p, ':');
+        if (q && sscanf(q, ": %llu replies, first byte %lf us after the request's delimiter "
+                           "(mean), %lf us (max); largest byte interval in a burst %lf us",
+                        &n, &mean, &max, &gap) == 4) {
+            if (!strcmp(key, "mean"))
+                v = mean;
+            else if (!strcmp(key, "max"))
+                v = max;
+            else if (!strcmp(key, "gap"))
+                v = gap;
+            else if (!strcmp(key, "replies"))
+                v = (double)n;
+        }
+    }
+    fclose(f);
+    return v;
+}
+
+static void test_vectors(void)
+{
+    printf("vectors: host->node frames of vectors.txt into 3 simulated nodes\n");
+    static vector_t v[128];
+    int nv = load_vectors(g_vectors, v, 128);
+    CHECK(nv > 0, "cannot read %s", g_vectors);
+    if (nv <= 0)
+        return;
+    sim_t s;
+    const char *args[] = {"--joints", "6", "--addr", "1", NULL};
+    if (sim_start(&s, g_sim, g_elf, args) != 0) {
+        CHECK(0, "simulator did not start");
+        return;
+    }
+    sleep_s(0.05); /* boot: ADC zero calibration */
+    proto_msg_t r, m;
+    int got;
+#define SEND(name) (got = xfer_raw(&s, vec(v, nv, name)->frame, vec(v, nv, name)->frame_len, &r, 20))
+
+    SEND("ping_n1");
+    CHECK(got && is_reply(&r, 1, PROTO_PONG, 0) && r.u.pong.protocol_version == 1 &&
+              r.u.pong.channels == 2 && r.u.pong.firmware_version == 0x0100,
+          "ping_n1: expected Pong(1, 2, 0x0100) from node 1");
+    SEND("get_state_n2");
+    EXPECT_STATE(&r, got, 2, 7, 0x0000);
+    SEND("set_duty_zero");
+    EXPECT_NACK(&r, got, 1, 9, PROTO_SET_DUTY, PROTO_NACK_NOT_ENABLED, 0);
+    SEND("configure_default");
+    EXPECT_ACK(&r, got, 1, 13, PROTO_CONFIGURE);
+    SEND("configure_limits"); /* node 2: watchdog 20 ms, duty_limit0 24000, duty_limit1 0 */
+    EXPECT_ACK(&r, got, 2, 14, PROTO_CONFIGURE);
+    SEND("configure_wdt_max"); /* node 3: watchdog 10 s */
+    EXPECT_ACK(&r, got, 3, 15, PROTO_CONFIGURE);
+    SEND("enable_n1");
+    EXPECT_ACK(&r, got, 1, 1, PROTO_ENABLE);
+    SEND("set_duty_zero");
+    EXPECT_STATE(&r, got, 1, 9, PROTO_ST_ENABLED);
+    SEND("configure_default");
+    EXPECT_NACK(&r, got, 1, 13, PROTO_CONFIGURE, PROTO_NACK_WRONG_STATE, 0);
+    SEND("enable_bcast");
+    EXPECT_NOTHING(got, &r, "enable_bcast");
+    SEND("set_duty_half_neg"); /* node 2: duty1 -16384 clamped to its limit 0 */
+    EXPECT_STATE(&r, got, 2, 10, PROTO_ST_ENABLED | PROTO_ST_DUTY_LIMITED);
+    SEND("set_duty_full_scale");
+    EXPECT_STATE(&r, got, 3, 255, PROTO_ST_ENABLED);
+    SEND("set_duty_node254");
+    EXPECT_NOTHING(got, &r, "set_duty_node254 (no such node)");
+    SEND("set_current");
+    EXPECT_NACK(&r, got, 1, 11, PROTO_SET_CURRENT, PROTO_NACK_UNSUPPORTED, PROTO_SET_CURRENT);
+    SEND("set_current_extremes");
+    EXPECT_NACK(&r, got, 2, 12, PROTO_SET_CURRENT, PROTO_NACK_UNSUPPORTED, PROTO_SET_CURRENT);
+
+    /* nobody feeds the watchdogs now: node 1 (50 ms) and node 2 (20 ms) trip, node 3 (10 s)
+     * does not */
+    sim_drain(&s, 120);
+    SEND("get_state_n2");
+    EXPECT_STATE(&r, got, 2, 7, PROTO_ST_FAULT | PROTO_ST_FAULT_WATCHDOG);
+    SEND("set_duty_half_neg");
+    EXPECT_NACK(&r, got, 2, 10, PROTO_SET_DUTY, PROTO_NACK_FAULT_LATCHED,
+                PROTO_ST_FAULT | PROTO_ST_FAULT_WATCHDOG);
+    SEND("estop_n2");
+    EXPECT_ACK(&r, got, 2, 6, PROTO_ESTOP);
+    SEND("get_state_n2");
+    EXPECT_STATE(&r, got, 2, 7, PROTO_ST_FAULT | PROTO_ST_FAULT_WATCHDOG | PROTO_ST_FAULT_ESTOP);
+    msg(&m, 3, PROTO_GET_STATE, 40);
+    got = xfer(&s, &m, &r, 20);
+    EXPECT_STATE(&r, got, 3, 40, PROTO_ST_ENABLED);
+    CHECK(got && r.u.state.ch[0].encoder > 100 && r.u.state.ch[1].encoder < -100,
+          "node 3 at +-100 %% duty: encoders %ld, %ld should run up and down",
+          got ? (long)r.u.state.ch[0].encoder : 0L, got ? (long)r.u.state.ch[1].encoder : 0L);
+    CHECK(got && r.u.state.ch[0].current_ma > 20 && r.u.state.ch[1].current_ma < -20,
+          "node 3 at +-100 %% duty: currents %d, %d mA should be +, -",
+          got ? r.u.state.ch[0].current_ma : 0, got ? r.u.state.ch[1].current_ma : 0);
+    SEND("estop_bcast");
+    EXPECT_NOTHING(got, &r, "estop_bcast");
+    msg(&m, 3, PROTO_GET_STATE, 41);
+    got = xfer(&s, &m, &r, 20);
+    EXPECT_STATE(&r, got, 3, 41, PROTO_ST_FAULT | PROTO_ST_FAULT_ESTOP);
+    msg(&m, 3, PROTO_ENABLE, 42);
+    got = xfer(&s, &m, &r, 20);
+    EXPECT_NACK(&r, got, 3, 42, PROTO_ENABLE, PROTO_NACK_FAULT_LATCHED,
+                PROTO_ST_FAULT | PROTO_ST_FAULT_ESTOP);
+    SEND("disable_n3");
+    EXPECT_ACK(&r, got, 3, 3, PROTO_DISABLE);
+    msg(&m, 3, PROTO_GET_STATE, 43);
+    got = xfer(&s, &m, &r, 20);
+    EXPECT_STATE(&r, got, 3, 43, 0x0000);
+    SEND("disable_bcast");
+    EXPECT_NOTHING(got, &r, "disable_bcast");
+    SEND("get_stats_n1");
+    CHECK(got && is_reply(&r, 1, PROTO_STATS, 8) && r.u.stats.watchdog_trips == 1 &&
+              r.u.stats.crc_errors == 0 && r.u.stats.framing_errors == 0 &&
+              r.u.stats.rejected == 0,
+          "get_stats_n1: expected Stats(wdt 1, no errors), got %s wdt %d crc %d framing %d "
+          "rejected %d",
+          got ? proto_type_name(r.type) : "nothing", r.u.stats.watchdog_trips,
+          r.u.stats.crc_errors, r.u.stats.framing_errors, r.u.stats.rejected);
+    uint16_t rx_before = got ? r.u.stats.rx_frames : 0;
+
+    /* every INVALID vector: dropped; a Nack only where section 4 asks for one */
+    int crc = 0, framing = 0, rejected = 0;
+    for (int i = 0; i < nv; i++) {
+        if (!v[i].invalid)
+            continue;
+        proto_msg_t dm;
+        proto_info_t info;
+        proto_err_t e = proto_decode(v[i].frame, (uint16_t)v[i].frame_len, &dm, &info);
+        const char *k = v[i].error;
+        CHECK(!strcmp(proto_err_name(e), k), "%s: C codec says %s, file says %s", v[i].name,
+              proto_err_name(e), k);
+        int unicast1 = info.addr == 1;
+        int expect_nack = 0, code = 0, arg = 0;
+        if (!strcmp(k, "BadCrc"))
+            crc++;
+        else if (!strcmp(k, "Cobs") || !strcmp(k, "TooShort") || !strcmp(k, "Overflow"))
+            framing++;
+        else if (info.addr == 1 || info.addr == 0 || info.addr == 0xFF) {
+            rejected++;
+            if (unicast1 && !(info.type & 0x80)) {
+                expect_nack = 1;
+                if (e == PROTO_ERR_UNKNOWN_TYPE)
+                    code = PROTO_NACK_UNSUPPORTED, arg = info.type;
+                else if (e == PROTO_ERR_BAD_LENGTH)
+                    code = PROTO_NACK_BAD_LENGTH, arg = info.expected_len;
+                else if (e == PROTO_ERR_BAD_VALUE)
+                    code = PROTO_NACK_BAD_VALUE, arg = info.bad_offset;
+            }
+        }
+        got = xfer_raw(&s, v[i].frame, v[i].frame_len, &r, 20);
+        if (expect_nack) {
+            EXPECT_NACK(&r, got, 1, info.seq, info.type, code, arg);
+        } else {
+            EXPECT_NOTHING(got, &r, v[i].name);
+        }
+    }
+    SEND("get_stats_n1");
+    CHECK(got && is_reply(&r, 1, PROTO_STATS, 8) && r.u.stats.crc_errors == crc &&
+              r.u.stats.framing_errors == framing && r.u.stats.rejected == rejected &&
+              r.u.stats.rx_frames == (uint16_t)(rx_before + 1),
+          "Stats after the INVALID vectors: crc %d framing %d rejected %d rx +%d, want %d %d %d "
+          "+1",
+          r.u.stats.crc_errors, r.u.stats.framing_errors, r.u.stats.rejected,
+          (int)(uint16_t)(r.u.stats.rx_frames - rx_before), crc, framing, rejected);
+    msg(&m, 1, PROTO_GET_STATE, 50);
+    got = xfer(&s, &m, &r, 20);
+    EXPECT_STATE(&r, got, 1, 50, PROTO_ST_RX_ERROR);
+    msg(&m, 1, PROTO_GET_STATE, 51);
+    got = xfer(&s, &m, &r, 20);
+    EXPECT_STATE(&r, got, 1, 51, 0x0000); /* RX_ERROR cleared once reported */
+
+    /* garbage: 20 kB of random bytes, then the nodes must still answer */
+    uint8_t junk[20000];
+    unsigned x = 12345;
+    for (unsigned i = 0; i < sizeof junk; i++) {
+        x = x * 1103515245u + 12345u;
+        junk[i] = (uint8_t)(x >> 16);
+    }
+    sim_write(&s, junk, sizeof junk);
+    sim_drain(&s, 300);
+    SEND("ping_n1");
+    CHECK(got && is_reply(&r, 1, PROTO_PONG, 0), "ping after 20 kB of garbage");
+    msg(&m, 3, PROTO_PING, 60);
+    got = xfer(&s, &m, &r, 20);
+    CHECK(got && is_reply(&r, 3, PROTO_PONG, 60), "ping node 3 after garbage");
+
+    /* host reconnect: close the pty, reopen it, talk again */
+    sim_close_port(&s);
+    sleep_s(0.1);
+    CHECK(sim_open_port(&s) == 0, "reopen %s", s.pty);
+    msg(&m, 2, PROTO_PING, 61);
+    got = xfer(&s, &m, &r, 50);
+    CHECK(got && is_reply(&r, 2, PROTO_PONG, 61), "ping node 2 after a reconnect");
+    CHECK(s.rx_errors == 0, "%u reply candidates did not decode", s.rx_errors);
+
+    /* reply timing, as measured by the simulator in cycles */
+    int status = sim_stop(&s);
+    CHECK(status == 0, "simulator exit status %d", status);
+    for (int node = 0; node < 3; node++) {
+        double mean = parse_stat(s.stderr_path, node, "mean");
+        double max = parse_stat(s.stderr_path, node, "max");
+        double gap = parse_stat(s.stderr_path, node, "gap");
+        printf("  node %d reply start after request delimiter: mean %.1f us, max %.1f us; "
+               "largest byte interval %.1f us\n",
+               node + 1, mean, max, gap);
+        CHECK(max >= 0 && max <= 40.0, "node %d: reply started %.1f us after the request "
+                                       "(protocol.md section 7: <= 40 us)",
+              node + 1, max);
+        /* simavr shifts a byte out in 11 bit times (it counts a parity bit): 11 us */
+        CHECK(gap >= 0 && gap <= 11.5, "node %d: bytes of a reply not back to back (%.1f us)",
+              node + 1, gap);
+    }
+    remove(s.stderr_path);
+#undef SEND
+}
+
+/* ---------------------------------------------------------------- watchdog test */
+static void test_watchdog(void)
+{
+    printf("watchdog: host goes silent while the motor is driven\n");
+    const char *events = "/tmp/anat_sim_wdt_events.txt";
+    const char *args[] = {"--joints", "2", "--addr", "5", "--events", events, NULL};
+    sim_t s;
+    if (sim_start(&s, g_sim, g_elf, args) != 0) {
+        CHECK(0, "simulator did not start");
+        return;
+    }
+    sleep_s(0.05);
+    proto_msg_t m, r;
+    int got;
+    const int wd_ms = 25;
+    msg(&m, 5, PROTO_CONFIGURE, 1);
+    m.u.config.watchdog_ms = wd_ms;
+    for (int ch = 0; ch < 2; ch++)
+        m.u.config.ch[ch].duty_limit = PROTO_DUTY_FULL;
+    got = xfer(&s, &m, &r, 20);
+    EXPECT_ACK(&r, got, 5, 1, PROTO_CONFIGURE);
+    msg(&m, 5, PROTO_ENABLE, 2);
+    got = xfer(&s, &m, &r, 20);
+    EXPECT_ACK(&r, got, 5, 2, PROTO_ENABLE);
+    /* drive for 200 ms, a SetDuty every 5 ms */
+    uint8_t seq = 3;
+    int states = 0;
+    for (int k = 0; k < 40; k++) {
+        msg(&m, 5, PROTO_SET_DUTY, seq++);
+        m.u.duty[0] = 12000;
+        m.u.duty[1] = -12000;
+        got = xfer(&s, &m, &r, 20);
+        states += got && r.type == PROTO_STATE && r.u.state.status == PROTO_ST_ENABLED;
+        sleep_s(0.005);
+    }
+    CHECK(states == 40, "%d of 40 SetDuty answered by an Enabled State", states);
+    /* Ping / GetState / GetStats do not feed it */
+    double t_silent = mono_s();
+    for (int k = 0; k < 10; k++) {
+        msg(&m, 5, k % 2 ? PROTO_PING : PROTO_GET_STATE, seq++);
+        xfer(&s, &m, &r, 20);
+        sleep_s(0.004);
+    }
+    double waited = mono_s() - t_silent;
+    sleep_s(0.03);
+    msg(&m, 5, PROTO_GET_STATE, seq);
+    got = xfer(&s, &m, &r, 20);
+    EXPECT_STATE(&r, got, 5, seq, PROTO_ST_FAULT | PROTO_ST_FAULT_WATCHDOG);
+    int32_t e0 = got ? r.u.state.ch[0].encoder : 0;
+    seq++;
+    msg(&m, 5, PROTO_SET_DUTY, seq);
+    m.u.duty[0] = 12000;
+    got = xfer(&s, &m, &r, 20);
+    EXPECT_NACK(&r, got, 5, seq, PROTO_SET_DUTY, PROTO_NACK_FAULT_LATCHED,
+                PROTO_ST_FAULT | PROTO_ST_FAULT_WATCHDOG);
+    seq++;
+    msg(&m, 5, PROTO_ENABLE, seq);
+    got = xfer(&s, &m, &r, 20);
+    EXPECT_NACK(&r, got, 5, seq, PROTO_ENABLE, PROTO_NACK_FAULT_LATCHED,
+                PROTO_ST_FAULT | PROTO_ST_FAULT_WATCHDOG);
+    sleep_s(0.2);
+    seq++;
+    msg(&m, 5, PROTO_GET_STATE, seq);
+    got = xfer(&s, &m, &r, 20);
+    EXPECT_STATE(&r, got, 5, seq, PROTO_ST_FAULT | PROTO_ST_FAULT_WATCHDOG);
+    /* the joint coasts to a stop: the count settles */
+    int32_t e1 = got ? r.u.state.ch[0].encoder : 0;
+    sleep_s(0.1);
+    seq++;
+    msg(&m, 5, PROTO_GET_STATE, seq);
+    got = xfer(&s, &m, &r, 20);
+    CHECK(got && r.u.state.ch[0].encoder == e1 && e1 >= e0,
+          "encoder should stop after the trip: %ld, %ld, %ld", (long)e0, (long)e1,
+          got ? (long)r.u.state.ch[0].encoder : 0L);
+    seq++;
+    msg(&m, 5, PROTO_GET_STATS, seq);
+    got = xfer(&s, &m, &r, 20);
+    CHECK(got && r.type == PROTO_STATS && r.u.stats.watchdog_trips == 1, "Stats wdt %d, want 1",
+          got ? r.u.stats.watchdog_trips : -1);
+    seq++;
+    msg(&m, 5, PROTO_DISABLE, seq);
+    got = xfer(&s, &m, &r, 20);
+    EXPECT_ACK(&r, got, 5, seq, PROTO_DISABLE);
+    seq++;
+    msg(&m, 5, PROTO_ENABLE, seq);
+    got = xfer(&s, &m, &r, 20);
+    EXPECT_ACK(&r, got, 5, seq, PROTO_ENABLE);
+    seq++;
+    msg(&m, 5, PROTO_SET_DUTY, seq);
+    got = xfer(&s, &m, &r, 20);
+    EXPECT_STATE(&r, got, 5, seq, PROTO_ST_ENABLED);
+    seq++;
+    msg(&m, 5, PROTO_DISABLE, seq);
+    xfer(&s, &m, &r, 20);
+    sim_stop(&s);
+    remove(s.stderr_path);
+
+    /* From the simulator's event log: the last request delimiter before the bridges went
+     * off, and when they went off. The last command that fed the watchdog is the 40th
+     * SetDuty; after it came 10 Ping/GetState (which must not feed it). */
+    FILE *f = fopen(events, "r");
+    CHECK(f != NULL, "no event log %s", events);
+    if (!f)
+        return;
+    char line[256];
+    double t_rx[4096];
+    int n_rx = 0;
+    double t_off = -1;
+    int on_seen = 0;
+    while (fgets(line, sizeof line, f)) {
+        double t;
+        int node, br, en;
+        if (sscanf(line, "%lf node %d rx_delimiter", &t, &node) == 2 && strstr(line, "rx_")) {
+            if (n_rx < 4096 && t_off < 0)
+                t_rx[n_rx++] = t;
+        } else if (sscanf(line, "%lf node %d bridge %d en %d", &t, &node, &br, &en) == 4) {
+            if (en == 1)
+                on_seen = 1;
+            if (en == 0 && on_seen && br == 0 && t_off < 0)
+                t_off = t;
+        }
+    }
+    fclose(f);
+    remove(events);
+    CHECK(on_seen && t_off > 0, "bridge 0 was never switched on and off");
+    /* requests: each xfer sends a leading 0x00 and the frame's delimiter: two delimiters.
+     * Configure, Enable, 40 x SetDuty = 42 frames = 84 delimiters; the feeding one is the
+     * 84th (index 83). */
+    if (n_rx >= 84 && t_off > 0) {
+        double fed = t_rx[83];
+        double dt_ms = (t_off - fed) / 1000.0;
+        printf("  watchdog %d ms: PWM off %.3f ms after the last SetDuty (host silent for "
+               "commands, %.0f ms of Ping/GetState in between)\n",
+               wd_ms, dt_ms, waited * 1e3);
+        CHECK(dt_ms > wd_ms && dt_ms <= wd_ms + 1.0 + 0.1,
+              "PWM off %.3f ms after the last command, want (%d, %d] ms", dt_ms, wd_ms,
+              wd_ms + 1);
+    } else {
+        CHECK(0, "event log has %d request delimiters before the trip, want >= 84", n_rx);
+    }
+}
+
+/* ---------------------------------------------------------------- closed-loop test */
+/* q_d(t): hold 0.5 s, then a 1 - cos step of 1.0 rad over 1 s, hold 0.5 s, then a 0.5 Hz
+ * sinusoid of 0.5 rad for 2 s. Smooth in position and velocity. */
+static void qd_at(double t, double *q, double *v)
+{
+    const double A = 1.0;
+    if (t < 0.5) {
+        *q = 0, *v = 0;
+    } else if (t < 1.5) {
+        double u = t - 0.5;
+        *q = A * 0.5 * (1 - cos(M_PI * u));
+        *v = A * 0.5 * M_PI * sin(M_PI * u);
+    } else if (t < 2.0) {
+        *q = A, *v = 0;
+    } else {
+        double u = t - 2.0, w = 2 * M_PI * 0.5;
+        *q = A + 0.5 * sin(w * u);
+        *v = 0.5 * w * cos(w * u);
+    }
+}
+
+static void test_closed_loop(void)
+{
+    printf("closed_loop: joint 0 tracks q_d(t) with a host PD at 1 kHz over the pty\n");
+    const char *args[] = {"--joints", "1", "--addr", "7", NULL};
+    sim_t s;
+    if (sim_start(&s, g_sim, g_elf, args) != 0) {
+        CHECK(0, "simulator did not start");
+        return;
+    }
+    sleep_s(0.05);
+    /* joint: 128-line encoder on the motor, x2 decoding, 100:1 gear */
+    const double rad_per_count = 2 * M_PI / (256.0 * 100.0);
+    const double T = 4.0;
+    /* PD on the joint angle, output in duty fraction, plus velocity feed-forward from the
+     * motor's back-EMF (the host knows its motor: Ke N / V = 0.025 * 100 / 12) */
+    const double kp = 8.0, kd = 0.25, kff = 0.025 * 100 / 12.0;
+    proto_msg_t m, r;
+    int got;
+    msg(&m, 7, PROTO_PING, 0);
+    got = xfer(&s, &m, &r, 20);
+    CHECK(got && r.type == PROTO_PONG && r.u.pong.channels == 1, "Pong with 1 channel");
+    msg(&m, 7, PROTO_ENABLE, 1);
+    got = xfer(&s, &m, &r, 20);
+    EXPECT_ACK(&r, got, 7, 1, PROTO_ENABLE);
+
+    double t0_wall = mono_s();
+    uint32_t t0_node = 0;
+    int have_t0 = 0;
+    double q = 0, qdot = 0, last_q = 0, last_t = 0;
+    double duty = 0;
+    double max_err = 0, max_err_after = 0, sum_sq = 0;
+    int n_err = 0, missed = 0, cycles = 0, bad_status = 0;
+    uint8_t seq = 2;
+    double next = t0_wall;
+    while (mono_s() - t0_wall < T + 0.05) {
+        next += 0.001;
+        msg(&m, 7, PROTO_SET_DUTY, seq);
+        int16_t d = (int16_t)lround(duty * PROTO_DUTY_FULL);
+        m.u.duty[0] = d;
+        sim_send_msg(&s, &m);
+        cycles++;
+        /* wait for this cycle's State (or the deadline) */
+        got = 0;
+        while (!got) {
+            double left = next - mono_s();
+            if (left <= 0)
+                break;
+            if (sim_recv(&s, &r, (int)(left * 1e3) + 1) && r.type == PROTO_STATE &&
+                r.seq == seq)
+                got = 1;
+        }
+        seq++;
+        if (!got) {
+            missed++;
+        } else {
+            bad_status += r.u.state.status != PROTO_ST_ENABLED;
+            if (!have_t0) {
+                t0_node = r.u.state.timestamp_us;
+                have_t0 = 1;
+            }
+            double t = (uint32_t)(r.u.state.timestamp_us - t0_node) * 1e-6;
+            q = r.u.state.ch[0].encoder * rad_per_count;
+            if (t > last_t) {
+                double raw_v = (q - last_q) / (t - last_t);
+                qdot += 0.3 * (raw_v - qdot); /* ~3 ms low-pass on the count difference */
+            }
+            last_q = q;
+            last_t = t;
+            double qd, vd;
+            qd_at(t, &qd, &vd);
+            double e = qd - q;
+            if (t <= T) {
+                if (fabs(e) > max_err)
+                    max_err = fabs(e);
+                if (t > 0.5 && fabs(e) > max_err_after)
+                    max_err_after = fabs(e);
+                sum_sq += e * e;
+                n_err++;
+            }
+            duty = kff * vd + kp * e + kd * (vd - qdot);
+            if (duty > 1)
+                duty = 1;
+            if (duty < -1)
+                duty = -1;
+        }
+        double left = next - mono_s();
+        if (left > 0)
+            sleep_s(left);
+        else if (left < -0.02)
+            next = mono_s(); /* host fell behind: do not burst */
+    }
+    msg(&m, 7, PROTO_DISABLE, seq);
+    xfer(&s, &m, &r, 20);
+    sim_stop(&s);
+    remove(s.stderr_path);
+    double rms = n_err ? sqrt(sum_sq / n_err) : 1e9;
+    printf("  %d cycles, %d without a reply in the cycle; tracking error max %.4f rad "
+           "(%.2f deg), rms %.4f rad\n",
+           cycles, missed, max_err, max_err * 180 / M_PI, rms);
+    CHECK(n_err > 0.9 * T * 1000, "only %d of ~%d cycles measured", n_err, (int)(T * 1000));
+    CHECK(missed <= cycles / 50, "%d of %d cycles without a reply", missed, cycles);
+    CHECK(bad_status == 0, "%d States not Enabled", bad_status);
+    /* the bound stated in firmware/README.md */
+    CHECK(max_err <= 0.02, "max tracking error %.4f rad > 0.02 rad", max_err);
+    CHECK(rms <= 0.01, "rms tracking error %.4f rad > 0.01 rad", rms);
+}
+
+int main(int argc, char **argv)
+{
+    const char *only = NULL;
+    static const struct option opts[] = {{"sim", required_argument, 0, 's'},
+                                         {"elf", required_argument, 0, 'e'},
+                                         {"vectors", required_argument, 0, 'v'},
+                                         {"only", required_argument, 0, 'o'},
+                                         {0, 0, 0, 0}};
+    int c;
+    while ((c = getopt_long(argc, argv, "s:e:v:o:", opts, NULL)) != -1) {
+        switch (c) {
+        case 's': g_sim = optarg; break;
+        case 'e': g_elf = optarg; break;
+        case 'v': g_vectors = optarg; break;
+        case 'o': only = optarg; break;
+        default: return 2;
+        }
+    }
+    setvbuf(stdout, NULL, _IOLBF, 0);
+    if (!only || !strcmp(only, "vectors"))
+        test_vectors();
+    if (!only || !strcmp(only, "watchdog"))
+        test_watchdog();
+    if (!only || !strcmp(only, "closed_loop"))
+        test_closed_loop();
+    printf("sim_tests: %d passed, %d failed\n", passed, failed);
+    return failed ? 1 : 0;
+}
