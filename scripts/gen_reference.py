@@ -13,8 +13,9 @@ Options:
     --samples N        samples per robot (default 250)
     --peer-dir DIR     also write, per robot, DIR/<robot>.model.txt (Pinocchio text
                        archive of the reduced model, `model.saveToText`) and
-                       DIR/<robot>.states.txt (first 100 samples' q v a tau, one
-                       sample per line, whitespace separated) for the C++ peer bench.
+                       DIR/<robot>.states.txt (header "nq nv nstates tip_frame_id",
+                       then the first 100 samples' q v a tau rnea aba, one sample
+                       per line, whitespace separated) for the C++ peer bench.
     --peer-only        with --peer-dir: only write the peer files, not the JSON.
 
 Aborts (non-zero exit) if any self-consistency check fails:
@@ -255,10 +256,12 @@ def write_peer_files(robot: str, model: pin.Model, fixture: dict, peer_dir: str,
     tip_id = model.getFrameId(fixture["tip"])
     with open(os.path.join(peer_dir, f"{robot}.states.txt"), "w") as f:
         ss = fixture["samples"][:nstates]
-        # header: nq nv nstates tip_frame_id
+        # header: nq nv nstates tip_frame_id; then per sample: q v a tau, and the
+        # reference rnea(q,v,a) and aba(q,v,tau) for the C++ side's sanity check.
         f.write(f"{model.nq} {model.nv} {len(ss)} {tip_id}\n")
         for s in ss:
-            f.write(" ".join(repr(x) for x in s["q"] + s["v"] + s["a"] + s["tau"]) + "\n")
+            row = s["q"] + s["v"] + s["a"] + s["tau"] + s["rnea"] + s["aba"]
+            f.write(" ".join(repr(x) for x in row) + "\n")
 
 
 def main() -> int:
