@@ -20,10 +20,13 @@
   modules 50 mm x 50 mm carrying a geared DC motor. Module inertias are those of a
   uniform box about its centre of mass:  I = m/12 (b^2 + c^2), etc.
     link1 carriage      2.00 kg   COM at its joint
-    link2..link4        0.80 kg   box 0.20 x 0.05 x 0.05 m, COM at mid-length
-    link5               0.50 kg   box 0.12 x 0.05 x 0.05 m, COM at mid-length
+    link2..link4        0.50 kg   box 0.20 x 0.05 x 0.05 m, COM at mid-length
+    link5               0.30 kg   box 0.12 x 0.05 x 0.05 m, COM at mid-length
     link6               0.20 kg   box 0.05 x 0.05 x 0.06 m, COM 30 mm down the tool axis
     link7 (+ tool)      0.10 kg   box 0.03 x 0.03 x 0.04 m, COM 20 mm down the tool axis
+  Reflected rotor inertia of the geared drives (armature, N^2 J_rotor) cannot be
+  written in URDF; anat-core adds it (anat_core::robots::ANAT_ARMATURE):
+    joint1 0.5 kg, joints 2-4 0.05 kg m^2, joint5 0.02 kg m^2.
   Viscous damping (F of eq. 1) / Coulomb friction:
     joint1: 5.0 N s/m, 2.0 N;  joints 2-7: 0.05 N m s/rad, 0.02 N m
 -->
@@ -57,8 +60,8 @@
   <link name="link2">
     <inertial>
       <origin xyz="0.10 0 0" rpy="0 0 0"/>
-      <mass value="0.8"/>
-      <inertia ixx="3.333e-4" ixy="0" ixz="0" iyy="2.833e-3" iyz="0" izz="2.833e-3"/>
+      <mass value="0.5"/>
+      <inertia ixx="2.083e-4" ixy="0" ixz="0" iyy="1.771e-3" iyz="0" izz="1.771e-3"/>
     </inertial>
   </link>
 
@@ -73,8 +76,8 @@
   <link name="link3">
     <inertial>
       <origin xyz="0.10 0 0" rpy="0 0 0"/>
-      <mass value="0.8"/>
-      <inertia ixx="3.333e-4" ixy="0" ixz="0" iyy="2.833e-3" iyz="0" izz="2.833e-3"/>
+      <mass value="0.5"/>
+      <inertia ixx="2.083e-4" ixy="0" ixz="0" iyy="1.771e-3" iyz="0" izz="1.771e-3"/>
     </inertial>
   </link>
 
@@ -89,8 +92,8 @@
   <link name="link4">
     <inertial>
       <origin xyz="0.10 0 0" rpy="0 0 0"/>
-      <mass value="0.8"/>
-      <inertia ixx="3.333e-4" ixy="0" ixz="0" iyy="2.833e-3" iyz="0" izz="2.833e-3"/>
+      <mass value="0.5"/>
+      <inertia ixx="2.083e-4" ixy="0" ixz="0" iyy="1.771e-3" iyz="0" izz="1.771e-3"/>
     </inertial>
   </link>
 
@@ -105,8 +108,8 @@
   <link name="link5">
     <inertial>
       <origin xyz="0.06 0 0" rpy="0 0 0"/>
-      <mass value="0.5"/>
-      <inertia ixx="2.083e-4" ixy="0" ixz="0" iyy="7.042e-4" iyz="0" izz="7.042e-4"/>
+      <mass value="0.3"/>
+      <inertia ixx="1.250e-4" ixy="0" ixz="0" iyy="4.225e-4" iyz="0" izz="4.225e-4"/>
     </inertial>
   </link>
 

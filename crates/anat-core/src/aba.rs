@@ -52,7 +52,7 @@ pub fn aba<'a, const N: usize>(
         let jk = &model.joints[i];
         let s = jk.motion(1.0).to_vector();
         let u_vec = data.y_a[i] * s;
-        let d = s.dot(&u_vec);
+        let d = s.dot(&u_vec) + model.armature[i];
         let d_inv = if d > 0.0 { 1.0 / d } else { f64::INFINITY };
         let u = tau[i] - s.dot(&data.p_a[i]);
         data.u_a[i] = u_vec;

@@ -4,7 +4,7 @@ use crate::data::Data;
 use crate::model::{Model, BASE};
 use nalgebra::{SMatrix, SVector};
 
-/// Mass matrix `B(q)` (symmetric, both triangles), written to and returned from
+/// Mass matrix `B(q)` including the armature (symmetric, both triangles), written to and returned from
 /// `data.mass_matrix`.
 pub fn crba<'a, const N: usize>(
     model: &Model<N>,
@@ -19,7 +19,7 @@ pub fn crba<'a, const N: usize>(
     for i in (0..N).rev() {
         let jk = &model.joints[i];
         let mut f = data.y_crb[i].mul_motion(&jk.motion(1.0));
-        data.mass_matrix[(i, i)] = jk.project(&f);
+        data.mass_matrix[(i, i)] = jk.project(&f) + model.armature[i];
         let mut j = i;
         while model.parents[j] != BASE {
             f = data.li_m_i[j].act_force(&f);

@@ -5,37 +5,52 @@
     not(test),
     deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
 )]
+// The recursions index several parallel per-body arrays by body number.
+#![allow(clippy::needless_range_loop)]
 
 #[cfg(feature = "std")]
 extern crate std;
 
 pub mod aba;
+pub mod control;
 pub mod crba;
 pub mod data;
 pub mod error;
+pub mod experiment;
 pub mod friction;
+pub mod ik;
 pub mod joint;
 pub mod kinematics;
 pub mod model;
 pub mod rnea;
+pub mod rng;
 #[cfg(feature = "std")]
 pub mod robots;
+pub mod sim;
 pub mod solve;
 pub mod spatial;
+pub mod trajectory;
 #[cfg(feature = "std")]
 pub mod urdf;
 
 pub use aba::aba;
+pub use control::{
+    ComputedTorque, ControlOutput, Controller, Gains, Hierarchical, PdGravity, Robust, SlotineLi,
+};
 pub use crba::crba;
 pub use data::Data;
 pub use error::{Error, Result};
+pub use experiment::{Metrics, Record, Runner};
+pub use ik::{Ik, IkConfig, JointSample};
 pub use joint::JointKind;
 pub use kinematics::{
     forward_kinematics, jacobian, jdot_qdot, position_jacobian, tip_pose, tip_position,
 };
 pub use model::{BodySpec, JointLimits, Model, TipSpec, BASE, MAX_DOF};
 pub use rnea::{coriolis_matrix, gravity_torque, modified_rnea, rnea};
+pub use sim::{SimConfig, Simulator};
 pub use spatial::{Force, Inertia, Motion, Se3};
+pub use trajectory::{Circle, Polyline, Trajectory, WorkspaceSample, WorkspaceTrajectory};
 #[cfg(feature = "std")]
 pub use urdf::{UrdfError, UrdfModel, UrdfOptions};
 
@@ -48,7 +63,7 @@ pub use urdf::{UrdfError, UrdfModel, UrdfOptions};
 /// let urdf = UrdfModel::from_str_labeled(anat_core::robots::ANAT_URDF, "anat",
 ///     &anat_core::robots::anat_options(0.0, 0.0)).unwrap();
 /// let mass = with_dof!(urdf.dof(), N => urdf.build::<N>().map(|m| m.total_mass()));
-/// assert!(mass.unwrap().unwrap() > 5.0);
+/// assert!((mass.unwrap().unwrap() - 4.1).abs() < 1e-12);
 /// ```
 #[macro_export]
 macro_rules! with_dof {

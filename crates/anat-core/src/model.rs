@@ -85,6 +85,7 @@ pub struct Model<const N: usize> {
     pub(crate) limits: [JointLimits; N],
     pub(crate) damping: SVector<f64, N>,
     pub(crate) friction: SVector<f64, N>,
+    pub(crate) armature: SVector<f64, N>,
     pub(crate) names: [Name; N],
     pub(crate) subtree_end: [usize; N],
     pub(crate) supports_tip: [bool; N],
@@ -163,6 +164,7 @@ impl<const N: usize> Model<N> {
             limits: core::array::from_fn(|i| bodies[i].limits),
             damping: SVector::from_fn(|i, _| bodies[i].damping),
             friction: SVector::from_fn(|i, _| bodies[i].friction),
+            armature: SVector::zeros(),
             names: core::array::from_fn(|i| bodies[i].name.clone()),
             subtree_end,
             supports_tip,
@@ -218,6 +220,26 @@ impl<const N: usize> Model<N> {
     /// Coulomb friction levels.
     pub fn coulomb(&self) -> &SVector<f64, N> {
         &self.friction
+    }
+    /// Reflected rotor inertia of each joint's drive, `N_gear² J_rotor`
+    /// [kg·m² or kg]: added to the diagonal of `B(q)` (Pinocchio's and MuJoCo's
+    /// `armature`). URDF cannot express it; see [`Model::with_armature`].
+    pub fn armature(&self) -> &SVector<f64, N> {
+        &self.armature
+    }
+    /// A copy with the given armature (each ≥ 0, finite).
+    pub fn with_armature(&self, armature: SVector<f64, N>) -> Result<Self> {
+        crate::error::check_finite("armature", armature.as_slice())?;
+        if let Some(a) = armature.iter().find(|a| **a < 0.0) {
+            return Err(Error::OutOfRange {
+                what: "armature",
+                value: *a,
+                expected: ">= 0",
+            });
+        }
+        let mut m = self.clone();
+        m.armature = armature;
+        Ok(m)
     }
     /// Gravity in the base frame [m/s²].
     pub fn gravity(&self) -> &Vector3<f64> {

@@ -34,13 +34,19 @@ pub fn rnea<'a, const N: usize>(
         data.a[i] = ai;
     }
     backward(model, data, 0, N);
+    data.tau += model.armature.component_mul(a);
     &data.tau
 }
 
 /// Backward pass over bodies `[start, end)`: τ_i = Sᵀ f_i, and each wrench is
 /// added to its parent (if the parent lies inside the range).
 #[inline(always)]
-fn backward<const N: usize>(model: &Model<N>, data: &mut Data<N>, start: usize, end: usize) {
+pub(crate) fn backward<const N: usize>(
+    model: &Model<N>,
+    data: &mut Data<N>,
+    start: usize,
+    end: usize,
+) {
     for i in (start..end).rev() {
         data.tau[i] = model.joints[i].project(&data.f[i]);
         let p = model.parents[i];
@@ -76,8 +82,24 @@ pub(crate) fn modified_forward_body<const N: usize>(
     ar: f64,
     a0: &Motion,
 ) {
+    let li = model.joints[i].placement_at(&model.placements[i], q);
+    modified_forward_body_at(model, data, i, li, qd, wr, ar, a0);
+}
+
+/// [`modified_forward_body`] with the body's placement `liMi` already computed.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn modified_forward_body_at<const N: usize>(
+    model: &Model<N>,
+    data: &mut Data<N>,
+    i: usize,
+    li: crate::spatial::Se3,
+    qd: f64,
+    wr: f64,
+    ar: f64,
+    a0: &Motion,
+) {
     let jk = &model.joints[i];
-    let li = jk.placement_at(&model.placements[i], q);
     data.li_m_i[i] = li;
     let p = model.parents[i];
     let (vi, wi, alpha) = if p == BASE {
@@ -102,7 +124,7 @@ pub(crate) fn modified_forward_body<const N: usize>(
 /// The modified Newton-Euler recursion (Niemeyer & Slotine):
 /// `τ = B(q) a + C(q, q̇) w + G(q)` with `C` the Christoffel-consistent Coriolis
 /// matrix (`Ḃ − 2C` skew-symmetric) — the kernel of the hierarchical law, eq. (24).
-/// Equals [`rnea`] when `w = q̇`.
+/// Equals [`rnea`] when `w = q̇`. `B` includes the armature.
 pub fn modified_rnea<'a, const N: usize>(
     model: &Model<N>,
     data: &'a mut Data<N>,
@@ -116,6 +138,7 @@ pub fn modified_rnea<'a, const N: usize>(
         modified_forward_body(model, data, i, q[i], qd[i], w[i], a[i], &a0);
     }
     backward(model, data, 0, N);
+    data.tau += model.armature.component_mul(a);
     &data.tau
 }
 

@@ -25,12 +25,29 @@ pub fn anat_eq5(q: &[f64; 5], q6: f64) -> [f64; 3] {
     ]
 }
 
-/// URDF options of the paper's experiment: tip "tool", joints 6 and 7 locked.
+/// Reflected rotor inertia of the ANAT drives (*assumed*): `N² J_rotor` for a
+/// 5.0e-6 kg·m² rotor behind a 100:1 gearbox on joints 2–4 (0.05 kg·m²), a
+/// 2.0e-6 kg·m² rotor behind 100:1 on joint 5 (0.02 kg·m²), and 0.5 kg of
+/// reflected screw-drive inertia on the lift. URDF has no field for it.
+pub const ANAT_ARMATURE: [(&str, f64); 5] = [
+    ("joint1", 0.5),
+    ("joint2", 0.05),
+    ("joint3", 0.05),
+    ("joint4", 0.05),
+    ("joint5", 0.02),
+];
+
+/// URDF options of the paper's experiment: tip "tool", joints 6 and 7 locked,
+/// the drives' armature of [`ANAT_ARMATURE`].
 pub fn anat_options(q6: f64, q7: f64) -> UrdfOptions {
-    UrdfOptions::default()
+    let mut o = UrdfOptions::default()
         .with_tip("tool")
         .lock("joint6", q6)
-        .lock("joint7", q7)
+        .lock("joint7", q7);
+    for (j, a) in ANAT_ARMATURE {
+        o = o.armature(j, a);
+    }
+    o
 }
 
 impl Model<5> {

@@ -137,6 +137,20 @@ pub enum UrdfError {
         /// Movable joints, comma separated.
         known: String,
     },
+    /// An option names a joint that is not an active joint of the model.
+    #[error(
+        "{file}: {option} names joint '{joint}', which is not an active joint (active: [{known}])"
+    )]
+    UnknownJoint {
+        /// File.
+        file: String,
+        /// Which option.
+        option: &'static str,
+        /// The name given.
+        joint: String,
+        /// Movable joints, comma separated.
+        known: String,
+    },
     /// A `<mimic>` joint that is not locked.
     #[error("{file}: joint '{joint}' mimics '{mimicked}': mimic joints are not supported as free joints; lock it (locked = {{\"{joint}\": <position>}})")]
     Mimic {
@@ -168,6 +182,8 @@ pub struct UrdfOptions {
     pub locked: Vec<(String, f64)>,
     /// Gravity in the base frame [m/s²].
     pub gravity: [f64; 3],
+    /// Reflected rotor inertia per joint name [kg·m² or kg] (URDF has no field for it).
+    pub armature: Vec<(String, f64)>,
 }
 
 impl Default for UrdfOptions {
@@ -176,6 +192,7 @@ impl Default for UrdfOptions {
             tip: None,
             locked: Vec::new(),
             gravity: DEFAULT_GRAVITY,
+            armature: Vec::new(),
         }
     }
 }
@@ -184,6 +201,11 @@ impl UrdfOptions {
     /// Options with a tip link.
     pub fn with_tip(mut self, tip: &str) -> Self {
         self.tip = Some(tip.into());
+        self
+    }
+    /// Options with the armature of one joint.
+    pub fn armature(mut self, joint: &str, value: f64) -> Self {
+        self.armature.push((joint.into(), value));
         self
     }
     /// Options with one more locked joint.
@@ -209,6 +231,8 @@ pub struct UrdfModel {
     pub gravity: [f64; 3],
     /// Every link: (name, carrying body or [`BASE`], pose in that body).
     pub links: Vec<(String, usize, Se3)>,
+    /// Armature per body.
+    pub armature: Vec<f64>,
 }
 
 impl UrdfModel {
@@ -247,7 +271,11 @@ impl UrdfModel {
 
     /// The model with its DOF fixed at compile time.
     pub fn build<const N: usize>(&self) -> crate::Result<Model<N>> {
-        Model::from_bodies(&self.name, &self.bodies, self.tip.clone(), self.gravity)
+        let m = Model::from_bodies(&self.name, &self.bodies, self.tip.clone(), self.gravity)?;
+        if self.armature.iter().all(|a| *a == 0.0) {
+            return Ok(m);
+        }
+        m.with_armature(nalgebra::SVector::from_fn(|i, _| self.armature[i]))
     }
 
     /// Carrying body and pose in it of a link.
@@ -273,18 +301,121 @@ impl<const N: usize> Model<N> {
 fn parse_robot(text: &str, file: &str) -> Result<urdf_rs::Robot, UrdfError> {
     // urdf-rs is not hardened against every malformed input; never let it take
     // the process down.
-    let res = std::panic::catch_unwind(|| urdf_rs::read_from_string(text));
+    let res = std::panic::catch_unwind(|| {
+        check_numbers(text, file)?;
+        urdf_rs::read_from_string(text).map_err(|e| {
+            let mut message = e.to_string();
+            if text.trim().is_empty() {
+                message = "the file is empty".into();
+            } else if message == "No elements found" {
+                message = "no complete XML element: the file is truncated or has no <robot>".into();
+            }
+            UrdfError::Parse {
+                file: file.into(),
+                message,
+            }
+        })
+    });
     match res {
-        Ok(Ok(r)) => Ok(r),
-        Ok(Err(e)) => Err(UrdfError::Parse {
-            file: file.into(),
-            message: e.to_string(),
-        }),
+        Ok(r) => r,
         Err(_) => Err(UrdfError::Parse {
             file: file.into(),
             message: "the XML parser failed on this input".into(),
         }),
     }
+}
+
+/// Numeric attributes the loader uses: (element, attribute, count, label).
+const NUMERIC_ATTRS: &[(&str, &str, usize, &str)] = &[
+    ("origin", "xyz", 3, "origin xyz"),
+    ("origin", "rpy", 3, "origin rpy"),
+    ("axis", "xyz", 3, "axis xyz"),
+    ("mass", "value", 1, "mass value"),
+    ("inertia", "ixx", 1, "inertia ixx"),
+    ("inertia", "ixy", 1, "inertia ixy"),
+    ("inertia", "ixz", 1, "inertia ixz"),
+    ("inertia", "iyy", 1, "inertia iyy"),
+    ("inertia", "iyz", 1, "inertia iyz"),
+    ("inertia", "izz", 1, "inertia izz"),
+    ("limit", "lower", 1, "limit lower"),
+    ("limit", "upper", 1, "limit upper"),
+    ("limit", "effort", 1, "limit effort"),
+    ("limit", "velocity", 1, "limit velocity"),
+    ("dynamics", "damping", 1, "dynamics damping"),
+    ("dynamics", "friction", 1, "dynamics friction"),
+];
+
+/// Strict check of the numeric attributes of every `<link>` and `<joint>` (and
+/// of joint types, so an unknown one is reported with its joint's name).
+/// urdf-rs silently drops tokens that are not numbers from vectors
+/// (`xyz="0 0 0.3 m"` reads as `[0, 0, 0.3]`, `"0 abc 1"` is reported as "found
+/// 2") and its number errors name no element; this names the element and value.
+fn check_numbers(text: &str, file: &str) -> Result<(), UrdfError> {
+    // Malformed XML is left to urdf-rs, which reports it.
+    let Ok(robot) = text.parse::<xml::Element>() else {
+        return Ok(());
+    };
+    fn walk(e: &xml::Element, label: &str, file: &str) -> Result<(), UrdfError> {
+        for &(elem, attr, count, what) in NUMERIC_ATTRS {
+            if e.name != elem {
+                continue;
+            }
+            let Some(v) = e.get_attribute(attr, None) else {
+                continue;
+            };
+            let tokens: Vec<&str> = v.split_whitespace().collect();
+            if tokens.len() != count || tokens.iter().any(|t| t.parse::<f64>().is_err()) {
+                return Err(UrdfError::InvalidValue {
+                    file: file.into(),
+                    element: label.into(),
+                    attribute: what,
+                    value: format!("\"{v}\""),
+                    reason: if count == 3 {
+                        "expected 3 numbers separated by spaces"
+                    } else {
+                        "expected a number"
+                    },
+                });
+            }
+        }
+        for c in &e.children {
+            if let xml::Xml::ElementNode(c) = c {
+                let sub = match c.name.as_str() {
+                    "inertial" | "visual" | "collision" => format!("{label} <{}>", c.name),
+                    _ => label.into(),
+                };
+                walk(c, &sub, file)?;
+            }
+        }
+        Ok(())
+    }
+    for c in &robot.children {
+        if let xml::Xml::ElementNode(c) = c {
+            if c.name == "link" || c.name == "joint" {
+                let name = c.get_attribute("name", None).unwrap_or("?");
+                if let Some(kind) = c.get_attribute("type", None).filter(|_| c.name == "joint") {
+                    const KNOWN: [&str; 7] = [
+                        "revolute",
+                        "continuous",
+                        "prismatic",
+                        "fixed",
+                        "floating",
+                        "planar",
+                        "spherical",
+                    ];
+                    if !KNOWN.contains(&kind) {
+                        return Err(UrdfError::UnsupportedJoint {
+                            file: file.into(),
+                            joint: name.into(),
+                            kind: kind.into(),
+                        });
+                    }
+                }
+                walk(c, &format!("{} '{name}'", c.name), file)?;
+            }
+        }
+    }
+    Ok(())
 }
 
 struct Loader<'a> {
@@ -591,6 +722,27 @@ impl Loader<'_> {
             body: tb,
             placement: tp,
         };
+        let mut armature = vec![0.0; bodies.len()];
+        for (name, a) in &self.opts.armature {
+            let Some(b) = bodies.iter().position(|b| b.name.as_str() == name) else {
+                let known: Vec<&str> = bodies.iter().map(|b| b.name.as_str()).collect();
+                return Err(UrdfError::UnknownJoint {
+                    file: file.into(),
+                    option: "armature",
+                    joint: name.clone(),
+                    known: known.join(", "),
+                });
+            };
+            if !(a.is_finite() && *a >= 0.0) {
+                return Err(self.invalid(
+                    format!("joint '{name}'"),
+                    "armature",
+                    a,
+                    "must be finite and >= 0",
+                ));
+            }
+            armature[b] = *a;
+        }
         let links = robot
             .links
             .iter()
@@ -604,6 +756,7 @@ impl Loader<'_> {
             tip,
             gravity: self.opts.gravity,
             links,
+            armature,
         })
     }
 

@@ -9,7 +9,7 @@ use rand::Rng;
 #[test]
 fn anat_fk_equals_eq5_for_several_locked_pitches() {
     let mut r = rng(1);
-    for &q6 in &[0.0, 0.3, -0.7, 1.2, 1.5707963267948966] {
+    for &q6 in &[0.0, 0.3, -0.7, 1.2, std::f64::consts::FRAC_PI_2] {
         let model = Model::<5>::anat_locked(q6, 0.4).unwrap();
         let mut data = Data::new(&model);
         let mut worst: f64 = 0.0;
@@ -39,7 +39,7 @@ fn anat_model_has_five_active_joints_and_the_tool_tip() {
     assert_eq!(names, ["joint1", "joint2", "joint3", "joint4", "joint5"]);
     assert_eq!(m.tip().name.as_str(), "tool");
     // Joints 6, 7 and the tool are folded into body 5: total mass of all links but the base.
-    assert!((m.total_mass() - (2.0 + 3.0 * 0.8 + 0.5 + 0.2 + 0.1)).abs() < 1e-12);
+    assert!((m.total_mass() - (2.0 + 3.0 * 0.5 + 0.3 + 0.2 + 0.1)).abs() < 1e-12);
 }
 
 fn check_fixture<const N: usize>(robot: &str) {

@@ -1,0 +1,362 @@
+//! Workspace trajectories of the tool point: every segment is rest-to-rest with
+//! quintic time scaling, so position, velocity and acceleration are analytic and
+//! continuous (velocity and acceleration are zero at each waypoint).
+
+use crate::error::{Error, Result};
+use nalgebra::Vector3;
+
+/// Largest number of waypoints a [`Polyline`] holds.
+pub const MAX_WAYPOINTS: usize = 256;
+
+/// Desired tool position and its derivatives at one instant, base frame, SI.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct WorkspaceSample {
+    /// Position x_d [m].
+    pub x: Vector3<f64>,
+    /// Velocity ẋ_d [m/s].
+    pub xd: Vector3<f64>,
+    /// Acceleration ẍ_d [m/s²].
+    pub xdd: Vector3<f64>,
+}
+
+/// A desired workspace trajectory.
+pub trait Trajectory {
+    /// Total duration [s]; `sample` holds the final point after it.
+    fn duration(&self) -> f64;
+    /// The desired sample at time `t` [s] (clamped to `[0, duration]`).
+    fn sample(&self, t: f64) -> WorkspaceSample;
+}
+
+/// Quintic rest-to-rest time scaling on `τ ∈ [0, 1]`: `(s, ds/dτ, d²s/dτ²)`.
+#[inline]
+pub fn quintic(tau: f64) -> (f64, f64, f64) {
+    let t = tau.clamp(0.0, 1.0);
+    let t2 = t * t;
+    let t3 = t2 * t;
+    (
+        t3 * (10.0 - 15.0 * t + 6.0 * t2),
+        30.0 * t2 * (1.0 - 2.0 * t + t2),
+        60.0 * t * (1.0 - 3.0 * t + 2.0 * t2),
+    )
+}
+
+fn check_vec(what: &'static str, v: &Vector3<f64>) -> Result<()> {
+    crate::error::check_finite(what, v.as_slice())
+}
+
+fn check_duration(what: &'static str, d: f64) -> Result<()> {
+    if !(d.is_finite() && d > 0.0) {
+        return Err(Error::OutOfRange {
+            what,
+            value: d,
+            expected: "a finite duration > 0 s",
+        });
+    }
+    Ok(())
+}
+
+/// Straight segments through waypoints, each rest-to-rest, repeated `laps` times.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Polyline {
+    points: heapless::Vec<Vector3<f64>, MAX_WAYPOINTS>,
+    /// Start time of segment k within one lap [s].
+    starts: heapless::Vec<f64, MAX_WAYPOINTS>,
+    lap: f64,
+    laps: u32,
+}
+
+impl Polyline {
+    /// Through `points` (≥ 2), segment k taking `durations[k]` seconds.
+    pub fn new(points: &[Vector3<f64>], durations: &[f64], laps: u32) -> Result<Self> {
+        if points.len() < 2 || points.len() > MAX_WAYPOINTS {
+            return Err(Error::OutOfRange {
+                what: "number of waypoints",
+                value: points.len() as f64,
+                expected: "2 to 256",
+            });
+        }
+        if durations.len() != points.len() - 1 {
+            return Err(Error::DimensionMismatch {
+                what: "segment durations",
+                expected: points.len() - 1,
+                got: durations.len(),
+            });
+        }
+        if laps == 0 {
+            return Err(Error::OutOfRange {
+                what: "laps",
+                value: 0.0,
+                expected: ">= 1",
+            });
+        }
+        let mut pts = heapless::Vec::new();
+        let mut starts = heapless::Vec::new();
+        let mut t = 0.0;
+        for (k, p) in points.iter().enumerate() {
+            check_vec("waypoint", p)?;
+            let _ = pts.push(*p);
+            if k < durations.len() {
+                check_duration("segment duration", durations[k])?;
+                let _ = starts.push(t);
+                t += durations[k];
+            }
+        }
+        Ok(Self {
+            points: pts,
+            starts,
+            lap: t,
+            laps,
+        })
+    }
+
+    /// A closed rectangle from `start` along edge `e1`, then `e2` (both [m]),
+    /// back along −e1 and −e2: each edge rest-to-rest, `edge_time` = (t1, t2) [s].
+    pub fn rectangle(
+        start: Vector3<f64>,
+        e1: Vector3<f64>,
+        e2: Vector3<f64>,
+        edge_time: (f64, f64),
+        laps: u32,
+    ) -> Result<Self> {
+        for (what, e) in [("rectangle edge 1", &e1), ("rectangle edge 2", &e2)] {
+            check_vec(what, e)?;
+            if e.norm() <= 0.0 {
+                return Err(Error::OutOfRange {
+                    what,
+                    value: 0.0,
+                    expected: "a non-zero edge",
+                });
+            }
+        }
+        let p = [start, start + e1, start + e1 + e2, start + e2, start];
+        Self::new(
+            &p,
+            &[edge_time.0, edge_time.1, edge_time.0, edge_time.1],
+            laps,
+        )
+    }
+
+    /// A line from `a` to `b` and back (one lap = there and back).
+    pub fn line(a: Vector3<f64>, b: Vector3<f64>, duration: f64, laps: u32) -> Result<Self> {
+        Self::new(&[a, b, a], &[duration, duration], laps)
+    }
+
+    /// The waypoints of one lap.
+    pub fn points(&self) -> &[Vector3<f64>] {
+        &self.points
+    }
+}
+
+impl Trajectory for Polyline {
+    fn duration(&self) -> f64 {
+        self.lap * self.laps as f64
+    }
+
+    fn sample(&self, t: f64) -> WorkspaceSample {
+        let total = self.duration();
+        let t = if t.is_nan() { 0.0 } else { t.clamp(0.0, total) };
+        let n = self.starts.len();
+        let last = || WorkspaceSample {
+            x: self.points[n],
+            ..Default::default()
+        };
+        if t >= total {
+            return last();
+        }
+        let tl = t - libm::floor(t / self.lap) * self.lap;
+        let k = self
+            .starts
+            .iter()
+            .rposition(|&s| s <= tl)
+            .unwrap_or_default();
+        let t0 = self.starts[k];
+        let dur = if k + 1 < n {
+            self.starts[k + 1] - t0
+        } else {
+            self.lap - t0
+        };
+        let (s, ds, dds) = quintic((tl - t0) / dur);
+        let d = self.points[k + 1] - self.points[k];
+        WorkspaceSample {
+            x: self.points[k] + d * s,
+            xd: d * (ds / dur),
+            xdd: d * (dds / (dur * dur)),
+        }
+    }
+}
+
+/// A circle in the plane spanned by unit vectors `u`, `v` about `center`,
+/// starting at `center + radius·u`; each lap is rest-to-rest.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Circle {
+    center: Vector3<f64>,
+    u: Vector3<f64>,
+    v: Vector3<f64>,
+    radius: f64,
+    period: f64,
+    laps: u32,
+}
+
+impl Circle {
+    /// A circle starting at `start`, with centre `start − radius·u`; `normal` fixes
+    /// the plane (`v = normal × u`).
+    pub fn new(
+        start: Vector3<f64>,
+        u: Vector3<f64>,
+        normal: Vector3<f64>,
+        radius: f64,
+        period: f64,
+        laps: u32,
+    ) -> Result<Self> {
+        check_vec("circle start", &start)?;
+        check_vec("circle axis", &u)?;
+        check_vec("circle normal", &normal)?;
+        check_duration("circle period", period)?;
+        if !(radius.is_finite() && radius > 0.0) {
+            return Err(Error::OutOfRange {
+                what: "circle radius",
+                value: radius,
+                expected: "> 0 m",
+            });
+        }
+        if laps == 0 {
+            return Err(Error::OutOfRange {
+                what: "laps",
+                value: 0.0,
+                expected: ">= 1",
+            });
+        }
+        let u = u.try_normalize(1e-12).ok_or(Error::OutOfRange {
+            what: "circle axis",
+            value: 0.0,
+            expected: "non-zero",
+        })?;
+        let v = normal
+            .cross(&u)
+            .try_normalize(1e-12)
+            .ok_or(Error::OutOfRange {
+                what: "circle normal",
+                value: 0.0,
+                expected: "non-zero and not parallel to the axis",
+            })?;
+        Ok(Self {
+            center: start - u * radius,
+            u,
+            v,
+            radius,
+            period,
+            laps,
+        })
+    }
+}
+
+impl Trajectory for Circle {
+    fn duration(&self) -> f64 {
+        self.period * self.laps as f64
+    }
+
+    fn sample(&self, t: f64) -> WorkspaceSample {
+        let total = self.duration();
+        let t = if t.is_nan() { 0.0 } else { t.clamp(0.0, total) };
+        let tl = if t >= total {
+            self.period
+        } else {
+            t - libm::floor(t / self.period) * self.period
+        };
+        let (s, ds, dds) = quintic(tl / self.period);
+        let tau = core::f64::consts::TAU;
+        let th = tau * s;
+        let thd = tau * ds / self.period;
+        let thdd = tau * dds / (self.period * self.period);
+        let (sn, cs) = libm::sincos(th);
+        let r = self.radius;
+        let radial = self.u * cs + self.v * sn;
+        let tangent = -self.u * sn + self.v * cs;
+        WorkspaceSample {
+            x: self.center + radial * r,
+            xd: tangent * (r * thd),
+            xdd: tangent * (r * thdd) - radial * (r * thd * thd),
+        }
+    }
+}
+
+/// Any of the built-in trajectories (static dispatch for the control loop).
+// No allocator in the core: the waypoints live inline, so the variants differ in size.
+#[allow(clippy::large_enum_variant)]
+#[derive(Clone, Debug, PartialEq)]
+pub enum WorkspaceTrajectory {
+    /// Waypoints, rectangle or line.
+    Polyline(Polyline),
+    /// Circle.
+    Circle(Circle),
+}
+
+impl Trajectory for WorkspaceTrajectory {
+    fn duration(&self) -> f64 {
+        match self {
+            Self::Polyline(p) => p.duration(),
+            Self::Circle(c) => c.duration(),
+        }
+    }
+    fn sample(&self, t: f64) -> WorkspaceSample {
+        match self {
+            Self::Polyline(p) => p.sample(t),
+            Self::Circle(c) => c.sample(t),
+        }
+    }
+}
+
+/// Parse waypoints from CSV text: rows `t,x,y,z` (arrival time [s], position
+/// [m]); `#` comments and a header row are allowed; times strictly increasing,
+/// the first row is the start (its time is the start time).
+#[cfg(feature = "std")]
+pub fn polyline_from_csv(
+    text: &str,
+    laps: u32,
+) -> core::result::Result<Polyline, std::string::String> {
+    use std::format;
+    use std::vec::Vec;
+    let mut pts = Vec::new();
+    let mut times: Vec<f64> = Vec::new();
+    for (ln, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let cols: Vec<&str> = line.split(',').map(|c| c.trim()).collect();
+        if cols.len() != 4 {
+            return Err(format!(
+                "line {}: expected 4 columns t,x,y,z, found {}",
+                ln + 1,
+                cols.len()
+            ));
+        }
+        let nums: core::result::Result<Vec<f64>, _> =
+            cols.iter().map(|c| c.parse::<f64>()).collect();
+        let nums = match nums {
+            Ok(n) => n,
+            Err(_) if pts.is_empty() && times.is_empty() => continue, // header
+            Err(e) => return Err(format!("line {}: {e} in `{line}`", ln + 1)),
+        };
+        if let Some(bad) = nums.iter().find(|x| !x.is_finite()) {
+            return Err(format!("line {}: value {bad} is not finite", ln + 1));
+        }
+        if let Some(&prev) = times.last() {
+            if nums[0] <= prev {
+                return Err(format!(
+                    "line {}: time {} s is not after the previous {} s",
+                    ln + 1,
+                    nums[0],
+                    prev
+                ));
+            }
+        }
+        times.push(nums[0]);
+        pts.push(Vector3::new(nums[1], nums[2], nums[3]));
+    }
+    if pts.len() < 2 {
+        return Err(format!("need at least 2 waypoints, found {}", pts.len()));
+    }
+    let durations: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
+    Polyline::new(&pts, &durations, laps).map_err(|e| format!("{e}"))
+}
