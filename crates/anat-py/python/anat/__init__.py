@@ -1,0 +1,174 @@
+"""Rigid-body dynamics and hierarchical sliding-mode control of the ANAT robot.
+
+The numerical work is done by the Rust crate ``anat-core``; this package is a
+thin layer over its bindings (``anat._anat``)::
+
+    import anat
+    m = anat.Model.anat()                      # the 5-DOF experiment model
+    tau = m.rnea(q, v, a)                      # B a + C v + G
+    ctl = anat.HierarchicalController(m, kp, kd)
+    res = anat.simulate(preset="ideal")        # the paper's experiment
+    res.plot("out/py")                         # Figs. 5-7 (needs matplotlib)
+
+Inputs accept any float sequence or numpy array; outputs are new float64 numpy
+arrays. Bad input raises ``ValueError`` (``anat.UrdfError`` for URDF problems),
+a missing file ``FileNotFoundError``.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any, Iterable, Mapping, Optional, Sequence, Union
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._anat import (
+    MAX_DOF,
+    ComputedTorqueController,
+    Controller,
+    HierarchicalController,
+    Model,
+    PdGravityController,
+    SlotineLiController,
+    UrdfError,
+    __version__,
+    anat_urdf,
+    simulate_raw,
+)
+
+__all__ = [
+    "MAX_DOF",
+    "ComputedTorqueController",
+    "Controller",
+    "HierarchicalController",
+    "Model",
+    "PdGravityController",
+    "SimulationResult",
+    "SlotineLiController",
+    "UrdfError",
+    "__version__",
+    "anat_urdf",
+    "simulate",
+    "simulate_many",
+    "SIMULATE_OPTIONS",
+]
+
+#: Keyword options ``simulate`` accepts besides model/controller/trajectory/preset.
+SIMULATE_OPTIONS = frozenset(
+    {
+        "kp", "kd", "robust_k", "robust_phi", "laps", "q0", "q_rest",
+        "durations", "segment_time", "plant_dt", "control_dt",
+        "counts_per_rev", "counts_per_m", "velocity_cutoff_hz", "coulomb",
+        "saturate", "torque_noise", "mismatch", "seed", "check_plan",
+    }
+)
+
+
+class SimulationResult:
+    """One run of the tracking loop: one row per control period.
+
+    Attributes (numpy float64 arrays, K = number of control periods, n = DOF):
+    ``t`` (K,), ``q``, ``v`` (true joint state), ``q_d``, ``v_d``, ``a_d``
+    (desired, from the IK), ``tau`` (commanded torque), ``sliding`` (S_i), all
+    (K, n); ``x``, ``x_d`` (K, 3): tool position from the true joints and the
+    desired one. ``metrics``: ``ws_rms``, ``ws_max`` [m], ``joint_rms``,
+    ``joint_max``, ``peak_tau``, ``tau_tv`` (per joint), ``ik_max_error``,
+    ``steps``. ``plan``: the pre-run plan check (or None). ``info``: the
+    settings used.
+    """
+
+    t: NDArray[np.float64]
+    q: NDArray[np.float64]
+    v: NDArray[np.float64]
+    q_d: NDArray[np.float64]
+    v_d: NDArray[np.float64]
+    a_d: NDArray[np.float64]
+    tau: NDArray[np.float64]
+    sliding: NDArray[np.float64]
+    x: NDArray[np.float64]
+    x_d: NDArray[np.float64]
+    metrics: dict[str, Any]
+    plan: Optional[dict[str, float]]
+    info: dict[str, Any]
+
+    def __init__(self, raw: Mapping[str, Any]) -> None:
+        for key in ("t", "q", "v", "q_d", "v_d", "a_d", "tau", "sliding", "x", "x_d"):
+            setattr(self, key, raw[key])
+        self.metrics = dict(raw["metrics"])
+        self.plan = None if raw["plan"] is None else dict(raw["plan"])
+        self.info = dict(raw["info"])
+
+    @property
+    def workspace_error(self) -> NDArray[np.float64]:
+        """|x - x_d| per control period [m]."""
+        return np.asarray(np.linalg.norm(self.x - self.x_d, axis=1), dtype=np.float64)
+
+    @property
+    def joint_error(self) -> NDArray[np.float64]:
+        """q_d - q per control period, (K, n)."""
+        return np.asarray(self.q_d - self.q, dtype=np.float64)
+
+    def plot(self, directory: Optional[str] = None, prefix: str = "", dpi: int = 120) -> dict[str, Any]:
+        """Draw the paper-style figures with matplotlib (``pip install anat[plot]``):
+        ``joints`` (Fig. 5, joint tracking), ``joint_errors`` (Fig. 6),
+        ``workspace`` (Fig. 7, tool path and coordinates), ``torques``.
+        Returns ``{name: Figure}``; with ``directory``, also writes
+        ``<directory>/<prefix><name>.png``."""
+        from ._plot import plot_result
+
+        return plot_result(self, directory=directory, prefix=prefix, dpi=dpi)
+
+    def __repr__(self) -> str:
+        m = self.metrics
+        return (
+            f"SimulationResult(controller={self.info['controller']!r}, preset={self.info['preset']!r}, "
+            f"steps={m['steps']}, ws_rms={m['ws_rms']:.3e} m, ws_max={m['ws_max']:.3e} m)"
+        )
+
+
+def simulate(
+    model: Optional[Model] = None,
+    controller: Union[str, Controller] = "hierarchical",
+    trajectory: Union[str, ArrayLike] = "rectangle",
+    preset: str = "realistic",
+    **options: Any,
+) -> SimulationResult:
+    """Run the paper's tracking loop (workspace trajectory -> closed-loop IK ->
+    controller at 1 kHz -> simulated plant, RK4 -> direct kinematics).
+
+    ``model``: the plant (default: ``Model.anat()``). ``controller``: a name
+    (``hierarchical``, ``hierarchical_robust``, ``pd_gravity``,
+    ``computed_torque``, ``slotine_li``; gains from ``kp``/``kd``, default the
+    paper's for a 5-DOF model) or a ``Controller`` object (its law, gains and
+    model; the plant may differ). ``trajectory``: ``"rectangle"`` (the paper's
+    experiment, 5-DOF ANAT) or a (k, 3) array of waypoints [m] joined by
+    rest-to-rest segments (``durations`` per segment or ``segment_time``, 2 s
+    default). ``preset``: ``"ideal"`` (the plant is the model, exact sensing)
+    or ``"realistic"`` (encoders, filtered velocity, Coulomb friction,
+    saturation, torque noise).
+
+    Options override the preset: ``plant_dt``, ``control_dt`` [s];
+    ``counts_per_rev``, ``counts_per_m``, ``velocity_cutoff_hz`` (0 = exact);
+    ``coulomb``, ``saturate`` (bool); ``torque_noise`` [N m]; ``mismatch``
+    (plant inertia = (1 + mismatch) x model); ``seed``; ``laps``; ``q0``,
+    ``q_rest`` (start and IK rest posture); ``check_plan`` (reject an
+    unreachable or too fast trajectory before running, default True).
+
+    Releases the GIL: several runs proceed in parallel threads.
+    """
+    unknown = sorted(set(options) - SIMULATE_OPTIONS)
+    if unknown:
+        raise ValueError(f"unknown option(s) {unknown} (known: {sorted(SIMULATE_OPTIONS)})")
+    raw = simulate_raw(model, controller, trajectory, preset, **options)
+    return SimulationResult(raw)
+
+
+def simulate_many(
+    runs: Iterable[Mapping[str, Any]], max_workers: Optional[int] = None
+) -> list[SimulationResult]:
+    """Run ``simulate(**kwargs)`` for each mapping in ``runs`` on a thread pool
+    (the runs release the GIL, so they use several cores); results in order."""
+    jobs: Sequence[Mapping[str, Any]] = list(runs)
+    with ThreadPoolExecutor(max_workers=max_workers) as pool:
+        return list(pool.map(lambda kw: simulate(**kw), jobs))

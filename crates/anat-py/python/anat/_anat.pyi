@@ -1,0 +1,157 @@
+# Type stubs of the compiled extension (crates/anat-py/src). Checked against
+# the runtime with `python -m mypy.stubtest anat` (tests/test_stubs.py).
+import os
+from typing import Any, Final, Mapping, Optional, Sequence, Union, final
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from typing_extensions import disjoint_base
+
+__all__ = [
+    "ComputedTorqueController",
+    "Controller",
+    "HierarchicalController",
+    "MAX_DOF",
+    "Model",
+    "PdGravityController",
+    "SlotineLiController",
+    "UrdfError",
+    "__version__",
+    "anat_urdf",
+    "simulate_raw",
+]
+
+__version__: Final[str]
+MAX_DOF: Final[int]
+
+_F64 = NDArray[np.float64]
+_Vec = Union[Sequence[float], ArrayLike]
+
+class UrdfError(ValueError):
+    """A URDF problem (parse error or invalid content); the message is the core's."""
+
+@final
+class Model:
+    """A rigid-body tree with 1 to 12 one-DOF joints, loaded from URDF."""
+
+    @staticmethod
+    def from_urdf(
+        path: Union[str, os.PathLike[str]],
+        tip: Optional[str] = None,
+        locked: Optional[Mapping[str, float]] = None,
+        gravity: Optional[_Vec] = None,
+        armature: Optional[Mapping[str, float]] = None,
+    ) -> Model: ...
+    @staticmethod
+    def from_urdf_string(
+        text: str,
+        tip: Optional[str] = None,
+        locked: Optional[Mapping[str, float]] = None,
+        gravity: Optional[_Vec] = None,
+        armature: Optional[Mapping[str, float]] = None,
+    ) -> Model: ...
+    @staticmethod
+    def anat(q6: float = 0.0, q7: float = 0.0) -> Model: ...
+    @property
+    def dof(self) -> int: ...
+    @property
+    def joint_names(self) -> list[str]: ...
+    @property
+    def name(self) -> str: ...
+    @property
+    def tip(self) -> str: ...
+    @property
+    def gravity(self) -> _F64: ...
+    @property
+    def damping(self) -> _F64: ...
+    @property
+    def armature(self) -> _F64: ...
+    @property
+    def coulomb(self) -> _F64: ...
+    @property
+    def position_limits(self) -> _F64: ...
+    @property
+    def velocity_limits(self) -> _F64: ...
+    @property
+    def effort_limits(self) -> _F64: ...
+    @property
+    def total_mass(self) -> float: ...
+    def with_gravity(self, gravity: _Vec) -> Model: ...
+    def rnea(self, q: _Vec, v: _Vec, a: _Vec) -> _F64: ...
+    def modified_rnea(self, q: _Vec, qd: _Vec, w: _Vec, a: _Vec) -> _F64: ...
+    def mass_matrix(self, q: _Vec) -> _F64: ...
+    def coriolis_matrix(self, q: _Vec, v: _Vec) -> _F64: ...
+    def gravity_torque(self, q: _Vec) -> _F64: ...
+    def forward_dynamics(self, q: _Vec, v: _Vec, tau: _Vec) -> _F64: ...
+    def tip_pose(self, q: _Vec) -> _F64: ...
+    def tip_position(self, q: _Vec) -> _F64: ...
+    def jacobian(self, q: _Vec) -> _F64: ...
+    def __copy__(self) -> Model: ...
+    def __deepcopy__(self, memo: Any) -> Model: ...
+
+@disjoint_base
+class Controller:
+    """Base class of the joint-space controllers."""
+
+    @property
+    def name(self) -> str: ...
+    @property
+    def dof(self) -> int: ...
+    @property
+    def kp(self) -> _F64: ...
+    @property
+    def kd(self) -> _F64: ...
+    def torque(self, q: _Vec, v: _Vec, q_d: _Vec, v_d: _Vec, a_d: _Vec) -> _F64: ...
+    def update(self, q: _Vec, v: _Vec, q_d: _Vec, v_d: _Vec, a_d: _Vec) -> dict[str, _F64]: ...
+
+@final
+class HierarchicalController(Controller):
+    def __new__(
+        cls,
+        model: Model,
+        kp: _Vec,
+        kd: _Vec,
+        robust_k: Optional[_Vec] = None,
+        robust_phi: Optional[_Vec] = None,
+    ) -> HierarchicalController: ...
+
+@final
+class PdGravityController(Controller):
+    def __new__(cls, model: Model, kp: _Vec, kd: _Vec) -> PdGravityController: ...
+
+@final
+class ComputedTorqueController(Controller):
+    def __new__(cls, model: Model, kp: _Vec, kd: _Vec) -> ComputedTorqueController: ...
+
+@final
+class SlotineLiController(Controller):
+    def __new__(cls, model: Model, kp: _Vec, kd: _Vec) -> SlotineLiController: ...
+
+def anat_urdf() -> str: ...
+def simulate_raw(
+    model: Optional[Model] = None,
+    controller: Union[str, Controller, None] = None,
+    trajectory: Union[str, ArrayLike, None] = None,
+    preset: str = "realistic",
+    *,
+    kp: Optional[_Vec] = None,
+    kd: Optional[_Vec] = None,
+    robust_k: Optional[_Vec] = None,
+    robust_phi: Optional[_Vec] = None,
+    laps: int = 1,
+    q0: Optional[_Vec] = None,
+    q_rest: Optional[_Vec] = None,
+    durations: Optional[_Vec] = None,
+    segment_time: Optional[float] = None,
+    plant_dt: Optional[float] = None,
+    control_dt: Optional[float] = None,
+    counts_per_rev: Optional[float] = None,
+    counts_per_m: Optional[float] = None,
+    velocity_cutoff_hz: Optional[float] = None,
+    coulomb: Optional[bool] = None,
+    saturate: Optional[bool] = None,
+    torque_noise: Optional[float] = None,
+    mismatch: Optional[float] = None,
+    seed: Optional[int] = None,
+    check_plan: bool = True,
+) -> dict[str, Any]: ...

@@ -1,0 +1,29 @@
+//! Python bindings of `anat-core` (PyO3 + rust-numpy): the compiled part of the
+//! `anat` package, imported as `anat._anat`. Every function is a thin wrapper
+//! over the core: convert and check the arguments, call, copy the result into a
+//! new numpy array. Long calls release the GIL.
+
+mod control;
+mod convert;
+#[macro_use]
+mod model;
+mod sim;
+
+use pyo3::prelude::*;
+
+/// The compiled core of the `anat` package.
+#[pymodule]
+fn _anat(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("UrdfError", m.py().get_type::<convert::UrdfError>())?;
+    m.add("MAX_DOF", anat_core::MAX_DOF)?;
+    m.add_class::<model::PyModel>()?;
+    m.add_class::<control::PyController>()?;
+    m.add_class::<control::PyHierarchical>()?;
+    m.add_class::<control::PyPdGravity>()?;
+    m.add_class::<control::PyComputedTorque>()?;
+    m.add_class::<control::PySlotineLi>()?;
+    m.add_function(wrap_pyfunction!(model::anat_urdf, m)?)?;
+    m.add_function(wrap_pyfunction!(sim::simulate_raw, m)?)?;
+    Ok(())
+}

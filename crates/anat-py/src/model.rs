@@ -1,0 +1,514 @@
+//! `anat.Model`: a rigid-body model whose DOF (1 to 12) is known only at run
+//! time, dispatched onto the core's const-generic `Model<N>`.
+
+use crate::convert::{array1, array2, check_finite, core_err, floats_n, urdf_err, vector};
+use anat_core::{robots, Data, Model, UrdfModel, UrdfOptions};
+use numpy::{PyArray1, PyArray2};
+use pyo3::exceptions::{
+    PyFileNotFoundError, PyIsADirectoryError, PyOSError, PyPermissionError, PyTypeError,
+    PyValueError,
+};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::path::PathBuf;
+
+/// A model and its scratch buffers, for one compile-time DOF.
+pub struct Slot<const N: usize> {
+    pub model: Model<N>,
+    pub data: Data<N>,
+}
+
+impl<const N: usize> Slot<N> {
+    pub fn new(model: Model<N>) -> Box<Self> {
+        let data = Data::new(&model);
+        Box::new(Self { model, data })
+    }
+}
+
+impl<const N: usize> Clone for Slot<N> {
+    /// The same model with fresh scratch buffers.
+    fn clone(&self) -> Self {
+        Self {
+            model: self.model.clone(),
+            data: Data::new(&self.model),
+        }
+    }
+}
+
+macro_rules! any_model {
+    ($($V:ident = $n:literal),* $(,)?) => {
+        /// A model of any supported DOF.
+        #[derive(Clone)]
+        pub enum AnyModel { $($V(Box<Slot<$n>>)),* }
+        $(
+            impl From<Box<Slot<$n>>> for AnyModel {
+                fn from(s: Box<Slot<$n>>) -> Self { AnyModel::$V(s) }
+            }
+        )*
+    };
+}
+
+any_model!(
+    D1 = 1,
+    D2 = 2,
+    D3 = 3,
+    D4 = 4,
+    D5 = 5,
+    D6 = 6,
+    D7 = 7,
+    D8 = 8,
+    D9 = 9,
+    D10 = 10,
+    D11 = 11,
+    D12 = 12
+);
+
+/// `dispatch!(any, slot, N => body)`: run `body` with `slot` bound to the
+/// `Box<Slot<N>>` of the variant and `N` a `const usize`.
+#[macro_export]
+macro_rules! dispatch {
+    ($any:expr, $s:ident, $N:ident => $body:expr) => {{
+        use $crate::model::AnyModel as A;
+        match $any {
+            A::D1($s) => {
+                #[allow(dead_code)]
+                const $N: usize = 1;
+                $body
+            }
+            A::D2($s) => {
+                #[allow(dead_code)]
+                const $N: usize = 2;
+                $body
+            }
+            A::D3($s) => {
+                #[allow(dead_code)]
+                const $N: usize = 3;
+                $body
+            }
+            A::D4($s) => {
+                #[allow(dead_code)]
+                const $N: usize = 4;
+                $body
+            }
+            A::D5($s) => {
+                #[allow(dead_code)]
+                const $N: usize = 5;
+                $body
+            }
+            A::D6($s) => {
+                #[allow(dead_code)]
+                const $N: usize = 6;
+                $body
+            }
+            A::D7($s) => {
+                #[allow(dead_code)]
+                const $N: usize = 7;
+                $body
+            }
+            A::D8($s) => {
+                #[allow(dead_code)]
+                const $N: usize = 8;
+                $body
+            }
+            A::D9($s) => {
+                #[allow(dead_code)]
+                const $N: usize = 9;
+                $body
+            }
+            A::D10($s) => {
+                #[allow(dead_code)]
+                const $N: usize = 10;
+                $body
+            }
+            A::D11($s) => {
+                #[allow(dead_code)]
+                const $N: usize = 11;
+                $body
+            }
+            A::D12($s) => {
+                #[allow(dead_code)]
+                const $N: usize = 12;
+                $body
+            }
+        }
+    }};
+}
+
+impl AnyModel {
+    /// Build from a parsed URDF.
+    pub fn from_urdf(urdf: &UrdfModel) -> PyResult<Self> {
+        let n = urdf.dof();
+        let built: Option<PyResult<AnyModel>> = anat_core::with_dof!(n, N => urdf
+            .build::<N>()
+            .map(|m| AnyModel::from(Slot::new(m)))
+            .map_err(core_err));
+        built.unwrap_or_else(|| {
+            Err(crate::convert::UrdfError::new_err(format!(
+                "{}: {n} active joints; supported: 1 to {}",
+                urdf.file,
+                anat_core::MAX_DOF
+            )))
+        })
+    }
+
+    /// Number of active joints.
+    pub fn dof(&self) -> usize {
+        dispatch!(self, s, N => { let _ = s; N })
+    }
+}
+
+fn io_err(path: &std::path::Path, e: std::io::Error) -> PyErr {
+    let p = path.display().to_string();
+    let errno = e.raw_os_error().unwrap_or(0);
+    let msg = e.to_string();
+    match e.kind() {
+        std::io::ErrorKind::NotFound => PyFileNotFoundError::new_err((errno, msg, p)),
+        std::io::ErrorKind::PermissionDenied => PyPermissionError::new_err((errno, msg, p)),
+        std::io::ErrorKind::IsADirectory => PyIsADirectoryError::new_err((errno, msg, p)),
+        _ => PyOSError::new_err((errno, msg, p)),
+    }
+}
+
+/// `{name: value}` as `(name, value)` pairs in order, every value finite.
+fn name_values(what: &str, d: Option<&Bound<'_, PyDict>>) -> PyResult<Vec<(String, f64)>> {
+    let mut out = Vec::new();
+    if let Some(d) = d {
+        for (k, v) in d.iter() {
+            let name: String = k.extract().map_err(|_| {
+                PyTypeError::new_err(format!("`{what}` keys must be joint names (str)"))
+            })?;
+            let x: f64 = v
+                .extract()
+                .map_err(|_| PyTypeError::new_err(format!("`{what}`['{name}'] must be a float")))?;
+            if !x.is_finite() {
+                return Err(PyValueError::new_err(format!(
+                    "`{what}`['{name}'] is not finite ({x})"
+                )));
+            }
+            out.push((name, x));
+        }
+    }
+    Ok(out)
+}
+
+fn options(
+    tip: Option<String>,
+    locked: Option<&Bound<'_, PyDict>>,
+    gravity: Option<&Bound<'_, PyAny>>,
+    armature: Option<&Bound<'_, PyDict>>,
+) -> PyResult<UrdfOptions> {
+    let mut o = UrdfOptions {
+        tip,
+        locked: name_values("locked", locked)?,
+        armature: name_values("armature", armature)?,
+        ..UrdfOptions::default()
+    };
+    if let Some(g) = gravity {
+        let g = floats_n(g, "gravity", 3)?;
+        o.gravity = [g[0], g[1], g[2]];
+    }
+    Ok(o)
+}
+
+/// A rigid-body tree with 1 to 12 one-DOF joints, loaded from URDF.
+///
+/// Joint angles are one number per joint; inputs accept any float sequence or
+/// numpy array; outputs are new float64 arrays.
+#[pyclass(module = "anat._anat", name = "Model")]
+#[derive(Clone)]
+pub struct PyModel {
+    pub inner: AnyModel,
+}
+
+#[pymethods]
+impl PyModel {
+    /// Load a URDF file. `tip`: link name (default: the single leaf);
+    /// `locked`: {joint_name: position}; `gravity`: 3 floats [m/s²];
+    /// `armature`: {joint_name: reflected rotor inertia} (URDF has no field for it).
+    #[staticmethod]
+    #[pyo3(signature = (path, tip=None, locked=None, gravity=None, armature=None))]
+    fn from_urdf(
+        path: PathBuf,
+        tip: Option<String>,
+        locked: Option<&Bound<'_, PyDict>>,
+        gravity: Option<&Bound<'_, PyAny>>,
+        armature: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        let opts = options(tip, locked, gravity, armature)?;
+        let text = std::fs::read_to_string(&path).map_err(|e| io_err(&path, e))?;
+        let urdf = UrdfModel::from_str_labeled(&text, &path.display().to_string(), &opts)
+            .map_err(urdf_err)?;
+        Ok(Self {
+            inner: AnyModel::from_urdf(&urdf)?,
+        })
+    }
+
+    /// Parse URDF text (same options as `from_urdf`).
+    #[staticmethod]
+    #[pyo3(signature = (text, tip=None, locked=None, gravity=None, armature=None))]
+    fn from_urdf_string(
+        text: &str,
+        tip: Option<String>,
+        locked: Option<&Bound<'_, PyDict>>,
+        gravity: Option<&Bound<'_, PyAny>>,
+        armature: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        let opts = options(tip, locked, gravity, armature)?;
+        let urdf = UrdfModel::from_str_labeled(text, "<string>", &opts).map_err(urdf_err)?;
+        Ok(Self {
+            inner: AnyModel::from_urdf(&urdf)?,
+        })
+    }
+
+    /// The embedded 5-DOF experiment model: the ANAT with joints 6 and 7
+    /// locked at `q6`, `q7` [rad], and the drives' armature.
+    #[staticmethod]
+    #[pyo3(signature = (q6=0.0, q7=0.0))]
+    fn anat(q6: f64, q7: f64) -> PyResult<Self> {
+        check_finite("q6", &[q6])?;
+        check_finite("q7", &[q7])?;
+        let m = Model::<5>::anat_locked(q6, q7).map_err(core_err)?;
+        Ok(Self {
+            inner: AnyModel::from(Slot::new(m)),
+        })
+    }
+
+    /// Number of active joints.
+    #[getter]
+    fn dof(&self) -> usize {
+        self.inner.dof()
+    }
+
+    /// Active joint names, in model order.
+    #[getter]
+    fn joint_names(&self) -> Vec<String> {
+        dispatch!(&self.inner, s, N => s.model.joint_names().iter().map(|n| n.to_string()).collect())
+    }
+
+    /// Robot name from the URDF.
+    #[getter]
+    fn name(&self) -> String {
+        dispatch!(&self.inner, s, N => s.model.robot_name().to_string())
+    }
+
+    /// Tip link name.
+    #[getter]
+    fn tip(&self) -> String {
+        dispatch!(&self.inner, s, N => s.model.tip().name.to_string())
+    }
+
+    /// Gravity in the base frame [m/s²].
+    #[getter]
+    fn gravity<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        dispatch!(&self.inner, s, N => array1(py, s.model.gravity().as_slice()))
+    }
+
+    /// Viscous friction coefficients F (URDF `<dynamics damping>`).
+    #[getter]
+    fn damping<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        dispatch!(&self.inner, s, N => array1(py, s.model.damping().as_slice()))
+    }
+
+    /// Reflected rotor inertia per joint (added to the mass matrix diagonal).
+    #[getter]
+    fn armature<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        dispatch!(&self.inner, s, N => array1(py, s.model.armature().as_slice()))
+    }
+
+    /// Coulomb friction levels (URDF `<dynamics friction>`).
+    #[getter]
+    fn coulomb<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        dispatch!(&self.inner, s, N => array1(py, s.model.coulomb().as_slice()))
+    }
+
+    /// Position limits, shape (2, dof): lower row, upper row (±inf when unbounded).
+    #[getter]
+    fn position_limits<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        dispatch!(&self.inner, s, N => {
+            let l = s.model.limits();
+            let mut flat: Vec<f64> = l.iter().map(|x| x.lower).collect();
+            flat.extend(l.iter().map(|x| x.upper));
+            crate::convert::array2_rows(py, 2, N, flat)
+        })
+    }
+
+    /// Velocity limits (inf when unknown).
+    #[getter]
+    fn velocity_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        dispatch!(&self.inner, s, N => {
+            let v: Vec<f64> = s.model.limits().iter().map(|x| x.velocity).collect();
+            array1(py, &v)
+        })
+    }
+
+    /// Effort limits (inf when unknown).
+    #[getter]
+    fn effort_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        dispatch!(&self.inner, s, N => {
+            let v: Vec<f64> = s.model.limits().iter().map(|x| x.effort).collect();
+            array1(py, &v)
+        })
+    }
+
+    /// Total mass of the moving bodies [kg].
+    #[getter]
+    fn total_mass(&self) -> f64 {
+        dispatch!(&self.inner, s, N => s.model.total_mass())
+    }
+
+    /// A copy with another gravity vector.
+    fn with_gravity(&self, gravity: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let g = floats_n(gravity, "gravity", 3)?;
+        let inner = dispatch!(&self.inner, s, N => AnyModel::from(Slot::new(
+            s.model.with_gravity([g[0], g[1], g[2]]).map_err(core_err)?)));
+        Ok(Self { inner })
+    }
+
+    /// Inverse dynamics `B(q) a + C(q, v) v + G(q)` (no friction).
+    fn rnea<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        v: &Bound<'py, PyAny>,
+        a: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        dispatch!(&mut self.inner, s, N => {
+            let (q, v, a) = (vector::<N>(q, "q")?, vector::<N>(v, "v")?, vector::<N>(a, "a")?);
+            Ok(array1(py, anat_core::rnea(&s.model, &mut s.data, &q, &v, &a).as_slice()))
+        })
+    }
+
+    /// The modified recursion `B(q) a + C(q, qd) w + G(q)` (Christoffel-consistent C).
+    fn modified_rnea<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        w: &Bound<'py, PyAny>,
+        a: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        dispatch!(&mut self.inner, s, N => {
+            let (q, qd) = (vector::<N>(q, "q")?, vector::<N>(qd, "qd")?);
+            let (w, a) = (vector::<N>(w, "w")?, vector::<N>(a, "a")?);
+            Ok(array1(py, anat_core::modified_rnea(&s.model, &mut s.data, &q, &qd, &w, &a).as_slice()))
+        })
+    }
+
+    /// Joint-space mass matrix `B(q)`, shape (dof, dof).
+    fn mass_matrix<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        dispatch!(&mut self.inner, s, N => {
+            let q = vector::<N>(q, "q")?;
+            Ok(array2(py, anat_core::crba(&s.model, &mut s.data, &q)))
+        })
+    }
+
+    /// Christoffel-consistent Coriolis matrix `C(q, v)`, shape (dof, dof).
+    fn coriolis_matrix<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        v: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        dispatch!(&mut self.inner, s, N => {
+            let (q, v) = (vector::<N>(q, "q")?, vector::<N>(v, "v")?);
+            Ok(array2(py, anat_core::coriolis_matrix(&s.model, &mut s.data, &q, &v)))
+        })
+    }
+
+    /// Generalized gravity `G(q)`.
+    fn gravity_torque<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        dispatch!(&mut self.inner, s, N => {
+            let q = vector::<N>(q, "q")?;
+            Ok(array1(py, anat_core::gravity_torque(&s.model, &mut s.data, &q).as_slice()))
+        })
+    }
+
+    /// Forward dynamics of the rigid body (no friction): `q̈` with `rnea(q, v, q̈) = tau`.
+    fn forward_dynamics<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        v: &Bound<'py, PyAny>,
+        tau: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        dispatch!(&mut self.inner, s, N => {
+            let (q, v, tau) = (vector::<N>(q, "q")?, vector::<N>(v, "v")?, vector::<N>(tau, "tau")?);
+            let ddq = anat_core::aba(&s.model, &mut s.data, &q, &v, &tau);
+            if ddq.iter().any(|x| !x.is_finite()) {
+                return Err(PyValueError::new_err(
+                    "forward dynamics: the mass matrix is singular at this configuration (a joint carries no inertia)",
+                ));
+            }
+            Ok(array1(py, ddq.as_slice()))
+        })
+    }
+
+    /// Pose of the tip in the base frame, 4×4 homogeneous matrix.
+    fn tip_pose<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        dispatch!(&mut self.inner, s, N => {
+            let q = vector::<N>(q, "q")?;
+            Ok(array2(py, &anat_core::tip_pose(&s.model, &mut s.data, &q)))
+        })
+    }
+
+    /// Tip position in the base frame [m].
+    fn tip_position<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        dispatch!(&mut self.inner, s, N => {
+            let q = vector::<N>(q, "q")?;
+            Ok(array1(py, anat_core::tip_position(&s.model, &mut s.data, &q).as_slice()))
+        })
+    }
+
+    /// Tip Jacobian, shape (6, dof): `[linear; angular]` rows, base axes, at the
+    /// tip origin (Pinocchio's LOCAL_WORLD_ALIGNED).
+    fn jacobian<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        dispatch!(&mut self.inner, s, N => {
+            let q = vector::<N>(q, "q")?;
+            Ok(array2(py, anat_core::jacobian(&s.model, &mut s.data, &q)))
+        })
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "anat.Model(name={:?}, dof={}, tip={:?}, joints={:?})",
+            self.name(),
+            self.dof(),
+            self.tip(),
+            self.joint_names()
+        )
+    }
+
+    fn __copy__(&self) -> Self {
+        self.clone()
+    }
+
+    fn __deepcopy__(&self, _memo: &Bound<'_, PyAny>) -> Self {
+        self.clone()
+    }
+}
+
+/// The embedded ANAT URDF text (all 7 joints).
+#[pyfunction]
+pub fn anat_urdf() -> &'static str {
+    robots::ANAT_URDF
+}

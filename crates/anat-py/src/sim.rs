@@ -1,0 +1,511 @@
+//! `anat.simulate`: the paper's tracking loop (workspace trajectory → IK →
+//! controller → simulated plant → direct kinematics), run by the core's
+//! `experiment::Runner` with the GIL released.
+
+use crate::control::{Kind, PyController, Spec};
+use crate::convert::{array1, array2_rows, core_err, floats_n};
+use crate::model::{AnyModel, PyModel, Slot};
+use anat_core::experiment::{
+    anat_rectangle, anat_rest, solve_position, validate_plan, PlanSummary, Runner,
+};
+use anat_core::{Error, Ik, IkConfig, Model, Polyline, Record, SimConfig, Simulator};
+use nalgebra::{SVector, Vector3};
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyString};
+
+/// The workspace trajectory, as given.
+#[derive(Clone, Debug)]
+enum TrajSpec {
+    /// The paper's experiment rectangle (5-DOF ANAT), `laps` times.
+    Rectangle,
+    /// Rest-to-rest straight segments through waypoints.
+    Waypoints {
+        points: Vec<[f64; 3]>,
+        durations: Vec<f64>,
+    },
+}
+
+/// Everything a run needs, owned (so it can leave the GIL).
+struct Job {
+    plant: AnyModel,
+    ctl_model: AnyModel,
+    spec: Spec,
+    traj: TrajSpec,
+    laps: u32,
+    cfg: SimConfig,
+    q0: Option<Vec<f64>>,
+    q_rest: Option<Vec<f64>>,
+    check_plan: bool,
+}
+
+/// A finished run, flattened row-major.
+struct Output {
+    n: usize,
+    steps: usize,
+    t: Vec<f64>,
+    cols: [Vec<f64>; 7], // q v q_d v_d a_d tau sliding
+    x: Vec<f64>,
+    x_d: Vec<f64>,
+    metrics: Metrics,
+    plan: Option<PlanSummary>,
+    controller: &'static str,
+    q0: Vec<f64>,
+}
+
+/// `anat_core::Metrics` without its DOF.
+struct Metrics {
+    steps: usize,
+    ws_rms: f64,
+    ws_max: f64,
+    ik_max_error: f64,
+    /// joint_rms, joint_max, peak_tau, tau_tv.
+    per_joint: [Vec<f64>; 4],
+}
+
+const PER_JOINT: [&str; 4] = ["joint_rms", "joint_max", "peak_tau", "tau_tv"];
+
+const COLS: [&str; 7] = ["q", "v", "q_d", "v_d", "a_d", "tau", "sliding"];
+
+fn run<const N: usize>(plant: &Model<N>, ctl_model: &Model<N>, job: &Job) -> Result<Output, Error> {
+    let sv = |v: &Vec<f64>| SVector::<f64, N>::from_column_slice(v);
+    // Start posture: given, else the ANAT rest posture, else the IK's solution
+    // for the first waypoint from q_rest (or zero).
+    let rest_default: SVector<f64, N> = if N == 5 {
+        SVector::from_column_slice(anat_rest().as_slice())
+    } else {
+        SVector::zeros()
+    };
+    let traj = match &job.traj {
+        TrajSpec::Rectangle => {
+            if N != 5 {
+                return Err(Error::OutOfRange {
+                    what: "trajectory",
+                    value: N as f64,
+                    expected: "'rectangle' is the ANAT experiment (a 5-DOF model); give waypoints for other models",
+                });
+            }
+            // N == 5 here: rebuild the plant as a Model<5> for the core helper.
+            let m5 = as_dof5(plant)?;
+            anat_rectangle(&m5, job.laps)?
+        }
+        TrajSpec::Waypoints { points, durations } => {
+            let pts: Vec<Vector3<f64>> = points.iter().map(|p| Vector3::from(*p)).collect();
+            Polyline::new(&pts, durations, job.laps)?
+        }
+    };
+    let q_rest = job.q_rest.as_ref().map(sv).unwrap_or(rest_default);
+    let q0 = match (&job.q0, &job.traj) {
+        (Some(q), _) => sv(q),
+        (None, TrajSpec::Rectangle) => q_rest,
+        (None, TrajSpec::Waypoints { points, .. }) => {
+            solve_position(plant, &Vector3::from(points[0]), q_rest, 1e-9)?
+        }
+    };
+    let cfg = job.cfg;
+    let ik_cfg = IkConfig::new(q_rest);
+    let plan = if job.check_plan {
+        Some(validate_plan(plant, &traj, ik_cfg, q0, cfg.control_dt)?)
+    } else {
+        None
+    };
+    let mut ctl = job.spec.build::<N>(ctl_model)?;
+    let mut sim = Simulator::new(plant, cfg, q0)?;
+    let mut ik = Ik::new(plant, q0, ik_cfg)?;
+    let mut runner = Runner::new(plant, cfg.control_dt);
+    let steps = runner.steps_for(&traj);
+    let mut recs: Vec<Record<N>> = Vec::with_capacity(steps);
+    let metrics = runner.run(plant, ctl.as_mut(), &mut sim, &mut ik, &traj, |r| {
+        recs.push(*r);
+        true
+    })?;
+    let k = recs.len();
+    let mut cols: [Vec<f64>; 7] = Default::default();
+    for c in cols.iter_mut() {
+        c.reserve(k * N);
+    }
+    let (mut x, mut x_d, mut t) = (
+        Vec::with_capacity(3 * k),
+        Vec::with_capacity(3 * k),
+        Vec::with_capacity(k),
+    );
+    for r in &recs {
+        t.push(r.t);
+        for (c, v) in cols
+            .iter_mut()
+            .zip([&r.q, &r.v, &r.q_d, &r.v_d, &r.a_d, &r.tau, &r.sliding])
+        {
+            c.extend_from_slice(v.as_slice());
+        }
+        x.extend_from_slice(r.x.as_slice());
+        x_d.extend_from_slice(r.x_d.as_slice());
+    }
+    let m = Metrics {
+        steps: metrics.steps,
+        ws_rms: metrics.ws_rms,
+        ws_max: metrics.ws_max,
+        ik_max_error: metrics.ik_max_error,
+        per_joint: [
+            metrics.joint_rms,
+            metrics.joint_max,
+            metrics.peak_tau,
+            metrics.tau_tv,
+        ]
+        .map(|v| v.as_slice().to_vec()),
+    };
+    Ok(Output {
+        n: N,
+        steps: k,
+        t,
+        cols,
+        x,
+        x_d,
+        metrics: m,
+        plan,
+        controller: ctl.name(),
+        q0: q0.as_slice().to_vec(),
+    })
+}
+
+/// A `Model<N>` known to have N == 5, as a `Model<5>` (through the URDF-free
+/// body description would need private fields; a clone through `AnyModel`
+/// dispatch is simpler).
+fn as_dof5<const N: usize>(m: &Model<N>) -> Result<Model<5>, Error> {
+    let any: &dyn std::any::Any = m;
+    any.downcast_ref::<Model<5>>()
+        .cloned()
+        .ok_or(Error::DofMismatch {
+            expected: 5,
+            got: N,
+        })
+}
+
+fn run_job(job: &Job) -> Result<Output, Error> {
+    crate::dispatch!(&job.plant, s, N => {
+        let ctl_model = as_same::<N>(&job.ctl_model)
+            .ok_or(Error::DofMismatch { expected: N, got: job.ctl_model.dof() })?;
+        run::<N>(&s.model, ctl_model, job)
+    })
+}
+
+fn as_same<const N: usize>(m: &AnyModel) -> Option<&Model<N>> {
+    crate::dispatch!(m, s, M => {
+        let any: &dyn std::any::Any = &s.model;
+        let _ = M;
+        any.downcast_ref::<Model<N>>()
+    })
+}
+
+fn opt_pos(name: &str, v: Option<f64>) -> PyResult<Option<f64>> {
+    match v {
+        Some(x) if !x.is_finite() || x < 0.0 => Err(PyValueError::new_err(format!(
+            "`{name}` = {x} must be finite and >= 0 (0 disables it)"
+        ))),
+        other => Ok(other),
+    }
+}
+
+/// Run the tracking experiment and return its records (numpy arrays, one row
+/// per control period) and metrics as a dict; `anat.simulate` wraps it in a
+/// `SimulationResult`. Releases the GIL while it runs.
+#[pyfunction]
+#[pyo3(signature = (
+    model=None, controller=None, trajectory=None, preset="realistic", *,
+    kp=None, kd=None, robust_k=None, robust_phi=None, laps=1, q0=None, q_rest=None,
+    durations=None, segment_time=None, plant_dt=None, control_dt=None,
+    counts_per_rev=None, counts_per_m=None, velocity_cutoff_hz=None, coulomb=None,
+    saturate=None, torque_noise=None, mismatch=None, seed=None, check_plan=true
+))]
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_raw<'py>(
+    py: Python<'py>,
+    model: Option<PyRef<'py, PyModel>>,
+    controller: Option<&Bound<'py, PyAny>>,
+    trajectory: Option<&Bound<'py, PyAny>>,
+    preset: &str,
+    kp: Option<&Bound<'py, PyAny>>,
+    kd: Option<&Bound<'py, PyAny>>,
+    robust_k: Option<&Bound<'py, PyAny>>,
+    robust_phi: Option<&Bound<'py, PyAny>>,
+    laps: i64,
+    q0: Option<&Bound<'py, PyAny>>,
+    q_rest: Option<&Bound<'py, PyAny>>,
+    durations: Option<&Bound<'py, PyAny>>,
+    segment_time: Option<f64>,
+    plant_dt: Option<f64>,
+    control_dt: Option<f64>,
+    counts_per_rev: Option<f64>,
+    counts_per_m: Option<f64>,
+    velocity_cutoff_hz: Option<f64>,
+    coulomb: Option<bool>,
+    saturate: Option<bool>,
+    torque_noise: Option<f64>,
+    mismatch: Option<f64>,
+    seed: Option<u64>,
+    check_plan: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    // The plant.
+    let plant = match &model {
+        Some(m) => m.inner.clone(),
+        None => AnyModel::from(Slot::new(Model::<5>::anat())),
+    };
+    let n = plant.dof();
+    // The controller: a name (gains from kp/kd, or the paper's for the 5-DOF
+    // ANAT) or a Controller object (its law, gains and model).
+    let (spec, ctl_model) = match controller {
+        Some(c) if c.is_instance_of::<PyController>() => {
+            if kp.is_some() || kd.is_some() || robust_k.is_some() || robust_phi.is_some() {
+                return Err(PyValueError::new_err(
+                    "`kp`, `kd`, `robust_k`, `robust_phi` come from the controller object; do not pass them too",
+                ));
+            }
+            let c = c.cast::<PyController>()?.borrow();
+            if c.model.dof() != n {
+                return Err(PyValueError::new_err(format!(
+                    "`controller` is for a {}-DOF model, the plant has {n} joints",
+                    c.model.dof()
+                )));
+            }
+            (c.spec.clone(), c.model.clone())
+        }
+        other => {
+            let name = match other {
+                None => "hierarchical".to_string(),
+                Some(s) => s.extract::<String>().map_err(|_| {
+                    PyTypeError::new_err("`controller` must be a name (str) or an anat.Controller")
+                })?,
+            };
+            let (kind, robust_name) = match name.as_str() {
+                "hierarchical_robust" => (Kind::Hierarchical, true),
+                s => (
+                    Kind::parse(s).map_err(|_| {
+                        PyValueError::new_err(format!(
+                            "unknown controller '{name}' (known: {}, hierarchical_robust)",
+                            Kind::NAMES
+                        ))
+                    })?,
+                    false,
+                ),
+            };
+            let (kp, kd) = match (kp, kd) {
+                (Some(p), Some(d)) => (floats_n(p, "kp", n)?, floats_n(d, "kd", n)?),
+                (None, None) if n == 5 => {
+                    let g = if kind == Kind::ComputedTorque {
+                        // Critically damped at 20 rad/s: accelerations per error.
+                        (vec![400.0; 5], vec![40.0; 5])
+                    } else {
+                        let g = anat_core::Gains::<5>::paper();
+                        (g.kp.as_slice().to_vec(), g.kd.as_slice().to_vec())
+                    };
+                    g
+                }
+                (None, None) => {
+                    return Err(PyValueError::new_err(format!(
+                        "`kp` and `kd` are required for a {n}-DOF model (the defaults are the paper's 5 gains)"
+                    )))
+                }
+                _ => return Err(PyValueError::new_err("`kp` and `kd` go together: give both or neither")),
+            };
+            let robust = match (robust_k, robust_phi) {
+                (Some(k), Some(p)) => {
+                    Some((floats_n(k, "robust_k", n)?, floats_n(p, "robust_phi", n)?))
+                }
+                (None, None) if robust_name => Some((vec![1.0; n], vec![0.05; n])),
+                (None, None) => None,
+                _ => {
+                    return Err(PyValueError::new_err(
+                        "`robust_k` and `robust_phi` go together: give both or neither",
+                    ))
+                }
+            };
+            if robust.is_some() && kind != Kind::Hierarchical {
+                return Err(PyValueError::new_err(
+                    "`robust_k`/`robust_phi` apply to the hierarchical controller only",
+                ));
+            }
+            (
+                Spec {
+                    kind,
+                    kp,
+                    kd,
+                    robust,
+                },
+                plant.clone(),
+            )
+        }
+    };
+    spec.check(n)?;
+    // The trajectory.
+    let traj = match trajectory {
+        None => TrajSpec::Rectangle,
+        Some(t) if t.is_instance_of::<PyString>() => {
+            let s: String = t.extract()?;
+            match s.as_str() {
+                "rectangle" => TrajSpec::Rectangle,
+                other => {
+                    return Err(PyValueError::new_err(format!(
+                        "unknown trajectory '{other}' (known: rectangle; or give waypoints, an (k, 3) array)"
+                    )))
+                }
+            }
+        }
+        Some(t) => {
+            let rows: Vec<Bound<'py, PyAny>> = t
+                .try_iter()
+                .map_err(|_| {
+                    PyTypeError::new_err(
+                        "`trajectory` must be 'rectangle' or a (k, 3) array of waypoints",
+                    )
+                })?
+                .collect::<PyResult<_>>()?;
+            if rows.len() < 2 {
+                return Err(PyValueError::new_err(format!(
+                    "`trajectory` needs at least 2 waypoints, got {}",
+                    rows.len()
+                )));
+            }
+            let mut points = Vec::with_capacity(rows.len());
+            for (i, r) in rows.iter().enumerate() {
+                let p = floats_n(r, &format!("trajectory[{i}]"), 3)?;
+                points.push([p[0], p[1], p[2]]);
+            }
+            let durations = match (durations, segment_time) {
+                (Some(d), None) => floats_n(d, "durations", points.len() - 1)?,
+                (None, Some(s)) => vec![s; points.len() - 1],
+                (None, None) => vec![2.0; points.len() - 1],
+                (Some(_), Some(_)) => {
+                    return Err(PyValueError::new_err(
+                        "give `durations` or `segment_time`, not both",
+                    ))
+                }
+            };
+            TrajSpec::Waypoints { points, durations }
+        }
+    };
+    if matches!(traj, TrajSpec::Rectangle) && (durations.is_some() || segment_time.is_some()) {
+        return Err(PyValueError::new_err(
+            "`durations`/`segment_time` apply to waypoint trajectories",
+        ));
+    }
+    if !(1..=10_000).contains(&laps) {
+        return Err(PyValueError::new_err(format!(
+            "`laps` = {laps} must be in 1..=10000"
+        )));
+    }
+    // The plant settings: the preset, then the overrides.
+    let mut cfg = SimConfig::preset(preset).ok_or_else(|| {
+        PyValueError::new_err(format!(
+            "unknown preset '{preset}' (known: ideal, realistic)"
+        ))
+    })?;
+    if let Some(x) = plant_dt {
+        cfg.plant_dt = x;
+    }
+    if let Some(x) = control_dt {
+        cfg.control_dt = x;
+    }
+    let zero_off = |x: f64| if x == 0.0 { None } else { Some(x) };
+    if let Some(x) = opt_pos("counts_per_rev", counts_per_rev)? {
+        cfg.counts_per_rev = zero_off(x);
+    }
+    if let Some(x) = opt_pos("counts_per_m", counts_per_m)? {
+        cfg.counts_per_m = zero_off(x);
+    }
+    if let Some(x) = opt_pos("velocity_cutoff_hz", velocity_cutoff_hz)? {
+        cfg.velocity_cutoff_hz = zero_off(x);
+    }
+    if let Some(x) = coulomb {
+        cfg.coulomb = x;
+    }
+    if let Some(x) = saturate {
+        cfg.saturate = x;
+    }
+    if let Some(x) = torque_noise {
+        cfg.torque_noise = x;
+    }
+    if let Some(x) = mismatch {
+        cfg.mismatch = x;
+    }
+    if let Some(x) = seed {
+        cfg.seed = x;
+    }
+    let job = Job {
+        plant,
+        ctl_model,
+        spec,
+        traj,
+        laps: laps as u32,
+        cfg,
+        q0: q0.map(|q| floats_n(q, "q0", n)).transpose()?,
+        q_rest: q_rest.map(|q| floats_n(q, "q_rest", n)).transpose()?,
+        check_plan,
+    };
+    drop(model);
+    let out = py.detach(|| run_job(&job)).map_err(core_err)?;
+    to_dict(py, &job, out, preset)
+}
+
+fn to_dict<'py>(
+    py: Python<'py>,
+    job: &Job,
+    o: Output,
+    preset: &str,
+) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let (k, n) = (o.steps, o.n);
+    d.set_item("t", array1(py, &o.t))?;
+    for (name, c) in COLS.iter().zip(o.cols) {
+        d.set_item(*name, array2_rows(py, k, n, c)?)?;
+    }
+    d.set_item("x", array2_rows(py, k, 3, o.x)?)?;
+    d.set_item("x_d", array2_rows(py, k, 3, o.x_d)?)?;
+    let m = PyDict::new(py);
+    let mt = &o.metrics;
+    m.set_item("steps", mt.steps)?;
+    m.set_item("ws_rms", mt.ws_rms)?;
+    m.set_item("ws_max", mt.ws_max)?;
+    m.set_item("ik_max_error", mt.ik_max_error)?;
+    for (name, v) in PER_JOINT.iter().zip(&mt.per_joint) {
+        m.set_item(*name, array1(py, v))?;
+    }
+    d.set_item("metrics", m)?;
+    if let Some(p) = o.plan {
+        let pd = PyDict::new(py);
+        pd.set_item("ik_max_error", p.ik_max_error)?;
+        pd.set_item("sigma_min", p.sigma_min)?;
+        pd.set_item("velocity_ratio", p.velocity_ratio)?;
+        pd.set_item("torque_ratio", p.torque_ratio)?;
+        d.set_item("plan", pd)?;
+    } else {
+        d.set_item("plan", py.None())?;
+    }
+    let info = PyDict::new(py);
+    info.set_item("controller", o.controller)?;
+    info.set_item("preset", preset)?;
+    info.set_item(
+        "trajectory",
+        match job.traj {
+            TrajSpec::Rectangle => "rectangle",
+            TrajSpec::Waypoints { .. } => "waypoints",
+        },
+    )?;
+    info.set_item("laps", job.laps)?;
+    info.set_item("dof", n)?;
+    info.set_item("joint_names", crate::dispatch!(&job.plant, s, N => s.model.joint_names().iter().map(|x| x.to_string()).collect::<Vec<_>>()))?;
+    info.set_item("kp", array1(py, &job.spec.kp))?;
+    info.set_item("kd", array1(py, &job.spec.kd))?;
+    info.set_item("q0", array1(py, &o.q0))?;
+    let c = &job.cfg;
+    info.set_item("plant_dt", c.plant_dt)?;
+    info.set_item("control_dt", c.control_dt)?;
+    info.set_item("counts_per_rev", c.counts_per_rev)?;
+    info.set_item("counts_per_m", c.counts_per_m)?;
+    info.set_item("velocity_cutoff_hz", c.velocity_cutoff_hz)?;
+    info.set_item("coulomb", c.coulomb)?;
+    info.set_item("saturate", c.saturate)?;
+    info.set_item("torque_noise", c.torque_noise)?;
+    info.set_item("mismatch", c.mismatch)?;
+    info.set_item("seed", c.seed)?;
+    d.set_item("info", info)?;
+    Ok(d)
+}
