@@ -10,6 +10,9 @@ pub mod decoder;
 pub mod error;
 pub mod frame;
 pub mod message;
+pub mod motor;
+#[cfg(feature = "std")]
+pub mod transport;
 
 pub use decoder::{Decoder, DecoderStats};
 pub use error::{EncodeError, ErrorKind, FrameError};
