@@ -85,9 +85,15 @@ impl From<io::Error> for TransportError {
 /// The protocol's baud rate (exact on a 16 MHz ATmega16 with U2X, UBRR = 1).
 pub const BAUD: u32 = 1_000_000;
 
+/// How long [`SerialTransport::write_all`] may wait for room in the OS
+/// buffer (the port has a single timeout, shared by reads and writes, so it
+/// is set before every write whose timeout differs from the last read's).
+pub const WRITE_TIMEOUT: Duration = Duration::from_millis(100);
+
 /// A serial port (USB adapter, on-board UART, or a pseudo-terminal).
 pub struct SerialTransport {
     port: Box<dyn serialport::SerialPort>,
+    /// The timeout currently set on the port.
     timeout: Duration,
 }
 
@@ -155,6 +161,11 @@ impl Transport for SerialTransport {
     }
 
     fn write_all(&mut self, bytes: &[u8]) -> Result<(), TransportError> {
+        // A read may have left a tiny (even zero) timeout on the port.
+        if self.timeout != WRITE_TIMEOUT {
+            self.port.set_timeout(WRITE_TIMEOUT)?;
+            self.timeout = WRITE_TIMEOUT;
+        }
         self.port.write_all(bytes)?;
         self.port.flush()?;
         Ok(())
