@@ -229,4 +229,3 @@ fn real_node_ping() {
     // One reply per request, nothing more.
     assert_eq!(link.recv(Duration::from_millis(20)).unwrap(), None);
 }
-
