@@ -62,7 +62,11 @@
 
 #define F_CPU 16000000u
 #define PHYS_CYCLES 160u   /* 10 us physics step */
-#define BYTE_CYCLES 160u   /* 10 bits at 1 Mbaud */
+/* One byte on the wire. 8N1 at 1 Mbaud is 10 bits = 160 cycles, but simavr 1.6's UART
+ * counts a parity bit it does not use: it takes in and shifts out one byte per 11 bit
+ * times (176 cycles). The host -> node wire runs at the same rate, so that a byte put on
+ * the wire is in RXC exactly one byte time later, as on the chip. */
+#define BYTE_CYCLES 176u
 #define CHUNK_CYCLES 1600u /* 100 us between host I/O and pacing */
 #define MAX_NODES 8
 #define MAX_JOINTS (2 * MAX_NODES)
@@ -102,6 +106,10 @@ typedef struct node {
     uint64_t replies;
     uint64_t lat_max, lat_sum; /* cycles */
     uint64_t gap_max;          /* largest interval between two bytes of one burst, cycles */
+    /* frame timing: from the request's delimiter to the end of the reply frame (its own
+     * delimiter), and where the frame began (its first non-zero byte) */
+    int in_frame, awaiting_end;
+    uint64_t frame_start_max, frame_end_max, frames_timed;
 } node_t;
 
 static struct {
@@ -170,9 +178,11 @@ static avr_cycle_count_t wire_pump(avr_t *avr, avr_cycle_count_t when, void *par
         avr_raise_irq(n->irq_uart_in, b);
         n->wire_rd++;
         if (b == 0x00) {
-            /* the byte starts now and its stop bit ends BYTE_CYCLES later */
+            /* the byte starts now; its stop bit ends (and simavr raises RXC) BYTE_CYCLES later */
             n->delim_end = when + BYTE_CYCLES;
             n->awaiting_first = 1;
+            n->awaiting_end = 1;
+            n->in_frame = 0;
             if (G.events)
                 fprintf(G.events, "%.3f node %d rx_delimiter\n",
                         (double)n->delim_end * 1e6 / F_CPU, n->addr);
@@ -208,14 +218,27 @@ static void uart_out_hook(avr_irq_t *irq, uint32_t value, void *param)
         n->awaiting_first = 0;
         n->replies++;
         n->lat_sum += lat;
-        if (getenv("DBG_LAT")) fprintf(stderr, "lat %llu cycles at %llu\n", (unsigned long long)lat, (unsigned long long)now);
         if (lat > n->lat_max)
             n->lat_max = lat;
-    } else if (n->bytes_out > 1 && now - n->last_tx_cycle < 100 * BYTE_CYCLES) {
-        if (now - n->last_tx_cycle > n->gap_max)
-            n->gap_max = now - n->last_tx_cycle;
+    } else if (n->in_frame && now - n->last_tx_cycle > n->gap_max) {
+        n->gap_max = now - n->last_tx_cycle; /* inside a reply frame */
     }
     n->last_tx_cycle = now;
+    if (n->awaiting_end) {
+        if (b != 0x00 && !n->in_frame) {
+            n->in_frame = 1;
+            if (now - n->delim_end > n->frame_start_max)
+                n->frame_start_max = now - n->delim_end;
+        } else if (b == 0x00 && n->in_frame) {
+            /* the delimiter is written to UDR now and is on the wire one byte later */
+            uint64_t end = now + BYTE_CYCLES - n->delim_end;
+            n->in_frame = 0;
+            n->awaiting_end = 0;
+            n->frames_timed++;
+            if (end > n->frame_end_max)
+                n->frame_end_max = end;
+        }
+    }
     /* RS-485: a byte sent with the driver disabled never reaches the bus */
     if (!(n->avr->data[R_PORTB] & (1 << 2)) || !(n->avr->data[R_DDRB] & (1 << 2))) {
         n->bytes_de_low++;
@@ -638,10 +661,15 @@ int main(int argc, char **argv)
         node_t *n = &G.node[i];
         if (n->replies)
             logf_("node %d (addr %d): %llu replies, first byte %.1f us after the request's "
-                  "delimiter (mean), %.1f us (max); largest byte interval in a burst %.1f us\n",
+                  "delimiter (mean), %.1f us (max); largest byte interval in a frame %.1f us\n",
                   i, n->addr, (unsigned long long)n->replies,
                   (double)n->lat_sum / n->replies * 1e6 / F_CPU, (double)n->lat_max * 1e6 / F_CPU,
                   (double)n->gap_max * 1e6 / F_CPU);
+        if (n->frames_timed)
+            logf_("node %d (addr %d): reply frame starts <= %.1f us and ends <= %.1f us after the "
+                  "request's delimiter\n",
+                  i, n->addr, (double)n->frame_start_max * 1e6 / F_CPU,
+                  (double)n->frame_end_max * 1e6 / F_CPU);
         if (n->bytes_de_low || n->resets)
             logf_("node %d: %llu byte(s) sent with DE low, %llu reset(s)\n", i,
                   (unsigned long long)n->bytes_de_low, (unsigned long long)n->resets);

@@ -66,8 +66,9 @@
 #define DRV_FAULT_BIT 7
 
 /* Current sensor: ACS712-05B, 2.5 V at 0 A, 185 mV/A, 10-bit ADC on AVCC = 5 V:
- * 1 count = 4.883 mV = 26.39 mA. CUR_MA_Q12 = 26.39 * 4096 / 4 (the HAL sums 4 samples). */
-#define CUR_MA_Q12 27026L
+ * 1 count = 4.883 mV = 26.39 mA; the HAL works in quarter counts (its mean is 4 x the
+ * count): 6.598 mA each = 6 + CUR_MA_FRAC_Q8 / 256. */
+#define CUR_MA_FRAC_Q8 153
 /* mA -> counts: counts = mA * 0.037888 = mA * 2483 / 65536 */
 #define CUR_COUNTS_PER_MA_Q16 2483UL
 #define CUR_ZERO_NOMINAL 512

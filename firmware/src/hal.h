@@ -12,14 +12,26 @@
 /* Set up clocks, pins, UART, PWM, encoders, ADC and the 1 kHz tick; enables interrupts. */
 void hal_init(void);
 
-/* ---- UART (interrupt-driven rings) ---- */
-/* Next received byte, or -1 when the receive ring is empty. */
-int16_t hal_uart_getc(void);
-/* Free space in the transmit ring. */
-uint8_t hal_uart_tx_free(void);
-/* Queue n bytes for transmission; returns 0 (and queues nothing) if they do not fit. */
-uint8_t hal_uart_write(const uint8_t *p, uint8_t n);
-/* Bytes lost on reception since start (framing error, hardware overrun, ring full). */
+/* ---- UART ---- */
+/* Reception: the receive interrupt hands every byte to node_rx_isr() (defined by the node
+ * logic), which COBS-decodes frames as they arrive. When it returns a buffer, the HAL
+ * opens a transmission from it at once, as hal_tx_open(buf, fill) would, still inside
+ * the interrupt: the node's reply starts within microseconds of the request's end. */
+const uint8_t *node_rx_isr(uint8_t b, uint8_t *fill);
+/* Transmission of one reply, straight from the caller's buffer (no copy). hal_tx_open
+ * takes the bus (RS-485 driver on) and starts at once with a 0x00; then it sends buf[i]
+ * for every i below the count given by hal_tx_avail (which only grows), and until the
+ * first of them is available it keeps the line busy with up to `fill` more 0x00 (idle
+ * fill between frames). hal_tx_close: nothing follows the bytes made available; the
+ * driver is released after the last stop bit. buf must stay untouched until then. */
+void hal_tx_open(const uint8_t *buf, uint8_t fill);
+void hal_tx_avail(uint8_t n);
+void hal_tx_close(void);
+/* 1 from hal_tx_open until the last byte has been handed to the UART. */
+uint8_t hal_tx_busy(void);
+/* The same as a variable (0 = idle), for node_rx_isr, which must not call functions. */
+extern volatile uint8_t hal_tx_state;
+/* Bytes received with a framing error or a hardware overrun since start. */
 uint16_t hal_uart_rx_errors(void);
 
 /* ---- H-bridges ---- */
@@ -34,7 +46,8 @@ int32_t hal_enc_read(uint8_t ch);
 void hal_enc_write(uint8_t ch, int32_t value);
 
 /* ---- current sensors ---- */
-/* Motor current of channel ch in mA: mean of the last 4 conversions (~0.8 ms), minus the
+/* Motor current of channel ch in mA: exponential mean of the conversions (time constant
+ * 4 conversions = 0.83 ms), minus the
  * zero offset calibrated at start-up with the bridges off. Sign follows the drive. */
 int16_t hal_current_ma(uint8_t ch);
 /* Over-current trip level in mA (0 = off): the ADC interrupt calls node_overcurrent_isr(ch)
@@ -63,8 +76,9 @@ uint8_t hal_reset_cause(void);
 void hal_fault_led(uint8_t on);
 /* Kick the hardware watchdog (main loop only). */
 void hal_wdt_kick(void);
-/* Sleep until the next interrupt (returns at once if one is pending). */
-void hal_idle(void);
+/* Sleep until the next interrupt, unless *pending is non-zero (tested with interrupts
+ * off, so a wake-up cannot be lost between the test and the sleep). */
+void hal_idle_unless(const volatile uint8_t *pending);
 
 /* Called by the HAL from the 1 kHz tick interrupt (defined by the node logic). */
 void node_tick_isr(void);

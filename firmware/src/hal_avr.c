@@ -2,12 +2,13 @@
  * hal_avr.c - ATmega16 peripheral drivers of a motor node (see board.h for pins).
  *
  * Interrupt sources and what they cost (cycles are for avr-gcc -Os, measured in simavr):
- *   USART_RXC   one per received byte (at most one per 10 us at 1 Mbaud)
+ *   USART_RXC   one per received byte (at most one per 10 us at 1 Mbaud): the node's
+ *               byte-wise frame decoder runs in it (node_rx_isr)
  *   USART_UDRE  one per transmitted byte
  *   USART_TXC   end of a transmission: releases the RS-485 driver
  *   INT0/INT1   one per edge of encoder channel A (x2 decoding, see below)
  *   ADC         one per conversion, ~9.6 kHz, alternating the two current channels;
- *               keeps a 4-sample mean per channel and runs the over-current trip
+ *               keeps a ~0.8 ms mean per channel and runs the over-current trip
  *   TIMER2_COMP 1 kHz tick: time base and the command watchdog (node_tick_isr)
  *
  * Encoders: the ATmega16 has no pin-change interrupts, only INT0/INT1 (any edge) and
@@ -31,82 +32,96 @@
 #include <util/atomic.h>
 
 /* ------------------------------------------------------------------ UART */
-#define RX_RING 128u /* power of two */
-#define TX_RING 128u
-
-static volatile uint8_t rx_buf[RX_RING];
-static volatile uint8_t rx_head, rx_tail; /* head written by ISR */
-static volatile uint8_t tx_buf[TX_RING];
-static volatile uint8_t tx_head, tx_tail; /* tail advanced by ISR */
 static volatile uint16_t rx_errors;
+static const uint8_t *volatile tx_ptr;
+static volatile uint8_t tx_avail, tx_sent;
+static volatile uint8_t tx_lead;  /* the 0x00 that starts a reply is still to go */
+static volatile uint8_t tx_fill;  /* idle-fill zeros allowed before the first byte */
+volatile uint8_t hal_tx_state; /* 0 idle, 1 open, 2 closed: drain, then release */
+#define tx_state hal_tx_state
 
 ISR(USART_RXC_vect)
 {
     uint8_t status = UCSRA;
     uint8_t c = UDR;
-    if (status & ((1 << FE) | (1 << DOR))) {
-        rx_errors++;
-        /* a byte with a framing error is still passed on: the frame's CRC rejects it */
+    if (status & ((1 << FE) | (1 << DOR)))
+        rx_errors++; /* the byte still goes on: the frame's CRC rejects it */
+    uint8_t fill;
+    const uint8_t *reply = node_rx_isr(c, &fill);
+    if (reply) { /* as hal_tx_open, interrupts are off here */
+        tx_ptr = reply;
+        tx_avail = tx_sent = 0;
+        tx_lead = 1;
+        tx_fill = fill;
+        tx_state = 1;
+        PORTB |= (1 << DE_BIT);
+        UCSRB |= (1 << UDRIE);
     }
-    uint8_t next = (uint8_t)((rx_head + 1u) & (RX_RING - 1u));
-    if (next == rx_tail) {
-        rx_errors++; /* ring full: drop; the frame it belonged to fails its CRC */
-        return;
-    }
-    rx_buf[rx_head] = c;
-    rx_head = next;
 }
 
 ISR(USART_UDRE_vect)
 {
-    uint8_t t = tx_tail;
-    if (t == tx_head) {
-        UCSRB &= (uint8_t)~(1 << UDRIE);
-        return;
+    uint8_t i = tx_sent;
+    if (tx_lead) {
+        tx_lead = 0;
+        UDR = 0;
+    } else if (i != tx_avail) {
+        UDR = tx_ptr[i];
+        tx_sent = (uint8_t)(i + 1);
+    } else if (i == 0 && tx_fill && tx_state == 1) {
+        tx_fill--;
+        UDR = 0;
+    } else {
+        UCSRB &= (uint8_t)~(1 << UDRIE); /* nothing to send now: hal_tx_avail resumes */
+        if (tx_state == 2) {
+            /* the last byte is in UDR: release the bus once it has been shifted out */
+            tx_state = 0;
+            UCSRA = (1 << U2X) | (1 << TXC); /* clear a stale TXC (set during a stall) */
+            UCSRB |= (1 << TXCIE);
+        }
     }
-    UDR = tx_buf[t];
-    tx_tail = (uint8_t)((t + 1u) & (TX_RING - 1u));
 }
 
 ISR(USART_TXC_vect)
 {
-    /* Shift register empty and nothing in UDR: release the bus unless more is queued. */
-    if (tx_tail == tx_head)
-        PORTB &= (uint8_t)~(1 << DE_BIT);
+    UCSRB &= (uint8_t)~(1 << TXCIE);
+    if (tx_state == 0)
+        PORTB &= (uint8_t)~(1 << DE_BIT); /* after the last stop bit */
 }
 
-int16_t hal_uart_getc(void)
+void hal_tx_open(const uint8_t *buf, uint8_t fill)
 {
-    uint8_t t = rx_tail;
-    if (t == rx_head)
-        return -1;
-    uint8_t c = rx_buf[t];
-    rx_tail = (uint8_t)((t + 1u) & (RX_RING - 1u));
-    return c;
-}
-
-uint8_t hal_uart_tx_free(void)
-{
-    return (uint8_t)((tx_tail - tx_head - 1u) & (TX_RING - 1u));
-}
-
-uint8_t hal_uart_write(const uint8_t *p, uint8_t n)
-{
-    if (n > hal_uart_tx_free())
-        return 0;
-    uint8_t h = tx_head;
-    for (uint8_t i = 0; i < n; i++) {
-        tx_buf[h] = p[i];
-        h = (uint8_t)((h + 1u) & (TX_RING - 1u));
-    }
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
-        tx_head = h;
-        PORTB |= (1 << DE_BIT);     /* take the bus */
+        tx_ptr = buf;
+        tx_avail = tx_sent = 0;
+        tx_lead = 1;
+        tx_fill = fill;
+        tx_state = 1;
+        PORTB |= (1 << DE_BIT); /* take the bus */
+        UCSRB |= (1 << UDRIE);  /* the UDRE interrupt fires at once: the 0x00 goes out */
+    }
+}
+
+void hal_tx_avail(uint8_t n)
+{
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        tx_avail = n;
         UCSRB |= (1 << UDRIE);
     }
-    return 1;
 }
+
+void hal_tx_close(void)
+{
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        tx_state = 2;
+        UCSRB |= (1 << UDRIE); /* the interrupt sees the end once all is sent */
+    }
+}
+
+uint8_t hal_tx_busy(void) { return tx_state != 0; }
 
 uint16_t hal_uart_rx_errors(void)
 {
@@ -122,7 +137,7 @@ static void uart_init(void)
     UCSRA = (1 << U2X);
     UBRRH = 0;
     UBRRL = UART_UBRR; /* 16 MHz / (8 * (1 + 1)) = 1 000 000 baud, 0 % error */
-    UCSRB = (1 << RXEN) | (1 << TXEN) | (1 << RXCIE) | (1 << TXCIE);
+    UCSRB = (1 << RXEN) | (1 << TXEN) | (1 << RXCIE); /* TXCIE only at the end of a reply */
 }
 
 /* ------------------------------------------------------------------ PWM */
@@ -217,44 +232,51 @@ void hal_enc_write(uint8_t ch, int32_t value)
 }
 
 /* ------------------------------------------------------------------ ADC */
-/* Each channel keeps its last 4 conversions (sum of 4: 0..4092) and a zero offset in the
- * same units. Over-current: |4 x sample - zero4| > 4 x limit on CUR_TRIP_SAMPLES
- * consecutive conversions of a channel (>= 1 ms) calls node_overcurrent_isr. */
-static volatile uint16_t adc_hist[2][4];
-static volatile uint16_t adc_sum4[2];
-static uint8_t adc_pos[2];
-static volatile uint16_t adc_samples[2];
-static int16_t adc_zero4[2] = {4 * CUR_ZERO_NOMINAL, 4 * CUR_ZERO_NOMINAL};
-static volatile uint16_t adc_limit4[2]; /* 0 = off */
-static uint8_t adc_over[2];
+/* Each channel keeps an exponential mean of its conversions, acc = 4 x mean (weight 1/4
+ * per new conversion: time constant 4 conversions = 0.83 ms), and a zero offset in the
+ * same units. Over-current: |acc - zero4| > 4 x limit on CUR_TRIP_SAMPLES consecutive
+ * conversions of a channel (>= 1 ms) calls node_overcurrent_isr. Written per channel,
+ * without arrays: this interrupt comes every 104 us and must stay short (~60 cycles). */
+typedef struct {
+    uint16_t acc;   /* 4 x mean */
+    uint16_t zero4; /* 4 x zero offset */
+    uint16_t limit4;
+    uint8_t over;
+    uint8_t samples;
+} adc_chan_t;
+static volatile adc_chan_t adc_ch0 = {4 * CUR_ZERO_NOMINAL, 4 * CUR_ZERO_NOMINAL, 0, 0, 0};
+static volatile adc_chan_t adc_ch1 = {4 * CUR_ZERO_NOMINAL, 4 * CUR_ZERO_NOMINAL, 0, 0, 0};
+
+static inline void adc_update(volatile adc_chan_t *c, uint16_t v, uint8_t ch)
+{
+    uint16_t acc = (uint16_t)(c->acc - (c->acc >> 2) + v);
+    c->acc = acc;
+    c->samples++;
+    uint16_t lim = c->limit4;
+    if (lim) {
+        uint16_t z = c->zero4;
+        uint16_t d = acc > z ? (uint16_t)(acc - z) : (uint16_t)(z - acc);
+        if (d > lim) {
+            if (++c->over >= CUR_TRIP_SAMPLES) {
+                c->over = 0;
+                node_overcurrent_isr(ch);
+            }
+        } else {
+            c->over = 0;
+        }
+    }
+}
 
 ISR(ADC_vect)
 {
     uint16_t v = ADC;
-    uint8_t ch = ADMUX & 1;
-    ADMUX = (uint8_t)((1 << REFS0) | (ch ^ 1)); /* AVCC reference, other channel next */
+    uint8_t mux = ADMUX;
+    ADMUX = (uint8_t)(mux ^ 1); /* other channel next (AVCC reference kept) */
     ADCSRA |= (1 << ADSC);
-
-    uint8_t p = adc_pos[ch];
-    adc_sum4[ch] = (uint16_t)(adc_sum4[ch] - adc_hist[ch][p] + v);
-    adc_hist[ch][p] = v;
-    adc_pos[ch] = (uint8_t)((p + 1) & 3);
-    adc_samples[ch]++;
-
-    uint16_t lim = adc_limit4[ch];
-    if (lim) {
-        int16_t d = (int16_t)(4 * v) - adc_zero4[ch];
-        if (d < 0)
-            d = (int16_t)-d;
-        if ((uint16_t)d > lim) {
-            if (++adc_over[ch] >= CUR_TRIP_SAMPLES) {
-                adc_over[ch] = 0;
-                node_overcurrent_isr(ch);
-            }
-        } else {
-            adc_over[ch] = 0;
-        }
-    }
+    if (mux & 1)
+        adc_update(&adc_ch1, v, 1);
+    else
+        adc_update(&adc_ch0, v, 0);
 }
 
 static void adc_init(void)
@@ -266,37 +288,43 @@ static void adc_init(void)
     ADCSRA |= (1 << ADSC);
 }
 
-/* With the bridges off, average 32 conversions per channel (~7 ms) as the zero offset. */
+static volatile adc_chan_t *adc_chan(uint8_t ch) { return (ch & 1) ? &adc_ch1 : &adc_ch0; }
+
+/* With the bridges off, average the mean over 8 x 8 conversions (~13 ms) as the zero. */
 static void adc_calibrate(void)
 {
     for (uint8_t ch = 0; ch < 2; ch++) {
-        uint32_t acc = 0;
-        for (uint8_t k = 0; k < 8; k++) {
-            uint16_t start;
-            ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { start = adc_samples[ch]; }
-            for (;;) { /* wait for 4 fresh conversions */
-                uint16_t now;
-                ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { now = adc_samples[ch]; }
-                if ((uint16_t)(now - start) >= 4)
-                    break;
-            }
-            ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { acc += adc_sum4[ch]; }
+        volatile adc_chan_t *c = adc_chan(ch);
+        uint8_t start = c->samples;
+        while ((uint8_t)(c->samples - start) < 16) { /* let the mean settle */
         }
-        int16_t z = (int16_t)(acc / 8);
+        uint32_t sum = 0;
+        for (uint8_t k = 0; k < 8; k++) {
+            start = c->samples;
+            while ((uint8_t)(c->samples - start) < 8) {
+            }
+            ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { sum += c->acc; }
+        }
+        uint16_t z = (uint16_t)(sum / 8);
         if (z < 4 * (CUR_ZERO_NOMINAL - CUR_ZERO_TOLERANCE) ||
             z > 4 * (CUR_ZERO_NOMINAL + CUR_ZERO_TOLERANCE))
             z = 4 * CUR_ZERO_NOMINAL;
-        adc_zero4[ch] = z;
+        ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { c->zero4 = z; }
     }
 }
 
 int16_t hal_current_ma(uint8_t ch)
 {
-    uint16_t s;
-    ch &= 1;
-    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { s = adc_sum4[ch]; }
-    int32_t d = (int32_t)(int16_t)(s - (uint16_t)adc_zero4[ch]);
-    return (int16_t)((d * CUR_MA_Q12) >> 12);
+    volatile adc_chan_t *c = adc_chan(ch);
+    uint16_t acc, z;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        acc = c->acc;
+        z = c->zero4;
+    }
+    int16_t d = (int16_t)(acc - z);
+    /* d x 6.598 mA (d in quarter counts): 6 d + (153 d) / 256, one 16 x 16 multiply */
+    return (int16_t)(6 * d + (int16_t)(((int32_t)d * CUR_MA_FRAC_Q8) >> 8));
 }
 
 void hal_set_current_limit(uint8_t ch, uint16_t limit_ma)
@@ -306,10 +334,11 @@ void hal_set_current_limit(uint8_t ch, uint16_t limit_ma)
         c4 = 1;
     if (c4 > 0x7FFF)
         c4 = 0x7FFF;
+    volatile adc_chan_t *c = adc_chan(ch);
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
-        adc_limit4[ch & 1] = (uint16_t)c4;
-        adc_over[ch & 1] = 0;
+        c->limit4 = (uint16_t)c4;
+        c->over = 0;
     }
 }
 
@@ -385,12 +414,12 @@ void hal_fault_led(uint8_t on)
 
 void hal_wdt_kick(void) { wdt_reset(); }
 
-void hal_idle(void)
+void hal_idle_unless(const volatile uint8_t *pending)
 {
     cli();
-    if (rx_tail == rx_head) {
+    if (!*pending) {
         sleep_enable();
-        sei();      /* the instruction after SEI runs before any pending interrupt: */
+        sei();       /* the instruction after SEI runs before any pending interrupt: */
         sleep_cpu(); /* no wake-up is lost between the test and the sleep */
         sleep_disable();
     }

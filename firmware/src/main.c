@@ -1,4 +1,4 @@
-/* main.c - motor node main loop: bytes from the UART ring into the node logic, then sleep. */
+/* main.c - motor node main loop: handle what the receive interrupt decoded, then sleep. */
 #include "hal.h"
 #include "node.h"
 
@@ -8,10 +8,7 @@ int main(void)
     node_init();
     for (;;) {
         hal_wdt_kick();
-        int16_t c;
-        while ((c = hal_uart_getc()) >= 0)
-            node_rx_byte((uint8_t)c);
         node_poll();
-        hal_idle();
+        hal_idle_unless(&node_pending);
     }
 }

@@ -1,10 +1,23 @@
 /*
  * node.c - see node.h. Implements docs/protocol.md, version 1.
  *
- * Receive path: each byte is COBS-decoded and fed into the CRC as it arrives (~40 cycles
- * per byte, while the next byte takes 160 cycles to arrive), so at the delimiter only a
- * compare with the CRC residue and the field checks remain. The reply is built at once:
- * a leading 0x00, then COBS(raw) and its delimiter, queued on the UART in one go.
+ * Timing (section 7: the reply starts <= 40 us after the request's delimiter, its bytes
+ * back to back). Building, CRC-ing and COBS-encoding a 27-byte State takes the ATmega16
+ * about 2500 cycles (160 us) in C, so nothing of it may sit between the delimiter and
+ * the first reply byte:
+ *  - receive: every byte is COBS-decoded and fed into the CRC as it arrives; when the
+ *    decoded length reaches the length of the frame's type and the CRC register shows the
+ *    residue, the frame is parsed and checked before its delimiter comes (it is acted on
+ *    only if the delimiter comes next, so nothing changes for a frame that goes on);
+ *  - transmit: the UART interrupt COBS-encodes the raw reply on the fly
+ *    (proto_cobs_tx_next) and only reads the bytes the main loop has declared final
+ *    (tx_final). At the delimiter of a good unicast command (every one gets a reply) the
+ *    transmission starts at once with the leading 0x00; the main loop then writes the
+ *    reply behind it: a State field by field (timestamp and status first), other replies
+ *    whole; the CRC last, while the header and payload are already shifting out. Until
+ *    the first bytes are final the interrupt sends more 0x00 idle fill (section 2 allows
+ *    it anywhere between frames), so the line never idles inside a reply.
+ * Measured in the simulator: see firmware/README.md.
  *
  * Shared with interrupts: state, fault causes and the watchdog counter are changed by
  * node_tick_isr / node_overcurrent_isr (to Fault only) and by the main loop with
@@ -16,6 +29,12 @@
 #include "protocol.h"
 
 #include <string.h>
+
+#if defined(__GNUC__)
+#define ALWAYS_INLINE inline __attribute__((always_inline))
+#else
+#define ALWAYS_INLINE inline
+#endif
 
 #if defined(__AVR__)
 #include <util/atomic.h>
@@ -35,20 +54,17 @@ static volatile uint16_t wd_left;     /* ms until the watchdog trips, 0 = not ru
 static volatile uint16_t wdt_trips;
 static uint8_t duty_limited, current_mode, rx_error, encoder_warn;
 
-static proto_stats_t stats; /* wdt comes from wdt_trips */
+static proto_stats_t stats; /* watchdog_trips comes from wdt_trips */
 
 static const proto_config_t default_cfg = {
     PROTO_DEFAULT_WATCHDOG_MS,
     {{PROTO_DUTY_FULL, 0, 0}, {PROTO_DUTY_FULL, 0, 0}},
 };
 
-/* Everything off: duty 0, bridges disabled. Called with interrupts off or from an ISR. */
-static void outputs_off(void) { hal_pwm_all_off(); }
-
-/* Enter Fault with a cause (from an ISR or with interrupts off). */
+/* Enter Fault with a cause (from an ISR or with interrupts off): PWM off at once. */
 static void trip(uint8_t cause)
 {
-    outputs_off();
+    hal_pwm_all_off();
     state = NODE_FAULT;
     fault_causes |= cause;
     wd_left = 0;
@@ -74,25 +90,17 @@ void node_overcurrent_isr(uint8_t ch)
         trip(PROTO_ST_FAULT_OVERCURRENT);
 }
 
-/* Restart the watchdog: it trips after watchdog_ms full milliseconds (the tick that would
- * land exactly on the timeout may come up to 1 ms late: expiry at (T, T + 1] ms). */
+/* Restart the watchdog. The 1 kHz tick counts it down, so it expires between
+ * watchdog_ms and watchdog_ms + 1 ms after this (never early). */
 static void feed_watchdog(void) { wd_left = (uint16_t)(cfg.watchdog_ms + 1u); }
 
-uint16_t node_status(void)
+static uint16_t status_of(uint8_t st, uint8_t fc)
 {
-    uint16_t s;
-    uint8_t st, fc;
-    CRITICAL
-    {
-        st = state;
-        fc = fault_causes;
-    }
+    uint16_t s = 0;
     if (st == NODE_ENABLED)
         s = PROTO_ST_ENABLED;
     else if (st == NODE_FAULT)
         s = (uint16_t)(PROTO_ST_FAULT | fc);
-    else
-        s = 0;
     if (duty_limited)
         s |= PROTO_ST_DUTY_LIMITED;
     if (encoder_warn)
@@ -104,6 +112,17 @@ uint16_t node_status(void)
     return s;
 }
 
+uint16_t node_status(void)
+{
+    uint8_t st, fc;
+    CRITICAL
+    {
+        st = state;
+        fc = fault_causes;
+    }
+    return status_of(st, fc);
+}
+
 uint8_t node_address(void) { return my_addr; }
 uint8_t node_state(void) { return state; }
 
@@ -113,41 +132,67 @@ static void apply_config(void)
         hal_set_current_limit(ch, ch < n_channels ? cfg.ch[ch].current_limit_ma : 0);
 }
 
-void node_init(void)
-{
-    uint8_t a = hal_eeprom_read(NODE_EE_ADDR), na = hal_eeprom_read(NODE_EE_ADDR + 1);
-    if ((uint8_t)(a ^ na) == 0xFF && a != 0 && a != PROTO_BROADCAST)
-        my_addr = a;
-    else
-        my_addr = (uint8_t)(1 + hal_addr_straps());
-    uint8_t c = hal_eeprom_read(NODE_EE_CHANNELS), nc = hal_eeprom_read(NODE_EE_CHANNELS + 1);
-    n_channels = ((uint8_t)(c ^ nc) == 0xFF && c >= 1 && c <= PROTO_CHANNELS) ? c : PROTO_CHANNELS;
+/* ---------------------------------------------------------------- transmit */
+/* The reply is written into tx_raw; tx_pump COBS-encodes whatever is final (tx_final)
+ * into the HAL's transmit ring, as far as the encoder's lookahead allows. */
+#define TX_FILL_MAX 0 /* idle-fill zeros after the leading 0x00 (see the top of the file) */
+static uint8_t tx_raw[PROTO_MAX_RAW];
+static uint8_t tx_len, tx_final;
+static uint8_t tx_wire[PROTO_MAX_WIRE]; /* COBS(tx_raw) 0x00, sent straight from here */
+static uint8_t tx_wire_len;
+static proto_cobs_stream_t tx_cobs;
+static uint8_t tx_open; /* a reply has been started for the frame being handled */
 
-    CRITICAL
-    {
-        outputs_off();
-        state = NODE_DISABLED;
-        fault_causes = 0;
-        wd_left = 0;
+/* Take over a transmission just opened (by the receive interrupt or tx_begin). */
+static void tx_adopt(void)
+{
+    tx_final = 0;
+    tx_len = 0;
+    tx_wire_len = 0;
+    proto_cobs_stream_init(&tx_cobs); /* the HAL sends the leading 0x00 */
+    tx_open = 1;
+}
+
+/* Start a reply now: its leading 0x00 goes out while the reply is being written. */
+static void tx_begin(void)
+{
+    /* One reply at a time. A request that arrives while the previous reply is still going
+     * out (the host broke the section 7 schedule) waits for it: at most ~350 us. The
+     * bound (~2 ms) only guards against a hang that cannot happen. */
+    for (uint16_t spin = 0; hal_tx_busy() && spin < 4000; spin++) {
     }
-    cfg = default_cfg;
-    apply_config();
-    memset(&stats, 0, sizeof stats);
-    wdt_trips = 0;
-    duty_limited = current_mode = rx_error = encoder_warn = 0;
+    tx_adopt();
+    hal_tx_open(tx_wire, TX_FILL_MAX);
 }
 
-/* ---------------------------------------------------------------- replies */
-static proto_msg_t reply;
-
-static void send(void)
+/* raw[0..n) is written: encode and queue what can be encoded. */
+static void tx_publish(uint8_t n)
 {
-    uint8_t wire[1 + PROTO_MAX_WIRE];
-    wire[0] = PROTO_DELIMITER; /* flushes any partial garbage at the host */
-    uint8_t n = proto_encode(&reply, wire + 1);
-    if (n)
-        hal_uart_write(wire, (uint8_t)(n + 1)); /* dropped whole if the ring is full */
+    tx_final = n;
+    uint8_t k = proto_cobs_stream(&tx_cobs, tx_raw, n, tx_len, tx_wire + tx_wire_len);
+    if (k) {
+        tx_wire_len = (uint8_t)(tx_wire_len + k);
+        hal_tx_avail(tx_wire_len);
+    }
+    if (n == tx_len) {
+        hal_tx_close();
+        tx_open = 0;
+    }
 }
+
+/* Append the CRC of raw[0..tx_len-4) and publish the rest. */
+static void tx_finish(void)
+{
+    uint8_t n = (uint8_t)(tx_len - PROTO_CRC_LEN);
+    uint32_t crc = proto_crc32c(tx_raw, n);
+    tx_raw[n] = (uint8_t)crc;
+    tx_raw[n + 1] = (uint8_t)(crc >> 8);
+    tx_raw[n + 2] = (uint8_t)(crc >> 16);
+    tx_raw[n + 3] = (uint8_t)(crc >> 24);
+    tx_publish(tx_len);
+}
+
+static proto_msg_t reply;
 
 static void begin_reply(uint8_t type, uint8_t seq)
 {
@@ -156,11 +201,20 @@ static void begin_reply(uint8_t type, uint8_t seq)
     reply.seq = seq;
 }
 
+/* Send `reply` (in the reply already started for this request, or in a new one). */
+static void send_reply(void)
+{
+    if (!tx_open)
+        tx_begin();
+    tx_len = (uint8_t)(proto_write_body(&reply, tx_raw) + PROTO_CRC_LEN);
+    tx_finish();
+}
+
 static void send_ack(uint8_t request, uint8_t seq)
 {
     begin_reply(PROTO_ACK, seq);
     reply.u.ack_request = request;
-    send();
+    send_reply();
 }
 
 static void send_nack(uint8_t request, uint8_t seq, uint8_t code, uint8_t arg)
@@ -169,86 +223,115 @@ static void send_nack(uint8_t request, uint8_t seq, uint8_t code, uint8_t arg)
     reply.u.nack.request = request;
     reply.u.nack.code = code;
     reply.u.nack.arg = arg;
-    send();
+    send_reply();
 }
 
-/* The State, sampled now (at the request's delimiter, before a new set-point applies). */
-static void sample_state(uint8_t seq)
+/* A State reply, sampled now (at the request's delimiter, before a new set-point
+ * applies): header and payload are published together (the idle fill covers the few
+ * microseconds), the CRC follows while they go out. The status is the node's as the request leaves it (the caller has updated
+ * the flags); RX_ERROR and ENCODER_WARN are cleared once reported. The CRC is left to
+ * tx_finish. */
+static void send_state_head(uint8_t seq)
 {
-    begin_reply(PROTO_STATE, seq);
-    proto_state_t *s = &reply.u.state;
-    s->timestamp_us = hal_micros();
-    for (uint8_t ch = 0; ch < PROTO_CHANNELS; ch++) {
-        if (ch < n_channels) {
-            s->ch[ch].encoder = hal_enc_read(ch);
-            s->ch[ch].current_ma = hal_current_ma(ch);
-        } else {
-            s->ch[ch].encoder = 0;
-            s->ch[ch].current_ma = 0;
-        }
+    uint32_t t = hal_micros();
+    uint16_t status;
+    CRITICAL
+    {
+        status = status_of(state, fault_causes);
+        rx_error = 0;
+        encoder_warn = 0;
     }
-}
-
-/* Status goes in last: it must show the outcome of the request (a flag cleared by the
- * reply is cleared after it is reported). */
-static void send_state(void)
-{
-    reply.u.state.status = node_status();
-    rx_error = 0;
-    encoder_warn = 0;
-    send();
+    if (!tx_open)
+        tx_begin();
+    uint8_t *payload = tx_raw + PROTO_HEADER_LEN;
+    tx_raw[0] = my_addr;
+    tx_raw[1] = PROTO_STATE;
+    tx_raw[2] = seq;
+    proto_put_state_head(payload, t, status);
+    tx_len = PROTO_HEADER_LEN + 6 + 6 * PROTO_CHANNELS + PROTO_CRC_LEN;
+    for (uint8_t ch = 0; ch < PROTO_CHANNELS; ch++) {
+        int32_t e = 0;
+        int16_t c = 0;
+        if (ch < n_channels) {
+            e = hal_enc_read(ch);
+            c = hal_current_ma(ch);
+        }
+        proto_put_state_channel(payload, ch, e, c);
+    }
+    tx_publish((uint8_t)(tx_len - PROTO_CRC_LEN));
 }
 
 /* ---------------------------------------------------------------- commands */
-/* |duty| * 400 / 32767 rounded, without a division: (|d| * 400 + 16384) >> 15 is within
- * 0.5 % of a count of it and gives 0 -> 0 and 32767 -> 400 exactly. */
+/* Derived from a SetDuty before its delimiter arrives (see the top of the file). */
+static struct {
+    int16_t pwm[PROTO_CHANNELS];
+    uint8_t limited;
+} prep;
+
+/* |duty| * 400 / 32767, rounded, without a division or a long shift: the high word of
+ * |d| * 800 + 32768 (a 16 x 16 -> 32 multiply) is within half a count of it and maps
+ * 0 -> 0 and 32767 -> 400 exactly. */
 static int16_t duty_to_pwm(int16_t d)
 {
     uint8_t neg = d < 0;
     uint16_t mag = (uint16_t)(neg ? -d : d);
-    uint16_t pwm = (uint16_t)(((uint32_t)mag * HAL_DUTY_MAX + 16384u) >> 15);
+    uint16_t pwm = (uint16_t)(((uint32_t)mag * (2u * HAL_DUTY_MAX) + 32768u) >> 16);
     return neg ? (int16_t)-pwm : (int16_t)pwm;
 }
 
-static void do_set_duty(const proto_msg_t *m)
+static void prepare(const proto_msg_t *m)
 {
-    uint8_t limited = 0;
-    int16_t pwm[PROTO_CHANNELS];
+    if (m->type != PROTO_SET_DUTY)
+        return;
+    prep.limited = 0;
     for (uint8_t ch = 0; ch < PROTO_CHANNELS; ch++) {
         int16_t d = m->u.duty[ch];
         int16_t lim = (int16_t)cfg.ch[ch].duty_limit;
         if (d > lim) {
             d = lim;
-            limited = 1;
+            prep.limited = 1;
         } else if (d < -lim) {
             d = (int16_t)-lim;
-            limited = 1;
+            prep.limited = 1;
         }
-        pwm[ch] = duty_to_pwm(d);
+        prep.pwm[ch] = duty_to_pwm(d);
     }
+}
+
+/* SetDuty in Enabled: the State first (sampled before the new duty applies, with the
+ * flags the request leaves), then the PWM, then the CRC. */
+static void set_duty_enabled(uint8_t seq)
+{
+    duty_limited = prep.limited;
+    current_mode = 0;
+    send_state_head(seq);
     CRITICAL
     {
-        if (state == NODE_ENABLED) { /* an ISR may have tripped since the checks */
+        if (state == NODE_ENABLED) { /* unless a trip came in the microseconds since */
             for (uint8_t ch = 0; ch < n_channels; ch++)
-                hal_pwm_set(ch, pwm[ch]);
+                hal_pwm_set(ch, prep.pwm[ch]);
             feed_watchdog();
         }
     }
-    duty_limited = limited;
-    current_mode = 0;
+    tx_finish();
 }
 
 static void handle(const proto_msg_t *m, uint8_t unicast)
 {
     uint8_t t = m->type, seq = m->seq;
-    uint8_t st = state;
+    uint8_t st, fc;
+    CRITICAL
+    {
+        st = state;
+        fc = fault_causes;
+    }
     switch (t) {
     case PROTO_PING:
         begin_reply(PROTO_PONG, seq);
         reply.u.pong.protocol_version = PROTO_VERSION;
         reply.u.pong.channels = n_channels;
         reply.u.pong.firmware_version = NODE_FW_VERSION;
-        send();
+        send_reply();
         return;
 
     case PROTO_ENABLE: {
@@ -259,7 +342,7 @@ static void handle(const proto_msg_t *m, uint8_t unicast)
                 if (hal_driver_fault()) {
                     trip(PROTO_ST_FAULT_DRIVER);
                 } else {
-                    outputs_off(); /* duty 0; the bridges get enabled by the first SetDuty */
+                    hal_pwm_all_off(); /* duty 0; bridges switch on with the first SetDuty */
                     state = NODE_ENABLED;
                     feed_watchdog();
                     ok = 1;
@@ -269,7 +352,7 @@ static void handle(const proto_msg_t *m, uint8_t unicast)
                 ok = 1;
             }
         }
-        if (ok)
+        if (ok && st == NODE_DISABLED)
             duty_limited = current_mode = 0;
         if (unicast) {
             if (ok)
@@ -283,7 +366,7 @@ static void handle(const proto_msg_t *m, uint8_t unicast)
     case PROTO_DISABLE:
         CRITICAL
         {
-            outputs_off();
+            hal_pwm_all_off();
             state = NODE_DISABLED;
             fault_causes = 0;
             wd_left = 0;
@@ -305,12 +388,10 @@ static void handle(const proto_msg_t *m, uint8_t unicast)
             return;
         }
         if (st == NODE_FAULT) {
-            send_nack(t, seq, PROTO_NACK_FAULT_LATCHED, (uint8_t)node_status());
+            send_nack(t, seq, PROTO_NACK_FAULT_LATCHED, (uint8_t)status_of(st, fc));
             return;
         }
-        sample_state(seq);
-        do_set_duty(m);
-        send_state();
+        set_duty_enabled(seq);
         return;
 
     case PROTO_SET_CURRENT:
@@ -319,8 +400,8 @@ static void handle(const proto_msg_t *m, uint8_t unicast)
         return;
 
     case PROTO_GET_STATE:
-        sample_state(seq);
-        send_state();
+        send_state_head(seq);
+        tx_finish();
         return;
 
     case PROTO_CONFIGURE:
@@ -329,116 +410,283 @@ static void handle(const proto_msg_t *m, uint8_t unicast)
             return;
         }
         cfg = m->u.config;
+        send_ack(t, seq); /* applies at once: the Ack need not wait for the arithmetic */
         apply_config();
-        send_ack(t, seq);
         return;
 
     case PROTO_GET_STATS:
         begin_reply(PROTO_STATS, seq);
         reply.u.stats = stats;
         CRITICAL { reply.u.stats.watchdog_trips = wdt_trips; }
-        send();
+        send_reply();
         return;
 
-    default: /* reply types: counted as rejected by the caller */
+    default: /* reply types never get here */
         return;
     }
 }
 
 /* ---------------------------------------------------------------- receiver */
-static uint8_t raw[PROTO_MAX_RAW];
-static uint8_t raw_len, enc_len, code_left, last_code, overflow;
-static uint32_t crc_reg = 0xFFFFFFFFUL;
+/* node_rx_isr runs in the receive interrupt (a byte every 10 us) and does all of the
+ * per-byte work: COBS decode into one of two raw buffers and the CRC, byte by byte, so
+ * that at the delimiter the verdict is known at once. A good unicast command (every one
+ * gets a reply) has its reply's transmission opened right there by the HAL; the buffer
+ * goes to the main loop (node_poll), and the interrupt fills the other one. It calls no
+ * function (a call would make avr-gcc save every call-clobbered register on each entry);
+ * on the AVR the CRC step is a few lines of assembly that keep the CRC register in RAM. */
+typedef struct {
+    uint8_t b[PROTO_MAX_RAW];
+    uint8_t len;
+    uint8_t started; /* the interrupt opened the reply's transmission */
+} rx_buf_t;
+static rx_buf_t rx_bufs[2];
+static rx_buf_t *rx_cur = &rx_bufs[0]; /* buffer the interrupt fills */
+static volatile uint8_t rx_ready;      /* index + 1 of the buffer handed over, 0 = none */
+static volatile uint8_t rx_busy;       /* index + 1 of the buffer the main loop works on */
+static volatile uint8_t rx_framing, rx_crcbad, rx_lost; /* counted here, added up by main */
+static uint8_t enc_len, code_left, last_code, overflow;
+volatile uint8_t node_pending;
 
-static void rx_reset(void)
+#if defined(__AVR__)
+static uint8_t rx_crc_b[4]; /* the CRC register, little-endian */
+static ALWAYS_INLINE void rx_crc_reset(void)
 {
-    raw_len = enc_len = code_left = overflow = 0;
-    crc_reg = 0xFFFFFFFFUL;
+    rx_crc_b[0] = rx_crc_b[1] = rx_crc_b[2] = rx_crc_b[3] = 0xFF;
 }
-
-static void rx_emit(uint8_t x)
+/* reg = (reg >> 8) ^ table[(reg ^ x) & 0xFF], byte-wise in RAM: 4 registers, ~35 cycles */
+static ALWAYS_INLINE void rx_crc_step(uint8_t x)
 {
-    raw[raw_len++] = x; /* enc_len <= PROTO_MAX_ENCODED bounds raw_len by PROTO_MAX_RAW */
-    crc_reg = proto_crc32c_update(crc_reg, x);
+    const uint32_t *p = &proto_crc_table[(uint8_t)(rx_crc_b[0] ^ x)];
+    uint8_t t0, t1;
+    __asm__ __volatile__("lpm %[t0], Z+\n\t"
+                         "lds %[t1], %[c]+1\n\t"
+                         "eor %[t0], %[t1]\n\t"
+                         "sts %[c]+0, %[t0]\n\t"
+                         "lpm %[t0], Z+\n\t"
+                         "lds %[t1], %[c]+2\n\t"
+                         "eor %[t0], %[t1]\n\t"
+                         "sts %[c]+1, %[t0]\n\t"
+                         "lpm %[t0], Z+\n\t"
+                         "lds %[t1], %[c]+3\n\t"
+                         "eor %[t0], %[t1]\n\t"
+                         "sts %[c]+2, %[t0]\n\t"
+                         "lpm %[t0], Z\n\t"
+                         "sts %[c]+3, %[t0]\n\t"
+                         : [t0] "=&r"(t0), [t1] "=&r"(t1), "+z"(p)
+                         : [c] "i"(rx_crc_b)
+                         : "memory");
 }
-
-static void count_error(uint16_t *counter)
+static ALWAYS_INLINE uint8_t rx_crc_good(void)
 {
-    (*counter)++;
-    rx_error = 1;
+    return rx_crc_b[0] == (uint8_t)PROTO_CRC_RESIDUE &&
+           rx_crc_b[1] == (uint8_t)(PROTO_CRC_RESIDUE >> 8) &&
+           rx_crc_b[2] == (uint8_t)(PROTO_CRC_RESIDUE >> 16) &&
+           rx_crc_b[3] == (uint8_t)(PROTO_CRC_RESIDUE >> 24);
 }
+#else
+static uint32_t rx_crc_reg = 0xFFFFFFFFUL;
+static void rx_crc_reset(void) { rx_crc_reg = 0xFFFFFFFFUL; }
+static void rx_crc_step(uint8_t x) { rx_crc_reg = proto_crc32c_update(rx_crc_reg, x); }
+static uint8_t rx_crc_good(void) { return rx_crc_reg == PROTO_CRC_RESIDUE; }
+#endif
 
-static void rx_frame(void)
+const uint8_t *node_rx_isr(uint8_t b, uint8_t *fill)
 {
-    if (overflow || code_left != 0 || raw_len < PROTO_MIN_RAW) {
-        count_error(&stats.framing_errors); /* Overflow, Cobs, TooShort */
-        return;
-    }
-    if (crc_reg != PROTO_CRC_RESIDUE) {
-        count_error(&stats.crc_errors);
-        return;
-    }
-    uint8_t addr = raw[0];
-    uint8_t unicast = addr == my_addr;
-    if (!unicast && addr != PROTO_BROADCAST && addr != 0)
-        return; /* a good frame for another node: not ours, not an error */
-
-    static proto_msg_t m;
-    proto_info_t info;
-    proto_err_t e = proto_parse_raw(raw, raw_len, &m, &info);
-    if (e != PROTO_OK) {
-        count_error(&stats.rejected);
-        if (!unicast)
-            return; /* never answer a broadcast (or address 0) */
-        if (e == PROTO_ERR_UNKNOWN_TYPE) {
-            /* An undefined code with a good CRC: a command code (0x01..0x7F) from a newer
-             * host gets Nack Unsupported (section 4), a reply code is dropped. */
-            if (!(info.type & 0x80))
-                send_nack(info.type, info.seq, PROTO_NACK_UNSUPPORTED, info.type);
-        } else if (!(info.type & 0x80)) {
-            if (e == PROTO_ERR_BAD_LENGTH)
-                send_nack(info.type, info.seq, PROTO_NACK_BAD_LENGTH, info.expected_len);
-            else if (e == PROTO_ERR_BAD_VALUE)
-                send_nack(info.type, info.seq, PROTO_NACK_BAD_VALUE, info.bad_offset);
+    rx_buf_t *r = rx_cur;
+    if (b != PROTO_DELIMITER) {
+        if (enc_len >= PROTO_MAX_ENCODED) {
+            overflow = 1;
+            return 0;
         }
+        enc_len++;
+        if (code_left == 0) { /* a code byte */
+            if (enc_len > 1 && last_code != 0xFF) {
+                r->b[r->len++] = 0; /* the zero that ended the previous block */
+                rx_crc_step(0);
+            }
+            last_code = b;
+            code_left = (uint8_t)(b - 1);
+        } else {
+            r->b[r->len++] = b; /* enc_len <= PROTO_MAX_ENCODED bounds len */
+            rx_crc_step(b);
+            code_left--;
+        }
+        return 0;
+    }
+    const uint8_t *reply = 0;
+    if (enc_len) {
+        uint8_t idx = r == &rx_bufs[0] ? 0 : 1;
+        if (overflow || code_left != 0 || r->len < PROTO_MIN_RAW) {
+            rx_framing++; /* Overflow, Cobs, TooShort */
+        } else if (!rx_crc_good()) {
+            rx_crcbad++;
+        } else if (r->b[0] != my_addr && r->b[0] != PROTO_BROADCAST && r->b[0] != 0) {
+            /* a good frame for another node: not ours, not an error */
+        } else if (rx_busy == (uint8_t)((idx ^ 1) + 1)) {
+            /* the main loop still works on the previous frame, whose buffer this one
+             * would have to take next: a host far off the section 7 schedule. Dropped. */
+            rx_lost++;
+        } else {
+            if (rx_ready) /* the previous frame was never taken: it is lost */
+                rx_lost++;
+            r->started = 0;
+            if (r->b[0] == my_addr && !(r->b[1] & 0x80) && hal_tx_state == 0) {
+                r->started = 1; /* a good unicast command: its reply starts now */
+                *fill = TX_FILL_MAX;
+                reply = tx_wire;
+            }
+            rx_ready = (uint8_t)(idx + 1);
+            node_pending = 1;
+            r = rx_cur = &rx_bufs[idx ^ 1];
+        }
+    }
+    r->len = 0;
+    enc_len = code_left = overflow = 0;
+    rx_crc_reset();
+    return reply;
+}
+
+static void count_rejected(void)
+{
+    CRITICAL
+    {
+        stats.rejected++;
+        rx_error = 1;
+    }
+}
+
+static int16_t get_i16(const uint8_t *p) { return (int16_t)(p[0] | ((uint16_t)p[1] << 8)); }
+
+/* The 1 kHz path, without the generic parser: SetDuty in Enabled and GetState, unicast.
+ * Returns 0 if the frame is not one of them (or fails a check): the generic path does it. */
+static uint8_t fast_path(const uint8_t *raw, uint8_t len)
+{
+    if (raw[0] != my_addr)
+        return 0;
+    if (raw[1] == PROTO_GET_STATE && len == PROTO_MIN_RAW) {
+        CRITICAL { stats.rx_frames++; }
+        send_state_head(raw[2]);
+        tx_finish();
+        return 1;
+    }
+    if (raw[1] != PROTO_SET_DUTY || len != PROTO_MIN_RAW + 4 || state != NODE_ENABLED)
+        return 0;
+    proto_msg_t m;
+    m.type = PROTO_SET_DUTY;
+    m.u.duty[0] = get_i16(raw + PROTO_HEADER_LEN);
+    m.u.duty[1] = get_i16(raw + PROTO_HEADER_LEN + 2);
+    if (m.u.duty[0] == INT16_MIN || m.u.duty[1] == INT16_MIN ||
+        (n_channels < 2 && m.u.duty[1] != 0))
+        return 0;
+    CRITICAL { stats.rx_frames++; }
+    prepare(&m);
+    set_duty_enabled(raw[2]);
+    return 1;
+}
+
+/* Everything else, through the codec's checks (section 3, checks 5..8). */
+static void generic_path(const uint8_t *raw, uint8_t len)
+{
+    proto_msg_t m;
+    proto_info_t info;
+    uint8_t unicast = raw[0] == my_addr;
+    proto_err_t e = proto_parse_raw(raw, len, &m, &info);
+    if (e != PROTO_OK) {
+        count_rejected();
+        uint8_t t = info.type;
+        if (!unicast || (t & 0x80))
+            return; /* never answer a broadcast, address 0 or a reply code */
+        if (e == PROTO_ERR_UNKNOWN_TYPE)
+            /* an undefined command code with a good CRC (section 4, Nack Unsupported) */
+            send_nack(t, info.seq, PROTO_NACK_UNSUPPORTED, t);
+        else if (e == PROTO_ERR_BAD_LENGTH)
+            send_nack(t, info.seq, PROTO_NACK_BAD_LENGTH, info.expected_len);
+        else /* PROTO_ERR_BAD_VALUE */
+            send_nack(t, info.seq, PROTO_NACK_BAD_VALUE, info.bad_offset);
         return;
     }
     if (m.type & 0x80) { /* a reply type sent to a node */
-        count_error(&stats.rejected);
+        count_rejected();
         return;
     }
     if (m.type == PROTO_SET_DUTY && n_channels < 2 && m.u.duty[1] != 0) {
         /* section 4: a one-channel node requires duty1 = 0 */
-        count_error(&stats.rejected);
+        count_rejected();
         send_nack(m.type, m.seq, PROTO_NACK_BAD_VALUE, 2);
         return;
     }
-    stats.rx_frames++;
+    CRITICAL { stats.rx_frames++; }
+    prepare(&m);
     handle(&m, unicast);
 }
 
-void node_rx_byte(uint8_t b)
+void node_poll(void)
 {
-    if (b == PROTO_DELIMITER) {
-        if (enc_len)
-            rx_frame();
-        rx_reset();
+    hal_fault_led(state == NODE_FAULT);
+    uint8_t i, framing, crcbad, lost;
+    CRITICAL
+    {
+        i = rx_ready;
+        rx_ready = 0;
+        node_pending = 0;
+        rx_busy = i;
+        framing = rx_framing;
+        crcbad = rx_crcbad;
+        lost = rx_lost;
+        rx_framing = rx_crcbad = rx_lost = 0;
+    }
+    if (framing | crcbad | lost) {
+        stats.framing_errors = (uint16_t)(stats.framing_errors + framing);
+        stats.crc_errors = (uint16_t)(stats.crc_errors + crcbad);
+        stats.rejected = (uint16_t)(stats.rejected + lost);
+        rx_error = 1;
+    }
+    if (!i)
         return;
-    }
-    if (enc_len >= PROTO_MAX_ENCODED) {
-        overflow = 1;
-        return;
-    }
-    enc_len++;
-    if (code_left == 0) { /* a code byte */
-        if (enc_len > 1 && last_code != 0xFF)
-            rx_emit(0); /* the zero that ended the previous block */
-        last_code = b;
-        code_left = (uint8_t)(b - 1);
-    } else {
-        rx_emit(b);
-        code_left--;
-    }
+    const rx_buf_t *r = &rx_bufs[i - 1];
+    tx_open = 0;
+    if (r->started)
+        tx_adopt(); /* the interrupt opened the reply: write it */
+    else if (r->b[0] == my_addr && !(r->b[1] & 0x80))
+        tx_begin(); /* it could not (a reply was still going out): open it now */
+    if (!fast_path(r->b, r->len))
+        generic_path(r->b, r->len);
+    if (tx_open) /* every path replied; never leave the line hanging */
+        send_nack(r->b[1], r->b[2], PROTO_NACK_UNSUPPORTED, r->b[1]);
+    rx_busy = 0;
 }
 
-void node_poll(void) { hal_fault_led(state == NODE_FAULT); }
+void node_init(void)
+{
+    uint8_t a = hal_eeprom_read(NODE_EE_ADDR), na = hal_eeprom_read(NODE_EE_ADDR + 1);
+    if ((uint8_t)(a ^ na) == 0xFF && a != 0 && a != PROTO_BROADCAST)
+        my_addr = a;
+    else
+        my_addr = (uint8_t)(1 + hal_addr_straps());
+    uint8_t c = hal_eeprom_read(NODE_EE_CHANNELS), nc = hal_eeprom_read(NODE_EE_CHANNELS + 1);
+    n_channels = ((uint8_t)(c ^ nc) == 0xFF && c >= 1 && c <= PROTO_CHANNELS) ? c : PROTO_CHANNELS;
+
+    CRITICAL
+    {
+        hal_pwm_all_off();
+        state = NODE_DISABLED;
+        fault_causes = 0;
+        wd_left = 0;
+    }
+    cfg = default_cfg;
+    apply_config();
+    memset(&stats, 0, sizeof stats);
+    wdt_trips = 0;
+    duty_limited = current_mode = rx_error = encoder_warn = 0;
+    tx_open = 0;
+    CRITICAL
+    {
+        rx_bufs[0].len = rx_bufs[1].len = 0;
+        rx_cur = &rx_bufs[0];
+        rx_ready = rx_busy = 0;
+        rx_framing = rx_crcbad = rx_lost = 0;
+        enc_len = code_left = overflow = 0;
+        node_pending = 0;
+        rx_crc_reset();
+    }
+}

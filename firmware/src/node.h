@@ -24,9 +24,10 @@ enum { NODE_DISABLED = 0, NODE_ENABLED = 1, NODE_FAULT = 2 };
 
 /* Reads the identity, starts Disabled with the default configuration. */
 void node_init(void);
-/* Feed one received byte (main loop). Replies are queued on the UART from here. */
-void node_rx_byte(uint8_t b);
-/* Periodic work of the main loop (fault LED). */
+/* (hal.h) node_rx_isr(b): one received byte, from the UART receive interrupt. */
+/* Non-zero while a received frame waits for node_poll. */
+extern volatile uint8_t node_pending;
+/* Main loop: act on the frame the receive interrupt completed, if any, and reply. */
 void node_poll(void);
 
 /* Introspection for tests. */

@@ -7,35 +7,25 @@
 /* The 1 KiB table is computed by the preprocessor (C8(i) = eight shift/xor steps of i).
  * It lives in flash on the AVR (whose RAM is 1 KiB in all), read with pgm_read_dword;
  * on a host it is a plain const array. ~20 cycles per byte on the AVR. */
-#if defined(__AVR__)
-#include <avr/pgmspace.h>
-#define CRC_TABLE_ATTR PROGMEM
-#define CRC_TABLE_READ(i) pgm_read_dword(&crc_table[(i)])
-#else
-#define CRC_TABLE_ATTR
-#define CRC_TABLE_READ(i) (crc_table[(i)])
-#endif
-
 #define T4(i) C8(i), C8(i + 1), C8(i + 2), C8(i + 3)
 #define T16(i) T4(i), T4(i + 4), T4(i + 8), T4(i + 12)
 #define T64(i) T16(i), T16(i + 16), T16(i + 32), T16(i + 48)
 #define P 0x82F63B78UL
 #define S(c) (((c) & 1) ? (((c) >> 1) ^ P) : ((c) >> 1))
 #define C8(i) ((uint32_t)S(S(S(S(S(S(S(S((uint32_t)(i))))))))))
-static const uint32_t crc_table[256] CRC_TABLE_ATTR = {T64(0), T64(64), T64(128), T64(192)};
+#if defined(__AVR__)
+const uint32_t proto_crc_table[256] PROGMEM = {T64(0), T64(64), T64(128), T64(192)};
+#else
+const uint32_t proto_crc_table[256] = {T64(0), T64(64), T64(128), T64(192)};
+#endif
 #undef S
 #undef P
-
-uint32_t proto_crc32c_update(uint32_t reg, uint8_t b)
-{
-    return (reg >> 8) ^ CRC_TABLE_READ((uint8_t)(reg ^ b));
-}
 
 uint32_t proto_crc32c(const uint8_t *p, uint8_t n)
 {
     uint32_t reg = 0xFFFFFFFFUL;
     while (n--)
-        reg = (reg >> 8) ^ CRC_TABLE_READ((uint8_t)(reg ^ *p++));
+        reg = proto_crc32c_update(reg, *p++);
     return ~reg;
 }
 
@@ -153,6 +143,18 @@ static void put32(uint8_t *p, uint32_t v)
 static uint16_t get16(const uint8_t *p) { return (uint16_t)(p[0] | ((uint16_t)p[1] << 8)); }
 static uint32_t get32(const uint8_t *p) { return get16(p) | ((uint32_t)get16(p + 2) << 16); }
 
+void proto_put_state_head(uint8_t *payload, uint32_t timestamp_us, uint16_t status)
+{
+    put32(payload, timestamp_us);
+    put16(payload + 4, status);
+}
+
+void proto_put_state_channel(uint8_t *payload, uint8_t ch, int32_t encoder, int16_t current_ma)
+{
+    put32(payload + 6 + 6 * ch, (uint32_t)encoder);
+    put16(payload + 10 + 6 * ch, (uint16_t)current_ma);
+}
+
 /* ---------------------------------------------------------------- validation */
 proto_err_t proto_validate(const proto_msg_t *m, uint8_t *bad_offset)
 {
@@ -234,12 +236,9 @@ static uint8_t write_payload(const proto_msg_t *m, uint8_t *p)
         put16(p + 2, m->u.pong.firmware_version);
         return 4;
     case PROTO_STATE:
-        put32(p, m->u.state.timestamp_us);
-        put16(p + 4, m->u.state.status);
-        for (uint8_t i = 0; i < PROTO_CHANNELS; i++) {
-            put32(p + 6 + 6 * i, (uint32_t)m->u.state.ch[i].encoder);
-            put16(p + 10 + 6 * i, (uint16_t)m->u.state.ch[i].current_ma);
-        }
+        proto_put_state_head(p, m->u.state.timestamp_us, m->u.state.status);
+        for (uint8_t i = 0; i < PROTO_CHANNELS; i++)
+            proto_put_state_channel(p, i, m->u.state.ch[i].encoder, m->u.state.ch[i].current_ma);
         return 6 + 6 * PROTO_CHANNELS;
     case PROTO_ACK:
         p[0] = m->u.ack_request;
@@ -261,15 +260,20 @@ static uint8_t write_payload(const proto_msg_t *m, uint8_t *p)
     }
 }
 
+uint8_t proto_write_body(const proto_msg_t *m, uint8_t *out)
+{
+    out[0] = m->addr;
+    out[1] = m->type;
+    out[2] = m->seq;
+    return (uint8_t)(PROTO_HEADER_LEN + write_payload(m, out + PROTO_HEADER_LEN));
+}
+
 uint8_t proto_encode_raw(const proto_msg_t *m, uint8_t *out)
 {
     if (proto_payload_len(m->type) < 0 || !address_ok(m->addr, m->type) ||
         proto_validate(m, NULL) != PROTO_OK)
         return 0;
-    out[0] = m->addr;
-    out[1] = m->type;
-    out[2] = m->seq;
-    uint8_t n = (uint8_t)(PROTO_HEADER_LEN + write_payload(m, out + PROTO_HEADER_LEN));
+    uint8_t n = proto_write_body(m, out);
     put32(out + n, proto_crc32c(out, n));
     return (uint8_t)(n + PROTO_CRC_LEN);
 }
@@ -339,6 +343,7 @@ static void read_payload(proto_msg_t *m, const uint8_t *p)
 proto_err_t proto_parse_raw(const uint8_t *raw, uint8_t n, proto_msg_t *m, proto_info_t *info)
 {
     uint8_t body = (uint8_t)(n - PROTO_CRC_LEN);
+    info->expected_len = info->bad_offset = 0;
     info->addr = raw[0];
     info->type = raw[1];
     info->seq = raw[2];
@@ -394,6 +399,39 @@ proto_err_t proto_decode(const uint8_t *wire, uint16_t n, proto_msg_t *m, proto_
         return PROTO_ERR_COBS;
     }
     return proto_decode_raw(raw, (uint8_t)r, m, info);
+}
+
+/* ---------------------------------------------------------------- incremental COBS encoder */
+void proto_cobs_stream_init(proto_cobs_stream_t *s)
+{
+    s->start = 0;
+    s->scan = 0;
+}
+
+uint8_t proto_cobs_stream(proto_cobs_stream_t *s, const uint8_t *raw, uint8_t n, uint8_t len,
+                          uint8_t *out)
+{
+    uint8_t start = s->start, scan = s->scan, k = 0;
+    if (start > len)
+        return 0; /* the frame is complete */
+    for (; scan < n; scan++) {
+        if (raw[scan] == 0) { /* the block [start, scan) ends with this zero */
+            out[k++] = (uint8_t)(scan - start + 1);
+            while (start < scan)
+                out[k++] = raw[start++];
+            start++;
+        }
+    }
+    if (n == len) { /* the last block, then the delimiter */
+        out[k++] = (uint8_t)(len - start + 1);
+        while (start < len)
+            out[k++] = raw[start++];
+        out[k++] = PROTO_DELIMITER;
+        start = (uint8_t)(len + 1);
+    }
+    s->start = start;
+    s->scan = scan;
+    return k;
 }
 
 /* ---------------------------------------------------------------- streaming receiver */

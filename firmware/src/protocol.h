@@ -149,8 +149,22 @@ uint32_t proto_crc32c(const uint8_t *p, uint8_t n);
 /* One byte into a running register (start 0xFFFFFFFF, finish with ~). Running it over a
  * whole raw frame, CRC bytes included, leaves PROTO_CRC_RESIDUE when the CRC is right:
  * a receiver can check the CRC byte by byte as the frame arrives. */
-uint32_t proto_crc32c_update(uint32_t reg, uint8_t b);
 #define PROTO_CRC_RESIDUE 0xB798B438UL
+/* The table (table[i] = CRC register after shifting in byte i from 0), in flash on the
+ * AVR. proto_crc32c_update is inline so that a receive interrupt can use it without a
+ * call (a call makes avr-gcc save every call-clobbered register on entry). */
+#if defined(__AVR__)
+#include <avr/pgmspace.h>
+extern const uint32_t proto_crc_table[256] PROGMEM;
+#define PROTO_CRC_TABLE(i) pgm_read_dword(&proto_crc_table[(i)])
+#else
+extern const uint32_t proto_crc_table[256];
+#define PROTO_CRC_TABLE(i) (proto_crc_table[(i)])
+#endif
+static inline uint32_t proto_crc32c_update(uint32_t reg, uint8_t b)
+{
+    return (reg >> 8) ^ PROTO_CRC_TABLE((uint8_t)(reg ^ b));
+}
 
 /* Payload length of a type, or -1 for an unknown code. */
 int8_t proto_payload_len(uint8_t type);
@@ -172,6 +186,15 @@ proto_err_t proto_validate(const proto_msg_t *m, uint8_t *bad_offset);
 /* Raw frame (header + payload + CRC, no COBS) into out[PROTO_MAX_RAW]; returns its length,
  * 0 if the message is invalid (bad address for the type, value out of range, unknown type). */
 uint8_t proto_encode_raw(const proto_msg_t *m, uint8_t *out);
+/* State payload layout, field by field, for a sender that writes a State in pieces while
+ * it goes out (payload = raw + PROTO_HEADER_LEN): t_us and status at 0..5, channel ch at
+ * 6 + 6 ch (encoder i32, current i16). */
+#define PROTO_STATE_HEAD_LEN 6
+void proto_put_state_head(uint8_t *payload, uint32_t timestamp_us, uint16_t status);
+void proto_put_state_channel(uint8_t *payload, uint8_t ch, int32_t encoder, int16_t current_ma);
+/* Header + payload of m (no CRC, no checks) into out; returns its length. For a sender that
+ * appends the CRC itself (proto_encode_raw = checks + this + CRC). */
+uint8_t proto_write_body(const proto_msg_t *m, uint8_t *out);
 /* Wire frame COBS(raw) 0x00 into out[PROTO_MAX_WIRE]; returns its length, 0 if invalid. */
 uint8_t proto_encode(const proto_msg_t *m, uint8_t *out);
 
@@ -183,6 +206,22 @@ proto_err_t proto_decode_raw(const uint8_t *raw, uint8_t n, proto_msg_t *m, prot
 proto_err_t proto_parse_raw(const uint8_t *raw, uint8_t n, proto_msg_t *m, proto_info_t *info);
 /* Decode one wire frame (COBS-encoded, with or without its trailing delimiter). */
 proto_err_t proto_decode(const uint8_t *wire, uint16_t n, proto_msg_t *m, proto_info_t *info);
+
+/* Incremental COBS encoder for a sender that writes its raw frame in pieces while the
+ * encoded bytes already go out (e.g. the CRC last). A COBS code byte is the distance to
+ * the next zero, so a block can be emitted once its ending zero (or the frame's end) is
+ * written. proto_cobs_stream(s, raw, n, len, out) is told that raw[0..n) of the len-byte
+ * frame are written (n grows from call to call, up to len); it writes to out every
+ * encoded byte that is now determined (at most len + 2) and returns their number; the
+ * call with n == len ends the frame with its last block and the 0x00 delimiter. len < 254
+ * (no 0xFF blocks: our frames are <= 31 bytes). No leading 0x00 (the sender adds it). */
+typedef struct {
+    uint8_t start; /* first raw byte of the open block */
+    uint8_t scan;  /* raw bytes looked at */
+} proto_cobs_stream_t;
+void proto_cobs_stream_init(proto_cobs_stream_t *s);
+uint8_t proto_cobs_stream(proto_cobs_stream_t *s, const uint8_t *raw, uint8_t n, uint8_t len,
+                          uint8_t *out);
 
 /* Streaming receiver: bytes in, a frame candidate out at every delimiter. */
 typedef struct {

@@ -51,6 +51,9 @@ static void msg(proto_msg_t *m, uint8_t addr, uint8_t type, uint8_t seq)
 /* Send a frame (raw wire bytes) and return the reply (1) or none within timeout (0). */
 static int xfer_raw(sim_t *s, const uint8_t *frame, int n, proto_msg_t *r, int timeout_ms)
 {
+    /* a broadcast gets no reply: do not wait long (watchdogs are running) */
+    if (n > 2 && frame[1] == 0xFF && timeout_ms > 5)
+        timeout_ms = 5;
     uint8_t z = 0;
     sim_write(s, &z, 1);
     sim_write(s, frame, n);
@@ -75,9 +78,11 @@ static int is_reply(const proto_msg_t *r, uint8_t addr, uint8_t type, uint8_t se
 #define EXPECT_NACK(r, got, a, sq, req, code_, arg_)                                          \
     CHECK((got) && is_reply(r, a, PROTO_NACK, sq) && (r)->u.nack.request == (req) &&           \
               (r)->u.nack.code == (code_) && (r)->u.nack.arg == (arg_),                       \
-          "expected Nack(0x%02X, code %d, arg %d) from %d seq %d, got %s code %d arg %d", req, \
-          code_, arg_, a, sq, (got) ? proto_type_name((r)->type) : "nothing",                 \
-          (got) ? (r)->u.nack.code : -1, (got) ? (r)->u.nack.arg : -1)
+          "expected Nack(0x%02X, code %d, arg %d) from %d seq %d, got %s code %d arg %d "      \
+          "status 0x%04X",                                                                    \
+          req, code_, arg_, a, sq, (got) ? proto_type_name((r)->type) : "nothing",            \
+          (got) ? (r)->u.nack.code : -1, (got) ? (r)->u.nack.arg : -1,                        \
+          (got) ? (r)->u.state.status : 0)
 #define EXPECT_STATE(r, got, a, sq, st)                                                       \
     CHECK((got) && is_reply(r, a, PROTO_STATE, sq) && (r)->u.state.status == (st),             \
           "expected State(status 0x%04X) from %d seq %d, got %s status 0x%04X", st, a, sq,    \
@@ -116,7 +121,7 @@ static double parse_stat(const char *path, int node, const char *key)
         unsigned long long n;
         char *q = strchr(p, ':');
         if (q && sscanf(q, ": %llu replies, first byte %lf us after the request's delimiter "
-                           "(mean), %lf us (max); largest byte interval in a burst %lf us",
+                           "(mean), %lf us (max); largest byte interval in a frame %lf us",
                         &n, &mean, &max, &gap) == 4) {
             if (!strcmp(key, "mean"))
                 v = mean;
@@ -163,8 +168,16 @@ static void test_vectors(void)
     EXPECT_ACK(&r, got, 1, 13, PROTO_CONFIGURE);
     SEND("configure_limits"); /* node 2: watchdog 20 ms, duty_limit0 24000, duty_limit1 0 */
     EXPECT_ACK(&r, got, 2, 14, PROTO_CONFIGURE);
-    SEND("configure_wdt_max"); /* node 3: watchdog 10 s */
+    SEND("configure_wdt_max"); /* node 3: watchdog 10 s, duty_limit1 1, current_limit1 1 mA */
     EXPECT_ACK(&r, got, 3, 15, PROTO_CONFIGURE);
+    /* a 1 mA trip level trips on sensor noise as soon as node 3 is enabled: keep the
+     * 10 s watchdog and duty_limit1 = 1, lift the current limit */
+    msg(&m, 3, PROTO_CONFIGURE, 16);
+    m.u.config.watchdog_ms = 10000;
+    m.u.config.ch[0].duty_limit = PROTO_DUTY_FULL;
+    m.u.config.ch[1].duty_limit = 1;
+    got = xfer(&s, &m, &r, 20);
+    EXPECT_ACK(&r, got, 3, 16, PROTO_CONFIGURE);
     SEND("enable_n1");
     EXPECT_ACK(&r, got, 1, 1, PROTO_ENABLE);
     SEND("set_duty_zero");
@@ -175,8 +188,8 @@ static void test_vectors(void)
     EXPECT_NOTHING(got, &r, "enable_bcast");
     SEND("set_duty_half_neg"); /* node 2: duty1 -16384 clamped to its limit 0 */
     EXPECT_STATE(&r, got, 2, 10, PROTO_ST_ENABLED | PROTO_ST_DUTY_LIMITED);
-    SEND("set_duty_full_scale");
-    EXPECT_STATE(&r, got, 3, 255, PROTO_ST_ENABLED);
+    SEND("set_duty_full_scale"); /* node 3: duty_limit1 is 1 (configure_wdt_max) */
+    EXPECT_STATE(&r, got, 3, 255, PROTO_ST_ENABLED | PROTO_ST_DUTY_LIMITED);
     SEND("set_duty_node254");
     EXPECT_NOTHING(got, &r, "set_duty_node254 (no such node)");
     SEND("set_current");
@@ -188,32 +201,34 @@ static void test_vectors(void)
      * does not */
     sim_drain(&s, 120);
     SEND("get_state_n2");
-    EXPECT_STATE(&r, got, 2, 7, PROTO_ST_FAULT | PROTO_ST_FAULT_WATCHDOG);
+    EXPECT_STATE(&r, got, 2, 7, PROTO_ST_FAULT | PROTO_ST_FAULT_WATCHDOG | PROTO_ST_DUTY_LIMITED);
     SEND("set_duty_half_neg");
     EXPECT_NACK(&r, got, 2, 10, PROTO_SET_DUTY, PROTO_NACK_FAULT_LATCHED,
-                PROTO_ST_FAULT | PROTO_ST_FAULT_WATCHDOG);
+                PROTO_ST_FAULT | PROTO_ST_FAULT_WATCHDOG | PROTO_ST_DUTY_LIMITED);
     SEND("estop_n2");
     EXPECT_ACK(&r, got, 2, 6, PROTO_ESTOP);
     SEND("get_state_n2");
-    EXPECT_STATE(&r, got, 2, 7, PROTO_ST_FAULT | PROTO_ST_FAULT_WATCHDOG | PROTO_ST_FAULT_ESTOP);
+    EXPECT_STATE(&r, got, 2, 7,
+                 PROTO_ST_FAULT | PROTO_ST_FAULT_WATCHDOG | PROTO_ST_FAULT_ESTOP |
+                     PROTO_ST_DUTY_LIMITED);
     msg(&m, 3, PROTO_GET_STATE, 40);
     got = xfer(&s, &m, &r, 20);
-    EXPECT_STATE(&r, got, 3, 40, PROTO_ST_ENABLED);
-    CHECK(got && r.u.state.ch[0].encoder > 100 && r.u.state.ch[1].encoder < -100,
-          "node 3 at +-100 %% duty: encoders %ld, %ld should run up and down",
+    EXPECT_STATE(&r, got, 3, 40, PROTO_ST_ENABLED | PROTO_ST_DUTY_LIMITED);
+    CHECK(got && r.u.state.ch[0].encoder > 1000 && abs(r.u.state.ch[1].encoder) < 10,
+          "node 3 at 100 %% / -1/32767 duty: encoders %ld, %ld should run up / stay",
           got ? (long)r.u.state.ch[0].encoder : 0L, got ? (long)r.u.state.ch[1].encoder : 0L);
-    CHECK(got && r.u.state.ch[0].current_ma > 20 && r.u.state.ch[1].current_ma < -20,
-          "node 3 at +-100 %% duty: currents %d, %d mA should be +, -",
-          got ? r.u.state.ch[0].current_ma : 0, got ? r.u.state.ch[1].current_ma : 0);
+    CHECK(got && r.u.state.ch[0].current_ma > 20 && abs(r.u.state.ch[1].current_ma) < 60,
+          "node 3 at 100 %% / 0 duty: currents %d, %d mA", got ? r.u.state.ch[0].current_ma : 0,
+          got ? r.u.state.ch[1].current_ma : 0);
     SEND("estop_bcast");
     EXPECT_NOTHING(got, &r, "estop_bcast");
     msg(&m, 3, PROTO_GET_STATE, 41);
     got = xfer(&s, &m, &r, 20);
-    EXPECT_STATE(&r, got, 3, 41, PROTO_ST_FAULT | PROTO_ST_FAULT_ESTOP);
+    EXPECT_STATE(&r, got, 3, 41, PROTO_ST_FAULT | PROTO_ST_FAULT_ESTOP | PROTO_ST_DUTY_LIMITED);
     msg(&m, 3, PROTO_ENABLE, 42);
     got = xfer(&s, &m, &r, 20);
     EXPECT_NACK(&r, got, 3, 42, PROTO_ENABLE, PROTO_NACK_FAULT_LATCHED,
-                PROTO_ST_FAULT | PROTO_ST_FAULT_ESTOP);
+                PROTO_ST_FAULT | PROTO_ST_FAULT_ESTOP | PROTO_ST_DUTY_LIMITED);
     SEND("disable_n3");
     EXPECT_ACK(&r, got, 3, 3, PROTO_DISABLE);
     msg(&m, 3, PROTO_GET_STATE, 43);
@@ -322,6 +337,12 @@ static void test_vectors(void)
         /* simavr shifts a byte out in 11 bit times (it counts a parity bit): 11 us */
         CHECK(gap >= 0 && gap <= 11.5, "node %d: bytes of a reply not back to back (%.1f us)",
               node + 1, gap);
+    }
+    if (failed) {
+        char cmd[300];
+        snprintf(cmd, sizeof cmd, "sed 's/^/  sim: /' %s", s.stderr_path);
+        if (system(cmd) != 0)
+            printf("  (no simulator log)\n");
     }
     remove(s.stderr_path);
 #undef SEND
