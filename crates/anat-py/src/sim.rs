@@ -8,7 +8,7 @@ use crate::model::{AnyModel, PyModel, Slot};
 use anat_core::experiment::{
     anat_rectangle, anat_rest, solve_position, validate_plan, PlanSummary, Runner,
 };
-use anat_core::{Error, Ik, IkConfig, Model, Polyline, Record, SimConfig, Simulator};
+use anat_core::{Error, Ik, IkConfig, Model, Polyline, Record, SimConfig, Simulator, Trajectory};
 use nalgebra::{SVector, Vector3};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
@@ -65,6 +65,11 @@ struct Metrics {
 
 const PER_JOINT: [&str; 4] = ["joint_rms", "joint_max", "peak_tau", "tau_tv"];
 
+/// Most control periods one run may record.
+const MAX_STEPS: usize = 1_000_000;
+/// Most RK4 substeps per control period.
+const MAX_SUBSTEPS: f64 = 10_000.0;
+
 const COLS: [&str; 7] = ["q", "v", "q_d", "v_d", "a_d", "tau", "sliding"];
 
 fn run<const N: usize>(plant: &Model<N>, ctl_model: &Model<N>, job: &Job) -> Result<Output, Error> {
@@ -94,6 +99,17 @@ fn run<const N: usize>(plant: &Model<N>, ctl_model: &Model<N>, job: &Job) -> Res
             Polyline::new(&pts, durations, job.laps)?
         }
     };
+    let cfg = job.cfg;
+    let mut runner = Runner::new(plant, cfg.control_dt);
+    let periods = traj.duration() / cfg.control_dt;
+    if !(periods <= MAX_STEPS as f64) {
+        return Err(Error::OutOfRange {
+            what: "trajectory duration / control_dt",
+            value: periods,
+            expected: "at most 1e6 control periods (records are kept in memory)",
+        });
+    }
+    let steps = runner.steps_for(&traj);
     let q_rest = job.q_rest.as_ref().map(sv).unwrap_or(rest_default);
     let q0 = match (&job.q0, &job.traj) {
         (Some(q), _) => sv(q),
@@ -102,7 +118,6 @@ fn run<const N: usize>(plant: &Model<N>, ctl_model: &Model<N>, job: &Job) -> Res
             solve_position(plant, &Vector3::from(points[0]), q_rest, 1e-9)?
         }
     };
-    let cfg = job.cfg;
     let ik_cfg = IkConfig::new(q_rest);
     let plan = if job.check_plan {
         Some(validate_plan(plant, &traj, ik_cfg, q0, cfg.control_dt)?)
@@ -112,8 +127,6 @@ fn run<const N: usize>(plant: &Model<N>, ctl_model: &Model<N>, job: &Job) -> Res
     let mut ctl = job.spec.build::<N>(ctl_model)?;
     let mut sim = Simulator::new(plant, cfg, q0)?;
     let mut ik = Ik::new(plant, q0, ik_cfg)?;
-    let mut runner = Runner::new(plant, cfg.control_dt);
-    let steps = runner.steps_for(&traj);
     let mut recs: Vec<Record<N>> = Vec::with_capacity(steps);
     let metrics = runner.run(plant, ctl.as_mut(), &mut sim, &mut ik, &traj, |r| {
         recs.push(*r);
@@ -428,6 +441,12 @@ pub fn simulate_raw<'py>(
     }
     if let Some(x) = seed {
         cfg.seed = x;
+    }
+    let ratio = cfg.control_dt / cfg.plant_dt;
+    if ratio > MAX_SUBSTEPS {
+        return Err(PyValueError::new_err(format!(
+            "`control_dt` / `plant_dt` = {ratio:e}: at most {MAX_SUBSTEPS} plant steps per control period"
+        )));
     }
     let job = Job {
         plant,
