@@ -17,6 +17,7 @@ import csv
 import os
 import sys
 import time
+from typing import Any
 
 import matplotlib
 
@@ -67,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     # %% 4. The baselines under the same conditions (runs in parallel threads:
     #       simulate releases the GIL).
     runs = anat.simulate_many([dict(controller=c, preset="realistic") for c in CONTROLLERS])
-    rows = []
+    rows: list[dict[str, Any]] = []
     for c, r in zip(CONTROLLERS, runs):
         m = r.metrics
         rows.append({"controller": c, "preset": "realistic", "mismatch": 0.0,
@@ -86,7 +87,9 @@ def main(argv: list[str] | None = None) -> int:
     fig.savefig(os.path.join(out, "compare_controllers.png"), dpi=120)
 
     # %% 5. Model mismatch: the plant heavier than the controller's model.
-    sweep = [dict(controller=c, preset="realistic", mismatch=mm) for c in ("hierarchical", "pd_gravity") for mm in MISMATCH]
+    sweep: list[dict[str, Any]] = [
+        dict(controller=c, preset="realistic", mismatch=mm) for c in ("hierarchical", "pd_gravity") for mm in MISMATCH
+    ]
     sres = anat.simulate_many(sweep)
     fig = Figure(figsize=(7, 4), layout="constrained")
     ax = fig.subplots()
@@ -112,8 +115,8 @@ def main(argv: list[str] | None = None) -> int:
         w.writeheader()
         w.writerows(rows)
     print(f"\n{'controller':<22}{'mismatch':>9}{'RMS [mm]':>11}{'max [mm]':>11}{'peak |tau|':>12}")
-    for r in rows:
-        print(f"{r['controller']:<22}{r['mismatch']:>9.2f}{r['ws_rms_mm']:>11.4f}{r['ws_max_mm']:>11.4f}{r['peak_tau_max']:>12.3f}")
+    for row in rows:
+        print(f"{row['controller']:<22}{row['mismatch']:>9.2f}{row['ws_rms_mm']:>11.4f}{row['ws_max_mm']:>11.4f}{row['peak_tau_max']:>12.3f}")
     print(f"\nwrote {len(os.listdir(out))} files to {out} in {time.perf_counter() - t0:.1f} s")
     return 0
 

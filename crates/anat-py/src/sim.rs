@@ -90,9 +90,14 @@ fn run<const N: usize>(plant: &Model<N>, ctl_model: &Model<N>, job: &Job) -> Res
                     expected: "'rectangle' is the ANAT experiment (a 5-DOF model); give waypoints for other models",
                 });
             }
-            // N == 5 here: rebuild the plant as a Model<5> for the core helper.
-            let m5 = as_dof5(plant)?;
-            anat_rectangle(&m5, job.laps)?
+            // N == 5 here: the core helper takes a Model<5>.
+            let m5 = (plant as &dyn std::any::Any)
+                .downcast_ref::<Model<5>>()
+                .ok_or(Error::DofMismatch {
+                    expected: 5,
+                    got: N,
+                })?;
+            anat_rectangle(m5, job.laps)?
         }
         TrajSpec::Waypoints { points, durations } => {
             let pts: Vec<Vector3<f64>> = points.iter().map(|p| Vector3::from(*p)).collect();
@@ -180,19 +185,6 @@ fn run<const N: usize>(plant: &Model<N>, ctl_model: &Model<N>, job: &Job) -> Res
     })
 }
 
-/// A `Model<N>` known to have N == 5, as a `Model<5>` (through the URDF-free
-/// body description would need private fields; a clone through `AnyModel`
-/// dispatch is simpler).
-fn as_dof5<const N: usize>(m: &Model<N>) -> Result<Model<5>, Error> {
-    let any: &dyn std::any::Any = m;
-    any.downcast_ref::<Model<5>>()
-        .cloned()
-        .ok_or(Error::DofMismatch {
-            expected: 5,
-            got: N,
-        })
-}
-
 fn run_job(job: &Job) -> Result<Output, Error> {
     crate::dispatch!(&job.plant, s, N => {
         let ctl_model = as_same::<N>(&job.ctl_model)
@@ -206,6 +198,21 @@ fn as_same<const N: usize>(m: &AnyModel) -> Option<&Model<N>> {
         let any: &dyn std::any::Any = &s.model;
         let _ = M;
         any.downcast_ref::<Model<N>>()
+    })
+}
+
+/// The CLI's defaults of the robust term (src/config.rs): k = 1.5 × the
+/// joint's Coulomb friction, φ = 0.05 rad/s (revolute) or 0.002 m/s (prismatic).
+fn default_robust(m: &AnyModel) -> (Vec<f64>, Vec<f64>) {
+    crate::dispatch!(m, s, N => {
+        let k = s.model.coulomb().iter().map(|c| 1.5 * c).collect();
+        let phi = s
+            .model
+            .joints()
+            .iter()
+            .map(|j| if j.is_revolute() { 0.05 } else { 0.002 })
+            .collect();
+        (k, phi)
     })
 }
 
@@ -224,7 +231,7 @@ fn opt_pos(name: &str, v: Option<f64>) -> PyResult<Option<f64>> {
 #[pyfunction]
 #[pyo3(signature = (
     model=None, controller=None, trajectory=None, preset="realistic", *,
-    kp=None, kd=None, robust_k=None, robust_phi=None, laps=1, q0=None, q_rest=None,
+    kp=None, kd=None, robust_k=None, robust_phi=None, laps=None, q0=None, q_rest=None,
     durations=None, segment_time=None, plant_dt=None, control_dt=None,
     counts_per_rev=None, counts_per_m=None, velocity_cutoff_hz=None, coulomb=None,
     saturate=None, torque_noise=None, mismatch=None, seed=None, check_plan=true
@@ -240,7 +247,7 @@ pub fn simulate_raw<'py>(
     kd: Option<&Bound<'py, PyAny>>,
     robust_k: Option<&Bound<'py, PyAny>>,
     robust_phi: Option<&Bound<'py, PyAny>>,
-    laps: i64,
+    laps: Option<i64>,
     q0: Option<&Bound<'py, PyAny>>,
     q_rest: Option<&Bound<'py, PyAny>>,
     durations: Option<&Bound<'py, PyAny>>,
@@ -323,7 +330,7 @@ pub fn simulate_raw<'py>(
                 (Some(k), Some(p)) => {
                     Some((floats_n(k, "robust_k", n)?, floats_n(p, "robust_phi", n)?))
                 }
-                (None, None) if robust_name => Some((vec![1.0; n], vec![0.05; n])),
+                (None, None) if robust_name => Some(default_robust(&plant)),
                 (None, None) => None,
                 _ => {
                     return Err(PyValueError::new_err(
@@ -399,6 +406,20 @@ pub fn simulate_raw<'py>(
         return Err(PyValueError::new_err(
             "`durations`/`segment_time` apply to waypoint trajectories",
         ));
+    }
+    // The paper's rectangle runs twice by default (as the CLI); an open
+    // waypoint path once, and it may only repeat if it is closed.
+    let laps = laps.unwrap_or(if matches!(traj, TrajSpec::Rectangle) {
+        2
+    } else {
+        1
+    });
+    if let TrajSpec::Waypoints { points, .. } = &traj {
+        if laps > 1 && points.first() != points.last() {
+            return Err(PyValueError::new_err(
+                "`laps` > 1 needs a closed waypoint path (last waypoint = first)",
+            ));
+        }
     }
     if !(1..=10_000).contains(&laps) {
         return Err(PyValueError::new_err(format!(

@@ -4,7 +4,7 @@
 
 Agreement bound (also in README.md): the tool paths of the two plants differ by
 at most 1e-9 m at every control period, and their RMS tracking errors by at
-most 1e-6 relative. Measured: ~4e-16 m (hierarchical) — the two RK4 plants
+most 1e-6 relative. Measured: ~4e-16 m (both controllers) — the two RK4 plants
 agree to rounding."""
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ def rms(e: np.ndarray) -> float:
 @pytest.mark.parametrize("controller", ["hierarchical", "pd_gravity"])
 def test_closed_loop_agrees(model: anat.Model, controller: str) -> None:
     q0 = np.array([0.0, 0.4, 0.5, 0.5, 0.4]) + [0.005, 0.02, -0.02, 0.01, -0.01]  # start off the path
-    ref = anat.simulate(controller=controller, preset="ideal", q0=q0, check_plan=False)
+    ref = anat.simulate(controller=controller, preset="ideal", q0=q0, check_plan=False, laps=2)
     kp, kd = ref.info["kp"], ref.info["kd"]
     ctl = {"hierarchical": anat.HierarchicalController, "pd_gravity": anat.PdGravityController}[controller](model, kp, kd)
     out = mp.closed_loop(model, ctl, ref)

@@ -18,7 +18,8 @@ FIELDS = ["t", "q", "v", "q_d", "v_d", "a_d", "tau", "sliding", "x", "x_d"]
 def test_result_layout(ideal_run: anat.SimulationResult) -> None:
     r = ideal_run
     k = len(r.t)
-    assert k == r.metrics["steps"] == 8001  # 4 edges x 2 s at 1 kHz, final sample included
+    assert k == r.metrics["steps"] == 16001  # 2 laps x 4 edges x 2 s at 1 kHz, final sample included
+    assert r.info["laps"] == 2
     for f in FIELDS:
         a = getattr(r, f)
         assert isinstance(a, np.ndarray) and a.dtype == np.float64
@@ -47,7 +48,7 @@ def test_records_are_consistent(ideal_run: anat.SimulationResult) -> None:
     r = ideal_run
     m = anat.Model.anat()
     ctl = anat.HierarchicalController(m, r.info["kp"], r.info["kd"])
-    for k in (0, 1234, 4000, 8000):
+    for k in (0, 1234, 4000, 8000, 16000):
         assert np.allclose(m.tip_position(r.q[k]), r.x[k], atol=1e-14)
         assert np.allclose(ctl.torque(r.q[k], r.v[k], r.q_d[k], r.v_d[k], r.a_d[k]), r.tau[k], rtol=1e-12, atol=1e-12)
 
@@ -92,14 +93,18 @@ def test_presets_and_determinism() -> None:
 
 
 def test_laps_and_waypoints() -> None:
-    r = anat.simulate(preset="ideal", laps=2)
-    assert len(r.t) == 16001
+    r = anat.simulate(preset="ideal", laps=1)
+    assert len(r.t) == 8001 and r.info["laps"] == 1
     x0 = anat.Model.anat().tip_position([0.0, 0.4, 0.5, 0.5, 0.4])
     pts = np.array([x0, x0 + [-0.05, 0.0, 0.0], x0 + [-0.05, -0.05, 0.02]])
     w = anat.simulate(trajectory=pts, durations=[1.0, 1.5], preset="ideal")
     assert len(w.t) == 2501 and w.info["trajectory"] == "waypoints"
     assert np.allclose(w.x_d[-1], pts[-1], atol=1e-12)
     assert w.metrics["ws_max"] < 1e-4
+    with pytest.raises(ValueError, match="closed waypoint path"):
+        anat.simulate(trajectory=pts, laps=2)
+    closed = anat.simulate(trajectory=np.vstack([pts, pts[:1]]), segment_time=1.0, laps=2, preset="ideal")
+    assert len(closed.t) == 6001
 
 
 def test_other_model_ur5() -> None:
@@ -120,7 +125,7 @@ def test_simulate_releases_the_gil() -> None:
     out: list[anat.SimulationResult] = []
 
     def work() -> None:
-        out.append(anat.simulate(preset="realistic", laps=2))
+        out.append(anat.simulate(preset="realistic"))
         done.set()
 
     th = threading.Thread(target=work)

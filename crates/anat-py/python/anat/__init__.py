@@ -140,7 +140,9 @@ def simulate(
     ``model``: the plant (default: ``Model.anat()``). ``controller``: a name
     (``hierarchical``, ``hierarchical_robust``, ``pd_gravity``,
     ``computed_torque``, ``slotine_li``; gains from ``kp``/``kd``, default the
-    paper's for a 5-DOF model) or a ``Controller`` object (its law, gains and
+    paper's for a 5-DOF model, and for ``computed_torque`` critically damped at
+    20 rad/s; ``robust_k``/``robust_phi`` default to 1.5 x the Coulomb friction
+    and 0.05 rad/s or 0.002 m/s, as the CLI) or a ``Controller`` object (its law, gains and
     model; the plant may differ). ``trajectory``: ``"rectangle"`` (the paper's
     experiment, 5-DOF ANAT) or a (k, 3) array of waypoints [m] joined by
     rest-to-rest segments (``durations`` per segment or ``segment_time``, 2 s
@@ -151,7 +153,8 @@ def simulate(
     Options override the preset: ``plant_dt``, ``control_dt`` [s];
     ``counts_per_rev``, ``counts_per_m``, ``velocity_cutoff_hz`` (0 = exact);
     ``coulomb``, ``saturate`` (bool); ``torque_noise`` [N m]; ``mismatch``
-    (plant inertia = (1 + mismatch) x model); ``seed``; ``laps``; ``q0``,
+    (plant inertia = (1 + mismatch) x model); ``seed``; ``laps`` (default 2 for the
+    rectangle, as the CLI; 1 for waypoints); ``q0``,
     ``q_rest`` (start and IK rest posture); ``check_plan`` (reject an
     unreachable or too fast trajectory before running, default True).
 

@@ -138,7 +138,7 @@ def simulate_raw(
     kd: Optional[_Vec] = None,
     robust_k: Optional[_Vec] = None,
     robust_phi: Optional[_Vec] = None,
-    laps: int = 1,
+    laps: Optional[int] = None,
     q0: Optional[_Vec] = None,
     q_rest: Optional[_Vec] = None,
     durations: Optional[_Vec] = None,
