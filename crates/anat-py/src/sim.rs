@@ -107,7 +107,8 @@ fn run<const N: usize>(plant: &Model<N>, ctl_model: &Model<N>, job: &Job) -> Res
     let cfg = job.cfg;
     let mut runner = Runner::new(plant, cfg.control_dt);
     let periods = traj.duration() / cfg.control_dt;
-    if !(periods <= MAX_STEPS as f64) {
+    // (NaN fails too: durations are checked finite, control_dt > 0.)
+    if periods.is_nan() || periods > MAX_STEPS as f64 {
         return Err(Error::OutOfRange {
             what: "trajectory duration / control_dt",
             value: periods,

@@ -155,3 +155,26 @@ def test_plot(tmp_path, ideal_run: anat.SimulationResult) -> None:
     for name in figs:
         p = tmp_path / f"ideal_{name}.png"
         assert p.stat().st_size > 10_000
+
+
+def test_one_model_and_controller_shared_by_threads() -> None:
+    """Model and controller methods keep the GIL (they are microseconds long), so
+    one object used from several threads at once gives the same answers."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    m = anat.Model.anat()
+    ctl = anat.HierarchicalController(m, [100, 35, 20, 25, 20], [100, 1.85, 2, 4, 4])
+    rng = np.random.default_rng(3)
+    qs = rng.uniform(-1, 1, (200, 5))
+    ref_b = [m.mass_matrix(q) for q in qs]
+    ref_t = [ctl.torque(q, q, q * 0.9, q, q) for q in qs]
+
+    def work(_: int) -> bool:
+        ok = True
+        for q, b, t in zip(qs, ref_b, ref_t):
+            ok &= np.array_equal(m.mass_matrix(q), b)
+            ok &= np.array_equal(ctl.torque(q, q, q * 0.9, q, q), t)
+        return ok
+
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        assert all(pool.map(work, range(8)))
