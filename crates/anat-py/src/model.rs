@@ -151,6 +151,13 @@ impl AnyModel {
         })
     }
 
+    /// "revolute" or "prismatic" per active joint.
+    pub fn joint_types(&self) -> Vec<&'static str> {
+        dispatch!(self, s, N => s.model.joints().iter()
+            .map(|j| if j.is_revolute() { "revolute" } else { "prismatic" })
+            .collect())
+    }
+
     /// Number of active joints.
     pub fn dof(&self) -> usize {
         dispatch!(self, s, N => { let _ = s; N })
@@ -283,6 +290,12 @@ impl PyModel {
     #[getter]
     fn joint_names(&self) -> Vec<String> {
         dispatch!(&self.inner, s, N => s.model.joint_names().iter().map(|n| n.to_string()).collect())
+    }
+
+    /// Kind of each active joint: "revolute" (continuous too) or "prismatic".
+    #[getter]
+    fn joint_types(&self) -> Vec<&'static str> {
+        self.inner.joint_types()
     }
 
     /// Robot name from the URDF.

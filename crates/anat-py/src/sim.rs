@@ -533,6 +533,7 @@ fn to_dict<'py>(
     info.set_item("laps", job.laps)?;
     info.set_item("dof", n)?;
     info.set_item("joint_names", crate::dispatch!(&job.plant, s, N => s.model.joint_names().iter().map(|x| x.to_string()).collect::<Vec<_>>()))?;
+    info.set_item("joint_types", job.plant.joint_types())?;
     info.set_item("kp", array1(py, &job.spec.kp))?;
     info.set_item("kd", array1(py, &job.spec.kd))?;
     info.set_item("q0", array1(py, &o.q0))?;

@@ -30,6 +30,8 @@ def test_model_metadata(case: Case) -> None:
     assert np.allclose(case.model.armature, pm.armature, rtol=0, atol=0)
     assert np.allclose(case.model.gravity, [0, 0, -9.81])
     assert np.array_equal(case.model.effort_limits, pm.effortLimit)
+    kinds = ["prismatic" if "P" in pm.joints[i].shortname() else "revolute" for i in range(1, pm.njoints)]
+    assert case.model.joint_types == kinds
 
 
 def test_rnea(case: Case, rng: np.random.Generator) -> None:
@@ -136,6 +138,7 @@ def test_anat_helpers() -> None:
     m = anat.Model.anat()
     assert m.dof == 5 and m.joint_names == [f"joint{i}" for i in range(1, 6)]
     assert m.tip == "tool"
+    assert m.joint_types == ["prismatic"] + ["revolute"] * 4
     text = anat.anat_urdf()
     assert text.count("<joint ") == 8 and 'name="joint7"' in text
     m6 = anat.Model.anat(q6=0.3, q7=-0.7)

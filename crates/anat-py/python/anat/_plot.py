@@ -20,10 +20,8 @@ def _figure(**kw: Any) -> Any:
     return Figure(**kw)
 
 
-def _units(names: list[str], n: int) -> list[str]:
-    # Joint 1 of the ANAT is prismatic (metres); others are radians. The model
-    # is not at hand here, so go by the info the run recorded.
-    return ["m" if (i == 0 and n == 5 and names and names[0] == "joint1") else "rad" for i in range(n)]
+def _units(types: list[str]) -> list[str]:
+    return ["m" if t == "prismatic" else "rad" for t in types]
 
 
 def plot_result(
@@ -32,7 +30,7 @@ def plot_result(
     t = res.t
     n = res.q.shape[1]
     names = list(res.info.get("joint_names", [f"q{i + 1}" for i in range(n)]))
-    units = _units(names, n)
+    units = _units(list(res.info.get("joint_types", ["revolute"] * n)))
     title = f"{res.info['controller']} ({res.info['preset']})"
     figs: dict[str, Any] = {}
 
