@@ -63,8 +63,8 @@ test: $(BUILD)/test_protocol $(BUILD)/test_node
 	$(BUILD)/test_node
 
 # ---------------------------------------------------------------- simulation
-$(BUILD)/anat_sim: sim/anat_sim.c sim/motor.c sim/motor.h | $(BUILD)
-	$(CC) $(SIM_CFLAGS) -o $@ sim/anat_sim.c sim/motor.c $(SIM_LIBS)
+$(BUILD)/anat_sim: sim/anat_sim.c sim/motor.c sim/motor.h src/protocol.c src/protocol.h | $(BUILD)
+	$(CC) $(SIM_CFLAGS) -o $@ sim/anat_sim.c sim/motor.c src/protocol.c $(SIM_LIBS)
 
 $(BUILD)/sim_tests: test/sim_tests.c test/simlink.c test/simlink.h src/protocol.c src/protocol.h | $(BUILD)
 	$(CC) $(HOSTFLAGS) -D_GNU_SOURCE -Itest -o $@ test/sim_tests.c test/simlink.c src/protocol.c -lm

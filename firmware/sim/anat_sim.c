@@ -42,6 +42,7 @@
 #include <sim_irq.h>
 
 #include "motor.h"
+#include "protocol.h"
 
 /* ATmega16 data-space addresses (I/O address + 0x20), from avr/iom16.h */
 #define R_PINA 0x39
@@ -104,6 +105,7 @@ typedef struct node {
     int awaiting_first;     /* no byte sent yet since that delimiter */
     uint64_t last_tx_cycle; /* cycle of the previous byte written to UDR */
     uint64_t replies;
+    proto_rx_t wire_rx; /* decodes what the host sends, for the event log */
     uint64_t lat_max, lat_sum; /* cycles */
     uint64_t gap_max;          /* largest interval between two bytes of one burst, cycles */
     /* frame timing: from the request's delimiter to the end of the reply frame (its own
@@ -183,9 +185,18 @@ static avr_cycle_count_t wire_pump(avr_t *avr, avr_cycle_count_t when, void *par
             n->awaiting_first = 1;
             n->awaiting_end = 1;
             n->in_frame = 0;
-            if (G.events)
-                fprintf(G.events, "%.3f node %d rx_delimiter\n",
-                        (double)n->delim_end * 1e6 / F_CPU, n->addr);
+        }
+        proto_msg_t m;
+        proto_info_t info;
+        proto_err_t e;
+        if (proto_rx_push(&n->wire_rx, b, &m, &info, &e) && G.events) {
+            if (e == PROTO_OK)
+                fprintf(G.events, "%.3f node %d rx %s addr %d seq %d\n",
+                        (double)n->delim_end * 1e6 / F_CPU, n->addr, proto_type_name(m.type),
+                        m.addr, m.seq);
+            else
+                fprintf(G.events, "%.3f node %d rx bad %s\n", (double)n->delim_end * 1e6 / F_CPU,
+                        n->addr, proto_err_name(e));
         }
     }
     return when + BYTE_CYCLES;
@@ -225,7 +236,7 @@ static void uart_out_hook(avr_irq_t *irq, uint32_t value, void *param)
     }
     n->last_tx_cycle = now;
     if (n->awaiting_end) {
-        if (b != 0x00 && !n->in_frame) {
+        if (b != 0x00 && !n->in_frame && now >= n->delim_end) {
             n->in_frame = 1;
             if (now - n->delim_end > n->frame_start_max)
                 n->frame_start_max = now - n->delim_end;
@@ -360,6 +371,7 @@ static int node_setup(node_t *n, int index, int addr, const char *elf_path, int 
     n->avr->vcc = n->avr->avcc = n->avr->aref = 5000; /* 5 V supply, ADC reference AVCC */
     n->index = index;
     n->addr = addr;
+    proto_rx_init(&n->wire_rx);
     n->rng = 0x9E3779B97F4A7C15ull ^ (uint64_t)(index + 1) * 0xD1B54A32D192ED03ull;
 
     /* node identity in EEPROM (src/node.h): address, ~address, channels, ~channels */
@@ -514,7 +526,8 @@ static void usage(FILE *f)
             "  --speed X         simulated seconds per wall-clock second (default 1; 0 = flat out)\n"
             "  --trace FILE      CSV of every joint's state every --trace-ms ms of simulated time\n"
             "  --trace-ms MS     trace period (default 1)\n"
-            "  --events FILE     log of timed events (request delimiters, bridge enable changes)\n"
+            "  --events FILE     log of timed events (host frames as each node gets them, bridge\n"
+            "                    enable changes), times in simulated microseconds\n"
             "  --verbose         log host (dis)connects and simavr errors on stderr\n",
             MAX_JOINTS);
 }

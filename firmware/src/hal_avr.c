@@ -208,12 +208,15 @@ ISR(INT1_vect)
 
 static void enc_init(void)
 {
+    /* Inputs without the internal pull-ups: the encoders drive their outputs push-pull
+     * (open-collector types get 4.7 k pull-ups on the board). The internal ones would
+     * also make simavr override the driven level on every PORT write. */
     DDRD &= (uint8_t)~((1 << ENC0_A_BIT) | (1 << ENC1_A_BIT));
-    PORTD |= (1 << ENC0_A_BIT) | (1 << ENC1_A_BIT);
+    PORTD &= (uint8_t)~((1 << ENC0_A_BIT) | (1 << ENC1_A_BIT));
     DDRD &= (uint8_t)~(1 << DRV_FAULT_BIT);
     PORTD |= (1 << DRV_FAULT_BIT); /* pull-up: no driver flag connected = no fault */
     DDRB &= (uint8_t)~((1 << ENC0_B_BIT) | (1 << ENC1_B_BIT));
-    PORTB |= (1 << ENC0_B_BIT) | (1 << ENC1_B_BIT);
+    PORTB &= (uint8_t)~((1 << ENC0_B_BIT) | (1 << ENC1_B_BIT));
     MCUCR = (uint8_t)((MCUCR & 0xF0) | (1 << ISC10) | (1 << ISC00)); /* any change */
     GIFR = (1 << INTF0) | (1 << INTF1);
     GICR |= (1 << INT0) | (1 << INT1);
@@ -290,26 +293,30 @@ static void adc_init(void)
 
 static volatile adc_chan_t *adc_chan(uint8_t ch) { return (ch & 1) ? &adc_ch1 : &adc_ch0; }
 
-/* With the bridges off, average the mean over 8 x 8 conversions (~13 ms) as the zero. */
+/* With the bridges off, let the means settle (8 conversions per channel) and average
+ * them over 32 more (~8 ms in all) as the zero offsets. */
 static void adc_calibrate(void)
 {
+    uint32_t sum0 = 0, sum1 = 0;
+    uint8_t start = adc_ch1.samples;
+    while ((uint8_t)(adc_ch1.samples - start) < 8) {
+    }
+    for (uint8_t k = 0; k < 32; k++) {
+        start = adc_ch1.samples;
+        while (adc_ch1.samples == start) { /* one conversion of each channel */
+        }
+        ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+        {
+            sum0 += adc_ch0.acc;
+            sum1 += adc_ch1.acc;
+        }
+    }
+    uint16_t z[2] = {(uint16_t)(sum0 / 32), (uint16_t)(sum1 / 32)};
     for (uint8_t ch = 0; ch < 2; ch++) {
-        volatile adc_chan_t *c = adc_chan(ch);
-        uint8_t start = c->samples;
-        while ((uint8_t)(c->samples - start) < 16) { /* let the mean settle */
-        }
-        uint32_t sum = 0;
-        for (uint8_t k = 0; k < 8; k++) {
-            start = c->samples;
-            while ((uint8_t)(c->samples - start) < 8) {
-            }
-            ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { sum += c->acc; }
-        }
-        uint16_t z = (uint16_t)(sum / 8);
-        if (z < 4 * (CUR_ZERO_NOMINAL - CUR_ZERO_TOLERANCE) ||
-            z > 4 * (CUR_ZERO_NOMINAL + CUR_ZERO_TOLERANCE))
-            z = 4 * CUR_ZERO_NOMINAL;
-        ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { c->zero4 = z; }
+        if (z[ch] < 4 * (CUR_ZERO_NOMINAL - CUR_ZERO_TOLERANCE) ||
+            z[ch] > 4 * (CUR_ZERO_NOMINAL + CUR_ZERO_TOLERANCE))
+            z[ch] = 4 * CUR_ZERO_NOMINAL; /* no sensor, or not at rest: trust the datasheet */
+        ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { adc_chan(ch)->zero4 = z[ch]; }
     }
 }
 

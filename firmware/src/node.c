@@ -169,10 +169,10 @@ static void tx_begin(void)
 static void tx_publish(uint8_t n)
 {
     tx_final = n;
-    uint8_t k = proto_cobs_stream(&tx_cobs, tx_raw, n, tx_len, tx_wire + tx_wire_len);
-    if (k) {
-        tx_wire_len = (uint8_t)(tx_wire_len + k);
-        hal_tx_avail(tx_wire_len);
+    uint8_t ready = proto_cobs_stream(&tx_cobs, tx_raw, n, tx_len, tx_wire);
+    if (ready != tx_wire_len) {
+        tx_wire_len = ready;
+        hal_tx_avail(ready);
     }
     if (n == tx_len) {
         hal_tx_close();
@@ -227,8 +227,8 @@ static void send_nack(uint8_t request, uint8_t seq, uint8_t code, uint8_t arg)
 }
 
 /* A State reply, sampled now (at the request's delimiter, before a new set-point
- * applies): header and payload are published together (the idle fill covers the few
- * microseconds), the CRC follows while they go out. The status is the node's as the request leaves it (the caller has updated
+ * applies): header and payload are published at once (the frame starts), the CRC
+ * follows (tx_finish) while they go out. The status is the node's as the request leaves it (the caller has updated
  * the flags); RX_ERROR and ENCODER_WARN are cleared once reported. The CRC is left to
  * tx_finish. */
 static void send_state_head(uint8_t seq)
@@ -265,7 +265,6 @@ static void send_state_head(uint8_t seq)
 /* Derived from a SetDuty before its delimiter arrives (see the top of the file). */
 static struct {
     int16_t pwm[PROTO_CHANNELS];
-    uint8_t limited;
 } prep;
 
 /* |duty| * 400 / 32767, rounded, without a division or a long shift: the high word of
@@ -279,32 +278,41 @@ static int16_t duty_to_pwm(int16_t d)
     return neg ? (int16_t)-pwm : (int16_t)pwm;
 }
 
-static void prepare(const proto_msg_t *m)
+/* Does a duty command exceed the configured limits (DUTY_LIMITED)? Cheap: it is needed
+ * for the State's status before the State goes out. */
+static uint8_t duty_exceeds(const int16_t *duty)
 {
-    if (m->type != PROTO_SET_DUTY)
-        return;
-    prep.limited = 0;
     for (uint8_t ch = 0; ch < PROTO_CHANNELS; ch++) {
-        int16_t d = m->u.duty[ch];
         int16_t lim = (int16_t)cfg.ch[ch].duty_limit;
-        if (d > lim) {
+        if (duty[ch] > lim || duty[ch] < -lim)
+            return 1;
+    }
+    return 0;
+}
+
+/* Clamp to the limits and scale to Timer1 counts (after the State has gone out). */
+static void prepare(const int16_t *duty)
+{
+    for (uint8_t ch = 0; ch < PROTO_CHANNELS; ch++) {
+        int16_t d = duty[ch];
+        int16_t lim = (int16_t)cfg.ch[ch].duty_limit;
+        if (d > lim)
             d = lim;
-            prep.limited = 1;
-        } else if (d < -lim) {
+        else if (d < -lim)
             d = (int16_t)-lim;
-            prep.limited = 1;
-        }
         prep.pwm[ch] = duty_to_pwm(d);
     }
 }
 
 /* SetDuty in Enabled: the State first (sampled before the new duty applies, with the
- * flags the request leaves), then the PWM, then the CRC. */
-static void set_duty_enabled(uint8_t seq)
+ * flags the request leaves) and its CRC, then the PWM (~60 us after the delimiter). */
+static void set_duty_enabled(uint8_t seq, const int16_t *duty)
 {
-    duty_limited = prep.limited;
+    duty_limited = duty_exceeds(duty);
     current_mode = 0;
     send_state_head(seq);
+    tx_finish(); /* the CRC first: the reply must not wait for it */
+    prepare(duty);
     CRITICAL
     {
         if (state == NODE_ENABLED) { /* unless a trip came in the microseconds since */
@@ -313,7 +321,6 @@ static void set_duty_enabled(uint8_t seq)
             feed_watchdog();
         }
     }
-    tx_finish();
 }
 
 static void handle(const proto_msg_t *m, uint8_t unicast)
@@ -391,7 +398,7 @@ static void handle(const proto_msg_t *m, uint8_t unicast)
             send_nack(t, seq, PROTO_NACK_FAULT_LATCHED, (uint8_t)status_of(st, fc));
             return;
         }
-        set_duty_enabled(seq);
+        set_duty_enabled(seq, m->u.duty);
         return;
 
     case PROTO_SET_CURRENT:
@@ -434,15 +441,15 @@ static void handle(const proto_msg_t *m, uint8_t unicast)
  * goes to the main loop (node_poll), and the interrupt fills the other one. It calls no
  * function (a call would make avr-gcc save every call-clobbered register on each entry);
  * on the AVR the CRC step is a few lines of assembly that keep the CRC register in RAM. */
+#define RX_QUEUE 4 /* frames; a power of two. Absorbs a burst of requests */
 typedef struct {
     uint8_t b[PROTO_MAX_RAW];
     uint8_t len;
     uint8_t started; /* the interrupt opened the reply's transmission */
 } rx_buf_t;
-static rx_buf_t rx_bufs[2];
-static rx_buf_t *rx_cur = &rx_bufs[0]; /* buffer the interrupt fills */
-static volatile uint8_t rx_ready;      /* index + 1 of the buffer handed over, 0 = none */
-static volatile uint8_t rx_busy;       /* index + 1 of the buffer the main loop works on */
+static rx_buf_t rx_bufs[RX_QUEUE];
+static volatile uint8_t rx_head; /* the interrupt fills rx_bufs[rx_head] */
+static volatile uint8_t rx_tail; /* the main loop works on rx_bufs[rx_tail] until it moves on */
 static volatile uint8_t rx_framing, rx_crcbad, rx_lost; /* counted here, added up by main */
 static uint8_t enc_len, code_left, last_code, overflow;
 volatile uint8_t node_pending;
@@ -492,7 +499,7 @@ static uint8_t rx_crc_good(void) { return rx_crc_reg == PROTO_CRC_RESIDUE; }
 
 const uint8_t *node_rx_isr(uint8_t b, uint8_t *fill)
 {
-    rx_buf_t *r = rx_cur;
+    rx_buf_t *r = &rx_bufs[rx_head];
     if (b != PROTO_DELIMITER) {
         if (enc_len >= PROTO_MAX_ENCODED) {
             overflow = 1;
@@ -515,29 +522,28 @@ const uint8_t *node_rx_isr(uint8_t b, uint8_t *fill)
     }
     const uint8_t *reply = 0;
     if (enc_len) {
-        uint8_t idx = r == &rx_bufs[0] ? 0 : 1;
+        uint8_t head = rx_head, next = (uint8_t)((head + 1) & (RX_QUEUE - 1));
         if (overflow || code_left != 0 || r->len < PROTO_MIN_RAW) {
             rx_framing++; /* Overflow, Cobs, TooShort */
         } else if (!rx_crc_good()) {
             rx_crcbad++;
         } else if (r->b[0] != my_addr && r->b[0] != PROTO_BROADCAST && r->b[0] != 0) {
             /* a good frame for another node: not ours, not an error */
-        } else if (rx_busy == (uint8_t)((idx ^ 1) + 1)) {
-            /* the main loop still works on the previous frame, whose buffer this one
-             * would have to take next: a host far off the section 7 schedule. Dropped. */
-            rx_lost++;
+        } else if (next == rx_tail) {
+            rx_lost++; /* the queue is full (a host far off the section 7 schedule) */
         } else {
-            if (rx_ready) /* the previous frame was never taken: it is lost */
-                rx_lost++;
             r->started = 0;
-            if (r->b[0] == my_addr && !(r->b[1] & 0x80) && hal_tx_state == 0) {
-                r->started = 1; /* a good unicast command: its reply starts now */
+            /* A command for this node, and the main loop has nothing else to do: open the
+             * reply now. Otherwise it waits its turn (the main loop opens it). */
+            if (r->b[0] == my_addr && !(r->b[1] & 0x80) && hal_tx_state == 0 &&
+                head == rx_tail) {
+                r->started = 1;
                 *fill = TX_FILL_MAX;
                 reply = tx_wire;
             }
-            rx_ready = (uint8_t)(idx + 1);
+            rx_head = next;
             node_pending = 1;
-            r = rx_cur = &rx_bufs[idx ^ 1];
+            r = &rx_bufs[next];
         }
     }
     r->len = 0;
@@ -571,16 +577,13 @@ static uint8_t fast_path(const uint8_t *raw, uint8_t len)
     }
     if (raw[1] != PROTO_SET_DUTY || len != PROTO_MIN_RAW + 4 || state != NODE_ENABLED)
         return 0;
-    proto_msg_t m;
-    m.type = PROTO_SET_DUTY;
-    m.u.duty[0] = get_i16(raw + PROTO_HEADER_LEN);
-    m.u.duty[1] = get_i16(raw + PROTO_HEADER_LEN + 2);
-    if (m.u.duty[0] == INT16_MIN || m.u.duty[1] == INT16_MIN ||
-        (n_channels < 2 && m.u.duty[1] != 0))
+    int16_t duty[PROTO_CHANNELS];
+    duty[0] = get_i16(raw + PROTO_HEADER_LEN);
+    duty[1] = get_i16(raw + PROTO_HEADER_LEN + 2);
+    if (duty[0] == INT16_MIN || duty[1] == INT16_MIN || (n_channels < 2 && duty[1] != 0))
         return 0;
     CRITICAL { stats.rx_frames++; }
-    prepare(&m);
-    set_duty_enabled(raw[2]);
+    set_duty_enabled(raw[2], duty);
     return 1;
 }
 
@@ -616,20 +619,15 @@ static void generic_path(const uint8_t *raw, uint8_t len)
         return;
     }
     CRITICAL { stats.rx_frames++; }
-    prepare(&m);
     handle(&m, unicast);
 }
 
 void node_poll(void)
 {
-    hal_fault_led(state == NODE_FAULT);
-    uint8_t i, framing, crcbad, lost;
+    uint8_t framing, crcbad, lost;
     CRITICAL
     {
-        i = rx_ready;
-        rx_ready = 0;
         node_pending = 0;
-        rx_busy = i;
         framing = rx_framing;
         crcbad = rx_crcbad;
         lost = rx_lost;
@@ -641,19 +639,20 @@ void node_poll(void)
         stats.rejected = (uint16_t)(stats.rejected + lost);
         rx_error = 1;
     }
-    if (!i)
-        return;
-    const rx_buf_t *r = &rx_bufs[i - 1];
-    tx_open = 0;
-    if (r->started)
-        tx_adopt(); /* the interrupt opened the reply: write it */
-    else if (r->b[0] == my_addr && !(r->b[1] & 0x80))
-        tx_begin(); /* it could not (a reply was still going out): open it now */
-    if (!fast_path(r->b, r->len))
-        generic_path(r->b, r->len);
-    if (tx_open) /* every path replied; never leave the line hanging */
-        send_nack(r->b[1], r->b[2], PROTO_NACK_UNSUPPORTED, r->b[1]);
-    rx_busy = 0;
+    while (rx_tail != rx_head) {
+        const rx_buf_t *r = &rx_bufs[rx_tail];
+        tx_open = 0;
+        if (r->started)
+            tx_adopt(); /* the interrupt opened the reply: write it */
+        else if (r->b[0] == my_addr && !(r->b[1] & 0x80))
+            tx_begin(); /* its turn came later: open it now */
+        if (!fast_path(r->b, r->len))
+            generic_path(r->b, r->len);
+        if (tx_open) /* every path replied; never leave the line hanging */
+            send_nack(r->b[1], r->b[2], PROTO_NACK_UNSUPPORTED, r->b[1]);
+        rx_tail = (uint8_t)((rx_tail + 1) & (RX_QUEUE - 1));
+    }
+    hal_fault_led(state == NODE_FAULT);
 }
 
 void node_init(void)
@@ -681,9 +680,8 @@ void node_init(void)
     tx_open = 0;
     CRITICAL
     {
-        rx_bufs[0].len = rx_bufs[1].len = 0;
-        rx_cur = &rx_bufs[0];
-        rx_ready = rx_busy = 0;
+        rx_bufs[0].len = 0;
+        rx_head = rx_tail = 0;
         rx_framing = rx_crcbad = rx_lost = 0;
         enc_len = code_left = overflow = 0;
         node_pending = 0;

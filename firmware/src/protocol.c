@@ -404,34 +404,40 @@ proto_err_t proto_decode(const uint8_t *wire, uint16_t n, proto_msg_t *m, proto_
 /* ---------------------------------------------------------------- incremental COBS encoder */
 void proto_cobs_stream_init(proto_cobs_stream_t *s)
 {
-    s->start = 0;
     s->scan = 0;
+    s->code_at = 0;
+    s->k = 1; /* out[0] is the first code byte, filled in later */
 }
 
 uint8_t proto_cobs_stream(proto_cobs_stream_t *s, const uint8_t *raw, uint8_t n, uint8_t len,
                           uint8_t *out)
 {
-    uint8_t start = s->start, scan = s->scan, k = 0;
-    if (start > len)
-        return 0; /* the frame is complete */
-    for (; scan < n; scan++) {
-        if (raw[scan] == 0) { /* the block [start, scan) ends with this zero */
-            out[k++] = (uint8_t)(scan - start + 1);
-            while (start < scan)
-                out[k++] = raw[start++];
-            start++;
+    if (s->scan > len)
+        return s->k; /* the frame is complete */
+    /* pointers rather than indices: this runs on the reply's critical path */
+    const uint8_t *src = raw + s->scan, *end = raw + n;
+    uint8_t *dst = out + s->k, *code = out + s->code_at;
+    while (src < end) {
+        uint8_t b = *src++;
+        if (b) {
+            *dst++ = b;
+        } else {
+            *code = (uint8_t)(dst - code); /* the block ends here */
+            code = dst++;
         }
     }
-    if (n == len) { /* the last block, then the delimiter */
-        out[k++] = (uint8_t)(len - start + 1);
-        while (start < len)
-            out[k++] = raw[start++];
-        out[k++] = PROTO_DELIMITER;
-        start = (uint8_t)(len + 1);
+    uint8_t ready = (uint8_t)(code - out);
+    if (n == len) { /* close the last block, then the delimiter */
+        *code = (uint8_t)(dst - code);
+        *dst++ = PROTO_DELIMITER;
+        ready = (uint8_t)(dst - out);
+        s->scan = (uint8_t)(len + 1);
+    } else {
+        s->scan = n;
     }
-    s->start = start;
-    s->scan = scan;
-    return k;
+    s->code_at = (uint8_t)(code - out);
+    s->k = (uint8_t)(dst - out);
+    return ready;
 }
 
 /* ---------------------------------------------------------------- streaming receiver */

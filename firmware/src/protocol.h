@@ -208,16 +208,19 @@ proto_err_t proto_parse_raw(const uint8_t *raw, uint8_t n, proto_msg_t *m, proto
 proto_err_t proto_decode(const uint8_t *wire, uint16_t n, proto_msg_t *m, proto_info_t *info);
 
 /* Incremental COBS encoder for a sender that writes its raw frame in pieces while the
- * encoded bytes already go out (e.g. the CRC last). A COBS code byte is the distance to
- * the next zero, so a block can be emitted once its ending zero (or the frame's end) is
- * written. proto_cobs_stream(s, raw, n, len, out) is told that raw[0..n) of the len-byte
- * frame are written (n grows from call to call, up to len); it writes to out every
- * encoded byte that is now determined (at most len + 2) and returns their number; the
- * call with n == len ends the frame with its last block and the 0x00 delimiter. len < 254
- * (no 0xFF blocks: our frames are <= 31 bytes). No leading 0x00 (the sender adds it). */
+ * encoded bytes already go out (e.g. the CRC last). It is the classic single-pass
+ * encoder (each block's code byte is filled in when the block's ending zero is seen)
+ * with its state kept between calls: proto_cobs_stream(s, raw, n, len, out) is told that
+ * raw[0..n) of the len-byte frame are written (n only grows, up to len), encodes them
+ * into out (room for len + 2 bytes) and returns how many bytes at the start of out are
+ * final (everything before the code byte of the block still open). The call with
+ * n == len closes the last block and appends the 0x00 delimiter: then all of
+ * COBS(raw) 0x00 is final. len < 254 (no 0xFF blocks: our frames are <= 31 bytes).
+ * No leading 0x00 (the sender adds it). */
 typedef struct {
-    uint8_t start; /* first raw byte of the open block */
-    uint8_t scan;  /* raw bytes looked at */
+    uint8_t scan;    /* raw bytes encoded */
+    uint8_t code_at; /* position in out of the open block's code byte */
+    uint8_t k;       /* bytes written to out */
 } proto_cobs_stream_t;
 void proto_cobs_stream_init(proto_cobs_stream_t *s);
 uint8_t proto_cobs_stream(proto_cobs_stream_t *s, const uint8_t *raw, uint8_t n, uint8_t len,

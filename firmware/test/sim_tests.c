@@ -24,6 +24,15 @@
 #include <time.h>
 
 static int passed, failed;
+/* The simulator runs at g_speed x real time (--speed): every wait below is in simulated
+ * time and converted. Below 1, a host on a loaded machine (this one is shared) looks
+ * prompt to the simulated nodes; the firmware's own timing is in simulated cycles and
+ * does not change. */
+static double g_speed = 0.5;
+static FILE *g_log; /* --log FILE: the closed-loop run, one line per State */
+static char g_speed_arg[32];
+#define WALL_MS(ms) ((int)((ms) / g_speed + 0.5))
+static void ssleep(double sim_s) { sleep_s(sim_s / g_speed); }
 static const char *g_sim = "build/anat_sim", *g_elf = "build/anat_node.elf";
 static const char *g_vectors = "../crates/anat-hw/tests/data/vectors.txt";
 
@@ -48,7 +57,23 @@ static void msg(proto_msg_t *m, uint8_t addr, uint8_t type, uint8_t seq)
     m->seq = seq;
 }
 
-/* Send a frame (raw wire bytes) and return the reply (1) or none within timeout (0). */
+/* Send a frame (raw wire bytes) and return the reply (1) or none within timeout (0).
+ * As the host does (protocol.md section 7), a reply is matched to its request by address
+ * and seq: anything else that arrives (a late reply to an earlier request) is skipped. */
+static unsigned g_skipped;
+static int recv_for(sim_t *s, uint8_t addr, uint8_t seq, proto_msg_t *r, int timeout_ms)
+{
+    double end = mono_s() + WALL_MS(timeout_ms) * 1e-3;
+    for (;;) {
+        int left = (int)((end - mono_s()) * 1e3);
+        if (left <= 0 || !sim_recv(s, r, left))
+            return 0;
+        if (r->addr == addr && r->seq == seq)
+            return 1;
+        g_skipped++;
+    }
+}
+
 static int xfer_raw(sim_t *s, const uint8_t *frame, int n, proto_msg_t *r, int timeout_ms)
 {
     /* a broadcast gets no reply: do not wait long (watchdogs are running) */
@@ -57,13 +82,39 @@ static int xfer_raw(sim_t *s, const uint8_t *frame, int n, proto_msg_t *r, int t
     uint8_t z = 0;
     sim_write(s, &z, 1);
     sim_write(s, frame, n);
-    return sim_recv(s, r, timeout_ms);
+    proto_msg_t req;
+    proto_info_t info;
+    if (proto_decode(frame, (uint16_t)n, &req, &info) == PROTO_ERR_COBS || info.addr == 0) {
+        /* not a frame whose reply could be matched: take whatever comes */
+        return sim_recv(s, r, WALL_MS(timeout_ms));
+    }
+    return recv_for(s, info.addr, info.seq, r, timeout_ms);
 }
 
 static int xfer(sim_t *s, const proto_msg_t *m, proto_msg_t *r, int timeout_ms)
 {
     sim_send_msg(s, m);
-    return sim_recv(s, r, timeout_ms);
+    return recv_for(s, m->addr, m->seq, r, timeout_ms);
+}
+
+/* After start-up (ADC calibration) every node must answer a Ping. */
+static int wait_nodes(sim_t *s, int first, int count)
+{
+    for (int a = first; a < first + count; a++) {
+        int ok = 0;
+        for (int k = 0; k < 200 && !ok; k++) {
+            proto_msg_t m, r;
+            memset(&m, 0, sizeof m);
+            m.addr = (uint8_t)a;
+            m.type = PROTO_PING;
+            m.seq = (uint8_t)(200 + k);
+            ok = xfer(s, &m, &r, 10) && r.type == PROTO_PONG;
+        }
+        if (!ok)
+            return 0;
+    }
+    sim_drain(s, WALL_MS(20));
+    return 1;
 }
 
 static int is_reply(const proto_msg_t *r, uint8_t addr, uint8_t type, uint8_t seq)
@@ -100,6 +151,18 @@ static const vector_t *vec(const vector_t *v, int n, const char *name)
         exit(1);
     }
     return x;
+}
+
+/* On failure, show what the simulator said. */
+static void dump_sim_log(const sim_t *s, int failed_before)
+{
+    if (failed > failed_before) {
+        char cmd[300];
+        snprintf(cmd, sizeof cmd, "sed 's/^/  sim: /' %s", s->stderr_path);
+        if (system(cmd) != 0)
+            printf("  (no simulator log)\n");
+    }
+    remove(s->stderr_path);
 }
 
 /* ---------------------------------------------------------------- vectors test */
@@ -146,12 +209,12 @@ static void test_vectors(void)
     if (nv <= 0)
         return;
     sim_t s;
-    const char *args[] = {"--joints", "6", "--addr", "1", NULL};
+    const char *args[] = {"--joints", "6", "--addr", "1", "--speed", g_speed_arg, NULL};
     if (sim_start(&s, g_sim, g_elf, args) != 0) {
         CHECK(0, "simulator did not start");
         return;
     }
-    sleep_s(0.05); /* boot: ADC zero calibration */
+    CHECK(wait_nodes(&s, 1, 3), "nodes 1..3 never answered a Ping");
     proto_msg_t r, m;
     int got;
 #define SEND(name) (got = xfer_raw(&s, vec(v, nv, name)->frame, vec(v, nv, name)->frame_len, &r, 20))
@@ -199,7 +262,7 @@ static void test_vectors(void)
 
     /* nobody feeds the watchdogs now: node 1 (50 ms) and node 2 (20 ms) trip, node 3 (10 s)
      * does not */
-    sim_drain(&s, 120);
+    sim_drain(&s, WALL_MS(120));
     SEND("get_state_n2");
     EXPECT_STATE(&r, got, 2, 7, PROTO_ST_FAULT | PROTO_ST_FAULT_WATCHDOG | PROTO_ST_DUTY_LIMITED);
     SEND("set_duty_half_neg");
@@ -305,7 +368,8 @@ static void test_vectors(void)
         junk[i] = (uint8_t)(x >> 16);
     }
     sim_write(&s, junk, sizeof junk);
-    sim_drain(&s, 300);
+    sim_drain(&s, WALL_MS(300));
+    CHECK(wait_nodes(&s, 1, 3), "nodes do not answer after 20 kB of garbage");
     SEND("ping_n1");
     CHECK(got && is_reply(&r, 1, PROTO_PONG, 0), "ping after 20 kB of garbage");
     msg(&m, 3, PROTO_PING, 60);
@@ -314,8 +378,9 @@ static void test_vectors(void)
 
     /* host reconnect: close the pty, reopen it, talk again */
     sim_close_port(&s);
-    sleep_s(0.1);
+    ssleep(0.1);
     CHECK(sim_open_port(&s) == 0, "reopen %s", s.pty);
+    CHECK(wait_nodes(&s, 2, 1), "node 2 does not answer after a reconnect");
     msg(&m, 2, PROTO_PING, 61);
     got = xfer(&s, &m, &r, 50);
     CHECK(got && is_reply(&r, 2, PROTO_PONG, 61), "ping node 2 after a reconnect");
@@ -334,8 +399,11 @@ static void test_vectors(void)
         CHECK(max >= 0 && max <= 40.0, "node %d: reply started %.1f us after the request "
                                        "(protocol.md section 7: <= 40 us)",
               node + 1, max);
-        /* simavr shifts a byte out in 11 bit times (it counts a parity bit): 11 us */
-        CHECK(gap >= 0 && gap <= 11.5, "node %d: bytes of a reply not back to back (%.1f us)",
+        /* simavr shifts a byte out every 11 us (it counts a parity bit) and raises UDRE
+         * only once a byte has gone out (no UDR double buffer), so the interval between
+         * two UDR writes is 11 us plus the interrupt latency; a byte that missed its slot
+         * would show as >= 22 us. */
+        CHECK(gap >= 0 && gap < 22.0, "node %d: a reply byte missed its slot (%.1f us)",
               node + 1, gap);
     }
     if (failed) {
@@ -353,13 +421,13 @@ static void test_watchdog(void)
 {
     printf("watchdog: host goes silent while the motor is driven\n");
     const char *events = "/tmp/anat_sim_wdt_events.txt";
-    const char *args[] = {"--joints", "2", "--addr", "5", "--events", events, NULL};
+    const char *args[] = {"--joints", "2", "--addr", "5", "--events", events, "--speed", g_speed_arg, NULL};
     sim_t s;
     if (sim_start(&s, g_sim, g_elf, args) != 0) {
         CHECK(0, "simulator did not start");
         return;
     }
-    sleep_s(0.05);
+    CHECK(wait_nodes(&s, 5, 1), "node 5 never answered a Ping");
     proto_msg_t m, r;
     int got;
     const int wd_ms = 25;
@@ -381,7 +449,7 @@ static void test_watchdog(void)
         m.u.duty[1] = -12000;
         got = xfer(&s, &m, &r, 20);
         states += got && r.type == PROTO_STATE && r.u.state.status == PROTO_ST_ENABLED;
-        sleep_s(0.005);
+        ssleep(0.005);
     }
     CHECK(states == 40, "%d of 40 SetDuty answered by an Enabled State", states);
     /* Ping / GetState / GetStats do not feed it */
@@ -389,10 +457,10 @@ static void test_watchdog(void)
     for (int k = 0; k < 10; k++) {
         msg(&m, 5, k % 2 ? PROTO_PING : PROTO_GET_STATE, seq++);
         xfer(&s, &m, &r, 20);
-        sleep_s(0.004);
+        ssleep(0.004);
     }
-    double waited = mono_s() - t_silent;
-    sleep_s(0.03);
+    double waited = (mono_s() - t_silent) * g_speed;
+    ssleep(0.03);
     msg(&m, 5, PROTO_GET_STATE, seq);
     got = xfer(&s, &m, &r, 20);
     EXPECT_STATE(&r, got, 5, seq, PROTO_ST_FAULT | PROTO_ST_FAULT_WATCHDOG);
@@ -408,20 +476,25 @@ static void test_watchdog(void)
     got = xfer(&s, &m, &r, 20);
     EXPECT_NACK(&r, got, 5, seq, PROTO_ENABLE, PROTO_NACK_FAULT_LATCHED,
                 PROTO_ST_FAULT | PROTO_ST_FAULT_WATCHDOG);
-    sleep_s(0.2);
+    ssleep(0.2);
     seq++;
     msg(&m, 5, PROTO_GET_STATE, seq);
     got = xfer(&s, &m, &r, 20);
     EXPECT_STATE(&r, got, 5, seq, PROTO_ST_FAULT | PROTO_ST_FAULT_WATCHDOG);
-    /* the joint coasts to a stop: the count settles */
-    int32_t e1 = got ? r.u.state.ch[0].encoder : 0;
-    sleep_s(0.1);
-    seq++;
-    msg(&m, 5, PROTO_GET_STATE, seq);
-    got = xfer(&s, &m, &r, 20);
-    CHECK(got && r.u.state.ch[0].encoder == e1 && e1 >= e0,
-          "encoder should stop after the trip: %ld, %ld, %ld", (long)e0, (long)e1,
-          got ? (long)r.u.state.ch[0].encoder : 0L);
+    /* the joint coasts to a stop (bridge off, friction only): the count settles */
+    int32_t prev = got ? r.u.state.ch[0].encoder : 0;
+    int settled = 0;
+    for (int k = 0; k < 40 && !settled; k++) {
+        ssleep(0.1);
+        seq++;
+        msg(&m, 5, PROTO_GET_STATE, seq);
+        got = xfer(&s, &m, &r, 20);
+        settled = got && r.u.state.ch[0].encoder == prev;
+        if (got)
+            prev = r.u.state.ch[0].encoder;
+    }
+    CHECK(settled && prev >= e0, "the joint should coast to a stop after the trip (count %ld)",
+          (long)prev);
     seq++;
     msg(&m, 5, PROTO_GET_STATS, seq);
     got = xfer(&s, &m, &r, 20);
@@ -445,24 +518,22 @@ static void test_watchdog(void)
     sim_stop(&s);
     remove(s.stderr_path);
 
-    /* From the simulator's event log: the last request delimiter before the bridges went
-     * off, and when they went off. The last command that fed the watchdog is the 40th
-     * SetDuty; after it came 10 Ping/GetState (which must not feed it). */
+    /* From the simulator's event log (simulated time): the last SetDuty the node got
+     * before its bridge went off, and when it went off. */
     FILE *f = fopen(events, "r");
     CHECK(f != NULL, "no event log %s", events);
     if (!f)
         return;
     char line[256];
-    double t_rx[4096];
-    int n_rx = 0;
-    double t_off = -1;
+    double t_duty = -1, t_off = -1;
     int on_seen = 0;
     while (fgets(line, sizeof line, f)) {
         double t;
         int node, br, en;
-        if (sscanf(line, "%lf node %d rx_delimiter", &t, &node) == 2 && strstr(line, "rx_")) {
-            if (n_rx < 4096 && t_off < 0)
-                t_rx[n_rx++] = t;
+        char type[32];
+        if (sscanf(line, "%lf node %d rx %31s", &t, &node, type) == 3) {
+            if (!strcmp(type, "SetDuty") && t_off < 0)
+                t_duty = t;
         } else if (sscanf(line, "%lf node %d bridge %d en %d", &t, &node, &br, &en) == 4) {
             if (en == 1)
                 on_seen = 1;
@@ -472,21 +543,15 @@ static void test_watchdog(void)
     }
     fclose(f);
     remove(events);
-    CHECK(on_seen && t_off > 0, "bridge 0 was never switched on and off");
-    /* requests: each xfer sends a leading 0x00 and the frame's delimiter: two delimiters.
-     * Configure, Enable, 40 x SetDuty = 42 frames = 84 delimiters; the feeding one is the
-     * 84th (index 83). */
-    if (n_rx >= 84 && t_off > 0) {
-        double fed = t_rx[83];
-        double dt_ms = (t_off - fed) / 1000.0;
-        printf("  watchdog %d ms: PWM off %.3f ms after the last SetDuty (host silent for "
-               "commands, %.0f ms of Ping/GetState in between)\n",
+    CHECK(on_seen && t_off > 0 && t_duty > 0, "bridge 0 was never switched on and off");
+    if (t_off > 0 && t_duty > 0) {
+        double dt_ms = (t_off - t_duty) / 1000.0;
+        printf("  watchdog %d ms: PWM off %.3f ms after the last SetDuty (then %.0f ms of "
+               "Ping/GetState, which do not feed it)\n",
                wd_ms, dt_ms, waited * 1e3);
-        CHECK(dt_ms > wd_ms && dt_ms <= wd_ms + 1.0 + 0.1,
+        CHECK(dt_ms > wd_ms && dt_ms <= wd_ms + 1.0 + 0.05,
               "PWM off %.3f ms after the last command, want (%d, %d] ms", dt_ms, wd_ms,
               wd_ms + 1);
-    } else {
-        CHECK(0, "event log has %d request delimiters before the trip, want >= 84", n_rx);
     }
 }
 
@@ -513,14 +578,15 @@ static void qd_at(double t, double *q, double *v)
 
 static void test_closed_loop(void)
 {
+    int failed_before = failed;
     printf("closed_loop: joint 0 tracks q_d(t) with a host PD at 1 kHz over the pty\n");
-    const char *args[] = {"--joints", "1", "--addr", "7", NULL};
+    const char *args[] = {"--joints", "1", "--addr", "7", "--speed", g_speed_arg, NULL};
     sim_t s;
     if (sim_start(&s, g_sim, g_elf, args) != 0) {
         CHECK(0, "simulator did not start");
         return;
     }
-    sleep_s(0.05);
+    CHECK(wait_nodes(&s, 7, 1), "node 7 never answered a Ping");
     /* joint: 128-line encoder on the motor, x2 decoding, 100:1 gear */
     const double rad_per_count = 2 * M_PI / (256.0 * 100.0);
     const double T = 4.0;
@@ -545,27 +611,19 @@ static void test_closed_loop(void)
     int n_err = 0, missed = 0, cycles = 0, bad_status = 0;
     uint8_t seq = 2;
     double next = t0_wall;
-    while (mono_s() - t0_wall < T + 0.05) {
-        next += 0.001;
+    /* One request in flight at a time, as a host on a point-to-point link runs: every
+     * 1 ms a SetDuty computed from the newest State, then wait for its State (up to 3 ms).
+     * A host that gets descheduled (this machine is shared) stretches a period; it never
+     * sends a burst. The error is measured on the node's clock (State.t_us). */
+    int replies = 0;
+    while ((mono_s() - t0_wall) * g_speed < T + 0.05) {
         msg(&m, 7, PROTO_SET_DUTY, seq);
-        int16_t d = (int16_t)lround(duty * PROTO_DUTY_FULL);
-        m.u.duty[0] = d;
-        sim_send_msg(&s, &m);
+        m.u.duty[0] = (int16_t)lround(duty * PROTO_DUTY_FULL);
         cycles++;
-        /* wait for this cycle's State (or the deadline) */
-        got = 0;
-        while (!got) {
-            double left = next - mono_s();
-            if (left <= 0)
-                break;
-            if (sim_recv(&s, &r, (int)(left * 1e3) + 1) && r.type == PROTO_STATE &&
-                r.seq == seq)
-                got = 1;
-        }
+        got = xfer(&s, &m, &r, 3) && r.type == PROTO_STATE;
         seq++;
-        if (!got) {
-            missed++;
-        } else {
+        if (got) {
+            replies++;
             bad_status += r.u.state.status != PROTO_ST_ENABLED;
             if (!have_t0) {
                 t0_node = r.u.state.timestamp_us;
@@ -582,6 +640,8 @@ static void test_closed_loop(void)
             double qd, vd;
             qd_at(t, &qd, &vd);
             double e = qd - q;
+            if (g_log)
+                fprintf(g_log, "%.6f %.5f %.5f %.4f %.4f %.3f\n", t, qd, q, vd, qdot, duty);
             if (t <= T) {
                 if (fabs(e) > max_err)
                     max_err = fabs(e);
@@ -596,16 +656,23 @@ static void test_closed_loop(void)
             if (duty < -1)
                 duty = -1;
         }
+        next += 0.001 / g_speed;
         double left = next - mono_s();
         if (left > 0)
             sleep_s(left);
-        else if (left < -0.02)
-            next = mono_s(); /* host fell behind: do not burst */
+        else
+            next = mono_s(); /* late (a slow reply or a descheduled host): no catch-up burst */
     }
+    missed = cycles - replies;
+    msg(&m, 7, PROTO_GET_STATS, seq++);
+    got = xfer(&s, &m, &r, 50);
+    if (got && r.type == PROTO_STATS)
+        printf("  node Stats: rx %u, crc %u, framing %u, rejected %u, watchdog %u\n",
+               r.u.stats.rx_frames, r.u.stats.crc_errors, r.u.stats.framing_errors,
+               r.u.stats.rejected, r.u.stats.watchdog_trips);
     msg(&m, 7, PROTO_DISABLE, seq);
     xfer(&s, &m, &r, 20);
     sim_stop(&s);
-    remove(s.stderr_path);
     double rms = n_err ? sqrt(sum_sq / n_err) : 1e9;
     printf("  %d cycles, %d without a reply in the cycle; tracking error max %.4f rad "
            "(%.2f deg), rms %.4f rad\n",
@@ -616,6 +683,7 @@ static void test_closed_loop(void)
     /* the bound stated in firmware/README.md */
     CHECK(max_err <= 0.02, "max tracking error %.4f rad > 0.02 rad", max_err);
     CHECK(rms <= 0.01, "rms tracking error %.4f rad > 0.01 rad", rms);
+    dump_sim_log(&s, failed_before);
 }
 
 int main(int argc, char **argv)
@@ -625,18 +693,28 @@ int main(int argc, char **argv)
                                          {"elf", required_argument, 0, 'e'},
                                          {"vectors", required_argument, 0, 'v'},
                                          {"only", required_argument, 0, 'o'},
+                                         {"speed", required_argument, 0, 'x'},
+                                         {"log", required_argument, 0, 'l'},
                                          {0, 0, 0, 0}};
     int c;
-    while ((c = getopt_long(argc, argv, "s:e:v:o:", opts, NULL)) != -1) {
+    while ((c = getopt_long(argc, argv, "s:e:v:o:x:l:", opts, NULL)) != -1) {
         switch (c) {
         case 's': g_sim = optarg; break;
         case 'e': g_elf = optarg; break;
         case 'v': g_vectors = optarg; break;
         case 'o': only = optarg; break;
+        case 'x': g_speed = atof(optarg); break;
+        case 'l': g_log = fopen(optarg, "w"); break;
         default: return 2;
         }
     }
     setvbuf(stdout, NULL, _IOLBF, 0);
+    if (!(g_speed > 0 && g_speed <= 4)) {
+        printf("--speed must be in (0, 4]\n");
+        return 2;
+    }
+    snprintf(g_speed_arg, sizeof g_speed_arg, "%g", g_speed);
+    printf("sim_tests: simulator at %g x real time\n", g_speed);
     if (!only || !strcmp(only, "vectors"))
         test_vectors();
     if (!only || !strcmp(only, "watchdog"))

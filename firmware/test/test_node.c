@@ -1,0 +1,553 @@
+/*
+ * test_node - the node logic (src/node.c) on the host, with a fake HAL: frames go in
+ * byte by byte through node_rx_isr, node_poll runs, the reply bytes come out of the fake
+ * UART. Covers the state machine of docs/protocol.md section 5 command by command, the
+ * watchdog (node_tick_isr as the 1 kHz tick), over-current and driver-fault trips, the
+ * counters, one-channel nodes, and that every good unicast command gets exactly one reply.
+ */
+#include "hal.h"
+#include "node.h"
+#include "protocol.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+static int passed, failed;
+#define CHECK(cond, ...)                                                                      \
+    do {                                                                                      \
+        if (cond) {                                                                           \
+            passed++;                                                                         \
+        } else {                                                                              \
+            failed++;                                                                         \
+            printf("FAIL %s:%d: ", __FILE__, __LINE__);                                       \
+            printf(__VA_ARGS__);                                                              \
+            printf("\n");                                                                     \
+        }                                                                                     \
+    } while (0)
+
+/* ---------------------------------------------------------------- fake HAL */
+static uint8_t ee[8];
+static int16_t pwm[2];
+static uint8_t bridge_on[2];
+static int32_t enc[2];
+static int16_t cur[2];
+static uint16_t cur_limit[2];
+static uint8_t drv_fault;
+static uint32_t now_us;
+
+volatile uint8_t hal_tx_state;
+static const uint8_t *tx_buf;
+static uint8_t tx_avail, tx_sent, tx_lead;
+static uint8_t wire[4096];
+static int wire_len;
+
+static void tx_drain(void)
+{
+    if (hal_tx_state == 0)
+        return;
+    if (tx_lead) {
+        wire[wire_len++] = 0;
+        tx_lead = 0;
+    }
+    while (tx_sent < tx_avail)
+        wire[wire_len++] = tx_buf[tx_sent++];
+    if (hal_tx_state == 2)
+        hal_tx_state = 0;
+}
+
+void hal_init(void) {}
+uint16_t hal_uart_rx_errors(void) { return 0; }
+void hal_tx_open(const uint8_t *buf, uint8_t fill)
+{
+    (void)fill;
+    tx_buf = buf;
+    tx_avail = tx_sent = 0;
+    tx_lead = 1;
+    hal_tx_state = 1;
+}
+void hal_tx_avail(uint8_t n) { tx_avail = n; }
+void hal_tx_close(void) { hal_tx_state = 2; }
+uint8_t hal_tx_busy(void)
+{
+    tx_drain(); /* the fake UART is infinitely fast */
+    return hal_tx_state != 0;
+}
+void hal_pwm_set(uint8_t ch, int16_t duty)
+{
+    pwm[ch] = duty;
+    bridge_on[ch] = 1;
+}
+void hal_pwm_all_off(void)
+{
+    pwm[0] = pwm[1] = 0;
+    bridge_on[0] = bridge_on[1] = 0;
+}
+int32_t hal_enc_read(uint8_t ch) { return enc[ch]; }
+void hal_enc_write(uint8_t ch, int32_t v) { enc[ch] = v; }
+int16_t hal_current_ma(uint8_t ch) { return cur[ch]; }
+void hal_set_current_limit(uint8_t ch, uint16_t ma) { cur_limit[ch] = ma; }
+uint8_t hal_driver_fault(void) { return drv_fault; }
+uint32_t hal_millis(void) { return now_us / 1000; }
+uint32_t hal_micros(void) { return now_us; }
+uint8_t hal_addr_straps(void) { return 4; }
+uint8_t hal_eeprom_read(uint16_t a) { return a < sizeof ee ? ee[a] : 0xFF; }
+void hal_eeprom_write(uint16_t a, uint8_t v)
+{
+    if (a < sizeof ee)
+        ee[a] = v;
+}
+uint8_t hal_reset_cause(void) { return 0; }
+void hal_fault_led(uint8_t on) { (void)on; }
+void hal_wdt_kick(void) {}
+void hal_idle_unless(const volatile uint8_t *p) { (void)p; }
+
+/* ---------------------------------------------------------------- driving the node */
+/* Feed wire bytes through the receive "interrupt", honouring its request to start a
+ * transmission, then run the main loop once. */
+static void feed(const uint8_t *p, int n)
+{
+    for (int i = 0; i < n; i++) {
+        uint8_t fill = 0;
+        const uint8_t *buf = node_rx_isr(p[i], &fill);
+        if (buf)
+            hal_tx_open(buf, fill);
+        if (p[i] == 0)
+            node_poll();
+    }
+    node_poll();
+    tx_drain();
+}
+
+/* Decode everything the node sent since the last call. Returns the number of frames. */
+static int replies(proto_msg_t *out, int cap)
+{
+    proto_rx_t rx;
+    proto_rx_init(&rx);
+    int n = 0;
+    for (int i = 0; i < wire_len; i++) {
+        proto_msg_t m;
+        proto_info_t info;
+        proto_err_t e;
+        if (proto_rx_push(&rx, wire[i], &m, &info, &e)) {
+            CHECK(e == PROTO_OK, "node sent a frame that does not decode (%s)", proto_err_name(e));
+            if (e == PROTO_OK && n < cap)
+                out[n++] = m;
+        }
+    }
+    CHECK(rx.len == 0, "node output ends inside a frame");
+    wire_len = 0;
+    return n;
+}
+
+static proto_msg_t req(uint8_t addr, uint8_t type, uint8_t seq)
+{
+    proto_msg_t m;
+    memset(&m, 0, sizeof m);
+    m.addr = addr;
+    m.type = type;
+    m.seq = seq;
+    return m;
+}
+
+/* Send m, return the number of replies (0 or 1 expected) in *r. */
+static int xfer(const proto_msg_t *m, proto_msg_t *r)
+{
+    uint8_t w[PROTO_MAX_WIRE + 1];
+    w[0] = 0;
+    uint8_t n = proto_encode(m, w + 1);
+    CHECK(n > 0, "cannot encode request type 0x%02X", m->type);
+    feed(w, n + 1);
+    proto_msg_t got[4];
+    int k = replies(got, 4);
+    if (k >= 1)
+        *r = got[0];
+    return k;
+}
+
+static void tick(int ms)
+{
+    for (int i = 0; i < ms; i++) {
+        now_us += 1000;
+        node_tick_isr();
+    }
+}
+
+#define A 9 /* node address in EEPROM */
+
+static int ack(const proto_msg_t *r, int k, uint8_t seq, uint8_t request)
+{
+    return k == 1 && r->type == PROTO_ACK && r->addr == A && r->seq == seq &&
+           r->u.ack_request == request;
+}
+static int nack(const proto_msg_t *r, int k, uint8_t seq, uint8_t request, uint8_t code,
+                uint8_t arg)
+{
+    return k == 1 && r->type == PROTO_NACK && r->addr == A && r->seq == seq &&
+           r->u.nack.request == request && r->u.nack.code == code && r->u.nack.arg == arg;
+}
+static int state_is(const proto_msg_t *r, int k, uint8_t seq, uint16_t status)
+{
+    return k == 1 && r->type == PROTO_STATE && r->addr == A && r->seq == seq &&
+           r->u.state.status == status;
+}
+
+static void boot(uint8_t channels)
+{
+    memset(ee, 0xFF, sizeof ee);
+    ee[0] = A;
+    ee[1] = (uint8_t)~A;
+    ee[2] = channels;
+    ee[3] = (uint8_t)~channels;
+    enc[0] = enc[1] = 0;
+    cur[0] = cur[1] = 0;
+    drv_fault = 0;
+    hal_tx_state = 0;
+    wire_len = 0;
+    node_init();
+}
+
+static void test_identity(void)
+{
+    boot(2);
+    CHECK(node_address() == A, "address from EEPROM: %d", node_address());
+    memset(ee, 0xFF, sizeof ee); /* erased EEPROM: 1 + straps (4) */
+    node_init();
+    CHECK(node_address() == 5, "address from straps: %d", node_address());
+    boot(2);
+    proto_msg_t r;
+    proto_msg_t m = req(A, PROTO_PING, 3);
+    int k = xfer(&m, &r);
+    CHECK(k == 1 && r.type == PROTO_PONG && r.seq == 3 && r.u.pong.protocol_version == 1 &&
+              r.u.pong.channels == 2 && r.u.pong.firmware_version == NODE_FW_VERSION,
+          "Ping -> Pong");
+    m = req(A + 1, PROTO_PING, 4);
+    CHECK(xfer(&m, &r) == 0, "a Ping for another node gets no reply");
+}
+
+static void test_state_machine(void)
+{
+    boot(2);
+    proto_msg_t r, m;
+    int k;
+    uint8_t s = 10;
+    /* Disabled */
+    m = req(A, PROTO_SET_DUTY, s);
+    m.u.duty[0] = 1000;
+    k = xfer(&m, &r);
+    CHECK(nack(&r, k, s, PROTO_SET_DUTY, PROTO_NACK_NOT_ENABLED, 0), "SetDuty in Disabled");
+    s++;
+    m = req(A, PROTO_SET_CURRENT, s);
+    k = xfer(&m, &r);
+    CHECK(nack(&r, k, s, PROTO_SET_CURRENT, PROTO_NACK_UNSUPPORTED, PROTO_SET_CURRENT),
+          "SetCurrent: no current loop");
+    s++;
+    m = req(A, PROTO_DISABLE, s);
+    k = xfer(&m, &r);
+    CHECK(ack(&r, k, s, PROTO_DISABLE), "Disable in Disabled");
+    s++;
+    m = req(A, PROTO_CONFIGURE, s);
+    m.u.config.watchdog_ms = 30;
+    m.u.config.ch[0].duty_limit = 16000;
+    m.u.config.ch[1].duty_limit = 32767;
+    m.u.config.ch[0].current_limit_ma = 2000;
+    k = xfer(&m, &r);
+    CHECK(ack(&r, k, s, PROTO_CONFIGURE) && cur_limit[0] == 2000 && cur_limit[1] == 0,
+          "Configure in Disabled applies");
+    s++;
+    m = req(A, PROTO_GET_STATE, s);
+    enc[0] = 1234;
+    enc[1] = -99;
+    cur[0] = 250;
+    now_us = 777;
+    k = xfer(&m, &r);
+    CHECK(state_is(&r, k, s, 0) && r.u.state.ch[0].encoder == 1234 &&
+              r.u.state.ch[1].encoder == -99 && r.u.state.ch[0].current_ma == 250 &&
+              r.u.state.timestamp_us == 777,
+          "GetState in Disabled");
+    /* Enabled */
+    s++;
+    m = req(A, PROTO_ENABLE, s);
+    k = xfer(&m, &r);
+    CHECK(ack(&r, k, s, PROTO_ENABLE) && node_state() == NODE_ENABLED && !bridge_on[0],
+          "Enable: Enabled, duty 0");
+    s++;
+    m = req(A, PROTO_SET_DUTY, s);
+    m.u.duty[0] = 32767;
+    m.u.duty[1] = -16384;
+    k = xfer(&m, &r);
+    CHECK(state_is(&r, k, s, PROTO_ST_ENABLED | PROTO_ST_DUTY_LIMITED), "SetDuty clamped");
+    CHECK(pwm[0] == 195 && pwm[1] == -200 && bridge_on[0] && bridge_on[1],
+          "PWM 16000/32767 -> 195, -16384 -> -200: %d %d", pwm[0], pwm[1]);
+    s++;
+    m = req(A, PROTO_SET_DUTY, s);
+    m.u.duty[0] = 100;
+    m.u.duty[1] = 0;
+    k = xfer(&m, &r);
+    CHECK(state_is(&r, k, s, PROTO_ST_ENABLED) && pwm[0] == 1, "SetDuty within limits");
+    s++;
+    m = req(A, PROTO_CONFIGURE, s);
+    m.u.config.watchdog_ms = 30;
+    k = xfer(&m, &r);
+    CHECK(nack(&r, k, s, PROTO_CONFIGURE, PROTO_NACK_WRONG_STATE, 0), "Configure in Enabled");
+    s++;
+    m = req(A, PROTO_ENABLE, s);
+    k = xfer(&m, &r);
+    CHECK(ack(&r, k, s, PROTO_ENABLE) && pwm[0] == 1, "Enable in Enabled: stays, keeps duty");
+    /* EStop */
+    s++;
+    m = req(A, PROTO_ESTOP, s);
+    k = xfer(&m, &r);
+    CHECK(ack(&r, k, s, PROTO_ESTOP) && node_state() == NODE_FAULT && !bridge_on[0] &&
+              pwm[0] == 0,
+          "EStop: Fault, PWM off");
+    s++;
+    m = req(A, PROTO_SET_DUTY, s);
+    k = xfer(&m, &r);
+    CHECK(nack(&r, k, s, PROTO_SET_DUTY, PROTO_NACK_FAULT_LATCHED,
+               PROTO_ST_FAULT | PROTO_ST_FAULT_ESTOP),
+          "SetDuty in Fault");
+    s++;
+    m = req(A, PROTO_ENABLE, s);
+    k = xfer(&m, &r);
+    CHECK(nack(&r, k, s, PROTO_ENABLE, PROTO_NACK_FAULT_LATCHED,
+               PROTO_ST_FAULT | PROTO_ST_FAULT_ESTOP),
+          "Enable in Fault");
+    s++;
+    m = req(A, PROTO_CONFIGURE, s);
+    m.u.config.watchdog_ms = 30;
+    k = xfer(&m, &r);
+    CHECK(nack(&r, k, s, PROTO_CONFIGURE, PROTO_NACK_WRONG_STATE, 0), "Configure in Fault");
+    s++;
+    m = req(A, PROTO_GET_STATE, s);
+    k = xfer(&m, &r);
+    CHECK(state_is(&r, k, s, PROTO_ST_FAULT | PROTO_ST_FAULT_ESTOP), "GetState in Fault");
+    s++;
+    m = req(A, PROTO_DISABLE, s);
+    k = xfer(&m, &r);
+    CHECK(ack(&r, k, s, PROTO_DISABLE) && node_state() == NODE_DISABLED, "Disable clears");
+    s++;
+    m = req(A, PROTO_ESTOP, s);
+    k = xfer(&m, &r);
+    CHECK(ack(&r, k, s, PROTO_ESTOP) && node_state() == NODE_FAULT, "EStop in Disabled");
+    /* broadcasts: same action, no reply */
+    m = req(PROTO_BROADCAST, PROTO_DISABLE, 1);
+    k = xfer(&m, &r);
+    CHECK(k == 0 && node_state() == NODE_DISABLED, "broadcast Disable");
+    m = req(PROTO_BROADCAST, PROTO_ENABLE, 2);
+    k = xfer(&m, &r);
+    CHECK(k == 0 && node_state() == NODE_ENABLED, "broadcast Enable");
+    m = req(PROTO_BROADCAST, PROTO_ESTOP, 3);
+    k = xfer(&m, &r);
+    CHECK(k == 0 && node_state() == NODE_FAULT, "broadcast EStop");
+    /* driver fault at Enable */
+    m = req(A, PROTO_DISABLE, 4);
+    xfer(&m, &r);
+    drv_fault = 1;
+    m = req(A, PROTO_ENABLE, 5);
+    k = xfer(&m, &r);
+    CHECK(nack(&r, k, 5, PROTO_ENABLE, PROTO_NACK_FAULT_LATCHED,
+               PROTO_ST_FAULT | PROTO_ST_FAULT_DRIVER),
+          "Enable with the driver fault input asserted");
+    drv_fault = 0;
+}
+
+static void test_watchdog(void)
+{
+    boot(2);
+    proto_msg_t r, m;
+    int k;
+    m = req(A, PROTO_ENABLE, 1); /* default watchdog: 50 ms */
+    xfer(&m, &r);
+    m = req(A, PROTO_SET_DUTY, 2);
+    m.u.duty[0] = 8000;
+    xfer(&m, &r);
+    for (int i = 0; i < 10; i++) { /* Ping / GetState do not feed it */
+        tick(4);
+        m = req(A, i % 2 ? PROTO_PING : PROTO_GET_STATE, (uint8_t)(3 + i));
+        xfer(&m, &r);
+    }
+    tick(9); /* 49 ms */
+    CHECK(node_state() == NODE_ENABLED && bridge_on[0], "no trip before the timeout");
+    tick(1); /* 50 ms: the tick that lands on it may be the one just after the feed */
+    tick(1); /* 51 ms */
+    CHECK(node_state() == NODE_FAULT && !bridge_on[0] && pwm[0] == 0,
+          "trip within 1 ms after the timeout, PWM off");
+    m = req(A, PROTO_GET_STATE, 20);
+    k = xfer(&m, &r);
+    CHECK(state_is(&r, k, 20, PROTO_ST_FAULT | PROTO_ST_FAULT_WATCHDOG), "FAULT_WATCHDOG");
+    m = req(A, PROTO_GET_STATS, 21);
+    k = xfer(&m, &r);
+    CHECK(k == 1 && r.type == PROTO_STATS && r.u.stats.watchdog_trips == 1, "wdt counter");
+    tick(1000);
+    CHECK(node_state() == NODE_FAULT, "latched");
+    m = req(A, PROTO_DISABLE, 22);
+    xfer(&m, &r);
+    m = req(A, PROTO_ENABLE, 23);
+    k = xfer(&m, &r);
+    CHECK(ack(&r, k, 23, PROTO_ENABLE), "Disable + Enable re-arms");
+    /* a fed watchdog does not trip */
+    for (int i = 0; i < 200; i++) {
+        tick(40);
+        m = req(A, PROTO_SET_DUTY, (uint8_t)i);
+        m.u.duty[0] = 100;
+        xfer(&m, &r);
+    }
+    CHECK(node_state() == NODE_ENABLED, "fed every 40 ms: no trip");
+    /* over-current from the HAL */
+    node_overcurrent_isr(1);
+    CHECK(node_state() == NODE_FAULT && !bridge_on[0], "over-current trip");
+    m = req(A, PROTO_GET_STATE, 30);
+    k = xfer(&m, &r);
+    CHECK(state_is(&r, k, 30, PROTO_ST_FAULT | PROTO_ST_FAULT_OVERCURRENT), "FAULT_OVERCURRENT");
+    /* driver fault while enabled */
+    m = req(A, PROTO_DISABLE, 31);
+    xfer(&m, &r);
+    m = req(A, PROTO_ENABLE, 32);
+    xfer(&m, &r);
+    drv_fault = 1;
+    tick(1);
+    CHECK(node_state() == NODE_FAULT, "driver fault trip");
+    drv_fault = 0;
+}
+
+static void test_errors(void)
+{
+    boot(2);
+    proto_msg_t r, m;
+    int k;
+    /* a bad CRC: no reply, counted, RX_ERROR in the next State and only there */
+    m = req(A, PROTO_PING, 1);
+    uint8_t raw[PROTO_MAX_RAW], w[PROTO_MAX_WIRE + 1];
+    uint8_t n = proto_encode_raw(&m, raw);
+    raw[n - 1] ^= 0x40;
+    w[0] = 0;
+    uint8_t wn = proto_cobs_encode(raw, n, w + 1);
+    w[1 + wn] = 0;
+    feed(w, wn + 2);
+    CHECK(replies(&r, 1) == 0, "bad CRC: no reply");
+    /* garbage */
+    uint8_t junk[300];
+    for (int i = 0; i < 300; i++)
+        junk[i] = (uint8_t)(i * 37 + 11);
+    feed(junk, sizeof junk);
+    CHECK(replies(&r, 1) == 0, "garbage: no reply");
+    /* too long, too short */
+    uint8_t longf[40];
+    memset(longf, 0x55, sizeof longf);
+    longf[39] = 0;
+    feed(longf, sizeof longf);
+    uint8_t shortf[] = {0x03, 0x01, 0x01, 0x00};
+    feed(shortf, sizeof shortf);
+    m = req(A, PROTO_GET_STATE, 2);
+    k = xfer(&m, &r);
+    CHECK(state_is(&r, k, 2, PROTO_ST_RX_ERROR), "RX_ERROR reported");
+    m = req(A, PROTO_GET_STATE, 3);
+    k = xfer(&m, &r);
+    CHECK(state_is(&r, k, 3, 0), "RX_ERROR cleared once reported");
+    /* bad length / value / unknown command: Nack; reply types: dropped */
+    m = req(A, PROTO_PING, 4);
+    n = proto_write_body(&m, raw);
+    raw[n++] = 0xAA; /* one payload byte too many */
+    uint32_t c = proto_crc32c(raw, n);
+    for (int i = 0; i < 4; i++)
+        raw[n++] = (uint8_t)(c >> (8 * i));
+    wn = proto_cobs_encode(raw, n, w + 1);
+    w[1 + wn] = 0;
+    feed(w, wn + 2);
+    k = replies(&r, 1);
+    CHECK(nack(&r, k, 4, PROTO_PING, PROTO_NACK_BAD_LENGTH, 0), "Ping with a payload");
+    m = req(A, PROTO_CONFIGURE, 5);
+    m.u.config.watchdog_ms = 0;
+    n = proto_write_body(&m, raw); /* proto_encode refuses it: write it by hand */
+    c = proto_crc32c(raw, n);
+    for (int i = 0; i < 4; i++)
+        raw[n++] = (uint8_t)(c >> (8 * i));
+    wn = proto_cobs_encode(raw, n, w + 1);
+    w[1 + wn] = 0;
+    feed(w, wn + 2);
+    k = replies(&r, 1);
+    CHECK(nack(&r, k, 5, PROTO_CONFIGURE, PROTO_NACK_BAD_VALUE, 0), "watchdog_ms 0");
+    raw[0] = A;
+    raw[1] = 0x42;
+    raw[2] = 6;
+    c = proto_crc32c(raw, 3);
+    for (int i = 0; i < 4; i++)
+        raw[3 + i] = (uint8_t)(c >> (8 * i));
+    wn = proto_cobs_encode(raw, 7, w + 1);
+    w[1 + wn] = 0;
+    feed(w, wn + 2);
+    k = replies(&r, 1);
+    CHECK(nack(&r, k, 6, 0x42, PROTO_NACK_UNSUPPORTED, 0x42), "unknown command code");
+    raw[1] = 0x83; /* an Ack sent to a node */
+    raw[3] = PROTO_PING;
+    c = proto_crc32c(raw, 4);
+    for (int i = 0; i < 4; i++)
+        raw[4 + i] = (uint8_t)(c >> (8 * i));
+    wn = proto_cobs_encode(raw, 8, w + 1);
+    w[1 + wn] = 0;
+    feed(w, wn + 2);
+    CHECK(replies(&r, 1) == 0, "a reply type sent to a node: dropped");
+    m = req(A, PROTO_GET_STATS, 7);
+    k = xfer(&m, &r);
+    CHECK(k == 1 && r.type == PROTO_STATS && r.u.stats.crc_errors >= 1 &&
+              r.u.stats.framing_errors >= 2 && r.u.stats.rejected == 4,
+          "Stats: crc %d framing %d rejected %d", r.u.stats.crc_errors, r.u.stats.framing_errors,
+          r.u.stats.rejected);
+}
+
+static void test_one_channel(void)
+{
+    boot(1);
+    proto_msg_t r, m;
+    int k;
+    m = req(A, PROTO_PING, 1);
+    k = xfer(&m, &r);
+    CHECK(k == 1 && r.u.pong.channels == 1, "one-channel Pong");
+    m = req(A, PROTO_ENABLE, 2);
+    xfer(&m, &r);
+    m = req(A, PROTO_SET_DUTY, 3);
+    m.u.duty[1] = 5;
+    k = xfer(&m, &r);
+    CHECK(nack(&r, k, 3, PROTO_SET_DUTY, PROTO_NACK_BAD_VALUE, 2), "duty1 != 0 on 1 channel");
+    enc[1] = 555;
+    m = req(A, PROTO_SET_DUTY, 4);
+    m.u.duty[0] = 5;
+    k = xfer(&m, &r);
+    CHECK(state_is(&r, k, 4, PROTO_ST_ENABLED | PROTO_ST_RX_ERROR) && r.u.state.ch[1].encoder == 0,
+          "unpopulated channel reports zeros");
+}
+
+static void test_sustained(void)
+{
+    /* 5000 SetDuty in a row, each answered once, nothing lost */
+    boot(2);
+    proto_msg_t r, m;
+    m = req(A, PROTO_ENABLE, 1);
+    xfer(&m, &r);
+    int good = 0;
+    for (int i = 0; i < 5000; i++) {
+        tick(1);
+        m = req(A, PROTO_SET_DUTY, (uint8_t)i);
+        m.u.duty[0] = (int16_t)(i - 2500);
+        good += xfer(&m, &r) == 1 && r.type == PROTO_STATE && r.seq == (uint8_t)i &&
+                r.u.state.status == PROTO_ST_ENABLED;
+    }
+    CHECK(good == 5000, "%d of 5000 SetDuty answered by an Enabled State", good);
+    m = req(A, PROTO_GET_STATS, 2);
+    xfer(&m, &r);
+    CHECK(r.type == PROTO_STATS && r.u.stats.rejected == 0 && r.u.stats.crc_errors == 0,
+          "no errors: rejected %d", r.u.stats.rejected);
+}
+
+int main(void)
+{
+    test_identity();
+    test_state_machine();
+    test_watchdog();
+    test_errors();
+    test_one_channel();
+    test_sustained();
+    printf("test_node: %d passed, %d failed\n", passed, failed);
+    return failed ? 1 : 0;
+}
