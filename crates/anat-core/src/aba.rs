@@ -21,6 +21,31 @@ fn force_of(v: &Vector6<f64>) -> Force {
     )
 }
 
+/// `X* I X⁻¹` for a 6×6 spatial inertia `[[A, B], [Bᵀ, C]]` given in the child
+/// frame, `li = parent_M_child`: rotate the blocks, then shift by `p`
+/// (`B' = B − A[p]`, `C' = C + [p]B' − Bᵀ[p]`) — about 60 % of the flops of
+/// two dense 6×6 products.
+#[inline(always)]
+fn inertia_to_parent(
+    li: &crate::spatial::Se3,
+    ia: &nalgebra::Matrix6<f64>,
+) -> nalgebra::Matrix6<f64> {
+    let r = &li.rot;
+    let rt = r.transpose();
+    let a = r * ia.fixed_view::<3, 3>(0, 0) * rt;
+    let b = r * ia.fixed_view::<3, 3>(0, 3) * rt;
+    let c = r * ia.fixed_view::<3, 3>(3, 3) * rt;
+    let px = crate::spatial::skew(&li.trans);
+    let bp = b - a * px;
+    let cp = c + px * bp - b.transpose() * px;
+    let mut out = nalgebra::Matrix6::zeros();
+    out.fixed_view_mut::<3, 3>(0, 0).copy_from(&a);
+    out.fixed_view_mut::<3, 3>(0, 3).copy_from(&bp);
+    out.fixed_view_mut::<3, 3>(3, 0).copy_from(&bp.transpose());
+    out.fixed_view_mut::<3, 3>(3, 3).copy_from(&cp);
+    out
+}
+
 /// Forward dynamics of the rigid body (no friction): returns `q̈` (also in
 /// `data.ddq`) such that `rnea(q, v, q̈) = τ`.
 pub fn aba<'a, const N: usize>(
@@ -63,9 +88,7 @@ pub fn aba<'a, const N: usize>(
             let ia = data.y_a[i] - u_vec * u_vec.transpose() * d_inv;
             let c = data.a[i].to_vector();
             let pa = data.p_a[i] + ia * c + u_vec * (u * d_inv);
-            // Child → parent: I_p += Pᵀ I P with P the parent→child motion transform.
-            let pm = data.li_m_i[i].inverse().motion_matrix();
-            data.y_a[p] += pm.transpose() * ia * pm;
+            data.y_a[p] += inertia_to_parent(&data.li_m_i[i], &ia);
             let fp = data.li_m_i[i].act_force(&force_of(&pa));
             data.p_a[p] += fp.to_vector();
         }

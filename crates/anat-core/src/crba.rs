@@ -1,37 +1,100 @@
 //! Composite rigid-body algorithm: the joint-space mass matrix `B(q)`.
+//!
+//! Done in the base frame (as Pinocchio does): composite inertias then add up
+//! without any transform, and `B_ji = S_jᵀ (Y_i S_i)` is a 6-term dot product
+//! instead of a chain of wrench transforms up the tree.
 
 use crate::data::Data;
+use crate::kinematics::forward_kinematics;
 use crate::model::{Model, BASE};
-use nalgebra::{SMatrix, SVector};
+use crate::spatial::{Force, Motion};
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
-/// Mass matrix `B(q)` including the armature (symmetric, both triangles), written to and returned from
-/// `data.mass_matrix`.
+/// A spatial inertia about the base origin: mass, first moment `h = m c`, and
+/// rotational inertia about the origin. Additive, so composites are sums.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct OriginInertia {
+    m: f64,
+    h: Vector3<f64>,
+    io: Matrix3<f64>,
+}
+
+impl OriginInertia {
+    #[inline(always)]
+    fn mul_motion(&self, s: &Motion) -> Force {
+        Force::new(
+            s.lin * self.m - self.h.cross(&s.ang),
+            self.io * s.ang + self.h.cross(&s.lin),
+        )
+    }
+}
+
+/// A joint axis in base coordinates: a column of `R` for axis-aligned joints.
+#[inline(always)]
+fn world_axis(j: &crate::joint::JointKind, r: &Matrix3<f64>) -> Vector3<f64> {
+    use crate::joint::JointKind as K;
+    match j {
+        K::RevoluteX | K::PrismaticX => r.column(0).into_owned(),
+        K::RevoluteY | K::PrismaticY => r.column(1).into_owned(),
+        K::RevoluteZ | K::PrismaticZ => r.column(2).into_owned(),
+        K::Revolute(a) | K::Prismatic(a) => r * a,
+    }
+}
+
+/// Mass matrix `B(q)` including the armature (symmetric, both triangles),
+/// written to and returned from `data.mass_matrix`. Runs forward kinematics.
 pub fn crba<'a, const N: usize>(
     model: &Model<N>,
     data: &'a mut Data<N>,
     q: &SVector<f64, N>,
 ) -> &'a SMatrix<f64, N, N> {
+    forward_kinematics(model, data, q);
+    let mut yc = [OriginInertia {
+        m: 0.0,
+        h: Vector3::zeros(),
+        io: Matrix3::zeros(),
+    }; N];
+    let mut s_w = [Motion::ZERO; N];
     for i in 0..N {
-        data.li_m_i[i] = model.joints[i].placement_at(&model.placements[i], q[i]);
-        data.y_crb[i] = model.inertias[i];
+        let o = &data.o_m_i[i];
+        let y = &model.inertias[i];
+        let c = o.rot * y.com + o.trans;
+        let ic = o.rot * y.rot_inertia * o.rot.transpose();
+        let cc = crate::spatial::skew(&c);
+        yc[i] = OriginInertia {
+            m: y.mass,
+            h: c * y.mass,
+            io: ic - cc * cc * y.mass,
+        };
+        let axis = world_axis(&model.joints[i], &o.rot);
+        s_w[i] = if model.joints[i].is_revolute() {
+            Motion::new(o.trans.cross(&axis), axis)
+        } else {
+            Motion::new(axis, Vector3::zeros())
+        };
     }
-    data.mass_matrix.fill(0.0);
     for i in (0..N).rev() {
-        let jk = &model.joints[i];
-        let mut f = data.y_crb[i].mul_motion(&jk.motion(1.0));
-        data.mass_matrix[(i, i)] = jk.project(&f) + model.armature[i];
-        let mut j = i;
-        while model.parents[j] != BASE {
-            f = data.li_m_i[j].act_force(&f);
-            j = model.parents[j];
-            let mji = model.joints[j].project(&f);
+        let f = yc[i].mul_motion(&s_w[i]);
+        data.mass_matrix[(i, i)] = f.dot(&s_w[i]) + model.armature[i];
+        // Zero the row first: bodies off i's ancestor path do not couple.
+        for j in 0..i {
+            data.mass_matrix[(i, j)] = 0.0;
+            data.mass_matrix[(j, i)] = 0.0;
+        }
+        let mut j = model.parents[i];
+        while j != BASE {
+            let mji = f.dot(&s_w[j]);
             data.mass_matrix[(j, i)] = mji;
             data.mass_matrix[(i, j)] = mji;
+            j = model.parents[j];
         }
         let p = model.parents[i];
         if p != BASE {
-            let yi = data.li_m_i[i].act_inertia(&data.y_crb[i]);
-            data.y_crb[p] = data.y_crb[p].add(&yi);
+            let yi = yc[i];
+            let yp = &mut yc[p];
+            yp.m += yi.m;
+            yp.h += yi.h;
+            yp.io += yi.io;
         }
     }
     &data.mass_matrix

@@ -141,7 +141,7 @@ impl JointKind {
         let r = &placement.rot;
         match self {
             Self::RevoluteX | Self::RevoluteY | Self::RevoluteZ => {
-                let (s, c) = libm::sincos(q);
+                let (s, c) = crate::math::sincos(q);
                 let (i, j) = match self {
                     Self::RevoluteX => (1, 2),
                     Self::RevoluteY => (2, 0),
@@ -164,7 +164,7 @@ impl JointKind {
 
 /// Rotation matrix of angle `q` about unit axis `a` (Rodrigues).
 pub fn axis_angle(a: &Vector3<f64>, q: f64) -> Matrix3<f64> {
-    let (s, c) = libm::sincos(q);
+    let (s, c) = crate::math::sincos(q);
     let k = crate::spatial::skew(a);
     Matrix3::identity() + k * s + k * k * (1.0 - c)
 }

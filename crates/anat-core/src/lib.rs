@@ -21,6 +21,7 @@ pub mod friction;
 pub mod ik;
 pub mod joint;
 pub mod kinematics;
+mod math;
 pub mod model;
 pub mod rnea;
 pub mod rng;

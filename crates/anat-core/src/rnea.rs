@@ -62,10 +62,11 @@ pub(crate) fn backward<const N: usize>(
 /// `I α + v ×* (I v)` when `w = v`.
 #[inline(always)]
 pub(crate) fn modified_wrench(y: &Inertia, v: &Motion, w: &Motion, alpha: &Motion) -> Force {
+    // I α + ½ I (v × w) folded into one inertia product.
     let iw = y.mul_motion(w);
     let iv = y.mul_motion(v);
-    let ivw = y.mul_motion(&v.cross(w));
-    y.mul_motion(alpha) + (v.cross_force(&iw) + w.cross_force(&iv) + ivw) * 0.5
+    let acc = *alpha + v.cross(w) * 0.5;
+    y.mul_motion(&acc) + (v.cross_force(&iw) + w.cross_force(&iv)) * 0.5
 }
 
 /// One forward step of the modified recursion for body `i`, given its parent's
@@ -118,6 +119,34 @@ pub(crate) fn modified_forward_body_at<const N: usize>(
     data.f[i] = modified_wrench(&model.inertias[i], &vi, &wi, &alpha);
     data.v[i] = vi;
     data.w[i] = wi;
+    data.a[i] = alpha;
+}
+
+/// The kinematic half of [`modified_forward_body`] with `w = v` (no wrench):
+/// what the hierarchical law's shared pass at the desired state needs.
+#[inline(always)]
+pub(crate) fn forward_body_kinematics<const N: usize>(
+    model: &Model<N>,
+    data: &mut Data<N>,
+    i: usize,
+    q: f64,
+    qd: f64,
+    ar: f64,
+    a0: &Motion,
+) {
+    let jk = &model.joints[i];
+    let li = jk.placement_at(&model.placements[i], q);
+    data.li_m_i[i] = li;
+    let p = model.parents[i];
+    let (vi, alpha) = if p == BASE {
+        (jk.motion(qd), li.act_inv_motion(a0) + jk.motion(ar))
+    } else {
+        let vi = li.act_inv_motion(&data.v[p]) + jk.motion(qd);
+        let alpha = li.act_inv_motion(&data.a[p]) + jk.motion(ar) + jk.cross_motion(&vi, qd);
+        (vi, alpha)
+    };
+    data.v[i] = vi;
+    data.w[i] = vi;
     data.a[i] = alpha;
 }
 

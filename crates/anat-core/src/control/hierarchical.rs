@@ -4,7 +4,9 @@ use super::{check_inputs, ControlOutput, Controller, Gains};
 use crate::data::Data;
 use crate::error::{check_finite, Error, Result};
 use crate::model::Model;
-use crate::rnea::{backward, modified_forward_body, modified_forward_body_at};
+use crate::rnea::{
+    backward, forward_body_kinematics, modified_forward_body, modified_forward_body_at,
+};
 use crate::spatial::{Motion, Se3};
 use nalgebra::SVector;
 
@@ -104,9 +106,10 @@ impl<const N: usize> Controller<N> for Hierarchical<N> {
         let ed = v_d - v;
         let s = ed + self.gamma.component_mul(&e);
         let a0 = Motion::new(-m.gravity, nalgebra::Vector3::zeros());
-        // Shared pass: every body at the desired state.
+        // Shared pass: every body at the desired state. Its wrenches are never
+        // used (each joint's pass recomputes its own subtree), so skip them.
         for i in 0..N {
-            modified_forward_body(m, d, i, q_d[i], v_d[i], v_d[i], a_d[i], &a0);
+            forward_body_kinematics(m, d, i, q_d[i], v_d[i], a_d[i], &a0);
             self.li_d[i] = d.li_m_i[i];
         }
         let mut eq = SVector::<f64, N>::zeros();
