@@ -1,1 +1,102 @@
-fn main() {}
+//! `anat`: the control binary. Without a subcommand it runs `simulate`, the
+//! paper's experiment on the simulated ANAT; `sweep` varies the model mismatch.
+//! Each subcommand lives in its own module; new ones (the hardware loop, the
+//! MCU emulator) add a variant to [`Command`] and a file next to these.
+
+mod config;
+mod error;
+mod experiment;
+mod plot;
+mod png;
+mod report;
+mod simulate;
+mod sweep;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+const AFTER_HELP: &str = "\
+Without a subcommand, `anat` runs `simulate` with the options above. Defaults
+reproduce the paper's experiment: the embedded ANAT (joints 1–5 active, 6 and 7
+locked at 0), the 0.10 m × 0.08 m rectangle, two laps (16 s), the paper's gains,
+the `realistic` simulator preset, for the hierarchical law and the baselines.
+
+Output (in --out): <controller>.csv per law (t_s, q, q_d, x, x_d, τ; SI units in
+the column names), summary.csv (the tables' metrics, SI), and unless --no-plot
+<controller>_joints, <controller>_joint_errors, <controller>_workspace (paper
+Figs. 5–7) and comparison, each as .png and .svg.
+
+Exit codes: 0 success; 2 bad input or a plan rejected before running
+(unreachable target, joint position/velocity/torque limit); 1 runtime fault.";
+
+/// Hierarchical sliding-mode control of the ANAT redundant arm: simulated
+/// experiment, baselines, mismatch sweep.
+#[derive(Parser, Debug)]
+#[command(
+    name = "anat",
+    version,
+    about,
+    after_help = AFTER_HELP,
+    args_conflicts_with_subcommands = true,
+    max_term_width = 100
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+
+    #[command(flatten)]
+    simulate: simulate::SimulateArgs,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run the experiment in simulation for each control law: table, CSV,
+    /// plots (the default command).
+    #[command(after_help = AFTER_HELP)]
+    Simulate(simulate::SimulateArgs),
+    /// Run the experiment at several model mismatches (0–50 % by default) for
+    /// every control law in parallel; prints the error table, writes
+    /// sweep.csv (and sweep.png/svg).
+    Sweep(sweep::SweepArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        None => simulate::main(cli.simulate),
+        Some(Command::Simulate(args)) => simulate::main(args),
+        Some(Command::Sweep(args)) => sweep::main(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(e.exit_code())
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn cli_is_consistent() {
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn no_subcommand_means_simulate() {
+        let cli = Cli::try_parse_from(["anat", "--laps", "1", "-c", "hierarchical"]).unwrap();
+        assert!(cli.command.is_none());
+        assert_eq!(cli.simulate.exp.laps, Some(1));
+        let cli = Cli::try_parse_from(["anat", "sweep", "--levels", "0,25"]).unwrap();
+        match cli.command {
+            Some(Command::Sweep(a)) => assert_eq!(a.levels, Some(vec![0.0, 25.0])),
+            other => panic!("{other:?}"),
+        }
+        assert!(Cli::try_parse_from(["anat", "--laps", "-1"]).is_err());
+        assert!(Cli::try_parse_from(["anat", "-c", "nope"]).is_err());
+    }
+}

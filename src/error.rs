@@ -1,0 +1,51 @@
+//! The binary's error type and its exit codes.
+
+use std::fmt;
+
+/// Why a command failed. The variant decides the process exit code.
+#[derive(Debug, Clone, PartialEq)]
+pub enum AppError {
+    /// Bad input: an option, a config file, a trajectory file (exit code 2).
+    Input(String),
+    /// The plan was rejected before anything ran: unreachable target, joint
+    /// limit, velocity or torque limit (exit code 2).
+    Plan(String),
+    /// A fault while running: the plant diverged, a controller failed, an
+    /// output file could not be written (exit code 1).
+    Runtime(String),
+}
+
+impl AppError {
+    /// Process exit code: 2 for bad input or a rejected plan, 1 for runtime faults.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Self::Input(_) | Self::Plan(_) => 2,
+            Self::Runtime(_) => 1,
+        }
+    }
+
+    /// Shorthand for [`AppError::Input`].
+    pub fn input(msg: impl Into<String>) -> Self {
+        Self::Input(msg.into())
+    }
+
+    /// Shorthand for [`AppError::Runtime`].
+    pub fn runtime(msg: impl Into<String>) -> Self {
+        Self::Runtime(msg.into())
+    }
+}
+
+impl fmt::Display for AppError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Input(m) => write!(f, "{m}"),
+            Self::Plan(m) => write!(f, "plan rejected before running: {m}"),
+            Self::Runtime(m) => write!(f, "runtime fault: {m}"),
+        }
+    }
+}
+
+impl std::error::Error for AppError {}
+
+/// Result alias of the binary.
+pub type AppResult<T> = Result<T, AppError>;

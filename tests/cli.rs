@@ -1,0 +1,413 @@
+//! The control binary end to end: runs `anat` with short configurations into
+//! temporary folders and checks its files, its numbers and its errors.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// Workspace RMS error bound of the hierarchical law in the `realistic`
+/// preset, default experiment (README, "Results"): measured 10.2 mm; the
+/// error is the lift's (joint 1) Coulomb friction (2 N) against the paper's
+/// soft lift gains Kp1 = Kd1 = 100.
+const REALISTIC_WS_RMS_BOUND_M: f64 = 20e-3;
+/// Same for hierarchical_robust (the reaching term cancels the friction):
+/// measured 0.86 mm.
+const REALISTIC_ROBUST_WS_RMS_BOUND_M: f64 = 2e-3;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_anat"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("cli-{name}"));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn run(args: &[&str]) -> Output {
+    let out = bin().args(args).output().expect("run anat");
+    eprintln!(
+        "$ anat {}\n--- stdout\n{}--- stderr\n{}",
+        args.join(" "),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+struct Csv {
+    header: Vec<String>,
+    rows: Vec<Vec<f64>>,
+}
+
+fn read_csv(path: &Path) -> Csv {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows = lines
+        .map(|l| {
+            let r: Vec<f64> = l
+                .split(',')
+                .map(|c| {
+                    c.parse::<f64>()
+                        .unwrap_or_else(|e| panic!("`{c}` in {l}: {e}"))
+                })
+                .collect();
+            assert_eq!(r.len(), header.len(), "row width in {}", path.display());
+            r
+        })
+        .collect();
+    Csv { header, rows }
+}
+
+/// The metrics of `summary.csv` by controller: (name, column → value).
+fn summary(dir: &Path) -> Vec<(String, Vec<(String, String)>)> {
+    let text = std::fs::read_to_string(dir.join("summary.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    lines
+        .map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            (
+                cells[0].to_string(),
+                header
+                    .iter()
+                    .zip(&cells)
+                    .map(|(h, c)| (h.to_string(), c.to_string()))
+                    .collect(),
+            )
+        })
+        .collect()
+}
+
+fn metric(s: &[(String, Vec<(String, String)>)], ctl: &str, col: &str) -> f64 {
+    let row = &s
+        .iter()
+        .find(|r| r.0 == ctl)
+        .unwrap_or_else(|| panic!("{ctl}"))
+        .1;
+    row.iter()
+        .find(|c| c.0 == col)
+        .unwrap_or_else(|| panic!("{col}"))
+        .1
+        .parse()
+        .unwrap()
+}
+
+fn expected_header() -> Vec<String> {
+    let mut h = vec!["t_s".to_string(), "q1_m".into()];
+    h.extend((2..=5).map(|i| format!("q{i}_rad")));
+    h.push("q1_d_m".into());
+    h.extend((2..=5).map(|i| format!("q{i}_d_rad")));
+    h.extend(["x_m", "y_m", "z_m", "x_d_m", "y_d_m", "z_d_m"].map(String::from));
+    h.push("tau1_N".into());
+    h.extend((2..=5).map(|i| format!("tau{i}_Nm")));
+    h
+}
+
+#[test]
+fn help_explains_every_option_with_units_and_defaults() {
+    let o = run(&["--help"]);
+    assert!(o.status.success());
+    let h = String::from_utf8_lossy(&o.stdout);
+    for opt in [
+        "--controller",
+        "--trajectory",
+        "--csv",
+        "--laps",
+        "--duration",
+        "--preset",
+        "--mismatch",
+        "--kp",
+        "--kd",
+        "--wn",
+        "--out",
+        "--config",
+        "--no-plot",
+        "--urdf",
+        "--seed",
+        "sweep",
+        "simulate",
+        "Exit codes",
+    ] {
+        assert!(h.contains(opt), "--help lacks {opt}");
+    }
+    for unit in [
+        "[s]",
+        "[%]",
+        "[rad/s]",
+        "N·m/rad",
+        "[default: realistic]",
+        "[default: 2",
+    ] {
+        assert!(h.contains(unit), "--help lacks {unit}");
+    }
+    let o = run(&["sweep", "--help"]);
+    assert!(o.status.success());
+    let h = String::from_utf8_lossy(&o.stdout);
+    assert!(h.contains("--levels") && h.contains("0,10,20,30,40,50"));
+}
+
+#[test]
+fn short_run_writes_csv_and_plots() {
+    let dir = tmp("short");
+    let d = dir.to_str().unwrap();
+    let o = run(&[
+        "--duration",
+        "1.5",
+        "-c",
+        "hierarchical,pd_gravity",
+        "--out",
+        d,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("ws RMS [mm]") && stdout.contains("update mean [µs]"));
+    for ctl in ["hierarchical", "pd_gravity"] {
+        let csv = read_csv(&dir.join(format!("{ctl}.csv")));
+        assert_eq!(csv.header, expected_header());
+        assert_eq!(csv.rows.len(), 1501, "1.5 s at 1 kHz, both ends");
+        for w in csv.rows.windows(2) {
+            assert!(w[1][0] > w[0][0], "t not increasing at {}", w[0][0]);
+        }
+        assert!((csv.rows[1500][0] - 1.5).abs() < 1e-9);
+        for r in &csv.rows {
+            assert!(r.iter().all(|v| v.is_finite()));
+        }
+        // The tool starts where the trajectory starts, at rest.
+        let r0 = &csv.rows[0];
+        for a in 0..3 {
+            assert!((r0[11 + a] - r0[14 + a]).abs() < 1e-5, "x(0) vs x_d(0)");
+        }
+        for (fig, legend) in [
+            ("joints", "measured"),
+            ("joint_errors", "error q_d"),
+            ("workspace", "desired"),
+        ] {
+            let png = dir.join(format!("{ctl}_{fig}.png"));
+            let bytes = std::fs::read(&png).unwrap();
+            assert!(bytes.len() > 20_000, "{} is tiny", png.display());
+            assert_eq!(&bytes[1..4], b"PNG");
+            let svg = std::fs::read_to_string(dir.join(format!("{ctl}_{fig}.svg"))).unwrap();
+            assert!(svg.len() > 20_000 && svg.contains("<svg") && svg.contains(legend));
+        }
+    }
+    assert!(std::fs::metadata(dir.join("comparison.png")).unwrap().len() > 20_000);
+    let s = summary(&dir);
+    assert_eq!(s.len(), 2);
+    assert!(metric(&s, "hierarchical", "ws_rms_m") > 0.0);
+
+    // A CSV trajectory: 2 cm along −x from where the previous run started.
+    let csv = read_csv(&dir.join("hierarchical.csv"));
+    let (x, y, z) = (csv.rows[0][14], csv.rows[0][15], csv.rows[0][16]);
+    let wp = dir.join("waypoints.csv");
+    std::fs::write(
+        &wp,
+        format!(
+            "# t, x, y, z\nt,x,y,z\n0,{x},{y},{z}\n1.5,{},{y},{z}\n",
+            x - 0.02
+        ),
+    )
+    .unwrap();
+    let out2 = dir.join("csvrun");
+    let o = run(&[
+        "--csv",
+        wp.to_str().unwrap(),
+        "-c",
+        "hierarchical",
+        "--no-plot",
+        "--out",
+        out2.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let c = read_csv(&out2.join("hierarchical.csv"));
+    assert_eq!(c.rows.len(), 1501);
+    assert!((c.rows[1500][14] - (x - 0.02)).abs() < 1e-9);
+    assert!(!out2.join("hierarchical_joints.png").exists(), "--no-plot");
+    // An open path cannot be repeated.
+    let o = run(&[
+        "--csv",
+        wp.to_str().unwrap(),
+        "--laps",
+        "2",
+        "--no-plot",
+        "--out",
+        out2.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("cannot be repeated"), "{}", stderr(&o));
+}
+
+#[test]
+fn realistic_preset_errors_are_within_the_readme_bounds() {
+    let dir = tmp("realistic");
+    let o = run(&[
+        "-c",
+        "hierarchical,hierarchical_robust",
+        "--no-plot",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = summary(&dir);
+    let h = metric(&s, "hierarchical", "ws_rms_m");
+    let r = metric(&s, "hierarchical_robust", "ws_rms_m");
+    eprintln!(
+        "realistic workspace RMS: hierarchical {:.3} mm, robust {:.3} mm",
+        h * 1e3,
+        r * 1e3
+    );
+    assert!(h <= REALISTIC_WS_RMS_BOUND_M, "hierarchical {h} m");
+    assert!(
+        r <= REALISTIC_ROBUST_WS_RMS_BOUND_M,
+        "hierarchical_robust {r} m"
+    );
+    assert_eq!(metric(&s, "hierarchical", "steps"), 16_001.0);
+}
+
+#[test]
+fn sweep_runs_every_level_and_hides_the_progress_bar_off_terminal() {
+    let dir = tmp("sweep");
+    let o = run(&[
+        "sweep",
+        "--levels",
+        "0,50",
+        "-c",
+        "hierarchical,pd_gravity",
+        "--duration",
+        "1",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("50 %") && stdout.contains("Workspace RMS error [mm]"));
+    assert!(!stdout.contains('\r') && !stdout.contains('\u{1b}'));
+    assert!(
+        !stderr(&o).contains('\r'),
+        "progress bar drawn off terminal"
+    );
+    let text = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
+    let rows: Vec<&str> = text.lines().skip(1).collect();
+    assert_eq!(rows.len(), 4);
+    assert!(
+        rows.iter().all(|r| r.split(',').nth(2) == Some("ok")),
+        "{text}"
+    );
+    assert!(dir.join("sweep.png").exists() && dir.join("sweep.svg").exists());
+    // Mismatch is swept, not set.
+    let o = run(&["sweep", "--mismatch", "10"]);
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn config_file_is_read_and_flags_override_it() {
+    let dir = tmp("config");
+    let cfg = dir.join("exp.toml");
+    std::fs::write(
+        &cfg,
+        "controller = [\"pd_gravity\"]\nduration = 0.5\npreset = \"ideal\"\nno-plot = true\nout = \"res\"\n",
+    )
+    .unwrap();
+    let o = run(&["--config", cfg.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(read_csv(&dir.join("res/pd_gravity.csv")).rows.len(), 501);
+    let o = run(&[
+        "--config",
+        cfg.to_str().unwrap(),
+        "-c",
+        "slotine_li",
+        "--duration",
+        "0.25",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(read_csv(&dir.join("res/slotine_li.csv")).rows.len(), 251);
+    std::fs::write(&cfg, "lapz = 2\n").unwrap();
+    let o = run(&["--config", cfg.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("lapz"));
+}
+
+#[test]
+fn bad_input_exits_2_with_a_clear_message() {
+    let dir = tmp("bad");
+    let d = dir.to_str().unwrap();
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (vec!["-c".into(), "nope".into()], "invalid value 'nope'"),
+        (vec!["--laps".into(), "-1".into()], "laps must be ≥ 1"),
+        (vec!["--laps".into(), "0".into()], "laps must be ≥ 1"),
+        (
+            vec![
+                "--csv".into(),
+                dir.join("missing.csv").to_str().unwrap().into(),
+            ],
+            "cannot read trajectory file",
+        ),
+        (vec!["--kp".into(), "1,2".into()], "--kp has 2 values"),
+        (
+            vec!["--duration".into(), "-3".into()],
+            "--duration must be > 0",
+        ),
+        (vec!["--mismatch".into(), "-150".into()], "--mismatch"),
+        (vec!["--trajectory".into(), "csv".into()], "--csv FILE"),
+    ];
+    for (args, msg) in cases {
+        let mut a: Vec<&str> = args.iter().map(String::as_str).collect();
+        a.extend(["--out", d, "--no-plot"]);
+        let o = run(&a);
+        assert_eq!(o.status.code(), Some(2), "{a:?}");
+        assert!(
+            stderr(&o).contains(msg),
+            "{a:?}: expected `{msg}` in {}",
+            stderr(&o)
+        );
+    }
+    // Reachable start, unreachable (slowly approached) target: the plan check
+    // rejects it before anything runs.
+    let far = dir.join("far.csv");
+    std::fs::write(&far, "t,x,y,z\n0,0.415,0.548,0.2\n30,1.5,0.0,0.2\n").unwrap();
+    let o = run(&["--csv", far.to_str().unwrap(), "--out", d]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(
+        e.contains("plan rejected") && e.contains("unreachable"),
+        "{e}"
+    );
+    assert!(!dir.join("hierarchical.csv").exists(), "nothing may run");
+    // A first waypoint out of reach.
+    std::fs::write(&far, "t,x,y,z\n0,2,0,0.2\n5,2.1,0,0.2\n").unwrap();
+    let o = run(&["--csv", far.to_str().unwrap(), "--out", d]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("first waypoint"), "{}", stderr(&o));
+    // A malformed waypoint file.
+    std::fs::write(&far, "t,x,y,z\n0,0.415,0.548\n").unwrap();
+    let o = run(&["--csv", far.to_str().unwrap(), "--out", d]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("expected 4 columns"), "{}", stderr(&o));
+}
+
+#[test]
+fn a_diverging_plant_is_a_runtime_fault_exit_1() {
+    let dir = tmp("fault");
+    let o = run(&[
+        "--preset",
+        "ideal",
+        "-c",
+        "hierarchical",
+        "--kp",
+        "1e9,1e9,1e9,1e9,1e9",
+        "--kd",
+        "1e7,1e7,1e7,1e7,1e7",
+        "--duration",
+        "0.5",
+        "--no-plot",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("runtime fault"), "{}", stderr(&o));
+}
