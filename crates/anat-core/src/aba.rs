@@ -46,6 +46,21 @@ fn inertia_to_parent(
     out
 }
 
+/// Index of `S` in `[linear; angular]` for axis-aligned joints.
+#[inline(always)]
+fn axis_column(j: &crate::joint::JointKind) -> Option<usize> {
+    use crate::joint::JointKind as K;
+    match j {
+        K::PrismaticX => Some(0),
+        K::PrismaticY => Some(1),
+        K::PrismaticZ => Some(2),
+        K::RevoluteX => Some(3),
+        K::RevoluteY => Some(4),
+        K::RevoluteZ => Some(5),
+        K::Revolute(_) | K::Prismatic(_) => None,
+    }
+}
+
 /// Forward dynamics of the rigid body (no friction): returns `q̈` (also in
 /// `data.ddq`) such that `rnea(q, v, q̈) = τ`.
 pub fn aba<'a, const N: usize>(
@@ -75,11 +90,22 @@ pub fn aba<'a, const N: usize>(
     // Pass 2: articulated inertias, leaves to root.
     for i in (0..N).rev() {
         let jk = &model.joints[i];
-        let s = jk.motion(1.0).to_vector();
-        let u_vec = data.y_a[i] * s;
-        let d = s.dot(&u_vec) + model.armature[i];
+        // Axis-aligned joints: S is a unit column, so U = I_A S is a column of
+        // I_A and Sᵀ p is one component.
+        let (u_vec, d, sp) = match axis_column(jk) {
+            Some(k) => {
+                let u_vec: Vector6<f64> = data.y_a[i].column(k).into_owned();
+                (u_vec, u_vec[k], data.p_a[i][k])
+            }
+            None => {
+                let s = jk.motion(1.0).to_vector();
+                let u_vec = data.y_a[i] * s;
+                (u_vec, s.dot(&u_vec), s.dot(&data.p_a[i]))
+            }
+        };
+        let d = d + model.armature[i];
         let d_inv = if d > 0.0 { 1.0 / d } else { f64::INFINITY };
-        let u = tau[i] - s.dot(&data.p_a[i]);
+        let u = tau[i] - sp;
         data.u_a[i] = u_vec;
         data.d_inv[i] = d_inv;
         data.u[i] = u;
