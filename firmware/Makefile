@@ -74,9 +74,18 @@ sim: $(BUILD)/anat_sim
 toolchain:
 	@sh test/ensure_toolchain.sh
 
-check: toolchain
-	@$(MAKE) --no-print-directory firmware test sim $(BUILD)/sim_tests
-	$(BUILD)/sim_tests --sim $(BUILD)/anat_sim --elf $(BUILD)/anat_node.elf --vectors $(VECTORS)
+# Everything: the toolchain check (and install), the firmware, the host tests, the
+# simulator and the tests in the simulated chip. Without the AVR tools outside CI only
+# the host tests run (test/ensure_toolchain.sh says which are skipped and why).
+SIM_SPEED ?= 0.5
+check:
+	@sh test/ensure_toolchain.sh; rc=$$?; \
+	if [ $$rc -eq 1 ]; then exit 1; fi; \
+	$(MAKE) --no-print-directory test || exit 1; \
+	if [ $$rc -eq 2 ]; then echo "firmware: simulated-chip tests skipped (no AVR toolchain)"; exit 0; fi; \
+	$(MAKE) --no-print-directory firmware sim $(BUILD)/sim_tests || exit 1; \
+	$(BUILD)/sim_tests --sim $(BUILD)/anat_sim --elf $(BUILD)/anat_node.elf \
+	    --vectors $(VECTORS) --speed $(SIM_SPEED)
 
 clean:
 	rm -rf $(BUILD)

@@ -683,6 +683,25 @@ int main(int argc, char **argv)
                   "request's delimiter\n",
                   i, n->addr, (double)n->frame_start_max * 1e6 / F_CPU,
                   (double)n->frame_end_max * 1e6 / F_CPU);
+        {
+            /* stack high-water mark: the firmware paints the free RAM with 0xC5 at reset;
+             * the stack (from RAMEND down) ends where a long run of paint begins */
+            const int ramend = 0x45F;
+            int a = ramend, run = 0, low = ramend + 1;
+            for (; a >= 0x60; a--) {
+                if (n->avr->data[a] == 0xC5) {
+                    if (++run == 64) { /* longer than any untouched local array */
+                        low = a + 64;
+                        break;
+                    }
+                } else {
+                    run = 0;
+                }
+            }
+            if (a >= 0x60)
+                logf_("node %d (addr %d): stack high-water mark %d bytes\n", i, n->addr,
+                      ramend + 1 - low);
+        }
         if (n->bytes_de_low || n->resets)
             logf_("node %d: %llu byte(s) sent with DE low, %llu reset(s)\n", i,
                   (unsigned long long)n->bytes_de_low, (unsigned long long)n->resets);

@@ -394,6 +394,25 @@ uint32_t hal_micros(void)
     return base + 4u * t;
 }
 
+/* ------------------------------------------------------------------ stack paint */
+/* Before anything runs (.init1: no stack yet), fill the RAM above .bss with 0xC5, so that
+ * the stack's high-water mark can be read off later (the simulator reports it). */
+void hal_paint_stack(void) __attribute__((naked, used, section(".init1")));
+void hal_paint_stack(void)
+{
+    __asm__ __volatile__("ldi r30, lo8(__bss_end)\n\t"
+                         "ldi r31, hi8(__bss_end)\n\t"
+                         "ldi r24, 0xC5\n\t"
+                         "1: st Z+, r24\n\t"
+                         "cpi r30, lo8(%0)\n\t"
+                         "brne 1b\n\t"
+                         "cpi r31, hi8(%0)\n\t"
+                         "brne 1b\n\t"
+                         :
+                         : "i"(RAMEND + 1)
+                         : "r24", "r30", "r31", "memory");
+}
+
 /* ------------------------------------------------------------------ misc */
 static uint8_t reset_cause;
 

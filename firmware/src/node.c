@@ -3,25 +3,21 @@
  *
  * Timing (section 7: the reply starts <= 40 us after the request's delimiter, its bytes
  * back to back). Building, CRC-ing and COBS-encoding a 27-byte State takes the ATmega16
- * about 2500 cycles (160 us) in C, so nothing of it may sit between the delimiter and
- * the first reply byte:
- *  - receive: every byte is COBS-decoded and fed into the CRC as it arrives; when the
- *    decoded length reaches the length of the frame's type and the CRC register shows the
- *    residue, the frame is parsed and checked before its delimiter comes (it is acted on
- *    only if the delimiter comes next, so nothing changes for a frame that goes on);
- *  - transmit: the UART interrupt COBS-encodes the raw reply on the fly
- *    (proto_cobs_tx_next) and only reads the bytes the main loop has declared final
- *    (tx_final). At the delimiter of a good unicast command (every one gets a reply) the
- *    transmission starts at once with the leading 0x00; the main loop then writes the
- *    reply behind it: a State field by field (timestamp and status first), other replies
- *    whole; the CRC last, while the header and payload are already shifting out. Until
- *    the first bytes are final the interrupt sends more 0x00 idle fill (section 2 allows
- *    it anywhere between frames), so the line never idles inside a reply.
+ * ~2500 cycles (160 us) in plain C, so that work is spread out:
+ *  - receive: the UART interrupt COBS-decodes each byte and feeds it into the CRC as it
+ *    arrives (node_rx_isr), so at the delimiter the verdict is known at once. For a good
+ *    unicast command (every one gets a reply) it opens the reply's transmission right
+ *    there: the leading 0x00 goes out ~15 us after the request's end.
+ *  - transmit: the main loop writes the reply behind that 0x00 and COBS-encodes it
+ *    incrementally (proto_cobs_stream); the UART interrupt sends straight from that
+ *    buffer as far as it is final. A State is sampled and published whole, its CRC
+ *    follows while it goes out, the new duty is applied after that.
  * Measured in the simulator: see firmware/README.md.
  *
  * Shared with interrupts: state, fault causes and the watchdog counter are changed by
  * node_tick_isr / node_overcurrent_isr (to Fault only) and by the main loop with
- * interrupts off, so a trip can never be lost or undone by a command in flight.
+ * interrupts off, so a trip can never be lost or undone by a command in flight. The
+ * receive queue (rx_head / rx_tail) is written by one side each.
  */
 #include "node.h"
 

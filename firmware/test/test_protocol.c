@@ -311,6 +311,23 @@ int main(int argc, char **argv)
         e = stream_decode(frame, frame_n, &m, &verdicts);
         CHECK(verdicts == 1 && e == PROTO_OK, "%s: streaming receiver", name);
         CHECK(bitflips_rejected(frame, frame_n, name), "%s: a single-bit flip decodes", name);
+        /* the incremental encoder: raw written in two pieces split anywhere gives the same
+         * wire bytes, and what it declares final never changes afterwards */
+        for (int split = 0; split <= raw_n; split++) {
+            proto_cobs_stream_t cs;
+            proto_cobs_stream_init(&cs);
+            uint8_t out[PROTO_MAX_WIRE + 4], snap[PROTO_MAX_WIRE + 4];
+            uint8_t r1 = proto_cobs_stream(&cs, raw, (uint8_t)split, (uint8_t)raw_n, out);
+            memcpy(snap, out, r1);
+            uint8_t r2 = proto_cobs_stream(&cs, raw, (uint8_t)raw_n, (uint8_t)raw_n, out);
+            int ok = r2 == frame_n && memcmp(out, frame, (size_t)frame_n) == 0 && r1 <= r2 &&
+                     memcmp(out, snap, r1) == 0;
+            if (!ok) {
+                CHECK(0, "%s: incremental COBS split at %d", name, split);
+                break;
+            }
+        }
+        passed++;
     }
     fclose(f);
     CHECK(n_valid > 0 && n_invalid > 0, "vectors file has %d valid and %d invalid vectors", n_valid,
