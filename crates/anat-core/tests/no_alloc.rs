@@ -262,10 +262,17 @@ fn control_ik_and_simulation_steps_allocate_nothing() {
     use anat_core::{Ik, IkConfig, SimConfig, Simulator, Trajectory};
     let m = Model::<5>::anat();
     let traj = anat_rectangle(&m, 1).unwrap();
-    let robust = Robust { k: SVector::repeat(0.5), phi: SVector::repeat(0.05) };
+    let robust = Robust {
+        k: SVector::repeat(0.5),
+        phi: SVector::repeat(0.05),
+    };
     let mut ctls: Vec<Box<dyn Controller<5>>> = vec![
         Box::new(Hierarchical::new(&m, Gains::paper())),
-        Box::new(Hierarchical::new(&m, Gains::paper()).with_robust(robust).unwrap()),
+        Box::new(
+            Hierarchical::new(&m, Gains::paper())
+                .with_robust(robust)
+                .unwrap(),
+        ),
         Box::new(PdGravity::new(&m, Gains::paper())),
         Box::new(ComputedTorque::critically_damped(&m, 20.0).unwrap()),
         Box::new(SlotineLi::new(&m, Gains::paper())),
@@ -287,16 +294,40 @@ fn control_ik_and_simulation_steps_allocate_nothing() {
     }
     let sample = traj.sample(0.5);
     black_box(ik.step(&m, &sample, 1e-3).unwrap());
-    assert_eq!(allocations(|| { black_box(ik.step(&m, &sample, 1e-3).unwrap()); }), 0, "IK step allocated");
+    assert_eq!(
+        allocations(|| {
+            black_box(ik.step(&m, &sample, 1e-3).unwrap());
+        }),
+        0,
+        "IK step allocated"
+    );
     let tau = SVector::<f64, 5>::from([50.0, 0.1, 0.0, -0.1, 0.05]);
     sim.step(&tau).unwrap();
-    assert_eq!(allocations(|| { black_box(sim.measure()); sim.step(&tau).unwrap(); }), 0, "simulation step allocated");
+    assert_eq!(
+        allocations(|| {
+            black_box(sim.measure());
+            sim.step(&tau).unwrap();
+        }),
+        0,
+        "simulation step allocated"
+    );
     let ctl = &mut ctls[0];
-    black_box(runner.step(1, &m, ctl.as_mut(), &mut sim, &mut ik, &traj).unwrap());
+    black_box(
+        runner
+            .step(1, &m, ctl.as_mut(), &mut sim, &mut ik, &traj)
+            .unwrap(),
+    );
     let n = allocations(|| {
         for k in 2..2 + STATES {
-            black_box(runner.step(k, &m, ctl.as_mut(), &mut sim, &mut ik, &traj).unwrap());
+            black_box(
+                runner
+                    .step(k, &m, ctl.as_mut(), &mut sim, &mut ik, &traj)
+                    .unwrap(),
+            );
         }
     });
-    assert_eq!(n, 0, "a runner period (trajectory, IK, measure, control, FK, plant) allocated");
+    assert_eq!(
+        n, 0,
+        "a runner period (trajectory, IK, measure, control, FK, plant) allocated"
+    );
 }
