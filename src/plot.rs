@@ -707,7 +707,7 @@ impl Figure for Sweep<'_> {
         let (m0, m1) = range(all().map(|p| p.0));
         let vals = || all().map(|p| p.1 * 1e3).filter(|v| *v > 0.0);
         let hi = vals().fold(1e-6f64, f64::max) * 2.0;
-        let lo = 10f64.powf(vals().fold(hi, f64::min).log10().floor());
+        let lo = vals().fold(hi, f64::min) * 0.5;
         let mut chart = ChartBuilder::on(&root)
             .margin(16)
             .x_label_area_size(46)
@@ -723,16 +723,19 @@ impl Figure for Sweep<'_> {
             .axis_desc_style(font(17))
             .y_label_formatter(&|v: &f64| format!("{v:.0e}"))
             .draw()?;
+        // Earlier series wider, so lines that coincide stay visible.
+        let n = self.series.len();
         for (k, s) in self.series.iter().enumerate() {
             let c = controller_color(s.controller, k);
+            let w = 2 * (n - k) as u32;
             let pts: Vec<(f64, f64)> = s.points.iter().map(|p| (p.0, p.1 * 1e3)).collect();
             chart
-                .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))?
+                .draw_series(LineSeries::new(pts.clone(), c.stroke_width(w)))?
                 .label(s.controller)
                 .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3))
+                    PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(w))
                 });
-            chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 5, c.filled())))?;
+            chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 2 + w, c.filled())))?;
         }
         chart
             .configure_series_labels()

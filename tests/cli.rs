@@ -245,9 +245,14 @@ fn short_run_writes_csv_and_plots() {
 #[test]
 fn realistic_preset_errors_are_within_the_readme_bounds() {
     let dir = tmp("realistic");
+    // Two laps (the default experiment); one in unoptimised builds, where the
+    // simulation is ~40× slower (both laps give the same RMS to 0.1 mm).
+    let laps = if cfg!(debug_assertions) { "1" } else { "2" };
     let o = run(&[
         "-c",
         "hierarchical,hierarchical_robust",
+        "--laps",
+        laps,
         "--no-plot",
         "--out",
         dir.to_str().unwrap(),
@@ -266,7 +271,12 @@ fn realistic_preset_errors_are_within_the_readme_bounds() {
         r <= REALISTIC_ROBUST_WS_RMS_BOUND_M,
         "hierarchical_robust {r} m"
     );
-    assert_eq!(metric(&s, "hierarchical", "steps"), 16_001.0);
+    let steps = if cfg!(debug_assertions) {
+        8_001.0
+    } else {
+        16_001.0
+    };
+    assert_eq!(metric(&s, "hierarchical", "steps"), steps);
 }
 
 #[test]
