@@ -99,6 +99,11 @@ typedef struct node {
     uint8_t frame[NODE_FRAME_MAX];
     size_t frame_len;
     uint64_t bytes_out, bytes_de_low, resets;
+    uint64_t de_stuck; /* RS-485 driver left on > 3 byte times after the node's last frame */
+    int de_stuck_now;
+    int frame_done; /* the last byte sent ended a frame (a delimiter after data) */
+    uint64_t last_rx_cycle; /* last byte the wire delivered to it */
+    int sent_data;
     uint64_t rng;
     /* reply timing: from the end of a request's delimiter to the node's first byte */
     uint64_t delim_end;     /* cycle the last delimiter from the host finished arriving */
@@ -111,6 +116,7 @@ typedef struct node {
     /* frame timing: from the request's delimiter to the end of the reply frame (its own
      * delimiter), and where the frame began (its first non-zero byte) */
     int in_frame, awaiting_end;
+    uint64_t last_frame_end, untimed;
     uint64_t frame_start_max, frame_end_max, frames_timed;
 } node_t;
 
@@ -178,25 +184,37 @@ static avr_cycle_count_t wire_pump(avr_t *avr, avr_cycle_count_t when, void *par
     if (n->wire_rd != G.wire_wr) {
         uint8_t b = G.wire[n->wire_rd & (WIRE_SIZE - 1)];
         avr_raise_irq(n->irq_uart_in, b);
+        n->last_rx_cycle = when;
         n->wire_rd++;
-        if (b == 0x00) {
-            /* the byte starts now; its stop bit ends (and simavr raises RXC) BYTE_CYCLES later */
-            n->delim_end = when + BYTE_CYCLES;
-            n->awaiting_first = 1;
-            n->awaiting_end = 1;
-            n->in_frame = 0;
-        }
         proto_msg_t m;
         proto_info_t info;
         proto_err_t e;
-        if (proto_rx_push(&n->wire_rx, b, &m, &info, &e) && G.events) {
+        int done = proto_rx_push(&n->wire_rx, b, &m, &info, &e);
+        /* a good frame for this node (the ones it answers), for the reply timing */
+        int mine = done && e == PROTO_OK && m.addr == n->addr;
+        if (mine) {
+            /* A frame's delimiter: it starts now; its stop bit ends (and simavr raises RXC)
+             * BYTE_CYCLES later. Its reply is timed only if the node was idle: not sending,
+             * no reply pending, no frame just before (a burst from a host that lagged). */
+            uint64_t end = when + BYTE_CYCLES;
+            int sending = (n->avr->data[R_PORTB] & (1 << 2)) != 0;
+            int pending = n->awaiting_end && end - n->delim_end < 2000u * 16u;
+            int burst = n->last_frame_end && end - n->last_frame_end < 500u * 16u;
+            int clean = !sending && !pending && !burst;
+            n->last_frame_end = end;
+            n->delim_end = end;
+            n->awaiting_first = n->awaiting_end = clean;
+            n->in_frame = 0;
+            if (!clean)
+                n->untimed++;
+        }
+        if (done && G.events) {
+            double t_us = (double)(when + BYTE_CYCLES) * 1e6 / F_CPU;
             if (e == PROTO_OK)
-                fprintf(G.events, "%.3f node %d rx %s addr %d seq %d\n",
-                        (double)n->delim_end * 1e6 / F_CPU, n->addr, proto_type_name(m.type),
-                        m.addr, m.seq);
+                fprintf(G.events, "%.3f node %d rx %s addr %d seq %d\n", t_us, n->addr,
+                        proto_type_name(m.type), m.addr, m.seq);
             else
-                fprintf(G.events, "%.3f node %d rx bad %s\n", (double)n->delim_end * 1e6 / F_CPU,
-                        n->addr, proto_err_name(e));
+                fprintf(G.events, "%.3f node %d rx bad %s\n", t_us, n->addr, proto_err_name(e));
         }
     }
     return when + BYTE_CYCLES;
@@ -231,10 +249,12 @@ static void uart_out_hook(avr_irq_t *irq, uint32_t value, void *param)
         n->lat_sum += lat;
         if (lat > n->lat_max)
             n->lat_max = lat;
-    } else if (n->in_frame && now - n->last_tx_cycle > n->gap_max) {
+    } else if (n->in_frame && n->awaiting_end && now - n->last_tx_cycle > n->gap_max) {
         n->gap_max = now - n->last_tx_cycle; /* inside a reply frame */
     }
     n->last_tx_cycle = now;
+    n->frame_done = b == 0x00 && n->sent_data;
+    n->sent_data = b != 0x00;
     if (n->awaiting_end) {
         if (b != 0x00 && !n->in_frame && now >= n->delim_end) {
             n->in_frame = 1;
@@ -328,6 +348,19 @@ static avr_cycle_count_t physics_step(avr_t *avr, avr_cycle_count_t when, void *
     node_t *n = param;
     (void)avr;
     const double dt = (double)PHYS_CYCLES / F_CPU;
+    int de = (n->avr->data[R_PORTB] & (1 << 2)) && (n->avr->data[R_DDRB] & (1 << 2));
+    /* DE still on 3 byte times after the node's last frame, while it is not flooded with
+     * input (a flood of garbage saturates its CPU, and the release waits its turn) */
+    if (de && n->frame_done && when - n->last_tx_cycle > 3 * BYTE_CYCLES + 64 &&
+        when - n->last_rx_cycle > 3 * BYTE_CYCLES) {
+        if (!n->de_stuck_now) {
+            n->de_stuck_now = 1;
+            n->de_stuck++;
+        }
+    } else if (!de) {
+        n->de_stuck_now = 0;
+        n->frame_done = 0; /* released after the frame, as it should be */
+    }
     for (int k = 0; k < 2; k++) {
         joint_t *j = &n->j[k];
         if (!j->present)
@@ -674,10 +707,11 @@ int main(int argc, char **argv)
         node_t *n = &G.node[i];
         if (n->replies)
             logf_("node %d (addr %d): %llu replies, first byte %.1f us after the request's "
-                  "delimiter (mean), %.1f us (max); largest byte interval in a frame %.1f us\n",
+                  "delimiter (mean), %.1f us (max); largest byte interval in a frame %.1f us "
+                  "(%llu requests not timed: node busy or burst)\n",
                   i, n->addr, (unsigned long long)n->replies,
                   (double)n->lat_sum / n->replies * 1e6 / F_CPU, (double)n->lat_max * 1e6 / F_CPU,
-                  (double)n->gap_max * 1e6 / F_CPU);
+                  (double)n->gap_max * 1e6 / F_CPU, (unsigned long long)n->untimed);
         if (n->frames_timed)
             logf_("node %d (addr %d): reply frame starts <= %.1f us and ends <= %.1f us after the "
                   "request's delimiter\n",
@@ -702,9 +736,11 @@ int main(int argc, char **argv)
                 logf_("node %d (addr %d): stack high-water mark %d bytes\n", i, n->addr,
                       ramend + 1 - low);
         }
-        if (n->bytes_de_low || n->resets)
-            logf_("node %d: %llu byte(s) sent with DE low, %llu reset(s)\n", i,
-                  (unsigned long long)n->bytes_de_low, (unsigned long long)n->resets);
+        if (n->bytes_de_low || n->resets || n->de_stuck)
+            logf_("node %d: %llu byte(s) sent with DE low, %llu time(s) DE held after the "
+                  "frame, %llu reset(s)\n",
+                  i, (unsigned long long)n->bytes_de_low, (unsigned long long)n->de_stuck,
+                  (unsigned long long)n->resets);
     }
     if (G.trace)
         fclose(G.trace);

@@ -50,8 +50,8 @@ void hal_enc_write(uint8_t ch, int32_t value);
  * 4 conversions = 0.83 ms), minus the
  * zero offset calibrated at start-up with the bridges off. Sign follows the drive. */
 int16_t hal_current_ma(uint8_t ch);
-/* Over-current trip level in mA (0 = off): the ADC interrupt calls node_overcurrent_isr(ch)
- * once |current| has exceeded it on every conversion for >= 1 ms. */
+/* Over-current trip level in mA (0 = off): once |current| has exceeded it on every
+ * conversion for >= 1 ms, node_overcurrent_isr(ch) is called from the next 1 kHz tick. */
 void hal_set_current_limit(uint8_t ch, uint16_t limit_ma);
 /* Called by the HAL from the ADC interrupt (defined by the node logic). */
 void node_overcurrent_isr(uint8_t ch);

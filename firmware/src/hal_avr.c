@@ -55,31 +55,53 @@ ISR(USART_RXC_vect)
         tx_fill = fill;
         tx_state = 1;
         PORTB |= (1 << DE_BIT);
-        UCSRB |= (1 << UDRIE);
+        UCSRB |= (1 << UDRIE); /* UDRIE was off: the UDRE interrupt comes at once */
     }
 }
 
-ISR(USART_UDRE_vect)
+/* One UDRE service: the next byte into UDR, or, with nothing to send now, UDRIE off (and
+ * at the end of a reply, the bus released once the last stop bit is out). */
+static inline __attribute__((always_inline)) void udre_service(void)
 {
     uint8_t i = tx_sent;
+    uint8_t b;
     if (tx_lead) {
         tx_lead = 0;
-        UDR = 0;
+        b = 0;
     } else if (i != tx_avail) {
-        UDR = tx_ptr[i];
+        b = tx_ptr[i];
         tx_sent = (uint8_t)(i + 1);
     } else if (i == 0 && tx_fill && tx_state == 1) {
         tx_fill--;
-        UDR = 0;
+        b = 0;
     } else {
         UCSRB &= (uint8_t)~(1 << UDRIE); /* nothing to send now: hal_tx_avail resumes */
         if (tx_state == 2) {
-            /* the last byte is in UDR: release the bus once it has been shifted out */
+            /* All is in the UART. TXC was cleared with every byte written, so it is set
+             * only once the last stop bit is out: release the bus then (at once if that
+             * has happened already, as in simavr, which has no UDR double buffer). */
             tx_state = 0;
-            UCSRA = (1 << U2X) | (1 << TXC); /* clear a stale TXC (set during a stall) */
-            UCSRB |= (1 << TXCIE);
+            if (UCSRA & (1 << TXC))
+                PORTB &= (uint8_t)~(1 << DE_BIT);
+            else
+                UCSRB |= (1 << TXCIE);
         }
+        return;
     }
+    UCSRA = (1 << U2X) | (1 << TXC); /* clear TXC (write one) */
+    UDR = b;
+}
+
+ISR(USART_UDRE_vect) { udre_service(); }
+
+/* With interrupts off: (re)start pulling bytes. The UDRE interrupt is level-triggered on
+ * the chip; simavr only raises it on some transitions, so when UDR is empty already the
+ * byte is put in right here, which on the chip is just what the interrupt would do. */
+static inline __attribute__((always_inline)) void tx_kick(void)
+{
+    UCSRB |= (1 << UDRIE);
+    if (UCSRA & (1 << UDRE))
+        udre_service();
 }
 
 ISR(USART_TXC_vect)
@@ -99,7 +121,7 @@ void hal_tx_open(const uint8_t *buf, uint8_t fill)
         tx_fill = fill;
         tx_state = 1;
         PORTB |= (1 << DE_BIT); /* take the bus */
-        UCSRB |= (1 << UDRIE);  /* the UDRE interrupt fires at once: the 0x00 goes out */
+        tx_kick();              /* the 0x00 goes out at once */
     }
 }
 
@@ -108,7 +130,7 @@ void hal_tx_avail(uint8_t n)
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
         tx_avail = n;
-        UCSRB |= (1 << UDRIE);
+        tx_kick();
     }
 }
 
@@ -117,7 +139,7 @@ void hal_tx_close(void)
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
         tx_state = 2;
-        UCSRB |= (1 << UDRIE); /* the interrupt sees the end once all is sent */
+        tx_kick(); /* the end is seen once all is sent */
     }
 }
 
@@ -137,7 +159,7 @@ static void uart_init(void)
     UCSRA = (1 << U2X);
     UBRRH = 0;
     UBRRL = UART_UBRR; /* 16 MHz / (8 * (1 + 1)) = 1 000 000 baud, 0 % error */
-    UCSRB = (1 << RXEN) | (1 << TXEN) | (1 << RXCIE); /* TXCIE only at the end of a reply */
+    UCSRB = (1 << RXEN) | (1 << TXEN) | (1 << RXCIE); /* TXCIE: at the end of a reply */
 }
 
 /* ------------------------------------------------------------------ PWM */
@@ -238,8 +260,10 @@ void hal_enc_write(uint8_t ch, int32_t value)
 /* Each channel keeps an exponential mean of its conversions, acc = 4 x mean (weight 1/4
  * per new conversion: time constant 4 conversions = 0.83 ms), and a zero offset in the
  * same units. Over-current: |acc - zero4| > 4 x limit on CUR_TRIP_SAMPLES consecutive
- * conversions of a channel (>= 1 ms) calls node_overcurrent_isr. Written per channel,
- * without arrays: this interrupt comes every 104 us and must stay short (~60 cycles). */
+ * conversions of a channel (>= 1 ms) is passed to node_overcurrent_isr by the next 1 kHz
+ * tick (so the trip comes 1.04..2.04 ms after the current crossed the limit). Written
+ * per channel, without arrays or calls: this interrupt comes every 104 us and must stay
+ * short (~60 cycles). */
 typedef struct {
     uint16_t acc;   /* 4 x mean */
     uint16_t zero4; /* 4 x zero offset */
@@ -250,7 +274,10 @@ typedef struct {
 static volatile adc_chan_t adc_ch0 = {4 * CUR_ZERO_NOMINAL, 4 * CUR_ZERO_NOMINAL, 0, 0, 0};
 static volatile adc_chan_t adc_ch1 = {4 * CUR_ZERO_NOMINAL, 4 * CUR_ZERO_NOMINAL, 0, 0, 0};
 
-static inline void adc_update(volatile adc_chan_t *c, uint16_t v, uint8_t ch)
+static volatile uint8_t adc_tripped; /* channels that stayed over their limit >= 1 ms */
+
+static inline __attribute__((always_inline)) void adc_update(volatile adc_chan_t *c, uint16_t v,
+                                                             uint8_t ch)
 {
     uint16_t acc = (uint16_t)(c->acc - (c->acc >> 2) + v);
     c->acc = acc;
@@ -262,7 +289,7 @@ static inline void adc_update(volatile adc_chan_t *c, uint16_t v, uint8_t ch)
         if (d > lim) {
             if (++c->over >= CUR_TRIP_SAMPLES) {
                 c->over = 0;
-                node_overcurrent_isr(ch);
+                adc_tripped |= (uint8_t)(1 << ch); /* the 1 kHz tick reports it */
             }
         } else {
             c->over = 0;
@@ -270,7 +297,10 @@ static inline void adc_update(volatile adc_chan_t *c, uint16_t v, uint8_t ch)
     }
 }
 
-ISR(ADC_vect)
+/* Non-blocking (interrupts back on at entry): the receive and transmit interrupts, whose
+ * latency sets the reply timing, may cut in. It cannot nest with itself (next conversion
+ * in 104 us). */
+ISR(ADC_vect, ISR_NOBLOCK)
 {
     uint16_t v = ADC;
     uint8_t mux = ADMUX;
@@ -355,10 +385,17 @@ uint8_t hal_driver_fault(void) { return (PIND & (1 << DRV_FAULT_BIT)) == 0; }
 static volatile uint32_t millis;
 static volatile uint32_t micros_base; /* micros at the last compare match */
 
-ISR(TIMER2_COMP_vect)
+/* Non-blocking like the ADC interrupt: the watchdog and the trips need millisecond, not
+ * microsecond, precision. */
+ISR(TIMER2_COMP_vect, ISR_NOBLOCK)
 {
     millis++;
     micros_base += 1000;
+    uint8_t t = adc_tripped;
+    if (t) { /* over-current, found by the ADC interrupt (kept free of calls) */
+        adc_tripped = 0;
+        node_overcurrent_isr((t & 1) ? 0 : 1);
+    }
     node_tick_isr();
 }
 
