@@ -6,6 +6,7 @@
 mod config;
 mod error;
 mod experiment;
+mod hw_cli;
 mod plot;
 mod png;
 mod report;
@@ -58,6 +59,12 @@ enum Command {
     /// every control law in parallel; prints the error table, writes
     /// sweep.csv (and sweep.png/svg).
     Sweep(sweep::SweepArgs),
+    /// Run the experiment on the robot: the fixed-rate loop over the motor
+    /// nodes' serial port (or `anat mcu-sim`'s pty), telemetry CSV, statistics.
+    Run(hw_cli::RunArgs),
+    /// Emulate the ATmega16 motor nodes and the ANAT plant on a
+    /// pseudo-terminal (prints `pty: PATH` first).
+    McuSim(hw_cli::McuSimArgs),
 }
 
 fn main() -> ExitCode {
@@ -66,6 +73,8 @@ fn main() -> ExitCode {
         None => simulate::main(cli.simulate),
         Some(Command::Simulate(args)) => simulate::main(args),
         Some(Command::Sweep(args)) => sweep::main(args),
+        Some(Command::Run(args)) => return hw_cli::run_hardware(args),
+        Some(Command::McuSim(args)) => return hw_cli::run_mcu_sim(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

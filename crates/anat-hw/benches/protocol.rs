@@ -1,4 +1,5 @@
-//! Codec timing and the per-cycle byte budget.
+//! Codec timing, the per-cycle byte budget, and one control cycle's
+//! exchange through a pseudo-terminal to the MCU emulator.
 //!
 //! `cargo bench -p anat-hw --bench protocol`
 
@@ -142,5 +143,85 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+/// One control cycle's exchange through a real pseudo-terminal: the host
+/// writes `0x00` + 3 SetDuty in one write, the emulator (lock-step, so each
+/// round also integrates one plant period, ≈ 55 µs) answers 3 State, the host
+/// reads them all. serialport on both ends, as in `anat run` / `anat mcu-sim`.
+fn pty_loop(c: &mut Criterion) {
+    use anat_core::experiment::anat_rest;
+    use anat_core::{Model, SimConfig};
+    use anat_hw::drive::{anat_drives, channel_layout};
+    use anat_hw::emulator::{Clock, Emulator, EmulatorConfig};
+    use anat_hw::transport::{Link, SerialTransport, Transport, BAUD};
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    use std::time::Duration;
+
+    let Ok((master, slave)) = serialport::TTYPort::pair() else {
+        eprintln!("no pseudo-terminal: pty bench skipped");
+        return;
+    };
+    let Some(path) = serialport::SerialPort::name(&slave) else {
+        return;
+    };
+    let Some(layout) = channel_layout(5, 3) else {
+        return;
+    };
+    let cfg = EmulatorConfig::new(layout, Clock::LockStep);
+    let Ok(mut emu) = Emulator::new(
+        &Model::anat(),
+        SimConfig::realistic(),
+        anat_rest(),
+        anat_drives(),
+        cfg,
+    ) else {
+        return;
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = Arc::clone(&stop);
+    let node = std::thread::spawn(move || {
+        let mut port = SerialTransport::from_port(Box::new(master));
+        let _ = emu.run(&mut port, &s, |_| {});
+    });
+    let Ok(host) = SerialTransport::open(&path, BAUD) else {
+        return;
+    };
+    let mut link = Link::new(host);
+    let enable = Frame::new(Address::BROADCAST, 0, Message::Enable);
+    let _ = link.send(&enable);
+    let mut seq = 0u8;
+    let mut buf = [0u8; 1 + 3 * MAX_WIRE];
+    let mut g = c.benchmark_group("loop");
+    g.throughput(Throughput::Elements(1));
+    g.bench_function(
+        "pty cycle: 3 SetDuty -> 3 State (lock-step emulator)",
+        |b| {
+            b.iter(|| {
+                let mut n = 1;
+                buf[0] = 0;
+                for f in commands(seq) {
+                    if let Ok(m) = f.encode(&mut buf[n..]) {
+                        n += m;
+                    }
+                }
+                seq = seq.wrapping_add(1);
+                let _ = link.transport_mut().write_all(&buf[..n]);
+                let mut got = 0;
+                while got < 3 {
+                    match link.recv(Duration::from_millis(100)) {
+                        Ok(Some(_)) => got += 1,
+                        _ => break,
+                    }
+                }
+                black_box(got)
+            })
+        },
+    );
+    g.finish();
+    stop.store(true, Ordering::Relaxed);
+    let _ = node.join();
+    drop(slave);
+}
+
+criterion_group!(benches, bench, pty_loop);
 criterion_main!(benches);

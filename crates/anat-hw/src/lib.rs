@@ -7,8 +7,13 @@
 pub mod cobs;
 pub mod crc;
 pub mod decoder;
+pub mod drive;
+#[cfg(feature = "std")]
+pub mod emulator;
 pub mod error;
 pub mod frame;
+#[cfg(feature = "std")]
+pub mod hwloop;
 pub mod message;
 pub mod motor;
 #[cfg(feature = "std")]

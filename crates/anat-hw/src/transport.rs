@@ -91,10 +91,18 @@ pub const BAUD: u32 = 1_000_000;
 pub const WRITE_TIMEOUT: Duration = Duration::from_millis(100);
 
 /// A serial port (USB adapter, on-board UART, or a pseudo-terminal).
+///
+/// [`Transport::write_all`] hands the bytes to the OS and returns; it does
+/// not wait until they are transmitted unless [`SerialTransport::set_drain`]
+/// asks for it (`tcdrain`: on a pseudo-terminal that blocks until the other
+/// end has *read* the bytes, which would stall an emulator whose host sleeps
+/// between cycles).
 pub struct SerialTransport {
     port: Box<dyn serialport::SerialPort>,
     /// The timeout currently set on the port.
     timeout: Duration,
+    /// Wait for the bytes to leave after each write.
+    drain: bool,
 }
 
 impl fmt::Debug for SerialTransport {
@@ -102,6 +110,7 @@ impl fmt::Debug for SerialTransport {
         f.debug_struct("SerialTransport")
             .field("name", &self.port.name())
             .field("timeout", &self.timeout)
+            .field("drain", &self.drain)
             .finish()
     }
 }
@@ -122,13 +131,27 @@ impl SerialTransport {
             .dtr_on_open(false)
             .timeout(timeout)
             .open()?;
-        Ok(SerialTransport { port, timeout })
+        Ok(SerialTransport {
+            port,
+            timeout,
+            drain: false,
+        })
     }
 
     /// Wraps an already opened port.
     pub fn from_port(port: Box<dyn serialport::SerialPort>) -> SerialTransport {
         let timeout = port.timeout();
-        SerialTransport { port, timeout }
+        SerialTransport {
+            port,
+            timeout,
+            drain: false,
+        }
+    }
+
+    /// Whether [`Transport::write_all`] waits until the bytes are
+    /// transmitted (`tcdrain`); off by default.
+    pub fn set_drain(&mut self, drain: bool) {
+        self.drain = drain;
     }
 
     /// The underlying port.
@@ -167,7 +190,9 @@ impl Transport for SerialTransport {
             self.timeout = WRITE_TIMEOUT;
         }
         self.port.write_all(bytes)?;
-        self.port.flush()?;
+        if self.drain {
+            self.port.flush()?;
+        }
         Ok(())
     }
 }

@@ -1,0 +1,622 @@
+//! The hardware loop against the MCU emulator: tracking through a real
+//! pseudo-terminal (serialport on both ends) compared with the pure
+//! simulation, and the fault cases (corruption, lost replies, a node that
+//! never answers, a garbage flood, an unsafe command, a node fault, Ctrl-C).
+//! Seeds are fixed; lock-step runs are reproducible.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use anat_core::control::{ControlOutput, Controller, Gains, Hierarchical};
+use anat_core::experiment::{anat_rectangle, anat_rest, Runner};
+use anat_core::kinematics::tip_position;
+use anat_core::{Data, Ik, IkConfig, Model, SimConfig, Simulator, Trajectory};
+use anat_hw::drive::{anat_drives, channel_layout, Drive};
+use anat_hw::emulator::{Clock, Emulator, EmulatorConfig, Event, EventKind, Mute, NodeMode};
+use anat_hw::hwloop::{
+    node_maps, CycleRecord, HostConfig, HwLoop, RunReport, SentCommand, StopReason, EXIT_LINK,
+    EXIT_NODE_FAULT, EXIT_STARTUP, EXIT_UNSAFE,
+};
+use anat_hw::transport::{memory_link, FaultConfig, SerialTransport, Transport, BAUD};
+use nalgebra::SVector;
+use rand::rngs::SmallRng;
+use rand::{Rng, SeedableRng};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread;
+use std::time::Duration;
+
+const SEED: u64 = 0x0A4A_7001;
+
+/// The tests run one at a time (each has two busy threads; the machine may
+/// have 2 cores). Real-time ones also put their threads at SCHED_FIFO when
+/// the process may (root or an rtprio limit).
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+fn realtime_lock() -> std::sync::MutexGuard<'static, ()> {
+    let g = serial();
+    if let Err(e) = anat_hw::hwloop::set_realtime_priority(40) {
+        eprintln!("(no SCHED_FIFO for the test: {e})");
+    }
+    g
+}
+const NODES: usize = 3;
+
+fn sim_config() -> SimConfig {
+    SimConfig {
+        seed: SEED,
+        ..SimConfig::realistic()
+    }
+}
+
+fn emulator(clock: Clock, tweak: impl FnOnce(&mut EmulatorConfig)) -> Emulator<5> {
+    emulator_with(clock, anat_drives(), tweak)
+}
+
+fn emulator_with(
+    clock: Clock,
+    drives: [Drive; 5],
+    tweak: impl FnOnce(&mut EmulatorConfig),
+) -> Emulator<5> {
+    let mut cfg = EmulatorConfig::new(channel_layout(5, NODES).unwrap(), clock);
+    cfg.record = true;
+    tweak(&mut cfg);
+    Emulator::new(&Model::anat(), sim_config(), anat_rest(), drives, cfg).unwrap()
+}
+
+struct Running {
+    stop: Arc<AtomicBool>,
+    handle: thread::JoinHandle<(Emulator<5>, Vec<Event>, Option<String>)>,
+}
+
+impl Running {
+    fn finish(self) -> (Emulator<5>, Vec<Event>) {
+        self.stop.store(true, Ordering::Relaxed);
+        let (emu, events, err) = self.handle.join().unwrap();
+        // The host's end of a memory link is dropped with the host loop.
+        if let Some(e) = err {
+            assert!(e.contains("disconnected"), "emulator failed: {e}");
+        }
+        (emu, events)
+    }
+}
+
+fn spawn<P>(mut emu: Emulator<5>, mut port: P) -> Running
+where
+    P: Transport + Send + 'static,
+{
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = Arc::clone(&stop);
+    let realtime = emu_is_realtime(&emu);
+    let handle = thread::spawn(move || {
+        if realtime {
+            let _ = anat_hw::hwloop::set_realtime_priority(41);
+        }
+        let mut events = Vec::new();
+        let r = emu.run(&mut port, &s, |e| events.push(*e));
+        (emu, events, r.err().map(|e| e.to_string()))
+    });
+    Running { stop, handle }
+}
+
+fn emu_is_realtime(emu: &Emulator<5>) -> bool {
+    emu.clock() == Clock::RealTime
+}
+
+struct Host {
+    report: RunReport<5>,
+    records: Vec<CycleRecord<5>>,
+}
+
+fn run_host<T: Transport>(
+    port: T,
+    cfg: HostConfig,
+    ctrl: &mut dyn Controller<5>,
+    stop: &AtomicBool,
+) -> Host {
+    let model = Model::anat();
+    let traj = anat_rectangle(&model, 1).unwrap();
+    let mut ik = Ik::new(&model, anat_rest(), IkConfig::new(anat_rest())).unwrap();
+    let nodes = node_maps(&channel_layout(5, NODES).unwrap()).unwrap();
+    let mut hw = HwLoop::new(port, &model, anat_drives(), nodes, cfg, anat_rest()).unwrap();
+    let mut records = Vec::new();
+    let report = hw.run(ctrl, &mut ik, &traj, stop, &mut |r| records.push(*r));
+    Host { report, records }
+}
+
+fn hierarchical() -> Hierarchical<5> {
+    Hierarchical::new(&Model::anat(), Gains::paper())
+}
+
+/// RMS workspace error of the true plant against the host's desired path:
+/// plant state k (after k periods) against the desired sample of cycle k.
+fn true_ws_rms(emu: &Emulator<5>, records: &[CycleRecord<5>]) -> f64 {
+    let model = Model::anat();
+    let mut data = Data::new(&model);
+    let plant = &emu.log().plant_q;
+    assert!(plant.len() > records.len(), "one plant state per cycle");
+    let mut sq = 0.0;
+    for (k, r) in records.iter().enumerate() {
+        assert_eq!(r.cycle, k as u64, "free run: no skipped cycle");
+        let x = tip_position(&model, &mut data, &plant[k]);
+        sq += (x - r.x_d).norm_squared();
+    }
+    (sq / records.len() as f64).sqrt()
+}
+
+/// The pure simulation with the same preset, seed, model and trajectory.
+fn pure_sim_ws_rms(duration: Option<f64>) -> f64 {
+    let model = Model::anat();
+    let traj = anat_rectangle(&model, 1).unwrap();
+    let mut sim = Simulator::new(&model, sim_config(), anat_rest()).unwrap();
+    let mut ik = Ik::new(&model, anat_rest(), IkConfig::new(anat_rest())).unwrap();
+    let mut ctrl = hierarchical();
+    let mut runner = Runner::new(&model, sim_config().control_dt);
+    let steps = duration.map(|d| (d / sim_config().control_dt).round() as usize + 1);
+    let mut k = 0;
+    let m = runner
+        .run(&model, &mut ctrl, &mut sim, &mut ik, &traj, |_| {
+            k += 1;
+            steps.map_or(true, |s| k < s)
+        })
+        .unwrap();
+    m.ws_rms
+}
+
+/// Every applied duty is a sent one: per node, the applied commands are a
+/// subsequence (same seq, same duty) of the sent ones.
+fn applied_were_sent(emu: &Emulator<5>, records: &[CycleRecord<5>]) -> usize {
+    let mut sent: Vec<Vec<SentCommand>> = vec![Vec::new(); NODES + 1];
+    for r in records {
+        for s in &r.sent[..r.sent_len] {
+            sent[usize::from(s.node)].push(*s);
+        }
+    }
+    let mut at = [0usize; NODES + 1];
+    for a in &emu.log().applied {
+        let n = usize::from(a.node);
+        let pos = sent[n][at[n]..]
+            .iter()
+            .position(|s| s.seq == a.seq && s.duty == a.duty)
+            .unwrap_or_else(|| panic!("applied {a:?} was never sent (after #{})", at[n]));
+        at[n] += pos + 1;
+    }
+    emu.log().applied.len()
+}
+
+fn all_disabled(emu: &Emulator<5>) {
+    for n in emu.nodes() {
+        assert_eq!(n.mode(), NodeMode::Disabled, "node {:?}", n.address());
+        assert_eq!(n.duty(), [0, 0]);
+    }
+}
+
+/// The headline check: the hierarchical law over a real pseudo-terminal
+/// (serialport on both ends, emulator in lock-step, host free-running)
+/// tracks the rectangle within 1.5× the pure simulation's RMS error.
+#[test]
+fn pty_tracking_matches_pure_simulation() {
+    let _one = serial();
+    let (master, slave) = serialport::TTYPort::pair().expect("pty pair");
+    let path = serialport::SerialPort::name(&slave).expect("slave path");
+    let emu = spawn(
+        emulator(Clock::LockStep, |_| {}),
+        SerialTransport::from_port(Box::new(master)),
+    );
+    let host_port = SerialTransport::open(&path, BAUD).expect("open the pty slave by path");
+    let model = Model::anat();
+    let duration = anat_rectangle(&model, 1).unwrap().duration();
+    let stop = AtomicBool::new(false);
+    let t0 = std::time::Instant::now();
+    let host = run_host(
+        host_port,
+        HostConfig::free_run(duration),
+        &mut hierarchical(),
+        &stop,
+    );
+    let wall = t0.elapsed();
+    let (emu, _) = emu.finish();
+    drop(slave);
+    assert_eq!(
+        host.report.reason,
+        StopReason::Completed,
+        "{:?}",
+        host.report
+    );
+    assert_eq!(host.report.exit_code(), 0);
+    let link = true_ws_rms(&emu, &host.records);
+    let sim = pure_sim_ws_rms(None);
+    eprintln!(
+        "rectangle, 1 lap, hierarchical, realistic preset, seed {SEED:#x}: \
+         workspace RMS error pure sim {:.3} mm, over the pty {:.3} mm (ratio {:.3}); \
+         host-measured {:.3} mm; {} cycles in {:.2} s\n{}",
+        sim * 1e3,
+        link * 1e3,
+        link / sim,
+        host.report.metrics.ws_rms * 1e3,
+        host.records.len(),
+        wall.as_secs_f64(),
+        host.report.stats
+    );
+    assert!(link <= 1.5 * sim, "link {link} vs sim {sim}");
+    assert_eq!(host.report.stats.lost, 0);
+    assert_eq!(host.report.stats.bad_frames(), 0);
+    applied_were_sent(&emu, &host.records);
+    all_disabled(&emu);
+}
+
+/// The same run in real time (1 kHz deadlines, emulator on the wall clock)
+/// through the pty: completes; prints the loop timing.
+#[test]
+fn pty_realtime_run_and_timing() {
+    let _rt = realtime_lock();
+    let (master, slave) = serialport::TTYPort::pair().expect("pty pair");
+    let path = serialport::SerialPort::name(&slave).expect("slave path");
+    let emu = spawn(
+        emulator(Clock::RealTime, |_| {}),
+        SerialTransport::from_port(Box::new(master)),
+    );
+    let host_port = SerialTransport::open(&path, BAUD).unwrap();
+    let duration = 3.0;
+    let stop = AtomicBool::new(false);
+    let mut cfg = HostConfig::realtime(duration);
+    cfg.watchdog_ms = 200;
+    // A pty hands bytes over in a kernel worker at normal priority: on a
+    // loaded machine a reply can be milliseconds late even with SCHED_FIFO
+    // threads. This test measures timing; K = 3 is tested in lock-step.
+    cfg.max_lost = 20;
+    let host = run_host(host_port, cfg, &mut hierarchical(), &stop);
+    let (emu, _) = emu.finish();
+    drop(slave);
+    let st = &host.report.stats;
+    eprintln!(
+        "real time over the pty, {duration} s: host-measured workspace RMS {:.3} mm \
+         (pure sim {:.3} mm)\n{st}",
+        host.report.metrics.ws_rms * 1e3,
+        pure_sim_ws_rms(Some(duration)) * 1e3
+    );
+    assert_eq!(host.report.reason, StopReason::Completed, "{st}");
+    assert!(
+        host.report.metrics.ws_rms < 5e-3,
+        "tracks: {}",
+        host.report.metrics.ws_rms
+    );
+    assert!(st.cycles + st.deadline_misses >= (duration * 1000.0) as u64);
+    assert_eq!(st.bad_frames(), 0);
+    applied_were_sent(&emu, &host.records);
+    all_disabled(&emu);
+}
+
+/// 1 % of the bytes corrupted in both directions: bad frames are dropped and
+/// counted on both ends, no corrupt command is ever applied, the loop runs
+/// to the end with K = 3 (missing replies are re-requested within the cycle).
+/// Lock-step and free run (2 ms reply wait), so the run is reproducible.
+#[test]
+fn one_percent_corruption_is_rejected_and_survived() {
+    let _one = serial();
+    let (mut host_port, mut node_port) = memory_link();
+    host_port.set_faults(FaultConfig {
+        corrupt: 0.01,
+        seed: SEED,
+        ..FaultConfig::NONE
+    });
+    node_port.set_faults(FaultConfig {
+        corrupt: 0.01,
+        seed: SEED + 1,
+        ..FaultConfig::NONE
+    });
+    let emu = spawn(emulator(Clock::LockStep, |_| {}), node_port);
+    let stop = AtomicBool::new(false);
+    let mut cfg = HostConfig::free_run(2.0);
+    cfg.reply_grace = Duration::from_millis(2);
+    cfg.retry_timeout = Duration::from_millis(2);
+    cfg.retry_budget = Duration::from_millis(10);
+    let host = run_host(host_port, cfg, &mut hierarchical(), &stop);
+    let (emu, _) = emu.finish();
+    let st = &host.report.stats;
+    eprintln!("1 % corruption, 2 s lock-step:\n{st}");
+    for n in emu.nodes() {
+        eprintln!("node {}: {:?}", n.address().get(), n.stats());
+    }
+    assert_eq!(host.report.reason, StopReason::Completed, "{st}");
+    assert!(
+        st.decoder.bad_crc + st.decoder.cobs > 0,
+        "host counted bad replies"
+    );
+    assert!(st.timeouts > 0 && st.retries > 0);
+    let node_bad: u32 = emu
+        .nodes()
+        .iter()
+        .map(|n| u32::from(n.stats().crc_errors) + u32::from(n.stats().framing_errors))
+        .sum();
+    assert!(node_bad > 0, "nodes counted bad commands");
+    let applied = applied_were_sent(&emu, &host.records);
+    let sent: usize = host.records.iter().map(|r| r.sent_len).sum();
+    eprintln!("applied {applied} of {sent} sent set-points, all of them sent values");
+    assert!(applied * 10 > sent * 8, "most commands arrive");
+    assert!(applied < sent, "some were corrupted and dropped");
+    assert!(host.report.metrics.ws_rms < 5e-3, "still tracks");
+    all_disabled(&emu);
+}
+
+/// K = 3 consecutive lost replies of one node stop the run: node 2's
+/// transmit line dies after 500 set-points; the host stops 3 cycles after
+/// its last good reply and disables every node (node 2 still listens).
+#[test]
+fn k_consecutive_lost_replies_stop_safely() {
+    let _one = serial();
+    let (host_port, node_port) = memory_link();
+    let emu = spawn(
+        emulator(Clock::LockStep, |c| {
+            c.mute = Some(Mute {
+                node: 2,
+                after_setpoints: 500,
+            })
+        }),
+        node_port,
+    );
+    let stop = AtomicBool::new(false);
+    let host = run_host(
+        host_port,
+        HostConfig::free_run(8.0),
+        &mut hierarchical(),
+        &stop,
+    );
+    let (emu, _) = emu.finish();
+    let r = &host.report;
+    eprintln!("{}", r.reason);
+    match r.reason {
+        StopReason::LinkLost {
+            node,
+            lost,
+            cycle,
+            last_reply_cycle,
+        } => {
+            assert_eq!((node, lost), (2, 3));
+            assert_eq!(last_reply_cycle, Some(500));
+            assert_eq!(cycle, 503);
+        }
+        ref other => panic!("{other:?}"),
+    }
+    assert_eq!(r.exit_code(), EXIT_LINK);
+    assert_eq!(r.stats.lost, 3);
+    assert!(r.stats.retries >= 9, "3 retries per lost reply");
+    assert_eq!(r.shutdown.disabled, vec![1, 3]);
+    assert_eq!(r.shutdown.not_acknowledged, vec![2]);
+    all_disabled(&emu);
+    // No command after the stop: the last cycle run was 502.
+    assert_eq!(host.records.last().unwrap().cycle, 502);
+}
+
+/// A node that never answers: start-up fails with a clear message, nothing
+/// is enabled, exit code 3.
+#[test]
+fn node_that_never_answers_fails_startup() {
+    let _one = serial();
+    let (host_port, node_port) = memory_link();
+    let emu = spawn(emulator(Clock::LockStep, |c| c.absent = vec![2]), node_port);
+    let stop = AtomicBool::new(false);
+    let mut cfg = HostConfig::realtime(1.0);
+    cfg.request_timeout = Duration::from_millis(20);
+    let host = run_host(host_port, cfg, &mut hierarchical(), &stop);
+    let (emu, events) = emu.finish();
+    let r = &host.report;
+    eprintln!("{}", r.reason);
+    assert!(
+        matches!(&r.reason, StopReason::Startup(s) if s.contains("node 2 does not answer Ping")),
+        "{:?}",
+        r.reason
+    );
+    assert_eq!(r.exit_code(), EXIT_STARTUP);
+    // 3 re-sent Pings, 3 re-sent Disables at the safe stop.
+    assert_eq!(r.stats.retries, 6);
+    assert_eq!(r.shutdown.not_acknowledged, vec![2]);
+    assert!(host.records.is_empty());
+    assert!(!events.iter().any(|e| e.kind == EventKind::Enabled));
+    assert!(emu.log().applied.is_empty());
+    all_disabled(&emu);
+}
+
+/// A transport wrapper that floods: before every write, a burst of 0–200
+/// random bytes (zeros included, so some bursts end in a delimiter and some
+/// overflow the receiver).
+struct Flood<T> {
+    inner: T,
+    rng: SmallRng,
+    bytes: u64,
+}
+
+impl<T: Transport> Transport for Flood<T> {
+    type Error = T::Error;
+    fn read(&mut self, buf: &mut [u8], timeout: Duration) -> Result<usize, T::Error> {
+        self.inner.read(buf, timeout)
+    }
+    fn write_all(&mut self, bytes: &[u8]) -> Result<(), T::Error> {
+        let n = self.rng.random_range(0..=200);
+        let junk: Vec<u8> = (0..n).map(|_| self.rng.random()).collect();
+        self.bytes += n as u64;
+        self.inner.write_all(&junk)?;
+        self.inner.write_all(bytes)
+    }
+}
+
+/// A garbage flood in both directions: everything is rejected and counted,
+/// every command applied is a sent one, the run completes.
+#[test]
+fn garbage_flood_is_rejected() {
+    let _one = serial();
+    let (host_port, node_port) = memory_link();
+    let emu = spawn(
+        emulator(Clock::LockStep, |_| {}),
+        Flood {
+            inner: node_port,
+            rng: SmallRng::seed_from_u64(SEED + 2),
+            bytes: 0,
+        },
+    );
+    let stop = AtomicBool::new(false);
+    let host = run_host(
+        Flood {
+            inner: host_port,
+            rng: SmallRng::seed_from_u64(SEED + 3),
+            bytes: 0,
+        },
+        HostConfig::free_run(1.0),
+        &mut hierarchical(),
+        &stop,
+    );
+    let (emu, _) = emu.finish();
+    let st = &host.report.stats;
+    eprintln!("garbage flood, 1 s lock-step:\n{st}");
+    for n in emu.nodes() {
+        eprintln!("node {}: {:?}", n.address().get(), n.stats());
+    }
+    assert_eq!(host.report.reason, StopReason::Completed, "{st}");
+    assert!(st.bad_frames() > 500, "host rejected the garbage");
+    assert!(st.decoder.overflow > 0);
+    for n in emu.nodes() {
+        let s = n.stats();
+        assert!(s.crc_errors + s.framing_errors > 100, "{s:?}");
+    }
+    let applied = applied_were_sent(&emu, &host.records);
+    assert_eq!(
+        applied,
+        host.records.len() * NODES,
+        "leading 0x00 resyncs: none lost"
+    );
+    all_disabled(&emu);
+}
+
+/// Wraps a controller and makes its torque NaN from cycle `at` on.
+struct Poisoned {
+    inner: Hierarchical<5>,
+    calls: usize,
+    at: usize,
+}
+
+impl Controller<5> for Poisoned {
+    fn name(&self) -> &'static str {
+        "poisoned"
+    }
+    fn update(
+        &mut self,
+        q: &SVector<f64, 5>,
+        v: &SVector<f64, 5>,
+        q_d: &SVector<f64, 5>,
+        v_d: &SVector<f64, 5>,
+        a_d: &SVector<f64, 5>,
+    ) -> anat_core::Result<ControlOutput<5>> {
+        let mut out = self.inner.update(q, v, q_d, v_d, a_d)?;
+        if self.calls >= self.at {
+            out.tau[3] = f64::NAN;
+        }
+        self.calls += 1;
+        Ok(out)
+    }
+}
+
+/// A non-finite torque is never sent: the run stops at that cycle, every
+/// node is disabled, exit code 7.
+#[test]
+fn non_finite_command_is_never_sent() {
+    let _one = serial();
+    let (host_port, node_port) = memory_link();
+    let emu = spawn(emulator(Clock::LockStep, |_| {}), node_port);
+    let stop = AtomicBool::new(false);
+    let mut ctrl = Poisoned {
+        inner: hierarchical(),
+        calls: 0,
+        at: 200,
+    };
+    let host = run_host(host_port, HostConfig::free_run(8.0), &mut ctrl, &stop);
+    let (emu, _) = emu.finish();
+    let r = &host.report;
+    eprintln!("{}", r.reason);
+    assert!(
+        matches!(
+            r.reason,
+            StopReason::UnsafeCommand {
+                joint: 3,
+                cycle: 200,
+                ..
+            }
+        ),
+        "{:?}",
+        r.reason
+    );
+    assert_eq!(r.exit_code(), EXIT_UNSAFE);
+    assert_eq!(host.records.len(), 200);
+    assert_eq!(applied_were_sent(&emu, &host.records), 200 * NODES);
+    all_disabled(&emu);
+}
+
+/// A node fault (over-current: node 2's trip set to 50 mA) stops the run
+/// with the node's status; exit code 6.
+#[test]
+fn node_fault_stops_the_run() {
+    let _one = serial();
+    let mut drives = anat_drives();
+    drives[2].current_limit_ma = 50;
+    let (host_port, node_port) = memory_link();
+    let emu = spawn(emulator_with(Clock::LockStep, drives, |_| {}), node_port);
+    let model = Model::anat();
+    let traj = anat_rectangle(&model, 1).unwrap();
+    let mut ik = Ik::new(&model, anat_rest(), IkConfig::new(anat_rest())).unwrap();
+    let nodes = node_maps(&channel_layout(5, NODES).unwrap()).unwrap();
+    let mut hw = HwLoop::new(
+        host_port,
+        &model,
+        drives,
+        nodes,
+        HostConfig::free_run(8.0),
+        anat_rest(),
+    )
+    .unwrap();
+    let stop = AtomicBool::new(false);
+    let r = hw.run(&mut hierarchical(), &mut ik, &traj, &stop, &mut |_| {});
+    let (emu, events) = emu.finish();
+    eprintln!("{}", r.reason);
+    assert!(
+        matches!(r.reason, StopReason::NodeFault { node: 2, status, .. }
+            if status.has(anat_hw::Status::FAULT | anat_hw::Status::FAULT_OVERCURRENT)),
+        "{:?}",
+        r.reason
+    );
+    assert_eq!(r.exit_code(), EXIT_NODE_FAULT);
+    assert!(events
+        .iter()
+        .any(|e| e.node == 2 && matches!(e.kind, EventKind::OverCurrent { channel: 0, .. })));
+    all_disabled(&emu);
+}
+
+/// The stop flag (Ctrl-C in `anat run`) ends a real-time run with every node
+/// disabled; exit code 4.
+#[test]
+fn stop_flag_interrupts_and_disables() {
+    let _rt = realtime_lock();
+    let (host_port, node_port) = memory_link();
+    let emu = spawn(emulator(Clock::RealTime, |_| {}), node_port);
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = Arc::clone(&stop);
+    let t = thread::spawn(move || {
+        thread::sleep(Duration::from_millis(400));
+        s.store(true, Ordering::Relaxed);
+    });
+    let mut cfg = HostConfig::realtime(8.0);
+    cfg.watchdog_ms = 200;
+    let host = run_host(host_port, cfg, &mut hierarchical(), &stop);
+    t.join().unwrap();
+    let (emu, _) = emu.finish();
+    let r = &host.report;
+    assert!(
+        matches!(r.reason, StopReason::Interrupted { .. }),
+        "{:?}",
+        r.reason
+    );
+    assert_eq!(r.exit_code(), 4);
+    assert_eq!(r.shutdown.disabled, vec![1, 2, 3]);
+    assert_eq!(r.shutdown.node_stats.len(), 3);
+    all_disabled(&emu);
+}

@@ -1,0 +1,537 @@
+//! `anat run`, the hardware loop on the motor nodes' serial port, and
+//! `anat mcu-sim`, the emulator of those nodes on a pseudo-terminal. The
+//! logic is in `anat_hw::hwloop` and `anat_hw::emulator`; this module parses
+//! options, opens ports, handles Ctrl-C and prints.
+
+use anat_core::control::{ComputedTorque, Controller, Gains, Hierarchical, PdGravity, SlotineLi};
+use anat_core::experiment::{anat_rectangle, anat_rest, validate_plan};
+use anat_core::{Ik, IkConfig, Model, SimConfig, Trajectory};
+use anat_hw::drive::{anat_drives, channel_layout};
+use anat_hw::emulator::{Clock, Emulator, EmulatorConfig, NodeMode};
+use anat_hw::hwloop::{
+    lock_memory, node_maps, set_realtime_priority, status_names, CycleRecord, HostConfig, HwLoop,
+    Pacing,
+};
+use anat_hw::transport::{SerialTransport, BAUD};
+use clap::{Args, ValueEnum};
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Exit code for bad options (as clap's usage errors).
+const EXIT_USAGE: u8 = 2;
+
+const RUN_AFTER_HELP: &str = "\
+The trajectory is the paper's rectangle from the rest posture (8 s per lap),
+sampled through the closed-loop IK at each cycle. The robot must stand at the
+rest posture with homed encoders (count 0 = joint position 0). Nodes: addresses
+1..N, the first 5-N of them drive two joints, the others one, in joint order.
+
+Telemetry (--telemetry, one row per cycle, SI units): measured q, estimated v,
+desired q_d, tool position x (from q) and x_d, torque and duty sent, lost
+replies, busy time and wake-up latency (us).
+
+Exit codes: 0 completed; 2 bad options or plan rejected; 3 start-up failed
+(port, a node not answering, wrong node, not at the rest posture); 4
+interrupted (Ctrl-C, SIGTERM); 5 link lost (K consecutive lost replies, a
+transport error, or a node that did not acknowledge the final Disable); 6 node
+fault (watchdog, e-stop, over-current) or refused set-point; 7 unsafe command
+refused (non-finite, beyond limits) or joint outside its limits; 8 IK or
+controller failure; 1 other (telemetry file). Whatever the reason, every node
+is sent Disable (PWM off) before exit.";
+
+const MCU_AFTER_HELP: &str = "\
+Prints `pty: PATH` as its first line: point `anat run --port PATH` at it.
+Then one line per node event (enabled, disabled, configured, e-stop, watchdog,
+over-current) and, at exit (Ctrl-C, SIGTERM or --duration), each node's state
+and counters.
+
+Assumed drives (anat_hw::drive::anat_drives): 24 V supply, R = 2 ohm,
+k_t = 0.05 N m/A; joints 2-5 through 100:1 gears (eta 0.8) with 400 counts per
+motor revolution (40 000 per joint revolution); the lift through a 4 mm ball
+screw (eta 0.9) with 4000 counts/rev (1 um) and a holding brake while the
+bridge is off. Over-current trip 8 A. The plant is anat-core's simulator
+(--preset) at 1 kHz: in real time (default) or, with --lockstep, one period
+per round of set-points (plant time then follows the host, not the wall clock).";
+
+/// Control law of the hardware loop.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+#[value(rename_all = "snake_case")]
+pub enum HwController {
+    /// The paper's hierarchical sliding-mode law, eq. (24), paper gains.
+    Hierarchical,
+    /// PD + gravity compensation, paper gains.
+    PdGravity,
+    /// Computed torque, critically damped at 20 rad/s.
+    ComputedTorque,
+    /// Slotine-Li, Λ = Kp/Kd, K_D = Kd (paper gains).
+    SlotineLi,
+}
+
+/// The emulated plant's simulator preset.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+#[value(rename_all = "snake_case")]
+pub enum PlantPreset {
+    /// No Coulomb friction, no saturation, no torque noise.
+    Ideal,
+    /// Coulomb friction, effort saturation, torque noise (anat-core's `realistic`).
+    Realistic,
+}
+
+/// Options of `anat run`.
+#[derive(Args, Debug, Clone, PartialEq)]
+#[command(after_help = RUN_AFTER_HELP)]
+pub struct RunArgs {
+    /// Serial port of the motor nodes (a USB adapter, or the pty that
+    /// `anat mcu-sim` prints); opened 8N1 without toggling DTR.
+    #[arg(long, value_name = "PATH")]
+    pub port: String,
+    /// Baud rate.
+    #[arg(long, default_value_t = BAUD)]
+    pub baud: u32,
+    /// Seconds to run [default: the whole trajectory, 8 s per lap].
+    #[arg(long, value_name = "SECONDS")]
+    pub duration: Option<f64>,
+    /// Control law.
+    #[arg(short, long, value_enum, default_value_t = HwController::Hierarchical)]
+    pub controller: HwController,
+    /// Laps of the rectangle.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    pub laps: u32,
+    /// Control rate, Hz.
+    #[arg(long, default_value_t = 1000.0)]
+    pub rate: f64,
+    /// Motor nodes on the line (3..=5 for the 5 joints).
+    #[arg(long, default_value_t = 3)]
+    pub nodes: usize,
+    /// Node watchdog timeout, ms (1..=10000).
+    #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u16).range(1..=10000))]
+    pub watchdog_ms: u16,
+    /// K: consecutive lost replies of one node that stop the run.
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..))]
+    pub max_lost: u32,
+    /// Re-sends per missing reply (in-cycle GetState rounds) and per start-up request.
+    #[arg(long, default_value_t = 3)]
+    pub retries: u32,
+    /// Run the loop thread at SCHED_FIFO (and lock memory); warns and goes on without.
+    #[arg(long)]
+    pub rt: bool,
+    /// SCHED_FIFO priority with --rt.
+    #[arg(long, default_value_t = 80, value_parser = clap::value_parser!(i32).range(1..=99))]
+    pub rt_priority: i32,
+    /// No deadlines: each cycle waits for its replies (for `anat mcu-sim --lockstep`).
+    #[arg(long)]
+    pub free_run: bool,
+    /// Telemetry CSV, one row per cycle.
+    #[arg(long, value_name = "PATH", default_value = "out/hw_run.csv")]
+    pub telemetry: PathBuf,
+    /// Wait this long after opening the port (a node that resets on open boots).
+    #[arg(long, default_value_t = 0, value_name = "MS")]
+    pub boot_wait_ms: u64,
+}
+
+/// Options of `anat mcu-sim`.
+#[derive(Args, Debug, Clone, PartialEq)]
+#[command(after_help = MCU_AFTER_HELP)]
+pub struct McuSimArgs {
+    /// Motor nodes to emulate (3..=5 for the 5 joints).
+    #[arg(long, default_value_t = 3)]
+    pub nodes: usize,
+    /// Baud rate of the emulated line (used with --byte-timing).
+    #[arg(long, default_value_t = BAUD)]
+    pub baud: u32,
+    /// Emulate the wire time of every byte (10 bit times at --baud: 10 us at
+    /// 1 Mbaud): a reply is sent when request and reply would have crossed the line.
+    #[arg(long)]
+    pub byte_timing: bool,
+    /// Plant advances one period per round of set-points, not with the wall clock.
+    #[arg(long)]
+    pub lockstep: bool,
+    /// Simulator preset of the plant.
+    #[arg(long, value_enum, default_value_t = PlantPreset::Realistic)]
+    pub preset: PlantPreset,
+    /// Seed of the plant's torque noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Address of a node that is absent (never answers); repeatable.
+    #[arg(long, value_name = "ADDR")]
+    pub absent: Vec<u8>,
+    /// Exit after this many seconds.
+    #[arg(long, value_name = "SECONDS")]
+    pub duration: Option<f64>,
+    /// Run the emulator thread at SCHED_FIFO 81 (warns and goes on without).
+    #[arg(long)]
+    pub rt: bool,
+}
+
+fn stop_flag() -> Arc<AtomicBool> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = Arc::clone(&stop);
+    if let Err(e) = ctrlc::set_handler(move || s.store(true, Ordering::SeqCst)) {
+        eprintln!("warning: no Ctrl-C handler: {e}");
+    }
+    stop
+}
+
+fn controller(kind: HwController, model: &Model<5>) -> Result<Box<dyn Controller<5>>, String> {
+    Ok(match kind {
+        HwController::Hierarchical => Box::new(Hierarchical::new(model, Gains::paper())),
+        HwController::PdGravity => Box::new(PdGravity::new(model, Gains::paper())),
+        HwController::ComputedTorque => {
+            Box::new(ComputedTorque::critically_damped(model, 20.0).map_err(|e| e.to_string())?)
+        }
+        HwController::SlotineLi => Box::new(SlotineLi::new(model, Gains::paper())),
+    })
+}
+
+const JOINT_UNITS: [&str; 5] = ["m", "rad", "rad", "rad", "rad"];
+
+fn csv_header(w: &mut impl Write) -> std::io::Result<()> {
+    let mut h = String::from("cycle,t_s,wall_s");
+    for (name, unit) in [
+        ("q", None),
+        ("v", Some("_s")),
+        ("q_d", None),
+        ("tau", Some("")),
+    ] {
+        for (j, u) in JOINT_UNITS.iter().enumerate() {
+            let unit = match (name, unit) {
+                ("tau", _) => (if j == 0 { "N" } else { "Nm" }).to_string(),
+                (_, Some(s)) => format!("{u}{s}"),
+                _ => (*u).to_string(),
+            };
+            h.push_str(&format!(",{name}{}_{unit}", j + 1));
+        }
+    }
+    h.push_str(",x_m,y_m,z_m,x_d_m,y_d_m,z_d_m");
+    for j in 1..=5 {
+        h.push_str(&format!(",duty{j}"));
+    }
+    h.push_str(",lost,busy_us,late_us");
+    writeln!(w, "{h}")
+}
+
+fn csv_row(w: &mut impl Write, r: &CycleRecord<5>) -> std::io::Result<()> {
+    write!(w, "{},{:.6},{:.6}", r.cycle, r.t, r.wall)?;
+    for v in [&r.q, &r.v, &r.q_d, &r.tau] {
+        for x in v.iter() {
+            write!(w, ",{x:.7e}")?;
+        }
+    }
+    for v in [&r.x, &r.x_d] {
+        for x in v.iter() {
+            write!(w, ",{x:.7e}")?;
+        }
+    }
+    for d in r.duty {
+        write!(w, ",{d}")?;
+    }
+    writeln!(w, ",{},{},{}", r.lost, r.busy_us, r.late_us)
+}
+
+/// `anat run`: the hardware loop (exit codes in the command's help).
+pub fn run_hardware(args: RunArgs) -> ExitCode {
+    let usage = |msg: String| {
+        eprintln!("error: {msg}");
+        ExitCode::from(EXIT_USAGE)
+    };
+    if !(args.rate.is_finite() && args.rate > 0.0 && args.rate <= 20_000.0) {
+        return usage(format!("--rate {} must be in (0, 20000] Hz", args.rate));
+    }
+    let Some(layout) = channel_layout(5, args.nodes) else {
+        return usage(format!(
+            "--nodes {} cannot drive 5 joints (3..=5)",
+            args.nodes
+        ));
+    };
+    let Some(nodes) = node_maps(&layout) else {
+        return usage("too many nodes".into());
+    };
+    let model = Model::anat();
+    let traj = match anat_rectangle(&model, args.laps) {
+        Ok(t) => t,
+        Err(e) => return usage(format!("trajectory: {e}")),
+    };
+    let period = Duration::from_secs_f64(1.0 / args.rate);
+    let dt = period.as_secs_f64();
+    let rest = anat_rest();
+    if let Err(e) = validate_plan(&model, &traj, IkConfig::new(rest), rest, dt) {
+        return usage(format!("plan rejected: {e}"));
+    }
+    let duration = match args.duration {
+        Some(d) if d.is_finite() && d >= 0.0 => d,
+        Some(d) => return usage(format!("--duration {d} must be >= 0")),
+        None => traj.duration(),
+    };
+    let mut ctrl = match controller(args.controller, &model) {
+        Ok(c) => c,
+        Err(e) => return usage(e),
+    };
+    let mut ik = match Ik::new(&model, rest, IkConfig::new(rest)) {
+        Ok(ik) => ik,
+        Err(e) => return usage(format!("IK: {e}")),
+    };
+    let mut cfg = if args.free_run {
+        HostConfig::free_run(duration)
+    } else {
+        HostConfig::realtime(duration)
+    };
+    cfg.period = period;
+    cfg.watchdog_ms = args.watchdog_ms;
+    cfg.max_lost = args.max_lost;
+    cfg.retries = args.retries;
+
+    if let Some(dir) = args
+        .telemetry
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+    {
+        if let Err(e) = std::fs::create_dir_all(dir) {
+            eprintln!("error: cannot create {}: {e}", dir.display());
+            return ExitCode::from(1);
+        }
+    }
+    let mut csv = match File::create(&args.telemetry) {
+        Ok(f) => BufWriter::new(f),
+        Err(e) => {
+            eprintln!("error: cannot create {}: {e}", args.telemetry.display());
+            return ExitCode::from(1);
+        }
+    };
+    let mut csv_error = csv_header(&mut csv).err();
+
+    let port = match SerialTransport::open(&args.port, args.baud) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("error: cannot open {}: {e}", args.port);
+            return ExitCode::from(anat_hw::hwloop::EXIT_STARTUP);
+        }
+    };
+    if args.boot_wait_ms > 0 {
+        std::thread::sleep(Duration::from_millis(args.boot_wait_ms));
+    }
+    let stop = stop_flag();
+    if args.rt {
+        match set_realtime_priority(args.rt_priority) {
+            Ok(()) => {
+                if let Err(e) = lock_memory() {
+                    eprintln!("warning: --rt: mlockall failed ({e}); going on");
+                }
+            }
+            Err(e) => eprintln!("warning: --rt: SCHED_FIFO refused ({e}); going on without"),
+        }
+    }
+    let mut hw = match HwLoop::new(port, &model, anat_drives(), nodes, cfg, rest) {
+        Ok(h) => h,
+        Err(e) => return usage(e),
+    };
+    eprintln!(
+        "anat run: {} on {} ({} nodes, channels {:?}), {} Hz{}, {:.3} s of the rectangle \
+         ({} lap(s)), watchdog {} ms, K = {}",
+        ctrl.name(),
+        args.port,
+        args.nodes,
+        layout,
+        args.rate,
+        if cfg.pacing == Pacing::FreeRun {
+            " free run"
+        } else {
+            ""
+        },
+        duration,
+        args.laps,
+        args.watchdog_ms,
+        args.max_lost
+    );
+    let report = hw.run(ctrl.as_mut(), &mut ik, &traj, &stop, &mut |r| {
+        if csv_error.is_none() {
+            csv_error = csv_row(&mut csv, r).err();
+        }
+    });
+    if csv_error.is_none() {
+        csv_error = csv.flush().err();
+    }
+    let code = report.exit_code();
+    let st = &report.stats;
+    if code == 0 {
+        eprintln!("run {}", report.reason);
+    } else {
+        eprintln!("error: {}", report.reason);
+    }
+    let sd = &report.shutdown;
+    if sd.not_acknowledged.is_empty() {
+        eprintln!(
+            "safe stop: PWM off (Disable) acknowledged by nodes {:?}",
+            sd.disabled
+        );
+    } else {
+        eprintln!(
+            "safe stop: Disable broadcast; nodes {:?} acknowledged, nodes {:?} did not{} \
+             (their watchdog turns the PWM off within {} ms)",
+            sd.disabled,
+            sd.not_acknowledged,
+            sd.error
+                .as_ref()
+                .map(|e| format!(" ({e})"))
+                .unwrap_or_default(),
+            args.watchdog_ms
+        );
+    }
+    eprintln!("{st}");
+    if st.cycles > 0 {
+        eprintln!(
+            "tracking (measured joints): workspace RMS {:.3} mm, max {:.3} mm",
+            report.metrics.ws_rms * 1e3,
+            report.metrics.ws_max * 1e3
+        );
+    }
+    for (node, s) in &sd.node_stats {
+        eprintln!(
+            "node {node}: rx {} crc {} framing {} rejected {} watchdog {}",
+            s.rx_frames, s.crc_errors, s.framing_errors, s.rejected, s.watchdog_trips
+        );
+    }
+    match csv_error {
+        Some(e) => {
+            eprintln!("error: telemetry {}: {e}", args.telemetry.display());
+            if code == 0 {
+                return ExitCode::from(1);
+            }
+        }
+        None => eprintln!("telemetry: {}", args.telemetry.display()),
+    }
+    ExitCode::from(code)
+}
+
+/// `anat mcu-sim`: emulated motor nodes on a pseudo-terminal. Exit codes:
+/// 0 stopped (Ctrl-C, SIGTERM, --duration); 2 bad options; 3 no
+/// pseudo-terminal; 5 the line failed; 1 the plant diverged.
+pub fn run_mcu_sim(args: McuSimArgs) -> ExitCode {
+    let usage = |msg: String| {
+        eprintln!("error: {msg}");
+        ExitCode::from(EXIT_USAGE)
+    };
+    let Some(layout) = channel_layout(5, args.nodes) else {
+        return usage(format!(
+            "--nodes {} cannot drive 5 joints (3..=5)",
+            args.nodes
+        ));
+    };
+    if args.baud == 0 {
+        return usage("--baud must be > 0".into());
+    }
+    let sim = SimConfig {
+        seed: args.seed,
+        ..match args.preset {
+            PlantPreset::Ideal => SimConfig::ideal(),
+            PlantPreset::Realistic => SimConfig::realistic(),
+        }
+    };
+    let clock = if args.lockstep {
+        Clock::LockStep
+    } else {
+        Clock::RealTime
+    };
+    let mut cfg = EmulatorConfig::new(layout.clone(), clock);
+    cfg.absent = args.absent.clone();
+    if args.byte_timing {
+        cfg.byte_time = Some(EmulatorConfig::byte_time_at(args.baud));
+    }
+    let mut emu = match Emulator::new(&Model::anat(), sim, anat_rest(), anat_drives(), cfg) {
+        Ok(e) => e,
+        Err(e) => return usage(e.to_string()),
+    };
+    let (master, slave) = match serialport::TTYPort::pair() {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("error: cannot create a pseudo-terminal: {e}");
+            return ExitCode::from(3);
+        }
+    };
+    let path = serialport::SerialPort::name(&slave).unwrap_or_default();
+    // The first line, flushed: scripts and tests wait for it.
+    let mut out = std::io::stdout();
+    let _ = writeln!(out, "pty: {path}");
+    let _ = out.flush();
+    let _ = writeln!(
+        out,
+        "emulating {} nodes (channels {layout:?}), {} preset, {}, {} baud{}; Ctrl-C stops",
+        args.nodes,
+        match args.preset {
+            PlantPreset::Ideal => "ideal",
+            PlantPreset::Realistic => "realistic",
+        },
+        if args.lockstep {
+            "lock-step"
+        } else {
+            "real time"
+        },
+        args.baud,
+        if args.byte_timing {
+            " with byte timing"
+        } else {
+            ""
+        }
+    );
+    let _ = out.flush();
+    let stop = stop_flag();
+    if let Some(d) = args.duration {
+        let s = Arc::clone(&stop);
+        let d = Duration::from_secs_f64(d.max(0.0));
+        std::thread::spawn(move || {
+            std::thread::sleep(d);
+            s.store(true, Ordering::SeqCst);
+        });
+    }
+    if args.rt {
+        if let Err(e) = set_realtime_priority(81) {
+            eprintln!("warning: --rt: SCHED_FIFO refused ({e}); going on without");
+        }
+    }
+    let mut port = SerialTransport::from_port(Box::new(master));
+    let result = emu.run(&mut port, &stop, |e| {
+        let mut out = std::io::stdout();
+        let _ = writeln!(out, "event: {e}");
+        let _ = out.flush();
+    });
+    // Keep the slave open until here: with no slave open, reads on the
+    // master fail (POLLHUP) between two hosts.
+    drop(slave);
+    for n in emu.nodes() {
+        let s = n.stats();
+        println!(
+            "node {}: {:?}, status {}, duty {:?}, rx {} crc {} framing {} rejected {} watchdog {}",
+            n.address().get(),
+            n.mode(),
+            status_names(n.status()),
+            n.duty(),
+            s.rx_frames,
+            s.crc_errors,
+            s.framing_errors,
+            s.rejected,
+            s.watchdog_trips
+        );
+    }
+    println!(
+        "plant: {} periods ({:.3} s), overruns {}",
+        emu.steps(),
+        emu.simulator().time(),
+        emu.overruns()
+    );
+    let _ = NodeMode::Disabled;
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(anat_hw::emulator::EmulatorError::Plant(e)) => {
+            eprintln!("error: plant: {e}");
+            ExitCode::from(1)
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(5)
+        }
+    }
+}

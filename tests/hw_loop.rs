@@ -1,0 +1,293 @@
+//! `anat run` against `anat mcu-sim` as separate processes over a real
+//! pseudo-terminal: the emulator killed mid-run, the host killed mid-run,
+//! Ctrl-C, a node that never answers, a port that does not exist.
+//!
+//! Both processes run with `--rt` (SCHED_FIFO when permitted, else a warning):
+//! on a loaded 2-core machine a normal-priority 1 kHz loop can lose replies.
+//! The tests run one at a time.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc::{channel, Receiver};
+use std::sync::Mutex;
+use std::thread;
+use std::time::{Duration, Instant};
+
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+const BIN: &str = env!("CARGO_BIN_EXE_anat");
+
+/// A running `anat mcu-sim` and its stdout lines.
+struct Emu {
+    child: Child,
+    lines: Receiver<String>,
+    path: String,
+}
+
+fn mcu_sim(extra: &[&str]) -> Emu {
+    let mut child = Command::new(BIN)
+        .arg("mcu-sim")
+        .arg("--rt")
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("spawn anat mcu-sim");
+    let out = child.stdout.take().expect("stdout");
+    let (tx, lines) = channel();
+    thread::spawn(move || {
+        for l in BufReader::new(out).lines().map_while(Result::ok) {
+            if tx.send(l).is_err() {
+                break;
+            }
+        }
+    });
+    let first = lines
+        .recv_timeout(Duration::from_secs(10))
+        .expect("mcu-sim prints its first line");
+    let path = first
+        .strip_prefix("pty: ")
+        .unwrap_or_else(|| panic!("first line is `pty: PATH`, got {first:?}"))
+        .to_string();
+    Emu { child, lines, path }
+}
+
+impl Emu {
+    /// Lines until one satisfies `pred` (returned), or the timeout.
+    fn wait_for(&self, timeout: Duration, pred: impl Fn(&str) -> bool) -> Vec<String> {
+        let end = Instant::now() + timeout;
+        let mut seen = Vec::new();
+        while let Some(left) = end.checked_duration_since(Instant::now()) {
+            match self.lines.recv_timeout(left) {
+                Ok(l) => {
+                    let hit = pred(&l);
+                    seen.push(l);
+                    if hit {
+                        return seen;
+                    }
+                }
+                Err(_) => break,
+            }
+        }
+        panic!("timed out; emulator said: {seen:#?}");
+    }
+
+    fn rest(&self, timeout: Duration) -> Vec<String> {
+        let end = Instant::now() + timeout;
+        let mut seen = Vec::new();
+        while let Some(left) = end.checked_duration_since(Instant::now()) {
+            match self.lines.recv_timeout(left) {
+                Ok(l) => seen.push(l),
+                Err(_) => break,
+            }
+        }
+        seen
+    }
+}
+
+impl Drop for Emu {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn host(port: &str, extra: &[&str], csv: &std::path::Path) -> Child {
+    Command::new(BIN)
+        .args(["run", "--rt", "--port", port, "--telemetry"])
+        .arg(csv)
+        .args(extra)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn anat run")
+}
+
+fn finish(mut child: Child, timeout: Duration) -> (i32, String) {
+    let end = Instant::now() + timeout;
+    loop {
+        if let Some(status) = child.try_wait().expect("wait") {
+            let mut err = String::new();
+            if let Some(mut e) = child.stderr.take() {
+                let _ = std::io::Read::read_to_string(&mut e, &mut err);
+            }
+            return (status.code().unwrap_or(-1), err);
+        }
+        if Instant::now() > end {
+            let _ = child.kill();
+            panic!("process did not exit within {timeout:?}");
+        }
+        thread::sleep(Duration::from_millis(10));
+    }
+}
+
+fn signal(child: &Child, sig: &str) {
+    let ok = Command::new("kill")
+        .args([sig, &child.id().to_string()])
+        .status()
+        .expect("kill")
+        .success();
+    assert!(ok, "kill {sig}");
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("anat-hw-loop-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+/// The number after `key` in `s`.
+fn number_after(s: &str, key: &str) -> Option<u64> {
+    let at = s.find(key)? + key.len();
+    let digits: String = s[at..].chars().take_while(char::is_ascii_digit).collect();
+    digits.parse().ok()
+}
+
+/// The emulator is killed mid-run: the host notices within 3 cycles, sends
+/// no further set-point, exits 5 with a clear message.
+#[test]
+fn emulator_killed_mid_run() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let mut emu = mcu_sim(&[]);
+    let csv = tmp("killed_emu.csv");
+    // K = 50: the stop must come from the dead line, not from load.
+    let h = host(&emu.path, &["--duration", "10", "--max-lost", "50"], &csv);
+    emu.wait_for(Duration::from_secs(10), |l| l.contains("node 3: enabled"));
+    thread::sleep(Duration::from_millis(1000));
+    emu.child.kill().unwrap();
+    let killed = Instant::now();
+    let (code, err) = finish(h, Duration::from_secs(10));
+    eprintln!(
+        "host exited {code} {:?} after the kill:\n{err}",
+        killed.elapsed()
+    );
+    assert_eq!(code, 5, "exit code 5 = link lost");
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("error: link lost"))
+        .expect("a clear message");
+    let last = number_after(line, "in cycle ").expect("last good cycle");
+    let stopped = number_after(line, "stopped in cycle ").expect("stop cycle");
+    assert!(stopped >= last && stopped - last <= 3, "{line}");
+    assert!(last > 500, "ran a while before the kill: {line}");
+    // The telemetry ends before the stop cycle: nothing was sent after it.
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let last_row: u64 = text
+        .lines()
+        .last()
+        .and_then(|l| l.split(',').next())
+        .and_then(|c| c.parse().ok())
+        .unwrap();
+    assert!(last_row < stopped, "last row {last_row}, stop {stopped}");
+    assert!(err.contains("safe stop"), "{err}");
+}
+
+/// The host is killed mid-run: every node's watchdog turns its PWM off
+/// within the 50 ms timeout (+ 5 ms of scheduling slack) and latches the fault.
+#[test]
+fn host_killed_watchdog_turns_pwm_off() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let emu = mcu_sim(&[]);
+    let csv = tmp("killed_host.csv");
+    let mut h = host(
+        &emu.path,
+        &[
+            "--duration",
+            "10",
+            "--max-lost",
+            "50",
+            "--watchdog-ms",
+            "50",
+        ],
+        &csv,
+    );
+    emu.wait_for(Duration::from_secs(10), |l| l.contains("node 3: enabled"));
+    thread::sleep(Duration::from_millis(800));
+    h.kill().unwrap();
+    let _ = h.wait();
+    let mut trips = Vec::new();
+    for _ in 0..3 {
+        let seen = emu.wait_for(Duration::from_secs(5), |l| l.contains("watchdog expired"));
+        let l = seen.last().unwrap().clone();
+        eprintln!("{l}");
+        let ms: f64 = l
+            .split("no command for ")
+            .nth(1)
+            .and_then(|r| r.split(" ms").next())
+            .and_then(|v| v.parse().ok())
+            .unwrap();
+        trips.push(ms);
+    }
+    for ms in &trips {
+        assert!(
+            *ms >= 50.0 && *ms <= 55.0,
+            "PWM off {ms} ms after the last command"
+        );
+    }
+    signal(&emu.child, "-INT");
+    let rest = emu.rest(Duration::from_secs(3));
+    for n in 1..=3 {
+        let l = rest
+            .iter()
+            .find(|l| l.starts_with(&format!("node {n}: ")))
+            .unwrap_or_else(|| panic!("final state of node {n}: {rest:#?}"));
+        assert!(
+            l.contains("Fault") && l.contains("FAULT_WATCHDOG") && l.contains("duty [0, 0]"),
+            "{l}"
+        );
+        assert!(l.contains("watchdog 1"), "{l}");
+    }
+}
+
+/// Ctrl-C (SIGINT) on the host: every node disabled, exit code 4.
+#[test]
+fn ctrl_c_disables_every_node() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let emu = mcu_sim(&[]);
+    let csv = tmp("ctrl_c.csv");
+    let h = host(&emu.path, &["--duration", "10", "--max-lost", "50"], &csv);
+    emu.wait_for(Duration::from_secs(10), |l| l.contains("node 3: enabled"));
+    thread::sleep(Duration::from_millis(500));
+    signal(&h, "-INT");
+    let (code, err) = finish(h, Duration::from_secs(10));
+    eprintln!("{err}");
+    assert_eq!(code, 4, "{err}");
+    assert!(err.contains("interrupted"), "{err}");
+    assert!(
+        err.contains("acknowledged by nodes [1, 2, 3]"),
+        "every node disabled: {err}"
+    );
+    for n in 1..=3 {
+        emu.wait_for(Duration::from_secs(3), |l| {
+            l.contains(&format!("node {n}: disabled"))
+        });
+    }
+}
+
+/// A node that never answers: start-up fails, exit code 3, nothing enabled.
+#[test]
+fn node_that_never_answers() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let emu = mcu_sim(&["--absent", "2"]);
+    let csv = tmp("absent.csv");
+    let h = host(&emu.path, &["--duration", "1"], &csv);
+    let (code, err) = finish(h, Duration::from_secs(10));
+    eprintln!("{err}");
+    assert_eq!(code, 3, "{err}");
+    assert!(err.contains("node 2 does not answer Ping"), "{err}");
+    let seen = emu.rest(Duration::from_millis(300));
+    assert!(!seen.iter().any(|l| l.contains("enabled")), "{seen:#?}");
+}
+
+/// A port that does not exist: exit code 3 and the OS's reason.
+#[test]
+fn missing_port() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let h = host("/dev/does-not-exist-anat", &[], &tmp("none.csv"));
+    let (code, err) = finish(h, Duration::from_secs(10));
+    assert_eq!(code, 3, "{err}");
+    assert!(
+        err.contains("cannot open /dev/does-not-exist-anat"),
+        "{err}"
+    );
+}
