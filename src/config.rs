@@ -141,6 +141,7 @@ pub struct ExperimentArgs {
         value_name = "NAME[,NAME...]",
         help_heading = "Control"
     )]
+    #[serde(default, deserialize_with = "controllers_from_toml")]
     pub controller: Option<Vec<ControllerKind>>,
 
     /// Proportional gains Kp, one per joint, comma-separated [N/m for the
@@ -316,6 +317,38 @@ pub struct ExperimentArgs {
     #[arg(long, help_heading = "Output")]
     #[serde(default)]
     pub no_plot: bool,
+}
+
+/// `controller = "a,b"` or `controller = ["a", "b"]` in a config file.
+fn controllers_from_toml<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<Option<Vec<ControllerKind>>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum OneOrMany {
+        One(String),
+        Many(Vec<String>),
+    }
+    let names: Vec<String> = match OneOrMany::deserialize(d)? {
+        OneOrMany::One(s) => s.split(',').map(|x| x.trim().to_string()).collect(),
+        OneOrMany::Many(v) => v,
+    };
+    names
+        .iter()
+        .map(|n| {
+            ControllerKind::from_str(n, false).map_err(|_| {
+                let valid: Vec<String> = ControllerKind::value_variants()
+                    .iter()
+                    .filter_map(|v| v.to_possible_value().map(|p| p.get_name().to_string()))
+                    .collect();
+                serde::de::Error::custom(format!(
+                    "unknown controller `{n}`; expected one of {}",
+                    valid.join(", ")
+                ))
+            })
+        })
+        .collect::<Result<Vec<_>, _>>()
+        .map(Some)
 }
 
 fn parse_laps(s: &str) -> Result<u32, String> {
@@ -731,6 +764,28 @@ mod tests {
         assert_eq!(s.out, dir.join("res"));
         assert!((s.sim.mismatch - 0.2).abs() < 1e-15);
         assert!(extra.contains_key("levels"));
+        std::fs::write(&f, "controller = \"pd_gravity, slotine_li\"\n").unwrap();
+        let (s, _) = ExperimentArgs {
+            config: Some(f.clone()),
+            ..Default::default()
+        }
+        .resolve(&DEFAULT_CONTROLLERS)
+        .unwrap();
+        assert_eq!(
+            s.controllers,
+            vec![ControllerKind::PdGravity, ControllerKind::SlotineLi]
+        );
+        std::fs::write(&f, "controller = [\"nope\"]\n").unwrap();
+        let err = ExperimentArgs {
+            config: Some(f.clone()),
+            ..Default::default()
+        }
+        .resolve(&DEFAULT_CONTROLLERS)
+        .unwrap_err();
+        assert!(
+            err.to_string().contains("unknown controller `nope`"),
+            "{err}"
+        );
         std::fs::write(&f, "lapz = 3\n").unwrap();
         let err = ExperimentArgs {
             config: Some(f),

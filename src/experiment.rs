@@ -24,8 +24,8 @@ use nalgebra::{SVector, Vector3};
 use std::any::Any;
 use std::time::Instant;
 
-/// Largest run whose records are kept in memory (control periods).
-pub const MAX_STORED_STEPS: usize = 4_000_000;
+/// Memory a stored run may take (records and their flat copies) [bytes].
+pub const MAX_STORED_BYTES: usize = 1 << 30;
 
 /// One joint, for labels and units.
 #[derive(Clone, Debug, PartialEq)]
@@ -515,10 +515,14 @@ pub fn run<const N: usize>(
     progress: Option<&ProgressBar>,
 ) -> AppResult<RunResult> {
     let wall = Instant::now();
-    if store && plan.steps > MAX_STORED_STEPS {
+    let per_step = std::mem::size_of::<Record<N>>() + (3 * N + 7) * std::mem::size_of::<f64>();
+    let max_steps = MAX_STORED_BYTES / per_step;
+    if store && plan.steps > max_steps {
         return Err(AppError::input(format!(
-            "{} control periods is more than the {MAX_STORED_STEPS} this command keeps in memory; shorten --duration",
-            plan.steps
+            "{} control periods is more than the {max_steps} this command keeps in memory \
+             ({} MiB); shorten --duration (`sweep` stores nothing)",
+            plan.steps,
+            MAX_STORED_BYTES >> 20
         )));
     }
     let m = &plan.model;
@@ -543,8 +547,8 @@ pub fn run<const N: usize>(
             .step(k, m, &mut timed, &mut sim, &mut ik, &plan.traj)
             .map_err(|e| {
                 AppError::runtime(format!(
-                    "{name} (mismatch {:.0} %) at t = {:.3} s: {e}",
-                    cfg.mismatch * 100.0,
+                    "{name} (mismatch {} %) at t = {:.3} s: {e}",
+                    crate::report::pct(cfg.mismatch),
                     k as f64 * dt
                 ))
             })?;

@@ -65,6 +65,12 @@ impl Table {
     }
 }
 
+/// A mismatch fraction as a percentage without float noise (0.1 → "10").
+pub fn pct(fraction: f64) -> String {
+    let v = (fraction * 100.0 * 1e6).round() / 1e6;
+    format!("{v}")
+}
+
 /// A number with `sig` significant digits in fixed notation (no exponent for
 /// the magnitudes met here).
 pub fn num(v: f64, sig: usize) -> String {
@@ -271,7 +277,7 @@ pub fn write_summary_csv(results: &[RunResult], dir: &Path) -> AppResult<PathBuf
         let m = &r.metrics;
         let mut cells = vec![
             r.controller.to_string(),
-            format!("{}", r.mismatch * 100.0),
+            pct(r.mismatch),
             format!("{:e}", m.ws_rms),
             format!("{:e}", m.ws_max),
         ];
@@ -324,6 +330,8 @@ mod tests {
         assert_eq!(num(123.456, 3), "123");
         assert_eq!(num(1.5, 3), "1.50");
         assert_eq!(num(0.0, 3), "0");
+        assert_eq!(pct(0.1), "10");
+        assert_eq!(pct(0.125), "12.5");
     }
 
     #[test]

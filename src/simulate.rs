@@ -39,7 +39,7 @@ struct Simulate<'a> {
 pub fn context(s: &Settings, mismatch: Option<f64>) -> String {
     let mut c = format!("{} preset", s.preset.name());
     if let Some(m) = mismatch {
-        c.push_str(&format!(", mismatch {m:.0} %"));
+        c.push_str(&format!(", mismatch {} %", report::pct(m)));
     }
     c.push_str(&format!(", {} trajectory", s.trajectory.name()));
     c
@@ -59,7 +59,7 @@ pub fn print_header<const N: usize>(s: &Settings, plan: &Plan<N>, command: &str)
         1.0 / cfg.control_dt,
         1.0 / cfg.plant_dt,
         s.preset.name(),
-        cfg.mismatch * 100.0
+        report::pct(cfg.mismatch)
     );
     let p = &plan.summary;
     println!(
@@ -120,7 +120,7 @@ impl DofTask for Simulate<'_> {
         let mut plot_wall = 0.0;
         if s.plot {
             let t_plot = Instant::now();
-            let ctx = context(s, Some(s.sim.mismatch * 100.0));
+            let ctx = context(s, Some(s.sim.mismatch));
             let mut jobs: Vec<Option<&RunResult>> = results.iter().map(Some).collect();
             jobs.push(None);
             let plotted: Vec<Vec<PathBuf>> = jobs

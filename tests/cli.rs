@@ -1,5 +1,7 @@
 //! The control binary end to end: runs `anat` with short configurations into
-//! temporary folders and checks its files, its numbers and its errors.
+//! temporary folders and checks its files, its numbers and its errors. Meant
+//! for `cargo test --release`; the tests that simulate seconds are skipped in
+//! unoptimised builds.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -153,6 +155,10 @@ fn help_explains_every_option_with_units_and_defaults() {
 }
 
 #[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "simulates seconds; unoptimised builds are ~500x slower: run `cargo test --release`"
+)]
 fn short_run_writes_csv_and_plots() {
     let dir = tmp("short");
     let d = dir.to_str().unwrap();
@@ -243,16 +249,15 @@ fn short_run_writes_csv_and_plots() {
 }
 
 #[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "simulates seconds; unoptimised builds are ~500x slower: run `cargo test --release`"
+)]
 fn realistic_preset_errors_are_within_the_readme_bounds() {
     let dir = tmp("realistic");
-    // Two laps (the default experiment); one in unoptimised builds, where the
-    // simulation is ~40× slower (both laps give the same RMS to 0.1 mm).
-    let laps = if cfg!(debug_assertions) { "1" } else { "2" };
     let o = run(&[
         "-c",
         "hierarchical,hierarchical_robust",
-        "--laps",
-        laps,
         "--no-plot",
         "--out",
         dir.to_str().unwrap(),
@@ -271,15 +276,14 @@ fn realistic_preset_errors_are_within_the_readme_bounds() {
         r <= REALISTIC_ROBUST_WS_RMS_BOUND_M,
         "hierarchical_robust {r} m"
     );
-    let steps = if cfg!(debug_assertions) {
-        8_001.0
-    } else {
-        16_001.0
-    };
-    assert_eq!(metric(&s, "hierarchical", "steps"), steps);
+    assert_eq!(metric(&s, "hierarchical", "steps"), 16_001.0);
 }
 
 #[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "simulates seconds; unoptimised builds are ~500x slower: run `cargo test --release`"
+)]
 fn sweep_runs_every_level_and_hides_the_progress_bar_off_terminal() {
     let dir = tmp("sweep");
     let o = run(&[
@@ -320,22 +324,22 @@ fn config_file_is_read_and_flags_override_it() {
     let cfg = dir.join("exp.toml");
     std::fs::write(
         &cfg,
-        "controller = [\"pd_gravity\"]\nduration = 0.5\npreset = \"ideal\"\nno-plot = true\nout = \"res\"\n",
+        "controller = [\"pd_gravity\"]\ntrajectory = \"line\"\nedge-time = 1.0\nduration = 0.05\npreset = \"ideal\"\nno-plot = true\nout = \"res\"\n",
     )
     .unwrap();
     let o = run(&["--config", cfg.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert_eq!(read_csv(&dir.join("res/pd_gravity.csv")).rows.len(), 501);
+    assert_eq!(read_csv(&dir.join("res/pd_gravity.csv")).rows.len(), 51);
     let o = run(&[
         "--config",
         cfg.to_str().unwrap(),
         "-c",
         "slotine_li",
         "--duration",
-        "0.25",
+        "0.02",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert_eq!(read_csv(&dir.join("res/slotine_li.csv")).rows.len(), 251);
+    assert_eq!(read_csv(&dir.join("res/slotine_li.csv")).rows.len(), 21);
     std::fs::write(&cfg, "lapz = 2\n").unwrap();
     let o = run(&["--config", cfg.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
