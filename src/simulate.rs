@@ -76,7 +76,9 @@ impl DofTask for Simulate<'_> {
 
     fn run<const N: usize>(self, model: Model<N>) -> AppResult<()> {
         let s = self.s;
+        let t_plan = Instant::now();
         let plan = experiment::plan(model, s)?;
+        let plan_wall = t_plan.elapsed().as_secs_f64();
         print_header(s, &plan, "simulate");
 
         let t_sim = Instant::now();
@@ -142,7 +144,7 @@ impl DofTask for Simulate<'_> {
             println!("  {}", chunk.join("  "));
         }
         println!(
-            "wall time: simulation {sim_wall:.2} s, CSV {csv_wall:.2} s, plots {plot_wall:.2} s, total {:.2} s",
+            "wall time: plan check {plan_wall:.2} s, simulation {sim_wall:.2} s, CSV {csv_wall:.2} s, plots {plot_wall:.2} s, total {:.2} s",
             self.t0.elapsed().as_secs_f64()
         );
         match first_err {
