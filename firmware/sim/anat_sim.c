@@ -35,6 +35,7 @@
 
 #include <avr_adc.h>
 #include <avr_eeprom.h>
+#include <avr_extint.h>
 #include <avr_ioport.h>
 #include <avr_uart.h>
 #include <sim_avr.h>
@@ -411,6 +412,12 @@ static int node_setup(node_t *n, int index, int addr, const char *elf_path, int 
     uint8_t ee[4] = {(uint8_t)addr, (uint8_t)~addr, (uint8_t)joints_here, (uint8_t)~joints_here};
     avr_eeprom_desc_t desc = {.ee = ee, .offset = 0, .size = 4};
     avr_ioctl(n->avr, AVR_IOCTL_EEPROM_SET, &desc);
+
+    /* simavr polls INT0/INT1 every cycle while their pin is low ("strict" low-level
+     * emulation), whatever the ISC mode: with the encoders' channel A low half of the
+     * time that costs 10x in speed. The firmware uses any-edge mode: turn it off. */
+    avr_extint_set_strict_lvl_trig(n->avr, 0, 0);
+    avr_extint_set_strict_lvl_trig(n->avr, 1, 0);
 
     uint32_t flags = 0; /* no stdio echo, no usleep on polled UCSRA */
     avr_ioctl(n->avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
