@@ -8,9 +8,11 @@ use clap::{Args, ValueEnum};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
-/// Default control laws of `simulate`: the paper's law and the three baselines.
-pub const DEFAULT_CONTROLLERS: [ControllerKind; 4] = [
+/// Default control laws of `simulate`: the paper's law, its robust variant (it
+/// rejects the lift's unmodelled Coulomb friction) and the three baselines.
+pub const DEFAULT_CONTROLLERS: [ControllerKind; 5] = [
     ControllerKind::Hierarchical,
+    ControllerKind::HierarchicalRobust,
     ControllerKind::PdGravity,
     ControllerKind::ComputedTorque,
     ControllerKind::SlotineLi,
@@ -133,7 +135,7 @@ pub struct ExperimentArgs {
     pub config: Option<PathBuf>,
 
     /// Control laws to run, comma-separated, or `all`
-    /// [default: hierarchical,pd_gravity,computed_torque,slotine_li; for `sweep`: all]
+    /// [default: hierarchical,hierarchical_robust,pd_gravity,computed_torque,slotine_li; for `sweep`: all]
     #[arg(
         long,
         short = 'c',

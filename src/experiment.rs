@@ -405,19 +405,8 @@ pub fn plan<const N: usize>(model: Model<N>, s: &Settings) -> AppResult<Plan<N>>
     };
     let ik_cfg = IkConfig::new(q_rest);
     let dt = s.sim.control_dt;
-    let summary = validate_plan(&model, &traj, ik_cfg, q0, dt).map_err(|e| {
-        // The core reports the plan step as "iterations"; give its time too.
-        let when = match &e {
-            anat_core::Error::Unreachable { iterations, .. } => {
-                format!(
-                    " (plan step {iterations}, t = {:.3} s)",
-                    *iterations as f64 * dt
-                )
-            }
-            _ => String::new(),
-        };
-        AppError::Plan(format!("{} trajectory: {e}{when}", s.trajectory.name()))
-    })?;
+    let summary = validate_plan(&model, &traj, ik_cfg, q0, dt)
+        .map_err(|e| AppError::Plan(format!("{} trajectory: {e}", s.trajectory.name())))?;
 
     let duration = s.duration.unwrap_or(traj.duration());
     let steps = (duration / dt).round() as usize + 1;

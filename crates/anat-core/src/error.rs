@@ -65,21 +65,35 @@ pub enum Error {
     /// A workspace target cannot be reached by the arm.
     #[error("target ({x:.4}, {y:.4}, {z:.4}) m is unreachable: residual {residual:.3e} m after {iterations} iterations")]
     Unreachable {
+        /// Target x \[m\].
+        x: f64,
+        /// Target y \[m\].
+        y: f64,
+        /// Target z \[m\].
+        z: f64,
+        /// Distance left \[m\].
+        residual: f64,
+        /// Iterations spent.
+        iterations: usize,
+    },
+    /// The IK cannot follow a trajectory: it is out of reach (or too fast).
+    #[error("trajectory at t = {t:.3} s: target ({x:.4}, {y:.4}, {z:.4}) m is out of reach: the IK stays {residual:.3e} m away")]
+    OutOfReach {
+        /// Time along the trajectory [s].
+        t: f64,
         /// Target x [m].
         x: f64,
         /// Target y [m].
         y: f64,
         /// Target z [m].
         z: f64,
-        /// Distance left [m].
+        /// Distance the IK stays away [m].
         residual: f64,
-        /// Iterations spent.
-        iterations: usize,
     },
     /// A trajectory violates a joint limit.
     #[error("trajectory at t = {t:.3} s: joint {joint} {quantity} {value:.4} exceeds its limit {limit:.4}")]
     LimitViolated {
-        /// Time along the trajectory [s].
+        /// Time along the trajectory \[s\].
         t: f64,
         /// Joint index.
         joint: usize,

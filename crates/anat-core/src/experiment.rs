@@ -16,7 +16,7 @@ use nalgebra::{SVector, Vector3};
 /// One control period of a run.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Record<const N: usize> {
-    /// Time [s].
+    /// Time \[s\].
     pub t: f64,
     /// True joint positions.
     pub q: SVector<f64, N>,
@@ -28,9 +28,9 @@ pub struct Record<const N: usize> {
     pub v_d: SVector<f64, N>,
     /// Desired accelerations.
     pub a_d: SVector<f64, N>,
-    /// Tool position from the true joints (direct kinematics) [m].
+    /// Tool position from the true joints (direct kinematics) \[m\].
     pub x: Vector3<f64>,
-    /// Desired tool position [m].
+    /// Desired tool position \[m\].
     pub x_d: Vector3<f64>,
     /// Commanded torque.
     pub tau: SVector<f64, N>,
@@ -43,9 +43,9 @@ pub struct Record<const N: usize> {
 pub struct Metrics<const N: usize> {
     /// Control periods run.
     pub steps: usize,
-    /// RMS workspace error |x − x_d| [m].
+    /// RMS workspace error |x − x_d| \[m\].
     pub ws_rms: f64,
-    /// Largest workspace error [m].
+    /// Largest workspace error \[m\].
     pub ws_max: f64,
     /// RMS joint error per joint.
     pub joint_rms: SVector<f64, N>,
@@ -55,7 +55,7 @@ pub struct Metrics<const N: usize> {
     pub peak_tau: SVector<f64, N>,
     /// Total variation Σ|τ_k − τ_{k−1}| per joint (a chattering measure).
     pub tau_tv: SVector<f64, N>,
-    /// Largest |FK(q_d) − x_d| of the IK [m].
+    /// Largest |FK(q_d) − x_d| of the IK \[m\].
     pub ik_max_error: f64,
 }
 
@@ -125,7 +125,7 @@ pub struct Runner<const N: usize> {
 }
 
 impl<const N: usize> Runner<N> {
-    /// For `model`, at control period `dt` [s].
+    /// For `model`, at control period `dt` \[s\].
     pub fn new(model: &Model<N>, dt: f64) -> Self {
         Self {
             data: Data::new(model),
@@ -199,9 +199,9 @@ impl<const N: usize> Runner<N> {
 /// Summary of a checked plan.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PlanSummary {
-    /// Largest IK position error [m].
+    /// Largest IK position error \[m\].
     pub ik_max_error: f64,
-    /// Smallest singular value of J met [m].
+    /// Smallest singular value of J met \[m\].
     pub sigma_min: f64,
     /// Largest |q̇_d| / velocity limit over joints and time.
     pub velocity_ratio: f64,
@@ -209,7 +209,7 @@ pub struct PlanSummary {
     pub torque_ratio: f64,
 }
 
-/// Tolerance above which the IK is judged unable to follow a target [m].
+/// Tolerance above which the IK is judged unable to follow a target \[m\].
 pub const UNREACHABLE_TOL: f64 = 1e-3;
 
 /// Dry-run the IK over `traj` from `q0` and check reachability, position,
@@ -237,12 +237,12 @@ pub fn validate_plan<const N: usize>(
         let js = ik.step(model, &xs, dt)?;
         let st = ik.status();
         if st.position_error > UNREACHABLE_TOL {
-            return Err(Error::Unreachable {
+            return Err(Error::OutOfReach {
+                t,
                 x: xs.x.x,
                 y: xs.x.y,
                 z: xs.x.z,
                 residual: st.position_error,
-                iterations: k,
             });
         }
         s.ik_max_error = s.ik_max_error.max(st.position_error);
@@ -287,7 +287,7 @@ pub fn validate_plan<const N: usize>(
 
 /// Joint configuration that puts the tool at `x`, found by damped Newton steps
 /// from `q_init` (staying close to it); [`Error::Unreachable`] if none within
-/// `tol` [m].
+/// `tol` \[m\].
 pub fn solve_position<const N: usize>(
     model: &Model<N>,
     x: &Vector3<f64>,

@@ -10,7 +10,7 @@ pub fn viscous<const N: usize>(model: &Model<N>, v: &SVector<f64, N>) -> SVector
 }
 
 /// Smooth Coulomb friction `F_c tanh(q̇ / v_eps)`: continuous, so an RK4 step
-/// stays accurate; `v_eps` [rad/s] sets the width of the transition.
+/// stays accurate; `v_eps` \[rad/s\] sets the width of the transition.
 pub fn coulomb_smooth<const N: usize>(
     model: &Model<N>,
     v: &SVector<f64, N>,

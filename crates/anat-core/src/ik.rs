@@ -69,17 +69,17 @@ pub fn velocity_ik<const N: usize>(
 /// Gains of the closed-loop IK.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct IkConfig<const N: usize> {
-    /// Task-space position gain [1/s²] (error dynamics ë + kd ė + kp e = 0).
+    /// Task-space position gain \[1/s²\] (error dynamics ë + kd ė + kp e = 0).
     pub kp: f64,
-    /// Task-space velocity gain [1/s].
+    /// Task-space velocity gain \[1/s\].
     pub kd: f64,
-    /// Singular-value threshold ε below which damping starts [m].
+    /// Singular-value threshold ε below which damping starts \[m\].
     pub epsilon: f64,
-    /// Largest damping λ_max [m].
+    /// Largest damping λ_max \[m\].
     pub lambda_max: f64,
-    /// Null-space posture stiffness [1/s²]; 0 disables the posture term.
+    /// Null-space posture stiffness \[1/s²\]; 0 disables the posture term.
     pub k_null: f64,
-    /// Null-space damping [1/s].
+    /// Null-space damping \[1/s\].
     pub d_null: f64,
     /// Rest posture the redundant joints are pulled towards.
     pub q_rest: SVector<f64, N>,
@@ -114,11 +114,11 @@ pub struct JointSample<const N: usize> {
 /// Diagnostics of the last IK step.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct IkStatus {
-    /// |x_d − FK(q_d)| [m].
+    /// |x_d − FK(q_d)| \[m\].
     pub position_error: f64,
-    /// Smallest singular value of J [m].
+    /// Smallest singular value of J \[m\].
     pub sigma_min: f64,
-    /// Damping used [m].
+    /// Damping used \[m\].
     pub lambda: f64,
 }
 
@@ -183,7 +183,7 @@ impl<const N: usize> Ik<N> {
     }
 
     /// The joint sample at the current time for the workspace sample `x`, then
-    /// advance the internal state by `dt` [s].
+    /// advance the internal state by `dt` \[s\].
     pub fn step(
         &mut self,
         model: &Model<N>,

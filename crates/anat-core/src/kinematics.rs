@@ -44,7 +44,7 @@ pub fn tip_pose<const N: usize>(
     data.o_m_tip.to_homogeneous()
 }
 
-/// Tip position in the base frame [m].
+/// Tip position in the base frame \[m\].
 pub fn tip_position<const N: usize>(
     model: &Model<N>,
     data: &mut Data<N>,

@@ -17,13 +17,13 @@ pub const BASE: usize = usize::MAX;
 /// Joint limits and friction of one active joint, SI units.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct JointLimits {
-    /// Lower position limit [rad or m] (−∞ when unbounded).
+    /// Lower position limit \[rad or m\] (−∞ when unbounded).
     pub lower: f64,
-    /// Upper position limit [rad or m] (+∞ when unbounded).
+    /// Upper position limit \[rad or m\] (+∞ when unbounded).
     pub upper: f64,
-    /// Velocity limit [rad/s or m/s] (+∞ when unknown).
+    /// Velocity limit \[rad/s or m/s\] (+∞ when unknown).
     pub velocity: f64,
-    /// Effort limit [N·m or N] (+∞ when unknown).
+    /// Effort limit \[N·m or N\] (+∞ when unknown).
     pub effort: f64,
 }
 
@@ -54,9 +54,9 @@ pub struct BodySpec {
     pub inertia: Inertia,
     /// Limits.
     pub limits: JointLimits,
-    /// Viscous friction coefficient `F` of eq. (1) [N·m·s/rad or N·s/m].
+    /// Viscous friction coefficient `F` of eq. (1) \[N·m·s/rad or N·s/m\].
     pub damping: f64,
-    /// Coulomb friction [N·m or N].
+    /// Coulomb friction \[N·m or N\].
     pub friction: f64,
 }
 
@@ -94,7 +94,7 @@ pub struct Model<const N: usize> {
     pub(crate) robot_name: Name,
 }
 
-/// Standard gravity along −z [m/s²].
+/// Standard gravity along −z \[m/s²\].
 pub const DEFAULT_GRAVITY: [f64; 3] = [0.0, 0.0, -9.81];
 
 impl<const N: usize> Model<N> {
@@ -241,7 +241,7 @@ impl<const N: usize> Model<N> {
         m.armature = armature;
         Ok(m)
     }
-    /// Gravity in the base frame [m/s²].
+    /// Gravity in the base frame \[m/s²\].
     pub fn gravity(&self) -> &Vector3<f64> {
         &self.gravity
     }
@@ -257,7 +257,7 @@ impl<const N: usize> Model<N> {
     pub fn supports_tip(&self, i: usize) -> bool {
         self.supports_tip[i]
     }
-    /// Total mass of the moving bodies [kg].
+    /// Total mass of the moving bodies \[kg\].
     pub fn total_mass(&self) -> f64 {
         self.inertias.iter().map(|y| y.mass).sum()
     }

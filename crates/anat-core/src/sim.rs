@@ -14,25 +14,25 @@ use nalgebra::SVector;
 /// Simulator settings, SI units.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SimConfig {
-    /// Plant integration step [s] (RK4).
+    /// Plant integration step \[s\] (RK4).
     pub plant_dt: f64,
-    /// Control period [s]; torque is held constant over it.
+    /// Control period \[s\]; torque is held constant over it.
     pub control_dt: f64,
-    /// Encoder resolution of revolute joints [counts/rev]; `None` = exact.
+    /// Encoder resolution of revolute joints \[counts/rev\]; `None` = exact.
     pub counts_per_rev: Option<f64>,
-    /// Encoder resolution of prismatic joints [counts/m]; `None` = exact.
+    /// Encoder resolution of prismatic joints \[counts/m\]; `None` = exact.
     pub counts_per_m: Option<f64>,
-    /// Cut-off of the first-order filter on differentiated position [Hz];
+    /// Cut-off of the first-order filter on differentiated position \[Hz\];
     /// `None` = the controller sees the true velocity.
     pub velocity_cutoff_hz: Option<f64>,
     /// Coulomb friction in the plant (the controllers do not model it).
     pub coulomb: bool,
-    /// Velocity scale of the smooth Coulomb model [rad/s or m/s].
+    /// Velocity scale of the smooth Coulomb model \[rad/s or m/s\].
     pub coulomb_v_eps: f64,
     /// Clamp commanded torque to the URDF effort limits.
     pub saturate: bool,
     /// Standard deviation of an additive torque disturbance, per control period
-    /// [N·m or N], seeded.
+    /// \[N·m or N\], seeded.
     pub torque_noise: f64,
     /// Plant masses and inertias are `(1 + mismatch)` × the controller's model.
     pub mismatch: f64,
@@ -204,7 +204,7 @@ impl<const N: usize> Simulator<N> {
     pub fn v(&self) -> &SVector<f64, N> {
         &self.v
     }
-    /// Simulated time [s].
+    /// Simulated time \[s\].
     pub fn time(&self) -> f64 {
         self.t
     }

@@ -16,7 +16,7 @@ pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
 pub struct Se3 {
     /// Rotation matrix (columns are the axes of `b` expressed in `a`).
     pub rot: Matrix3<f64>,
-    /// Origin of `b` expressed in `a` [m].
+    /// Origin of `b` expressed in `a` \[m\].
     pub trans: Vector3<f64>,
 }
 
@@ -151,9 +151,9 @@ impl Se3 {
 /// A spatial motion vector (twist or spatial acceleration), `[linear; angular]`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Motion {
-    /// Linear part [m/s] (velocity of the point at the frame origin).
+    /// Linear part \[m/s\] (velocity of the point at the frame origin).
     pub lin: Vector3<f64>,
-    /// Angular part [rad/s].
+    /// Angular part \[rad/s\].
     pub ang: Vector3<f64>,
 }
 
@@ -232,9 +232,9 @@ impl core::ops::Mul<f64> for Motion {
 /// A spatial force vector (wrench), `[force; torque]`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Force {
-    /// Force [N].
+    /// Force \[N\].
     pub lin: Vector3<f64>,
-    /// Torque about the frame origin [N·m].
+    /// Torque about the frame origin \[N·m\].
     pub ang: Vector3<f64>,
 }
 
@@ -310,11 +310,11 @@ impl core::ops::Mul<f64> for Force {
 /// all expressed in the body frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Inertia {
-    /// Mass [kg].
+    /// Mass \[kg\].
     pub mass: f64,
-    /// Centre of mass in the body frame [m].
+    /// Centre of mass in the body frame \[m\].
     pub com: Vector3<f64>,
-    /// Rotational inertia about the COM, body axes [kg·m²].
+    /// Rotational inertia about the COM, body axes \[kg·m²\].
     pub rot_inertia: Matrix3<f64>,
 }
 

@@ -11,19 +11,19 @@ pub const MAX_WAYPOINTS: usize = 256;
 /// Desired tool position and its derivatives at one instant, base frame, SI.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct WorkspaceSample {
-    /// Position x_d [m].
+    /// Position x_d \[m\].
     pub x: Vector3<f64>,
-    /// Velocity ẋ_d [m/s].
+    /// Velocity ẋ_d \[m/s\].
     pub xd: Vector3<f64>,
-    /// Acceleration ẍ_d [m/s²].
+    /// Acceleration ẍ_d \[m/s²\].
     pub xdd: Vector3<f64>,
 }
 
 /// A desired workspace trajectory.
 pub trait Trajectory {
-    /// Total duration [s]; `sample` holds the final point after it.
+    /// Total duration \[s\]; `sample` holds the final point after it.
     fn duration(&self) -> f64;
-    /// The desired sample at time `t` [s] (clamped to `[0, duration]`).
+    /// The desired sample at time `t` \[s\] (clamped to `[0, duration]`).
     fn sample(&self, t: f64) -> WorkspaceSample;
 }
 
@@ -59,7 +59,7 @@ fn check_duration(what: &'static str, d: f64) -> Result<()> {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Polyline {
     points: heapless::Vec<Vector3<f64>, MAX_WAYPOINTS>,
-    /// Start time of segment k within one lap [s].
+    /// Start time of segment k within one lap \[s\].
     starts: heapless::Vec<f64, MAX_WAYPOINTS>,
     lap: f64,
     laps: u32,
@@ -89,6 +89,16 @@ impl Polyline {
                 expected: ">= 1",
             });
         }
+        let (first, last) = (points[0], points[points.len() - 1]);
+        if laps > 1 && (first - last).norm() > 1e-12 {
+            // Repeating an open path would jump back to its start.
+            return Err(Error::OutOfRange {
+                what: "laps",
+                value: laps as f64,
+                expected:
+                    "1 for an open path: laps repeat only closed paths (last waypoint = first)",
+            });
+        }
         let mut pts = heapless::Vec::new();
         let mut starts = heapless::Vec::new();
         let mut t = 0.0;
@@ -109,8 +119,8 @@ impl Polyline {
         })
     }
 
-    /// A closed rectangle from `start` along edge `e1`, then `e2` (both [m]),
-    /// back along −e1 and −e2: each edge rest-to-rest, `edge_time` = (t1, t2) [s].
+    /// A closed rectangle from `start` along edge `e1`, then `e2` (both \[m\]),
+    /// back along −e1 and −e2: each edge rest-to-rest, `edge_time` = (t1, t2) \[s\].
     pub fn rectangle(
         start: Vector3<f64>,
         e1: Vector3<f64>,
@@ -306,8 +316,8 @@ impl Trajectory for WorkspaceTrajectory {
     }
 }
 
-/// Parse waypoints from CSV text: rows `t,x,y,z` (arrival time [s], position
-/// [m]); `#` comments and a header row are allowed; times strictly increasing,
+/// Parse waypoints from CSV text: rows `t,x,y,z` (arrival time \[s\], position
+/// \[m\]); `#` comments and a header row are allowed; times strictly increasing,
 /// the first row is the start (its time is the start time).
 #[cfg(feature = "std")]
 pub fn polyline_from_csv(

@@ -178,11 +178,11 @@ pub enum UrdfError {
 pub struct UrdfOptions {
     /// Tip link (default: the single leaf link).
     pub tip: Option<String>,
-    /// Joints folded into fixed transforms at the given position [rad or m].
+    /// Joints folded into fixed transforms at the given position \[rad or m\].
     pub locked: Vec<(String, f64)>,
-    /// Gravity in the base frame [m/s²].
+    /// Gravity in the base frame \[m/s²\].
     pub gravity: [f64; 3],
-    /// Reflected rotor inertia per joint name [kg·m² or kg] (URDF has no field for it).
+    /// Reflected rotor inertia per joint name \[kg·m² or kg\] (URDF has no field for it).
     pub armature: Vec<(String, f64)>,
 }
 

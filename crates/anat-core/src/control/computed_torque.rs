@@ -17,7 +17,7 @@ pub struct ComputedTorque<const N: usize> {
 }
 
 impl<const N: usize> ComputedTorque<N> {
-    /// On `model` with `gains` (Kp [1/s²], Kd [1/s]).
+    /// On `model` with `gains` (Kp \[1/s²\], Kd \[1/s\]).
     pub fn new(model: &Model<N>, gains: Gains<N>) -> Self {
         Self {
             model: model.clone(),
@@ -26,7 +26,7 @@ impl<const N: usize> ComputedTorque<N> {
         }
     }
 
-    /// Critically damped error dynamics with natural frequency `wn` [rad/s].
+    /// Critically damped error dynamics with natural frequency `wn` \[rad/s\].
     pub fn critically_damped(model: &Model<N>, wn: f64) -> Result<Self> {
         let g = Gains::new(SVector::repeat(wn * wn), SVector::repeat(2.0 * wn))?;
         Ok(Self::new(model, g))

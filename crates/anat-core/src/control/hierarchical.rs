@@ -13,9 +13,9 @@ use nalgebra::SVector;
 /// Optional robust reaching term `k_i sat(S_i / φ_i)` (boundary layer φ).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Robust<const N: usize> {
-    /// Switching gains k_i ≥ 0 [N·m or N].
+    /// Switching gains k_i ≥ 0 \[N·m or N\].
     pub k: SVector<f64, N>,
-    /// Boundary-layer widths φ_i > 0 [rad/s or m/s].
+    /// Boundary-layer widths φ_i > 0 \[rad/s or m/s\].
     pub phi: SVector<f64, N>,
 }
 

@@ -56,8 +56,8 @@ impl<const N: usize> Gains<N> {
 }
 
 impl Gains<5> {
-    /// The paper's gains for joints 1–5: Kp = [100, 35, 20, 25, 20],
-    /// Kd = [100, 1.85, 2, 4, 4].
+    /// The paper's gains for joints 1–5: Kp = \[100, 35, 20, 25, 20\],
+    /// Kd = \[100, 1.85, 2, 4, 4\].
     pub fn paper() -> Self {
         Self {
             kp: SVector::from([100.0, 35.0, 20.0, 25.0, 20.0]),
