@@ -388,7 +388,7 @@ fn bad_input_exits_2_with_a_clear_message() {
     assert_eq!(o.status.code(), Some(2));
     let e = stderr(&o);
     assert!(
-        e.contains("plan rejected") && e.contains("unreachable"),
+        e.contains("plan rejected") && e.contains("out of reach") && e.contains("t = "),
         "{e}"
     );
     assert!(!dir.join("hierarchical.csv").exists(), "nothing may run");
