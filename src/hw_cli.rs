@@ -7,7 +7,7 @@ use anat_core::control::{ComputedTorque, Controller, Gains, Hierarchical, PdGrav
 use anat_core::experiment::{anat_rectangle, anat_rest, validate_plan};
 use anat_core::{Ik, IkConfig, Model, SimConfig, Trajectory};
 use anat_hw::drive::{anat_drives, channel_layout};
-use anat_hw::emulator::{Clock, Emulator, EmulatorConfig, NodeMode};
+use anat_hw::emulator::{Clock, Emulator, EmulatorConfig};
 use anat_hw::hwloop::{
     lock_memory, node_maps, set_realtime_priority, status_names, CycleRecord, HostConfig, HwLoop,
     Pacing,
@@ -522,7 +522,6 @@ pub fn run_mcu_sim(args: McuSimArgs) -> ExitCode {
         emu.simulator().time(),
         emu.overruns()
     );
-    let _ = NodeMode::Disabled;
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(anat_hw::emulator::EmulatorError::Plant(e)) => {

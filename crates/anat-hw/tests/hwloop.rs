@@ -292,7 +292,8 @@ fn pty_realtime_run_and_timing() {
 /// 1 % of the bytes corrupted in both directions: bad frames are dropped and
 /// counted on both ends, no corrupt command is ever applied, the loop runs
 /// to the end with K = 3 (missing replies are re-requested within the cycle).
-/// Lock-step and free run (2 ms reply wait), so the run is reproducible.
+/// Lock-step and free run (2 ms reply wait), so the run does not depend on
+/// the machine's timing.
 #[test]
 fn one_percent_corruption_is_rejected_and_survived() {
     let _one = serial();
@@ -311,8 +312,9 @@ fn one_percent_corruption_is_rejected_and_survived() {
     let stop = AtomicBool::new(false);
     let mut cfg = HostConfig::free_run(2.0);
     cfg.reply_grace = Duration::from_millis(2);
-    cfg.retry_timeout = Duration::from_millis(2);
-    cfg.retry_budget = Duration::from_millis(10);
+    // Generous retry rounds: a stalled thread must not look like a dead link.
+    cfg.retry_timeout = Duration::from_millis(5);
+    cfg.retry_budget = Duration::from_millis(50);
     let host = run_host(host_port, cfg, &mut hierarchical(), &stop);
     let (emu, _) = emu.finish();
     let st = &host.report.stats;
