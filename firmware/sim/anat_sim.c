@@ -70,6 +70,7 @@
  * the wire is in RXC exactly one byte time later, as on the chip. */
 #define BYTE_CYCLES 176u
 #define CHUNK_CYCLES 1600u /* 100 us between host I/O and pacing */
+#define LINE_BYTE_CYCLES 160u /* a byte on the real line: 10 bits at 1 Mbaud */
 #define MAX_NODES 8
 #define MAX_JOINTS (2 * MAX_NODES)
 #define WIRE_SIZE (1u << 16)
@@ -118,7 +119,8 @@ typedef struct node {
      * delimiter), and where the frame began (its first non-zero byte) */
     int in_frame, awaiting_end;
     uint64_t last_frame_end, untimed;
-    uint64_t frame_start_max, frame_end_max, frames_timed;
+    uint64_t frame_start_max, frame_end_max, frames_timed, frame_start_sum, frame_end_sum;
+    uint64_t line_free; /* the modelled transmit line is busy until this cycle */
 } node_t;
 
 static struct {
@@ -243,30 +245,39 @@ static void uart_out_hook(avr_irq_t *irq, uint32_t value, void *param)
     uint8_t b = (uint8_t)value;
     uint64_t now = n->avr->cycle;
     n->bytes_out++;
-    if (n->awaiting_first && now >= n->delim_end) {
-        uint64_t lat = now - n->delim_end;
+    /* The reply timing is measured on a model of the node's transmit line: 8N1 at
+     * 1 Mbaud is 10 bits = 160 cycles per byte, and a byte handed to the UART starts when
+     * the line is free (the chip's UDR buffer). simavr's own UART paces its bytes
+     * differently (11 bit times, no UDR buffer, sometimes two in flight), so its write
+     * times are not line times. */
+    uint64_t start = now > n->line_free ? now : n->line_free;
+    uint64_t idle = start > n->line_free ? start - n->line_free : 0;
+    n->line_free = start + LINE_BYTE_CYCLES;
+    if (n->awaiting_first && start >= n->delim_end) {
+        uint64_t lat = start - n->delim_end;
         n->awaiting_first = 0;
         n->replies++;
         n->lat_sum += lat;
         if (lat > n->lat_max)
             n->lat_max = lat;
-    } else if (n->in_frame && n->awaiting_end && now - n->last_tx_cycle > n->gap_max) {
-        n->gap_max = now - n->last_tx_cycle; /* inside a reply frame */
+    } else if (n->in_frame && n->awaiting_end && idle > n->gap_max) {
+        n->gap_max = idle; /* the line idled inside a reply frame */
     }
     n->last_tx_cycle = now;
     n->frame_done = b == 0x00 && n->sent_data;
     n->sent_data = b != 0x00;
     if (n->awaiting_end) {
-        if (b != 0x00 && !n->in_frame && now >= n->delim_end) {
+        if (b != 0x00 && !n->in_frame && start >= n->delim_end) {
             n->in_frame = 1;
-            if (now - n->delim_end > n->frame_start_max)
-                n->frame_start_max = now - n->delim_end;
+            n->frame_start_sum += start - n->delim_end;
+            if (start - n->delim_end > n->frame_start_max)
+                n->frame_start_max = start - n->delim_end;
         } else if (b == 0x00 && n->in_frame) {
-            /* the delimiter is written to UDR now and is on the wire one byte later */
-            uint64_t end = now + BYTE_CYCLES - n->delim_end;
+            uint64_t end = n->line_free - n->delim_end; /* the delimiter's stop bit */
             n->in_frame = 0;
             n->awaiting_end = 0;
             n->frames_timed++;
+            n->frame_end_sum += end;
             if (end > n->frame_end_max)
                 n->frame_end_max = end;
         }
@@ -714,15 +725,17 @@ int main(int argc, char **argv)
         node_t *n = &G.node[i];
         if (n->replies)
             logf_("node %d (addr %d): %llu replies, first byte %.1f us after the request's "
-                  "delimiter (mean), %.1f us (max); largest byte interval in a frame %.1f us "
+                  "delimiter (mean), %.1f us (max); line idle inside a frame %.1f us (max) "
                   "(%llu requests not timed: node busy or burst)\n",
                   i, n->addr, (unsigned long long)n->replies,
                   (double)n->lat_sum / n->replies * 1e6 / F_CPU, (double)n->lat_max * 1e6 / F_CPU,
                   (double)n->gap_max * 1e6 / F_CPU, (unsigned long long)n->untimed);
         if (n->frames_timed)
-            logf_("node %d (addr %d): reply frame starts <= %.1f us and ends <= %.1f us after the "
-                  "request's delimiter\n",
-                  i, n->addr, (double)n->frame_start_max * 1e6 / F_CPU,
+            logf_("node %d (addr %d): reply frame starts %.1f us (mean), %.1f us (max), ends "
+                  "%.1f us (mean), %.1f us (max) after the request's delimiter\n",
+                  i, n->addr, (double)n->frame_start_sum / n->frames_timed * 1e6 / F_CPU,
+                  (double)n->frame_start_max * 1e6 / F_CPU,
+                  (double)n->frame_end_sum / n->frames_timed * 1e6 / F_CPU,
                   (double)n->frame_end_max * 1e6 / F_CPU);
         {
             /* stack high-water mark: the firmware paints the free RAM with 0xC5 at reset;

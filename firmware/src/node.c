@@ -10,8 +10,8 @@
  *    there: the leading 0x00 goes out ~15 us after the request's end.
  *  - transmit: the main loop writes the reply behind that 0x00 and COBS-encodes it
  *    incrementally (proto_cobs_stream); the UART interrupt sends straight from that
- *    buffer as far as it is final. A State is sampled and published whole, its CRC
- *    follows while it goes out, the new duty is applied after that.
+ *    buffer as far as it is final. A State is published in two steps (head, channels),
+ *    its CRC follows while it goes out, the new duty is applied after that.
  * Measured in the simulator: see firmware/README.md.
  *
  * Shared with interrupts: state, fault causes and the watchdog counter are changed by
@@ -223,8 +223,9 @@ static void send_nack(uint8_t request, uint8_t seq, uint8_t code, uint8_t arg)
 }
 
 /* A State reply, sampled now (at the request's delimiter, before a new set-point
- * applies): header and payload are published at once (the frame starts), the CRC
- * follows (tx_finish) while they go out. The status is the node's as the request leaves it (the caller has updated
+ * applies), published as it is written: header, timestamp and status first (the frame
+ * starts; its first blocks keep the line busy for 60..90 us, time enough for the rest),
+ * then the channels; the CRC follows (tx_finish) while they go out. The status is the node's as the request leaves it (the caller has updated
  * the flags); RX_ERROR and ENCODER_WARN are cleared once reported. The CRC is left to
  * tx_finish. */
 static void send_state_head(uint8_t seq)
@@ -245,6 +246,7 @@ static void send_state_head(uint8_t seq)
     tx_raw[2] = seq;
     proto_put_state_head(payload, t, status);
     tx_len = PROTO_HEADER_LEN + 6 + 6 * PROTO_CHANNELS + PROTO_CRC_LEN;
+    tx_publish(PROTO_HEADER_LEN + PROTO_STATE_HEAD_LEN); /* the frame starts */
     for (uint8_t ch = 0; ch < PROTO_CHANNELS; ch++) {
         int32_t e = 0;
         int16_t c = 0;
