@@ -42,9 +42,9 @@
  * f_pwm = F_CPU / (2 * TOP) = 20 kHz, above hearing; 400 steps of duty. */
 #define PWM_TOP 400u
 
-/* Timer2 CTC tick: F_CPU / 64 / (OCR2 + 1) = 1 kHz. */
-#define TICK_OCR2 249u
-#define TICK_HZ 1000u
+/* Timer2 CTC tick: F_CPU / 64 / (OCR2 + 1) = 2 kHz (0.5 ms: the watchdog expires within
+ * 0.5 ms after its timeout). */
+#define TICK_OCR2 124u
 
 /* Encoder pins: channel A on port D (INT0/INT1), channel B on port B. */
 #define ENC0_A_BIT 2 /* PD2 / INT0 */

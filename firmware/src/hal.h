@@ -9,7 +9,7 @@
 
 #include <stdint.h>
 
-/* Set up clocks, pins, UART, PWM, encoders, ADC and the 1 kHz tick; enables interrupts. */
+/* Set up clocks, pins, UART, PWM, encoders, ADC and the tick; enables interrupts. */
 void hal_init(void);
 
 /* ---- UART ---- */
@@ -51,7 +51,7 @@ void hal_enc_write(uint8_t ch, int32_t value);
  * zero offset calibrated at start-up with the bridges off. Sign follows the drive. */
 int16_t hal_current_ma(uint8_t ch);
 /* Over-current trip level in mA (0 = off): once |current| has exceeded it on every
- * conversion for >= 1 ms, node_overcurrent_isr(ch) is called from the next 1 kHz tick. */
+ * conversion for >= 1 ms, node_overcurrent_isr(ch) is called from the next tick. */
 void hal_set_current_limit(uint8_t ch, uint16_t limit_ma);
 /* Called by the HAL from the ADC interrupt (defined by the node logic). */
 void node_overcurrent_isr(uint8_t ch);
@@ -80,7 +80,9 @@ void hal_wdt_kick(void);
  * off, so a wake-up cannot be lost between the test and the sleep). */
 void hal_idle_unless(const volatile uint8_t *pending);
 
-/* Called by the HAL from the 1 kHz tick interrupt (defined by the node logic). */
+/* Called by the HAL from the tick interrupt, HAL_TICK_HZ times a second (defined by the
+ * node logic). */
+#define HAL_TICK_HZ 2000u
 void node_tick_isr(void);
 
 #endif

@@ -9,7 +9,7 @@
  *   INT0/INT1   one per edge of encoder channel A (x2 decoding, see below)
  *   ADC         one per conversion, ~9.6 kHz, alternating the two current channels;
  *               keeps a ~0.8 ms mean per channel and runs the over-current trip
- *   TIMER2_COMP 1 kHz tick: time base and the command watchdog (node_tick_isr)
+ *   TIMER2_COMP 2 kHz tick: time base and the command watchdog (node_tick_isr)
  *
  * Encoders: the ATmega16 has no pin-change interrupts, only INT0/INT1 (any edge) and
  * INT2 (one edge). Channel A of each encoder is on INT0/INT1 with "any logical change";
@@ -260,8 +260,8 @@ void hal_enc_write(uint8_t ch, int32_t value)
 /* Each channel keeps an exponential mean of its conversions, acc = 4 x mean (weight 1/4
  * per new conversion: time constant 4 conversions = 0.83 ms), and a zero offset in the
  * same units. Over-current: |acc - zero4| > 4 x limit on CUR_TRIP_SAMPLES consecutive
- * conversions of a channel (>= 1 ms) is passed to node_overcurrent_isr by the next 1 kHz
- * tick (so the trip comes 1.04..2.04 ms after the current crossed the limit). Written
+ * conversions of a channel (>= 1 ms) is passed to node_overcurrent_isr by the next 2 kHz
+ * tick (so the trip comes 1.04..1.54 ms after the current crossed the limit). Written
  * per channel, without arrays or calls: this interrupt comes every 104 us and must stay
  * short (~60 cycles). */
 typedef struct {
@@ -289,7 +289,7 @@ static inline __attribute__((always_inline)) void adc_update(volatile adc_chan_t
         if (d > lim) {
             if (++c->over >= CUR_TRIP_SAMPLES) {
                 c->over = 0;
-                adc_tripped |= (uint8_t)(1 << ch); /* the 1 kHz tick reports it */
+                adc_tripped |= (uint8_t)(1 << ch); /* the tick reports it */
             }
         } else {
             c->over = 0;
@@ -389,8 +389,10 @@ static volatile uint32_t micros_base; /* micros at the last compare match */
  * microsecond, precision. */
 ISR(TIMER2_COMP_vect, ISR_NOBLOCK)
 {
-    millis++;
-    micros_base += 1000;
+    static uint8_t half;
+    if ((half ^= 1) == 0)
+        millis++;
+    micros_base += 1000000u / HAL_TICK_HZ;
     uint8_t t = adc_tripped;
     if (t) { /* over-current, found by the ADC interrupt (kept free of calls) */
         adc_tripped = 0;
@@ -427,7 +429,7 @@ uint32_t hal_micros(void)
     }
     /* a compare match that happened with interrupts off has not been counted yet */
     if (pending && t < TICK_OCR2 / 2)
-        base += 1000;
+        base += 1000000u / HAL_TICK_HZ;
     return base + 4u * t;
 }
 

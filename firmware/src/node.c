@@ -86,9 +86,12 @@ void node_overcurrent_isr(uint8_t ch)
         trip(PROTO_ST_FAULT_OVERCURRENT);
 }
 
-/* Restart the watchdog. The 1 kHz tick counts it down, so it expires between
- * watchdog_ms and watchdog_ms + 1 ms after this (never early). */
-static void feed_watchdog(void) { wd_left = (uint16_t)(cfg.watchdog_ms + 1u); }
+/* Restart the watchdog. The tick (HAL_TICK_HZ = 2 kHz) counts it down, so it expires
+ * between watchdog_ms and watchdog_ms + 0.5 ms after this (never early). */
+static void feed_watchdog(void)
+{
+    wd_left = (uint16_t)(cfg.watchdog_ms * (HAL_TICK_HZ / 1000u) + 1u);
+}
 
 static uint16_t status_of(uint8_t st, uint8_t fc)
 {
@@ -306,6 +309,11 @@ static void prepare(const int16_t *duty)
  * flags the request leaves) and its CRC, then the PWM (~60 us after the delimiter). */
 static void set_duty_enabled(uint8_t seq, const int16_t *duty)
 {
+    CRITICAL
+    {
+        if (state == NODE_ENABLED)
+            feed_watchdog(); /* the command is accepted now; its duty follows the State */
+    }
     duty_limited = duty_exceeds(duty);
     current_mode = 0;
     send_state_head(seq);
@@ -316,7 +324,6 @@ static void set_duty_enabled(uint8_t seq, const int16_t *duty)
         if (state == NODE_ENABLED) { /* unless a trip came in the microseconds since */
             for (uint8_t ch = 0; ch < n_channels; ch++)
                 hal_pwm_set(ch, prep.pwm[ch]);
-            feed_watchdog();
         }
     }
 }
@@ -561,7 +568,7 @@ static void count_rejected(void)
 
 static int16_t get_i16(const uint8_t *p) { return (int16_t)(p[0] | ((uint16_t)p[1] << 8)); }
 
-/* The 1 kHz path, without the generic parser: SetDuty in Enabled and GetState, unicast.
+/* The hot path, without the generic parser: SetDuty in Enabled and GetState, unicast.
  * Returns 0 if the frame is not one of them (or fails a check): the generic path does it. */
 static uint8_t fast_path(const uint8_t *raw, uint8_t len)
 {

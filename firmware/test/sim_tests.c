@@ -604,7 +604,7 @@ static void test_watchdog(void)
     if (t_duty2 > 0 && t_off2 > 0) {
         double dt = (t_off2 - t_duty2) / 1000.0;
         printf("  over-current 500 mA: PWM off %.3f ms after full duty was applied\n", dt);
-        CHECK(dt > 1.0 && dt < 4.0, "over-current trip after %.3f ms, want 1..4 ms", dt);
+        CHECK(dt > 1.0 && dt < 3.0, "over-current trip after %.3f ms, want 1..3 ms", dt);
     } else {
         CHECK(0, "no over-current trip in the event log");
     }
@@ -616,10 +616,11 @@ static void test_watchdog(void)
         printf("  watchdog %d ms: PWM off %.3f ms after the last SetDuty (then %.0f ms of "
                "Ping/GetState, which do not feed it)\n",
                wd_ms, dt_ms, waited * 1e3);
-        /* the node restarts the watchdog when it has handled the frame, up to ~0.2 ms after
-         * the delimiter; it expires T..T+1 ms after that */
-        CHECK(dt_ms > wd_ms && dt_ms <= wd_ms + 1.2,
-              "PWM off %.3f ms after the last command, want (%d, %d.2] ms", dt_ms, wd_ms,
+        /* the node restarts the watchdog when its main loop takes the frame (~30 us after
+         * the delimiter); its 2 kHz tick lets it expire T..T+0.5 ms after that: within the
+         * 1 ms of protocol.md section 5 */
+        CHECK(dt_ms > wd_ms && dt_ms <= wd_ms + 1.0,
+              "PWM off %.3f ms after the last command, want (%d, %d] ms", dt_ms, wd_ms,
               wd_ms + 1);
     }
 }

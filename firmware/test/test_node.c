@@ -2,7 +2,7 @@
  * test_node - the node logic (src/node.c) on the host, with a fake HAL: frames go in
  * byte by byte through node_rx_isr, node_poll runs, the reply bytes come out of the fake
  * UART. Covers the state machine of docs/protocol.md section 5 command by command, the
- * watchdog (node_tick_isr as the 1 kHz tick), over-current and driver-fault trips, the
+ * watchdog (node_tick_isr as the 2 kHz tick), over-current and driver-fault trips, the
  * counters, one-channel nodes, and that every good unicast command gets exactly one reply.
  */
 #include "hal.h"
@@ -169,7 +169,8 @@ static void tick(int ms)
 {
     for (int i = 0; i < ms; i++) {
         now_us += 1000;
-        node_tick_isr();
+        for (unsigned k = 0; k < HAL_TICK_HZ / 1000; k++)
+            node_tick_isr();
     }
 }
 
