@@ -227,8 +227,7 @@ static void send_nack(uint8_t request, uint8_t seq, uint8_t code, uint8_t arg)
 
 /* A State reply, sampled now (at the request's delimiter, before a new set-point
  * applies), published as it is written: header, timestamp and status first (the frame
- * starts; its first blocks keep the line busy for 60..90 us, time enough for the rest),
- * then the channels; the CRC follows (tx_finish) while they go out. The status is the node's as the request leaves it (the caller has updated
+ * starts), then the channels; the CRC follows (tx_finish) while they go out. The status is the node's as the request leaves it (the caller has updated
  * the flags); RX_ERROR and ENCODER_WARN are cleared once reported. The CRC is left to
  * tx_finish. */
 static void send_state_head(uint8_t seq)
@@ -249,7 +248,12 @@ static void send_state_head(uint8_t seq)
     tx_raw[2] = seq;
     proto_put_state_head(payload, t, status);
     tx_len = PROTO_HEADER_LEN + 6 + 6 * PROTO_CHANNELS + PROTO_CRC_LEN;
-    tx_publish(PROTO_HEADER_LEN + PROTO_STATE_HEAD_LEN); /* the frame starts */
+    /* Let the frame start now if the head ends with a zero (the status high byte, 0 unless
+     * CURRENT_MODE / RX_ERROR): then the blocks before it are final and keep the line
+     * busy ~90 us, time enough for the channels. Otherwise publishing now could let the
+     * line idle inside the frame: wait for the channels. */
+    if ((status >> 8) == 0)
+        tx_publish(PROTO_HEADER_LEN + PROTO_STATE_HEAD_LEN); /* the frame starts */
     for (uint8_t ch = 0; ch < PROTO_CHANNELS; ch++) {
         int32_t e = 0;
         int16_t c = 0;
