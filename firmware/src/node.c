@@ -132,11 +132,11 @@ static void apply_config(void)
 }
 
 /* ---------------------------------------------------------------- transmit */
-/* The reply is written into tx_raw; tx_pump COBS-encodes whatever is final (tx_final)
- * into the HAL's transmit ring, as far as the encoder's lookahead allows. */
-#define TX_FILL_MAX 0 /* idle-fill zeros after the leading 0x00 (see the top of the file) */
+/* The reply is written into tx_raw; tx_publish COBS-encodes what has been written into
+ * tx_wire, from which the UART interrupt sends as far as it is final. */
+#define TX_FILL_MAX 0 /* no 0x00 idle fill after the leading one: the line just idles, driven */
 static uint8_t tx_raw[PROTO_MAX_RAW];
-static uint8_t tx_len, tx_final;
+static uint8_t tx_len;
 static uint8_t tx_wire[PROTO_MAX_WIRE]; /* COBS(tx_raw) 0x00, sent straight from here */
 static uint8_t tx_wire_len;
 static proto_cobs_stream_t tx_cobs;
@@ -145,7 +145,6 @@ static uint8_t tx_open; /* a reply has been started for the frame being handled 
 /* Take over a transmission just opened (by the receive interrupt or tx_begin). */
 static void tx_adopt(void)
 {
-    tx_final = 0;
     tx_len = 0;
     tx_wire_len = 0;
     proto_cobs_stream_init(&tx_cobs); /* the HAL sends the leading 0x00 */
@@ -167,7 +166,6 @@ static void tx_begin(void)
 /* raw[0..n) is written: encode and queue what can be encoded. */
 static void tx_publish(uint8_t n)
 {
-    tx_final = n;
     uint8_t ready = proto_cobs_stream(&tx_cobs, tx_raw, n, tx_len, tx_wire);
     if (ready != tx_wire_len) {
         tx_wire_len = ready;
