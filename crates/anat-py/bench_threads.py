@@ -5,12 +5,16 @@ same four runs one after the other (a benchmark, not a test).
     python crates/anat-py/bench_threads.py [--runs 4] [--repeat 3] [--preset realistic]
 
 Prints the best wall time of each way and the speed-up. With the GIL held the
-pool could not beat the serial time; released, it approaches min(runs, cores).
+pool could not beat the serial time; released, it approaches min(runs, free
+cores). On a shared machine the free cores change from second to second, so the
+same is measured for a reference workload known to run in parallel (hashlib
+releases the GIL while it hashes): compare the two speed-ups.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -45,6 +49,21 @@ def main() -> None:
             out.append((wall, (time.process_time() - c0) / wall))
         return min(out)
 
+    blob = bytes(256 << 20)
+
+    def h() -> None:
+        hashlib.sha256(blob).digest()
+
+    def h_serial() -> None:
+        for _ in kw:
+            h()
+
+    def h_pooled() -> None:
+        with ThreadPoolExecutor(max_workers=a.runs) as pool:
+            list(pool.map(lambda _: h(), kw))
+
+    hs, _ = best(h_serial)
+    hp, _ = best(h_pooled)
     one, _ = best(lambda: anat.simulate(**kw[0]))
     s, s_cores = best(serial)
     p, p_cores = best(pooled)
@@ -53,6 +72,7 @@ def main() -> None:
     print(f"one simulate:          {one:.3f} s")
     print(f"{a.runs} serial:              {s:.3f} s   (cores busy: {s_cores:.2f})")
     print(f"{a.runs} in a thread pool:    {p:.3f} s   (cores busy: {p_cores:.2f}; {p / one:.2f} x one call, speed-up {s / p:.2f})")
+    print(f"reference (sha256 of 256 MiB, GIL released): {a.runs} serial {hs:.3f} s, pool {hp:.3f} s, speed-up {hs / hp:.2f}")
 
 
 if __name__ == "__main__":
