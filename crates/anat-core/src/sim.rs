@@ -11,6 +11,9 @@ use crate::model::Model;
 use crate::rng::SplitMix64;
 use nalgebra::SVector;
 
+/// Most plant steps per control period a [`SimConfig`] may ask for.
+pub const MAX_SUBSTEPS: usize = 10_000;
+
 /// Simulator settings, SI units.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SimConfig {
@@ -124,6 +127,13 @@ impl SimConfig {
         }
         let ratio = self.control_dt / self.plant_dt;
         let sub = libm::round(ratio);
+        if sub > MAX_SUBSTEPS as f64 {
+            return Err(Error::OutOfRange {
+                what: "control_dt / plant_dt",
+                value: ratio,
+                expected: "at most 10000 plant steps per control period",
+            });
+        }
         if sub < 1.0 || (ratio - sub).abs() > 1e-9 * ratio {
             return Err(Error::OutOfRange {
                 what: "control_dt / plant_dt",

@@ -320,3 +320,28 @@ fn unreachable_and_too_fast_trajectories_are_rejected_before_running() {
     .unwrap();
     assert!(ok.torque_ratio < 1.0 && ok.velocity_ratio < 1.0);
 }
+
+#[test]
+fn simulator_rejects_bad_configs() {
+    let m = Model::<5>::anat();
+    let mut cfg = SimConfig::ideal();
+    cfg.plant_dt = 1e-300;
+    let err = Simulator::new(&m, cfg, anat_rest()).unwrap_err();
+    assert!(err.to_string().contains("control_dt / plant_dt"), "{err}");
+    cfg.plant_dt = 3e-4; // 1 ms is not a whole number of 0.3 ms steps
+    assert!(Simulator::new(&m, cfg, anat_rest()).is_err());
+    let mut cfg = SimConfig::ideal();
+    cfg.mismatch = -1.5;
+    assert!(Simulator::new(&m, cfg, anat_rest()).is_err());
+    let mut sim = Simulator::new(&m, SimConfig::ideal(), anat_rest()).unwrap();
+    let mut tau = SVector::<f64, 5>::zeros();
+    tau[2] = f64::INFINITY;
+    assert!(matches!(
+        sim.step(&tau),
+        Err(anat_core::Error::NonFinite {
+            what: "tau",
+            index: 2,
+            ..
+        })
+    ));
+}
