@@ -79,15 +79,15 @@ pub enum Error {
     /// The IK cannot follow a trajectory: it is out of reach (or too fast).
     #[error("trajectory at t = {t:.3} s: target ({x:.4}, {y:.4}, {z:.4}) m is out of reach: the IK stays {residual:.3e} m away")]
     OutOfReach {
-        /// Time along the trajectory [s].
+        /// Time along the trajectory \[s\].
         t: f64,
-        /// Target x [m].
+        /// Target x \[m\].
         x: f64,
-        /// Target y [m].
+        /// Target y \[m\].
         y: f64,
-        /// Target z [m].
+        /// Target z \[m\].
         z: f64,
-        /// Distance the IK stays away [m].
+        /// Distance the IK stays away \[m\].
         residual: f64,
     },
     /// A trajectory violates a joint limit.
