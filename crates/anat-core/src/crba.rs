@@ -59,13 +59,29 @@ pub fn crba<'a, const N: usize>(
         let o = &data.o_m_i[i];
         let y = &model.inertias[i];
         let c = o.rot * y.com + o.trans;
-        let ic = o.rot * y.rot_inertia * o.rot.transpose();
-        let cc = crate::spatial::skew(&c);
-        yc[i] = OriginInertia {
-            m: y.mass,
-            h: c * y.mass,
-            io: ic - cc * cc * y.mass,
+        // R I Rᵀ by its 6 unique entries, plus m(|c|² 1 − c cᵀ) (parallel axis).
+        let t = o.rot * y.rot_inertia;
+        let r = &o.rot;
+        let e = |a: usize, b: usize| {
+            t[(a, 0)] * r[(b, 0)] + t[(a, 1)] * r[(b, 1)] + t[(a, 2)] * r[(b, 2)]
         };
+        let (xx, yy, zz, xy, xz, yz) = (e(0, 0), e(1, 1), e(2, 2), e(0, 1), e(0, 2), e(1, 2));
+        let m = y.mass;
+        let mc = c * m;
+        let c2 = c.norm_squared() * m;
+        let (ixy, ixz, iyz) = (xy - mc.x * c.y, xz - mc.x * c.z, yz - mc.y * c.z);
+        let io = Matrix3::new(
+            xx + c2 - mc.x * c.x,
+            ixy,
+            ixz,
+            ixy,
+            yy + c2 - mc.y * c.y,
+            iyz,
+            ixz,
+            iyz,
+            zz + c2 - mc.z * c.z,
+        );
+        yc[i] = OriginInertia { m, h: mc, io };
         let axis = world_axis(&model.joints[i], &o.rot);
         s_w[i] = if model.joints[i].is_revolute() {
             Motion::new(o.trans.cross(&axis), axis)
