@@ -196,39 +196,6 @@ impl Motion {
     }
 }
 
-impl core::ops::Add for Motion {
-    type Output = Motion;
-    #[inline(always)]
-    fn add(self, o: Motion) -> Motion {
-        Motion {
-            lin: self.lin + o.lin,
-            ang: self.ang + o.ang,
-        }
-    }
-}
-
-impl core::ops::Sub for Motion {
-    type Output = Motion;
-    #[inline(always)]
-    fn sub(self, o: Motion) -> Motion {
-        Motion {
-            lin: self.lin - o.lin,
-            ang: self.ang - o.ang,
-        }
-    }
-}
-
-impl core::ops::Mul<f64> for Motion {
-    type Output = Motion;
-    #[inline(always)]
-    fn mul(self, s: f64) -> Motion {
-        Motion {
-            lin: self.lin * s,
-            ang: self.ang * s,
-        }
-    }
-}
-
 /// A spatial force vector (wrench), `[force; torque]`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Force {
@@ -265,46 +232,50 @@ impl Force {
     }
 }
 
-impl core::ops::Add for Force {
-    type Output = Force;
-    #[inline(always)]
-    fn add(self, o: Force) -> Force {
-        Force {
-            lin: self.lin + o.lin,
-            ang: self.ang + o.ang,
+/// `+`, `-`, `+=` and `* f64` on a pair of 3-vectors `{lin, ang}`.
+macro_rules! spatial_vector_ops {
+    ($t:ident) => {
+        impl core::ops::Add for $t {
+            type Output = $t;
+            #[inline(always)]
+            fn add(self, o: $t) -> $t {
+                $t {
+                    lin: self.lin + o.lin,
+                    ang: self.ang + o.ang,
+                }
+            }
         }
-    }
-}
-
-impl core::ops::AddAssign for Force {
-    #[inline(always)]
-    fn add_assign(&mut self, o: Force) {
-        self.lin += o.lin;
-        self.ang += o.ang;
-    }
-}
-
-impl core::ops::Sub for Force {
-    type Output = Force;
-    #[inline(always)]
-    fn sub(self, o: Force) -> Force {
-        Force {
-            lin: self.lin - o.lin,
-            ang: self.ang - o.ang,
+        impl core::ops::Sub for $t {
+            type Output = $t;
+            #[inline(always)]
+            fn sub(self, o: $t) -> $t {
+                $t {
+                    lin: self.lin - o.lin,
+                    ang: self.ang - o.ang,
+                }
+            }
         }
-    }
-}
-
-impl core::ops::Mul<f64> for Force {
-    type Output = Force;
-    #[inline(always)]
-    fn mul(self, s: f64) -> Force {
-        Force {
-            lin: self.lin * s,
-            ang: self.ang * s,
+        impl core::ops::AddAssign for $t {
+            #[inline(always)]
+            fn add_assign(&mut self, o: $t) {
+                self.lin += o.lin;
+                self.ang += o.ang;
+            }
         }
-    }
+        impl core::ops::Mul<f64> for $t {
+            type Output = $t;
+            #[inline(always)]
+            fn mul(self, s: f64) -> $t {
+                $t {
+                    lin: self.lin * s,
+                    ang: self.ang * s,
+                }
+            }
+        }
+    };
 }
+spatial_vector_ops!(Motion);
+spatial_vector_ops!(Force);
 
 /// Rigid-body inertia: mass, centre of mass and rotational inertia about the COM,
 /// all expressed in the body frame.
