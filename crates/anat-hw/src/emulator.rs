@@ -10,11 +10,11 @@
 //! status, timestamp) sampled when the request's delimiter arrives, before the
 //! new set-point is applied.
 //!
-//! Per channel: the duty (clamped to `duty_limit`) gives the bridge voltage,
-//! the [`DcMotor`](crate::motor::DcMotor) model gives current and joint
-//! torque at the plant's true joint speed; with the bridge off (Disabled,
-//! Fault) the motor coasts: no current, no torque, and a joint with a
-//! holding brake ([`Drive::brake`]) is held still. The quadrature count is
+//! Per channel: the duty (clamped to `duty_limit`) drives the joint's
+//! bridge in the [`Plant`] (DC motor model → torque at the true joint speed →
+//! rigid body); with the bridge off (Disabled, Fault) the motor coasts: no
+//! current, no torque, and a joint with a holding brake ([`Drive::brake`]) is
+//! held still. The quadrature count is
 //! `floor(q · cpr · N / 2π)` of the true position, with `cpr` from Configure
 //! (the drive's own value until a Configure with a non-zero `cpr` arrives);
 //! emulated encoders never miscount, so `ENCODER_WARN` never shows.
@@ -44,6 +44,7 @@ use crate::message::{
     ChannelState, Config, Message, MsgType, Nack, NackCode, Pong, State, Stats, Status, CHANNELS,
     PROTOCOL_VERSION,
 };
+use crate::plant::Plant;
 use crate::transport::Transport;
 use anat_core::{Model, SimConfig, Simulator};
 use nalgebra::SVector;
@@ -554,8 +555,7 @@ struct Channel {
 /// The emulated nodes and the plant they drive (module docs).
 pub struct Emulator<const N: usize> {
     cfg: EmulatorConfig,
-    drives: [Drive; N],
-    sim: Simulator<N>,
+    plant: Plant<N>,
     nodes: Vec<Node>,
     present: Vec<bool>,
     /// Per joint: its node and channel.
@@ -607,8 +607,8 @@ impl<const N: usize> Emulator<N> {
         if cfg.channels.len() > 254 {
             return Err(EmulatorError::Config("more than 254 nodes".into()));
         }
-        let sim = Simulator::new(model, sim, q0).map_err(EmulatorError::Plant)?;
-        let period_us = (sim.config().control_dt * 1e6).round().max(1.0) as u64;
+        let plant = Plant::new(model, sim, q0, drives).map_err(EmulatorError::Plant)?;
+        let period_us = (plant.period() * 1e6).round().max(1.0) as u64;
         let mut nodes = Vec::new();
         let mut joint_of = Vec::new();
         let mut joints: [Channel; N] = core::array::from_fn(|_| Channel {
@@ -640,11 +640,10 @@ impl<const N: usize> Emulator<N> {
         let n = nodes.len();
         let mut log = EmulatorLog::default();
         if cfg.record {
-            log.plant_q.push(*sim.q());
+            log.plant_q.push(*plant.q());
         }
         Ok(Emulator {
-            drives,
-            sim,
+            plant,
             nodes,
             present,
             joints,
@@ -677,9 +676,14 @@ impl<const N: usize> Emulator<N> {
         &self.nodes
     }
 
-    /// The plant.
+    /// The plant's rigid-body simulator.
     pub fn simulator(&self) -> &Simulator<N> {
-        &self.sim
+        self.plant.simulator()
+    }
+
+    /// The plant (drives, motors, rigid body).
+    pub fn plant(&self) -> &Plant<N> {
+        &self.plant
     }
 
     /// Plant periods integrated.
@@ -712,6 +716,19 @@ impl<const N: usize> Emulator<N> {
         (self.steps + self.skipped) * self.period_us
     }
 
+    /// Sets every joint's bridge in the plant from its node's duty and mode.
+    fn sync_bridges(&mut self) {
+        for j in 0..N {
+            let ch = &self.joints[j];
+            let (duty, on) = match self.nodes.get(ch.node) {
+                Some(n) if n.bridge_on() => (n.duty()[ch.channel], true),
+                _ => (0, false),
+            };
+            self.plant
+                .set_bridge(j, crate::motor::fraction_from_duty(duty), on);
+        }
+    }
+
     /// Current of joint `j` with its node's present duty, A.
     fn current_a(&self, j: usize) -> f64 {
         let Some(ch) = self.joints.get(j) else {
@@ -724,9 +741,9 @@ impl<const N: usize> Emulator<N> {
             return 0.0;
         }
         let duty = node.duty()[ch.channel];
-        self.drives[j]
+        self.plant.drives()[j]
             .motor
-            .forward(duty, self.sim.v()[j])
+            .forward(duty, self.plant.v()[j])
             .current_a
     }
 
@@ -740,14 +757,14 @@ impl<const N: usize> Emulator<N> {
         };
         for (ch, j) in map.iter().enumerate() {
             if let Some(j) = *j {
-                let mut d = self.drives[j];
+                let mut d = self.plant.drives()[j];
                 let cpr = n.config().channels[ch].counts_per_rev;
                 if cpr != 0 {
                     d.counts_per_rev = cpr;
                 }
                 let ma = (self.current_a(j) * 1000.0).round();
                 s.channels[ch] = ChannelState {
-                    encoder: d.counts(self.sim.q()[j]) as i32,
+                    encoder: d.counts(self.plant.q()[j]) as i32,
                     current_ma: ma.clamp(-32768.0, 32767.0) as i16,
                 };
             }
@@ -759,19 +776,6 @@ impl<const N: usize> Emulator<N> {
     fn advance(&mut self, now_us: u64) {
         if self.failed.is_some() {
             return;
-        }
-        let mut tau = SVector::<f64, N>::zeros();
-        for (j, t) in tau.iter_mut().enumerate() {
-            let ch = &self.joints[j];
-            if let Some(node) = self.nodes.get(ch.node) {
-                if node.bridge_on() {
-                    let duty = node.duty()[ch.channel];
-                    *t = self.drives[j]
-                        .motor
-                        .forward(duty, self.sim.v()[j])
-                        .torque_nm;
-                }
-            }
         }
         // Over-current: above the limit at two successive periods = for 1 ms.
         for j in 0..N {
@@ -788,7 +792,6 @@ impl<const N: usize> Emulator<N> {
             };
             if over && flags[c] {
                 node.trip_over_current();
-                tau[j] = 0.0;
                 self.events.push(Event {
                     t_us: now_us,
                     node: node.address().get(),
@@ -800,36 +803,13 @@ impl<const N: usize> Emulator<N> {
             }
             flags[c] = over;
         }
-        // A node that tripped above must not drive its other channel either.
-        for (j, t) in tau.iter_mut().enumerate() {
-            if let Some(node) = self.nodes.get(self.joints[j].node) {
-                if !node.bridge_on() {
-                    *t = 0.0;
-                }
-            }
-        }
-        let q0 = *self.sim.q();
-        match self.sim.step(&tau) {
+        // A node that tripped above drives neither channel.
+        self.sync_bridges();
+        match self.plant.step() {
             Ok(()) => {
-                // Braked joints do not move.
-                let braked: [bool; N] = core::array::from_fn(|j| {
-                    self.drives[j].brake
-                        && !self
-                            .nodes
-                            .get(self.joints[j].node)
-                            .is_some_and(Node::bridge_on)
-                });
-                if braked.iter().any(|&b| b) {
-                    let (mut q, mut v) = (*self.sim.q(), *self.sim.v());
-                    for j in (0..N).filter(|&j| braked[j]) {
-                        q[j] = q0[j];
-                        v[j] = 0.0;
-                    }
-                    self.sim.set_state(q, v);
-                }
                 self.steps += 1;
                 if self.cfg.record {
-                    self.log.plant_q.push(*self.sim.q());
+                    self.log.plant_q.push(*self.plant.q());
                 }
             }
             Err(e) => {

@@ -17,6 +17,8 @@ pub mod hwloop;
 pub mod message;
 pub mod motor;
 #[cfg(feature = "std")]
+pub mod plant;
+#[cfg(feature = "std")]
 pub mod transport;
 
 pub use decoder::{Decoder, DecoderStats};

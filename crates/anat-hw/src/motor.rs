@@ -120,7 +120,27 @@ impl DcMotor {
     /// assert!((p.torque_nm - m.stall_torque()).abs() < 1e-9);
     /// ```
     pub fn forward(&self, duty: i16, qd: f64) -> OperatingPoint {
-        let voltage_v = fraction_from_duty(duty) * self.supply_v;
+        self.forward_fraction(fraction_from_duty(duty), qd)
+    }
+
+    /// [`DcMotor::forward`] for a duty given as a signed fraction of full
+    /// PWM (clamped to `-1.0..=1.0`; NaN gives 0): what a bridge whose PWM
+    /// has another resolution than the wire's (the firmware's 400 steps)
+    /// applies.
+    ///
+    /// ```
+    /// use anat_hw::motor::DcMotor;
+    /// let m = DcMotor::ANAT_ASSUMED;
+    /// assert_eq!(m.forward_fraction(-1.0, 0.3), m.forward(-32767, 0.3));
+    /// assert_eq!(m.forward_fraction(f64::NAN, 0.0).voltage_v, 0.0);
+    /// ```
+    pub fn forward_fraction(&self, fraction: f64, qd: f64) -> OperatingPoint {
+        let fraction = if fraction.is_nan() {
+            0.0
+        } else {
+            fraction.clamp(-1.0, 1.0)
+        };
+        let voltage_v = fraction * self.supply_v;
         let back_emf = self.torque_constant * self.gear_ratio * qd;
         let current_a = (voltage_v - back_emf) / self.resistance_ohm;
         OperatingPoint {
