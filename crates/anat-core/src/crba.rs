@@ -7,26 +7,98 @@
 use crate::data::Data;
 use crate::kinematics::forward_kinematics;
 use crate::model::{Model, BASE};
-use crate::spatial::{Force, Motion};
+use crate::spatial::{Inertia, Se3};
+use core::mem::MaybeUninit;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 /// A spatial inertia about the base origin: mass, first moment `h = m c`, and
-/// rotational inertia about the origin. Additive, so composites are sums.
-#[derive(Clone, Copy, Debug)]
+/// the 6 unique entries of the rotational inertia about the origin. Additive,
+/// so composites are sums. Plain scalars: the 3×3 temporaries of a matrix
+/// type cost more shuffles than arithmetic here.
+#[derive(Clone, Copy, Debug, Default)]
 pub(crate) struct OriginInertia {
     m: f64,
-    h: Vector3<f64>,
-    io: Matrix3<f64>,
+    h: [f64; 3],
+    /// xx, yy, zz, xy, xz, yz.
+    io: [f64; 6],
 }
 
 impl OriginInertia {
+    /// Body inertia `y` (body frame, about its com) in the base frame, for the
+    /// body at pose `o`.
     #[inline(always)]
-    fn mul_motion(&self, s: &Motion) -> Force {
-        Force::new(
-            s.lin * self.m - self.h.cross(&s.ang),
-            self.io * s.ang + self.h.cross(&s.lin),
-        )
+    fn new(o: &Se3, y: &Inertia) -> Self {
+        let r = &o.rot;
+        let (r00, r01, r02) = (r[(0, 0)], r[(0, 1)], r[(0, 2)]);
+        let (r10, r11, r12) = (r[(1, 0)], r[(1, 1)], r[(1, 2)]);
+        let (r20, r21, r22) = (r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+        let (px, py, pz) = (y.com.x, y.com.y, y.com.z);
+        let cx = r00 * px + r01 * py + r02 * pz + o.trans.x;
+        let cy = r10 * px + r11 * py + r12 * pz + o.trans.y;
+        let cz = r20 * px + r21 * py + r22 * pz + o.trans.z;
+        let i = &y.rot_inertia;
+        let (ixx, iyy, izz) = (i[(0, 0)], i[(1, 1)], i[(2, 2)]);
+        let (ixy, ixz, iyz) = (i[(0, 1)], i[(0, 2)], i[(1, 2)]);
+        // T = R I, then R I Rᵀ by its unique entries.
+        let t = |ra0: f64, ra1: f64, ra2: f64| {
+            (
+                ra0 * ixx + ra1 * ixy + ra2 * ixz,
+                ra0 * ixy + ra1 * iyy + ra2 * iyz,
+                ra0 * ixz + ra1 * iyz + ra2 * izz,
+            )
+        };
+        let (t00, t01, t02) = t(r00, r01, r02);
+        let (t10, t11, t12) = t(r10, r11, r12);
+        let (t20, t21, t22) = t(r20, r21, r22);
+        let m = y.mass;
+        let (hx, hy, hz) = (m * cx, m * cy, m * cz);
+        // Parallel axis: + m(|c|² 1 − c cᵀ), i.e. diagonal + m(c_b² + c_c²).
+        OriginInertia {
+            m,
+            h: [hx, hy, hz],
+            io: [
+                t00 * r00 + t01 * r01 + t02 * r02 + hy * cy + hz * cz,
+                t10 * r10 + t11 * r11 + t12 * r12 + hx * cx + hz * cz,
+                t20 * r20 + t21 * r21 + t22 * r22 + hx * cx + hy * cy,
+                t00 * r10 + t01 * r11 + t02 * r12 - hx * cy,
+                t00 * r20 + t01 * r21 + t02 * r22 - hx * cz,
+                t10 * r20 + t11 * r21 + t12 * r22 - hy * cz,
+            ],
+        }
     }
+
+    #[inline(always)]
+    fn add(&mut self, o: &OriginInertia) {
+        self.m += o.m;
+        for k in 0..3 {
+            self.h[k] += o.h[k];
+        }
+        for k in 0..6 {
+            self.io[k] += o.io[k];
+        }
+    }
+
+    /// `Y s` as a force `[lin; ang]`: `(m v − h × ω, I ω + h × v)`.
+    #[inline(always)]
+    fn mul_motion(&self, s: &[f64; 6]) -> [f64; 6] {
+        let [vx, vy, vz, wx, wy, wz] = *s;
+        let [hx, hy, hz] = self.h;
+        let [xx, yy, zz, xy, xz, yz] = self.io;
+        let m = self.m;
+        [
+            m * vx - (hy * wz - hz * wy),
+            m * vy - (hz * wx - hx * wz),
+            m * vz - (hx * wy - hy * wx),
+            xx * wx + xy * wy + xz * wz + (hy * vz - hz * vy),
+            xy * wx + yy * wy + yz * wz + (hz * vx - hx * vz),
+            xz * wx + yz * wy + zz * wz + (hx * vy - hy * vx),
+        ]
+    }
+}
+
+#[inline(always)]
+fn dot6(a: &[f64; 6], b: &[f64; 6]) -> f64 {
+    (a[0] * b[0] + a[1] * b[1] + a[2] * b[2]) + (a[3] * b[3] + a[4] * b[4] + a[5] * b[5])
 }
 
 /// A joint axis in base coordinates: a column of `R` for axis-aligned joints.
@@ -49,68 +121,45 @@ pub fn crba<'a, const N: usize>(
     q: &SVector<f64, N>,
 ) -> &'a SMatrix<f64, N, N> {
     forward_kinematics(model, data, q);
-    let mut yc = [OriginInertia {
-        m: 0.0,
-        h: Vector3::zeros(),
-        io: Matrix3::zeros(),
-    }; N];
-    let mut s_w = [Motion::ZERO; N];
+    // Both arrays are written whole by the forward loop before any read.
+    let mut yc = [MaybeUninit::<OriginInertia>::uninit(); N];
+    let mut s_w = [MaybeUninit::<[f64; 6]>::uninit(); N];
     for i in 0..N {
         let o = &data.o_m_i[i];
-        let y = &model.inertias[i];
-        let c = o.rot * y.com + o.trans;
-        // R I Rᵀ by its 6 unique entries, plus m(|c|² 1 − c cᵀ) (parallel axis).
-        let t = o.rot * y.rot_inertia;
-        let r = &o.rot;
-        let e = |a: usize, b: usize| {
-            t[(a, 0)] * r[(b, 0)] + t[(a, 1)] * r[(b, 1)] + t[(a, 2)] * r[(b, 2)]
-        };
-        let (xx, yy, zz, xy, xz, yz) = (e(0, 0), e(1, 1), e(2, 2), e(0, 1), e(0, 2), e(1, 2));
-        let m = y.mass;
-        let mc = c * m;
-        let c2 = c.norm_squared() * m;
-        let (ixy, ixz, iyz) = (xy - mc.x * c.y, xz - mc.x * c.z, yz - mc.y * c.z);
-        let io = Matrix3::new(
-            xx + c2 - mc.x * c.x,
-            ixy,
-            ixz,
-            ixy,
-            yy + c2 - mc.y * c.y,
-            iyz,
-            ixz,
-            iyz,
-            zz + c2 - mc.z * c.z,
-        );
-        yc[i] = OriginInertia { m, h: mc, io };
-        let axis = world_axis(&model.joints[i], &o.rot);
-        s_w[i] = if model.joints[i].is_revolute() {
-            Motion::new(o.trans.cross(&axis), axis)
+        yc[i] = MaybeUninit::new(OriginInertia::new(o, &model.inertias[i]));
+        let a = world_axis(&model.joints[i], &o.rot);
+        s_w[i] = MaybeUninit::new(if model.joints[i].is_revolute() {
+            let l = o.trans.cross(&a);
+            [l.x, l.y, l.z, a.x, a.y, a.z]
         } else {
-            Motion::new(axis, Vector3::zeros())
-        };
+            [a.x, a.y, a.z, 0.0, 0.0, 0.0]
+        });
     }
+    // SAFETY: every element of both arrays was initialised by the loop above.
+    let s_w = unsafe { &*(&s_w as *const [MaybeUninit<[f64; 6]>; N] as *const [[f64; 6]; N]) };
+    let yc = unsafe {
+        &mut *(&mut yc as *mut [MaybeUninit<OriginInertia>; N] as *mut [OriginInertia; N])
+    };
+    let b = &mut data.mass_matrix;
     for i in (0..N).rev() {
         let f = yc[i].mul_motion(&s_w[i]);
-        data.mass_matrix[(i, i)] = f.dot(&s_w[i]) + model.armature[i];
+        b[(i, i)] = dot6(&f, &s_w[i]) + model.armature[i];
         // Zero the row first: bodies off i's ancestor path do not couple.
         for j in 0..i {
-            data.mass_matrix[(i, j)] = 0.0;
-            data.mass_matrix[(j, i)] = 0.0;
+            b[(i, j)] = 0.0;
+            b[(j, i)] = 0.0;
         }
         let mut j = model.parents[i];
         while j != BASE {
-            let mji = f.dot(&s_w[j]);
-            data.mass_matrix[(j, i)] = mji;
-            data.mass_matrix[(i, j)] = mji;
+            let mji = dot6(&f, &s_w[j]);
+            b[(j, i)] = mji;
+            b[(i, j)] = mji;
             j = model.parents[j];
         }
         let p = model.parents[i];
         if p != BASE {
             let yi = yc[i];
-            let yp = &mut yc[p];
-            yp.m += yi.m;
-            yp.h += yi.h;
-            yp.io += yi.io;
+            yc[p].add(&yi);
         }
     }
     &data.mass_matrix

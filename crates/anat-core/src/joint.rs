@@ -140,19 +140,17 @@ impl JointKind {
     pub fn placement_at(&self, placement: &Se3, q: f64) -> Se3 {
         let r = &placement.rot;
         match self {
-            Self::RevoluteX | Self::RevoluteY | Self::RevoluteZ => {
+            Self::RevoluteX => {
                 let (s, c) = crate::math::sincos(q);
-                let (i, j) = match self {
-                    Self::RevoluteX => (1, 2),
-                    Self::RevoluteY => (2, 0),
-                    _ => (0, 1),
-                };
-                let mut rot = *r;
-                let ci = r.column(i).into_owned();
-                let cj = r.column(j).into_owned();
-                rot.set_column(i, &(ci * c + cj * s));
-                rot.set_column(j, &(cj * c - ci * s));
-                Se3::new(rot, placement.trans)
+                Se3::new(mix_columns::<1, 2>(r, s, c), placement.trans)
+            }
+            Self::RevoluteY => {
+                let (s, c) = crate::math::sincos(q);
+                Se3::new(mix_columns::<2, 0>(r, s, c), placement.trans)
+            }
+            Self::RevoluteZ => {
+                let (s, c) = crate::math::sincos(q);
+                Se3::new(mix_columns::<0, 1>(r, s, c), placement.trans)
             }
             Self::Revolute(a) => Se3::new(r * axis_angle(a, q), placement.trans),
             Self::PrismaticX | Self::PrismaticY | Self::PrismaticZ | Self::Prismatic(_) => {
@@ -160,6 +158,21 @@ impl JointKind {
             }
         }
     }
+}
+
+/// `r · R_k(q)` for a rotation about the axis `k` with `(I, J, k)` cyclic:
+/// columns `I` and `J` of `r` mix, column `k` stays. Constant indices let the
+/// compiler keep everything in registers.
+#[inline(always)]
+fn mix_columns<const I: usize, const J: usize>(r: &Matrix3<f64>, s: f64, c: f64) -> Matrix3<f64> {
+    let mut rot = *r;
+    let ci = r.fixed_view::<3, 1>(0, I).into_owned();
+    let cj = r.fixed_view::<3, 1>(0, J).into_owned();
+    rot.fixed_view_mut::<3, 1>(0, I)
+        .copy_from(&(ci * c + cj * s));
+    rot.fixed_view_mut::<3, 1>(0, J)
+        .copy_from(&(cj * c - ci * s));
+    rot
 }
 
 /// Rotation matrix of angle `q` about unit axis `a` (Rodrigues).
