@@ -2,7 +2,8 @@
 #
 #   make          firmware: build/anat_node.elf (+ .hex), prints flash / RAM use
 #   make test     host gcc: protocol codec against ../crates/anat-hw/tests/data/vectors.txt
-#   make sim      the simulation harness build/anat_sim
+#   make sim      the simulation harness build/anat_sim (links the ANAT plant of the Rust
+#                 crates, crates/anat-plant-ffi, which it builds with cargo --release)
 #   make check    everything above + the tests in the simulated chip (installs the
 #                 toolchain with apt-get when missing and we are root on Debian)
 
@@ -25,11 +26,21 @@ HOSTFLAGS := -std=c99 -O2 -g -Wall -Wextra -Werror -Isrc
 SIM_CFLAGS := -std=gnu99 -O2 -g -Wall -Wextra -Isrc -Isim $(shell pkg-config --cflags simavr 2>/dev/null || echo -I/usr/include/simavr)
 SIM_LIBS  := $(shell pkg-config --libs --static simavr 2>/dev/null || echo -lsimavr -lelf -lz) -lutil -lm
 
+# The ANAT plant for `anat_sim --plant anat`: a Rust static library. cargo knows whether it is
+# up to date, so it is asked every time (the library's time stamp changes only when rebuilt).
+# The same target directory as the rest of the workspace (CARGO_TARGET_DIR, else ../target).
+CARGO    ?= cargo
+CARGO_TARGET_DIR ?= ../target
+PLANT_TARGET := $(abspath $(CARGO_TARGET_DIR))
+PLANT_LIB := $(PLANT_TARGET)/release/libanat_plant_ffi.a
+# what the Rust standard library needs (cargo rustc -- --print native-static-libs)
+PLANT_SYSLIBS := -lgcc_s -lutil -lrt -lpthread -lm -ldl
+
 # flash 16 KiB, SRAM 1 KiB: keep a margin (the stack lives above .data + .bss)
 FLASH_LIMIT := 14336
 RAM_LIMIT   := 768
 
-.PHONY: all firmware test sim check clean size toolchain
+.PHONY: all firmware test sim check clean size toolchain FORCE
 all: firmware
 
 firmware: $(BUILD)/anat_node.elf $(BUILD)/anat_node.hex size
@@ -63,8 +74,11 @@ test: $(BUILD)/test_protocol $(BUILD)/test_node
 	$(BUILD)/test_node
 
 # ---------------------------------------------------------------- simulation
-$(BUILD)/anat_sim: sim/anat_sim.c sim/motor.c sim/motor.h src/protocol.c src/protocol.h | $(BUILD)
-	$(CC) $(SIM_CFLAGS) -o $@ sim/anat_sim.c sim/motor.c src/protocol.c $(SIM_LIBS)
+$(PLANT_LIB): FORCE
+	CARGO_TARGET_DIR=$(PLANT_TARGET) $(CARGO) build --release -q -p anat-plant-ffi --manifest-path ../Cargo.toml
+
+$(BUILD)/anat_sim: sim/anat_sim.c sim/motor.c sim/motor.h sim/anat_plant.h src/protocol.c src/protocol.h $(PLANT_LIB) | $(BUILD)
+	$(CC) $(SIM_CFLAGS) -o $@ sim/anat_sim.c sim/motor.c src/protocol.c $(PLANT_LIB) $(SIM_LIBS) $(PLANT_SYSLIBS)
 
 $(BUILD)/sim_tests: test/sim_tests.c test/simlink.c test/simlink.h src/protocol.c src/protocol.h | $(BUILD)
 	$(CC) $(HOSTFLAGS) -D_GNU_SOURCE -Itest -o $@ test/sim_tests.c test/simlink.c src/protocol.c -lm

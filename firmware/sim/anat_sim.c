@@ -13,6 +13,13 @@
  * nodes' replies are forwarded frame by frame (up to each 0x00 delimiter) so two
  * nodes never interleave. Simulated time is paced to wall-clock (--speed).
  *
+ * Two plants: "motor" (default) gives every joint its own DC motor and inertia (motor.c);
+ * "anat" (--plant anat, 5 joints) is the ANAT arm of the Rust host crates through
+ * anat_plant.h: the lift and four revolute joints coupled in one rigid-body model, driven
+ * through the same DC motor and drive models as the Rust MCU emulator (anat mcu-sim),
+ * stepped every 100 us with the duties the bridges show at that instant; the encoder
+ * edges follow the plant's position interpolated within the step.
+ *
  * The first line of stdout is "pty: /dev/pts/N". Diagnostics go to stderr. The pty
  * survives host reconnects: while no host has it open, node output is discarded.
  */
@@ -23,6 +30,7 @@
 #include <math.h>
 #include <poll.h>
 #include <pty.h>
+#include <sched.h>
 #include <signal.h>
 #include <stdarg.h>
 #include <stdint.h>
@@ -42,6 +50,7 @@
 #include <sim_elf.h>
 #include <sim_irq.h>
 
+#include "anat_plant.h"
 #include "motor.h"
 #include "protocol.h"
 
@@ -76,6 +85,13 @@
 #define WIRE_SIZE (1u << 16)
 #define OUTQ_SIZE (1u << 16)
 #define NODE_FRAME_MAX 1024
+#define ENC_SETTLE_CYCLES 640u /* 40 us without an edge: the INT0/INT1 handler has run */
+#define DE_LOG 64              /* driver-enable intervals remembered per node */
+/* INT0/INT1 handler of hal_avr.c: its first pin read is 24 cycles after the vector (the
+ * interrupt response and jump, 7 pushes, SREG, clearing r1; avr-objdump of the ELF) */
+#define INT_READ_CYCLES 24u
+
+enum { PLANT_MOTOR, PLANT_ANAT };
 
 typedef struct joint {
     int present;
@@ -86,6 +102,21 @@ typedef struct joint {
     uint8_t pwm_reg_lo, pwm_reg_hi, com_shift, oc_bit, dir_bit, en_bit, adc_ch;
     double duty_applied;
     int en_applied;
+    /* --plant anat: this joint's index in the plant, encoder counts per m or rad, and the
+     * plant's position at the start and end of the current 100 us step */
+    int gidx;
+    double cpu, seg_q0, seg_q1, peak_v;
+    uint64_t seg_start;
+    /* encoder check: the firmware's count (read from its RAM) against the edges put on the
+     * pins, i.e. against the plant's true position, whenever no edge is pending */
+    int64_t quad_initial;
+    uint64_t last_edge_cycle, last_a_cycle, a_edges, a_gap_min, enc_checks, enc_events;
+    int64_t enc_diff, enc_diff_max;
+    /* this channel's INT0/INT1: pending since (cycle), latencies from the A edge to the
+     * handler's start, and edges put on the pins while it was still pending (a second A
+     * edge is lost; a B edge makes the handler read the wrong direction) */
+    int int_pending;
+    uint64_t int_raised, int_entered, lat_n, lat_sum, lat_max, a_while_pending, b_while_pending;
 } joint_t;
 
 typedef struct node {
@@ -121,6 +152,10 @@ typedef struct node {
     uint64_t last_frame_end, untimed;
     uint64_t frame_start_max, frame_end_max, frames_timed, frame_start_sum, frame_end_sum;
     uint64_t line_free; /* the modelled transmit line is busy until this cycle */
+    uint16_t enc_addr;  /* data address of the firmware's enc_count[2], 0 = unknown */
+    /* RS-485 driver enable (DE) intervals, in cycles, for the bus collision check */
+    uint64_t de_on[DE_LOG], de_off[DE_LOG]; /* de_off = 0 while still on */
+    unsigned de_n;                          /* intervals logged (ring index = de_n % DE_LOG) */
 } node_t;
 
 static struct {
@@ -138,6 +173,12 @@ static struct {
     uint64_t trace_every, next_trace;
     FILE *events;
     int verbose;
+    int plant_kind;
+    AnatPlant *plant;
+    uint64_t plant_steps;
+    /* bus: two nodes' drivers enabled at once (a collision on a real RS-485 line) */
+    uint64_t collisions, de_checked_to, de_gap_min;
+    double collision_us;
 } G;
 
 static volatile sig_atomic_t g_stop;
@@ -302,11 +343,70 @@ static void quad_put(node_t *n, joint_t *j, int64_t idx, int force)
 {
     uint8_t now = quad_ab[idx & 3];
     uint8_t was = quad_ab[j->quad_emitted & 3];
-    if (force || ((now ^ was) & 1))
+    uint64_t t = n->avr->cycle;
+    /* the handler reads PIND / PINB ~24 cycles after it is entered (hal_avr.c, 7 pushes) */
+    int unread = j->int_pending || (j->lat_n && t - j->int_entered < INT_READ_CYCLES);
+    if (!force && unread) {
+        if ((now ^ was) & 1)
+            j->a_while_pending++;
+        if ((now ^ was) & 2)
+            j->b_while_pending++;
+    }
+    if (force || ((now ^ was) & 1)) {
         avr_raise_irq(n->irq_portd[j->a_bit], now & 1);
+        if (!force) {
+            if (j->a_edges && t - j->last_a_cycle < j->a_gap_min)
+                j->a_gap_min = t - j->last_a_cycle;
+            j->a_edges++;
+            j->last_a_cycle = t;
+        }
+    }
     if (force || ((now ^ was) & 2))
         avr_raise_irq(n->irq_portb[j->b_bit], (now >> 1) & 1);
     j->quad_emitted = idx;
+    j->last_edge_cycle = t;
+}
+
+/* floor(x / 2) */
+static int64_t floor_half(int64_t x) { return x >= 0 ? x / 2 : -((1 - x) / 2); }
+
+/* The firmware counts +-1 at every edge of channel A (x2 decoding; INT0/INT1 on any
+ * change): the quadrature index idx has had floor((idx + 1) / 2) A edges, up to a
+ * constant. */
+static int64_t quad_counts(int64_t idx) { return floor_half(idx + 1); }
+
+/* --plant anat: the quadrature index at joint position q, chosen so that the firmware's
+ * count is floor(q * counts_per_unit) + a constant, the count the Rust emulator reports
+ * (anat_hw::drive::Drive::counts): A edges at whole counts, B edges half-way between. */
+static int64_t anat_quad(const joint_t *j, double q)
+{
+    double x = floor(2.0 * q * j->cpu);
+    if (!(x > -4e18 && x < 4e18))
+        x = 0.0;
+    return (int64_t)x - 1;
+}
+
+/* The firmware's count of channel k, read from its RAM (enc_count[2] of hal_avr.c),
+ * against the A edges put on its pins since it booted: whenever no edge is pending and
+ * the last one is ENC_SETTLE_CYCLES old (its interrupt has run). A difference that
+ * changes is a miscount: an edge the interrupt missed or decoded the wrong way. */
+static void enc_check(node_t *n, joint_t *j, int k, uint64_t when)
+{
+    if (!n->enc_addr || j->quad_emitted != j->quad_target ||
+        when - j->last_edge_cycle < ENC_SETTLE_CYCLES)
+        return;
+    const uint8_t *d = n->avr->data + n->enc_addr + 4 * k;
+    int32_t fw = (int32_t)((uint32_t)d[0] | (uint32_t)d[1] << 8 | (uint32_t)d[2] << 16 |
+                           (uint32_t)d[3] << 24);
+    int64_t want = quad_counts(j->quad_emitted) - quad_counts(j->quad_initial);
+    int64_t diff = (int64_t)fw - want;
+    j->enc_checks++;
+    if (diff != j->enc_diff) {
+        j->enc_events++;
+        j->enc_diff = diff;
+    }
+    if (llabs(diff) > j->enc_diff_max)
+        j->enc_diff_max = llabs(diff);
 }
 
 typedef struct {
@@ -384,14 +484,148 @@ static avr_cycle_count_t physics_step(avr_t *avr, avr_cycle_count_t when, void *
                     n->addr, k, en);
         j->duty_applied = duty;
         j->en_applied = en;
-        motor_step(&G.mp, &j->st, duty, en, dt);
+        if (G.plant_kind == PLANT_ANAT) {
+            /* the plant stepped at the start of this 100 us (anat_step): its position in
+             * between, its current (in j->st.i) held */
+            double f = (double)(when - j->seg_start) / CHUNK_CYCLES;
+            f = f < 0.0 ? 0.0 : f > 1.0 ? 1.0 : f;
+            j->quad_target = anat_quad(j, j->seg_q0 + f * (j->seg_q1 - j->seg_q0));
+        } else {
+            motor_step(&G.mp, &j->st, duty, en, dt);
+            j->quad_target = motor_quad_index(&G.mp, &j->st);
+        }
         avr_raise_irq(n->irq_adc[k], motor_sense_mv(&G.mp, &j->st, rng_gauss(&n->rng)));
-        j->quad_target = motor_quad_index(&G.mp, &j->st);
+        enc_check(n, j, k, when);
         if (j->quad_target != j->quad_emitted &&
             avr_cycle_timer_status(n->avr, edge_pump, &g_edge_ctx[n->index][k]) == 0)
             avr_cycle_timer_register(n->avr, 1, edge_pump, &g_edge_ctx[n->index][k]);
     }
     return when + PHYS_CYCLES;
+}
+
+/* INT0 / INT1 (vectors 1, 2): the simulator raises "pending" when the pin change latches
+ * the flag and drops it when the handler is entered. */
+static void int_hook(avr_irq_t *irq, uint32_t value, void *param)
+{
+    joint_t *j = param;
+    (void)irq;
+    node_t *n = NULL;
+    for (int i = 0; i < G.n_nodes && !n; i++)
+        if (j == &G.node[i].j[0] || j == &G.node[i].j[1])
+            n = &G.node[i];
+    if (!n)
+        return;
+    if (value && !j->int_pending) {
+        j->int_pending = 1;
+        j->int_raised = n->avr->cycle;
+    } else if (!value && j->int_pending) {
+        uint64_t lat = n->avr->cycle - j->int_raised;
+        j->int_pending = 0;
+        j->int_entered = n->avr->cycle;
+        j->lat_n++;
+        j->lat_sum += lat;
+        if (lat > j->lat_max)
+            j->lat_max = lat;
+    }
+}
+
+/* ------------------------------------------------------------------ RS-485 driver enable */
+static void de_hook(avr_irq_t *irq, uint32_t value, void *param)
+{
+    node_t *n = param;
+    (void)irq;
+    unsigned last = (n->de_n + DE_LOG - 1) % DE_LOG;
+    int on = n->de_n && n->de_off[last] == 0;
+    if (G.events && (value != 0) != on)
+        fprintf(G.events, "%.3f node %d de %d\n", (double)n->avr->cycle * 1e6 / F_CPU, n->addr,
+                value != 0);
+    if (value && !on) {
+        unsigned i = n->de_n % DE_LOG;
+        n->de_on[i] = n->avr->cycle;
+        n->de_off[i] = 0;
+        n->de_n++;
+    } else if (!value && on) {
+        n->de_off[last] = n->avr->cycle ? n->avr->cycle : 1;
+    }
+}
+
+/* After a chunk (every node has run to `now`): a driver enabled while another node's was
+ * still on is a collision on a real bus (this simulator forwards both frames whole, one
+ * after the other). Each is counted once, by the driver that came on second; the gap
+ * between one node's release and the next node's enable is kept too. */
+static void bus_check(uint64_t now)
+{
+    for (int a = 0; a < G.n_nodes; a++) {
+        node_t *na = &G.node[a];
+        unsigned first = na->de_n > DE_LOG ? na->de_n - DE_LOG : 0;
+        for (unsigned ia = first; ia < na->de_n; ia++) {
+            uint64_t on_a = na->de_on[ia % DE_LOG];
+            if (on_a < G.de_checked_to || on_a >= now)
+                continue;
+            for (int b = 0; b < G.n_nodes; b++) {
+                node_t *nb = &G.node[b];
+                if (b == a)
+                    continue;
+                unsigned fb = nb->de_n > DE_LOG ? nb->de_n - DE_LOG : 0;
+                for (unsigned ib = fb; ib < nb->de_n; ib++) {
+                    uint64_t on_b = nb->de_on[ib % DE_LOG], off_b = nb->de_off[ib % DE_LOG];
+                    if (on_b > on_a || (on_b == on_a && b > a))
+                        continue;
+                    if (off_b == 0 || off_b > on_a) {
+                        uint64_t off_a = na->de_off[ia % DE_LOG];
+                        uint64_t end = off_b == 0 ? now : off_b;
+                        if (off_a && off_a < end)
+                            end = off_a;
+                        G.collisions++;
+                        G.collision_us += (double)(end - on_a) * 1e6 / F_CPU;
+                    } else if (on_a - off_b < G.de_gap_min) {
+                        G.de_gap_min = on_a - off_b;
+                    }
+                }
+            }
+        }
+    }
+    G.de_checked_to = now;
+}
+
+/* ------------------------------------------------------------------ the ANAT plant */
+/* At the start of each chunk (CHUNK_CYCLES = the plant period): every bridge's duty and
+ * enable as its node shows them now, one plant step, the new positions (interpolated by
+ * physics_step over the chunk) and currents (for the ADCs). */
+static int anat_step(uint64_t start)
+{
+    for (int i = 0; i < G.n_nodes; i++)
+        for (int k = 0; k < 2; k++) {
+            joint_t *j = &G.node[i].j[k];
+            if (!j->present)
+                continue;
+            int en;
+            double duty = read_duty(&G.node[i], j, &en);
+            anat_plant_set_bridge(G.plant, (uint32_t)j->gidx, duty, en);
+        }
+    char err[200];
+    if (anat_plant_step(G.plant, err, sizeof err) != 0) {
+        logf_("the ANAT plant failed at %.4f s: %s\n", (double)start / F_CPU, err);
+        return -1;
+    }
+    G.plant_steps++;
+    for (int i = 0; i < G.n_nodes; i++)
+        for (int k = 0; k < 2; k++) {
+            joint_t *j = &G.node[i].j[k];
+            if (!j->present)
+                continue;
+            uint32_t g = (uint32_t)j->gidx;
+            j->seg_q0 = j->seg_q1;
+            j->seg_q1 = anat_plant_q(G.plant, g);
+            j->seg_start = start;
+            j->st.q = j->seg_q1;
+            j->st.qd = anat_plant_v(G.plant, g);
+            j->st.i = anat_plant_current(G.plant, g);
+            j->st.v = anat_plant_voltage(G.plant, g);
+            if (fabs(j->st.qd) > j->peak_v)
+                j->peak_v = fabs(j->st.qd);
+        }
+    return 0;
 }
 
 /* ------------------------------------------------------------------ setup */
@@ -403,6 +637,11 @@ static int node_setup(node_t *n, int index, int addr, const char *elf_path, int 
         logf_("cannot read firmware %s\n", elf_path);
         return -1;
     }
+    for (uint32_t i = 0; i < fw.symbolcount; i++)
+        if (fw.symbol && fw.symbol[i] && strcmp(fw.symbol[i]->symbol, "enc_count") == 0) {
+            uint32_t a = fw.symbol[i]->addr;
+            n->enc_addr = (uint16_t)(a >= 0x800000u ? a - 0x800000u : a);
+        }
     n->avr = avr_make_mcu_by_name("atmega16");
     if (!n->avr) {
         logf_("simavr has no atmega16 core\n");
@@ -440,6 +679,7 @@ static int node_setup(node_t *n, int index, int addr, const char *elf_path, int 
         n->irq_portd[b] = avr_io_getirq(n->avr, AVR_IOCTL_IOPORT_GETIRQ('D'), b);
         n->irq_portb[b] = avr_io_getirq(n->avr, AVR_IOCTL_IOPORT_GETIRQ('B'), b);
     }
+    avr_irq_register_notify(n->irq_portb[2], de_hook, n);
     n->irq_adc[0] = avr_io_getirq(n->avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC0);
     n->irq_adc[1] = avr_io_getirq(n->avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC1);
 
@@ -456,6 +696,9 @@ static int node_setup(node_t *n, int index, int addr, const char *elf_path, int 
         j->dir_bit = k ? 1 : 0;
         j->en_bit = k ? 7 : 6;
         j->adc_ch = (uint8_t)k;
+        j->gidx = 2 * index + k;
+        j->a_gap_min = UINT64_MAX;
+        avr_irq_register_notify(avr_get_interrupt_irq(n->avr, (uint8_t)(1 + k)), int_hook, j);
         g_edge_ctx[index][k].n = n;
         g_edge_ctx[index][k].j = j;
         quad_put(n, j, 0, 1);
@@ -573,12 +816,19 @@ static void usage(FILE *f)
             "  --elf PATH        firmware ELF (default build/anat_node.elf)\n"
             "  --addr N          address of the first node (default 1); node k gets N+k\n"
             "  --joints J        joints to simulate, 1..%d (default 2); two per node\n"
+            "  --plant P         motor (default): every joint its own DC motor and inertia;\n"
+            "                    anat: the 5-joint ANAT arm (needs --joints 5) of the Rust crates\n"
+            "                    (anat_hw::plant, as `anat mcu-sim`), at rest at its rest posture\n"
+            "  --preset NAME     --plant anat: simulator preset, realistic (default) or ideal\n"
+            "  --seed N          --plant anat: seed of the plant's torque noise (default 1)\n"
             "  --duration S      stop after S simulated seconds (default 0 = run until killed)\n"
             "  --speed X         simulated seconds per wall-clock second (default 1; 0 = flat out)\n"
             "  --trace FILE      CSV of every joint's state every --trace-ms ms of simulated time\n"
             "  --trace-ms MS     trace period (default 1)\n"
             "  --events FILE     log of timed events (host frames as each node gets them, bridge\n"
             "                    enable changes), times in simulated microseconds\n"
+            "  --rt              run at SCHED_FIFO priority 81 when permitted (else a warning):\n"
+            "                    keeps real time against a host at SCHED_FIFO on a loaded machine\n"
             "  --verbose         log host (dis)connects and simavr errors on stderr\n",
             MAX_JOINTS);
 }
@@ -589,13 +839,18 @@ int main(int argc, char **argv)
     const char *trace_path = NULL, *events_path = NULL;
     int addr0 = 1;
     double duration = 0.0, speed = 1.0, trace_ms = 1.0;
+    const char *plant_name = "motor", *preset_name = "realistic";
+    unsigned long long seed = 1;
+    int rt = 0;
     G.n_joints = 2;
     static const struct option opts[] = {
         {"elf", required_argument, 0, 'e'},      {"addr", required_argument, 0, 'a'},
         {"joints", required_argument, 0, 'j'},   {"duration", required_argument, 0, 'd'},
         {"speed", required_argument, 0, 's'},    {"trace", required_argument, 0, 't'},
         {"trace-ms", required_argument, 0, 'T'}, {"verbose", no_argument, 0, 'v'},
-        {"events", required_argument, 0, 'E'},
+        {"events", required_argument, 0, 'E'},   {"plant", required_argument, 0, 'P'},
+        {"preset", required_argument, 0, 'R'},   {"seed", required_argument, 0, 'S'},
+        {"rt", no_argument, 0, 'r'},
         {"help", no_argument, 0, 'h'},           {0, 0, 0, 0}};
     int c;
     while ((c = getopt_long(argc, argv, "e:a:j:d:s:t:T:vh", opts, NULL)) != -1) {
@@ -609,6 +864,19 @@ int main(int argc, char **argv)
         case 'T': trace_ms = atof(optarg); break;
         case 'v': G.verbose = 1; break;
         case 'E': events_path = optarg; break;
+        case 'P': plant_name = optarg; break;
+        case 'r': rt = 1; break;
+        case 'R': preset_name = optarg; break;
+        case 'S': {
+            char *end;
+            errno = 0;
+            seed = strtoull(optarg, &end, 0);
+            if (errno || end == optarg || *end) {
+                logf_("--seed %s is not a number\n", optarg);
+                return 2;
+            }
+            break;
+        }
         case 'h': usage(stdout); return 0;
         default: usage(stderr); return 2;
         }
@@ -618,6 +886,38 @@ int main(int argc, char **argv)
     if (G.n_joints < 1 || G.n_joints > MAX_JOINTS || addr0 < 0 || speed < 0 || trace_ms <= 0) {
         usage(stderr);
         return 2;
+    }
+    if (strcmp(plant_name, "motor") == 0) {
+        G.plant_kind = PLANT_MOTOR;
+    } else if (strcmp(plant_name, "anat") == 0) {
+        G.plant_kind = PLANT_ANAT;
+    } else {
+        logf_("--plant %s: unknown plant (motor or anat)\n", plant_name);
+        return 2;
+    }
+    uint32_t preset;
+    if (strcmp(preset_name, "realistic") == 0) {
+        preset = ANAT_PLANT_REALISTIC;
+    } else if (strcmp(preset_name, "ideal") == 0) {
+        preset = ANAT_PLANT_IDEAL;
+    } else {
+        logf_("--preset %s: unknown preset (realistic or ideal)\n", preset_name);
+        return 2;
+    }
+    if (G.plant_kind == PLANT_ANAT) {
+        if (G.n_joints != (int)ANAT_PLANT_JOINTS) {
+            logf_("--plant anat is the %u-joint ANAT arm (3 nodes: 2 + 2 + 1 channels, as "
+                  "`anat run --nodes 3` expects): use --joints %u, not %d\n",
+                  ANAT_PLANT_JOINTS, ANAT_PLANT_JOINTS, G.n_joints);
+            return 2;
+        }
+        char err[200];
+        G.plant = anat_plant_new(ANAT_PLANT_JOINTS, preset, (uint64_t)seed,
+                                 (double)CHUNK_CYCLES / F_CPU, err, sizeof err);
+        if (!G.plant) {
+            logf_("the ANAT plant: %s\n", err);
+            return 2;
+        }
     }
     G.n_nodes = (G.n_joints + 1) / 2;
     if (addr0 + G.n_nodes - 1 > 255) {
@@ -632,7 +932,21 @@ int main(int argc, char **argv)
         if (node_setup(&G.node[i], i, addr0 + i, elf, here) != 0)
             return 1;
         G.node[i].avr->sleep = sleep_noop;
+        for (int k = 0; k < 2 && G.plant; k++) {
+            joint_t *j = &G.node[i].j[k];
+            if (!j->present)
+                continue;
+            j->cpu = anat_plant_counts_per_unit(G.plant, (uint32_t)j->gidx);
+            j->seg_q0 = j->seg_q1 = j->st.q = anat_plant_q(G.plant, (uint32_t)j->gidx);
+            j->quad_target = anat_quad(j, j->st.q);
+            quad_put(&G.node[i], j, j->quad_target, 1);
+        }
+        for (int k = 0; k < 2; k++)
+            G.node[i].j[k].quad_initial = G.node[i].j[k].quad_emitted;
+        if (!G.node[i].enc_addr)
+            logf_("node %d: no symbol enc_count in %s: the encoder check is off\n", i, elf);
     }
+    G.de_gap_min = UINT64_MAX;
     char name[128];
     G.master = pty_open(name, sizeof name);
     if (G.master < 0) {
@@ -661,6 +975,11 @@ int main(int argc, char **argv)
             return 1;
         }
     }
+    if (rt) {
+        struct sched_param sp = {.sched_priority = 81};
+        if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0)
+            logf_("--rt: SCHED_FIFO refused (%s); going on without\n", strerror(errno));
+    }
     signal(SIGINT, on_signal);
     signal(SIGTERM, on_signal);
     signal(SIGPIPE, SIG_IGN);
@@ -672,7 +991,13 @@ int main(int argc, char **argv)
     uint64_t target = 0;
     double t0 = now_s();
     double max_lag = 0.0;
+    uint64_t lag_chunks = 0; /* chunks that ended more than 1 ms behind the wall clock */
+    int exit_code = 0;
     while (!g_stop && target < cycle_end) {
+        if (G.plant && anat_step(target) != 0) {
+            exit_code = 1;
+            break;
+        }
         target += CHUNK_CYCLES;
         for (int i = 0; i < G.n_nodes; i++) {
             node_t *n = &G.node[i];
@@ -685,11 +1010,15 @@ int main(int argc, char **argv)
                     avr_reset(n->avr);
                     n->resets++;
                     n->frame_len = 0;
-                    for (int k = 0; k < 2; k++)
+                    for (int k = 0; k < 2; k++) {
                         quad_put(n, &n->j[k], n->j[k].quad_emitted, 1);
+                        n->j[k].quad_initial = n->j[k].quad_emitted; /* its count is 0 again */
+                        n->j[k].enc_diff = 0;
+                    }
                 }
             }
         }
+        bus_check(target);
         while (G.trace && G.next_trace <= target) {
             write_trace((double)G.next_trace / F_CPU);
             G.next_trace += G.trace_every;
@@ -708,17 +1037,21 @@ int main(int argc, char **argv)
                 } else {
                     nanosleep(&ts, NULL);
                 }
-            } else if (-ahead > max_lag) {
-                max_lag = -ahead;
+            } else {
+                if (-ahead > max_lag)
+                    max_lag = -ahead;
+                if (-ahead > 1e-3)
+                    lag_chunks++;
             }
         }
     }
     pty_service();
     double wall = now_s() - t0;
     double simt = (double)G.node[0].avr->cycle / F_CPU;
-    logf_("simulated %.3f s in %.3f s wall (%.2fx real time), max lag %.1f ms, host in %llu B, "
-          "out %llu B, dropped %llu B\n",
+    logf_("simulated %.3f s in %.3f s wall (%.2fx real time), max lag %.1f ms (more than 1 ms "
+          "behind for %.1f ms of simulated time), host in %llu B, out %llu B, dropped %llu B\n",
           simt, wall, wall > 0 ? simt / wall : 0.0, max_lag * 1e3,
+          (double)lag_chunks * CHUNK_CYCLES * 1e3 / F_CPU,
           (unsigned long long)G.host_bytes_in, (unsigned long long)G.host_bytes_out,
           (unsigned long long)G.dropped_out);
     for (int i = 0; i < G.n_nodes; i++) {
@@ -762,9 +1095,44 @@ int main(int argc, char **argv)
                   i, (unsigned long long)n->bytes_de_low, (unsigned long long)n->de_stuck,
                   (unsigned long long)n->resets);
     }
+    for (int i = 0; i < G.n_nodes; i++)
+        for (int k = 0; k < 2; k++) {
+            joint_t *j = &G.node[i].j[k];
+            if (!j->present || !G.node[i].enc_addr)
+                continue;
+            logf_("joint %d (node %d channel %d): encoder: %llu checks of the firmware's count "
+                  "against the edges on its pins (the plant's position): max |difference| %lld, "
+                  "miscounts %llu; %llu A edges, closest %.1f us apart\n",
+                  2 * i + k, i, k, (unsigned long long)j->enc_checks, (long long)j->enc_diff_max,
+                  (unsigned long long)j->enc_events, (unsigned long long)j->a_edges,
+                  j->a_edges > 1 ? (double)j->a_gap_min * 1e6 / F_CPU : 0.0);
+            if (j->lat_n)
+                logf_("joint %d: INT%d latency from the A edge to its handler %.2f us (mean), "
+                      "%.2f us (max); before it read the pins: %llu A edge(s) (lost), %llu B "
+                      "edge(s) (read as the wrong direction: 2 counts each)\n",
+                      2 * i + k, k, (double)j->lat_sum / j->lat_n * 1e6 / F_CPU,
+                      (double)j->lat_max * 1e6 / F_CPU, (unsigned long long)j->a_while_pending,
+                      (unsigned long long)j->b_while_pending);
+            if (G.plant && j->peak_v > 0)
+                logf_("joint %d: peak speed %.4f %s = %.0f A edges/s: A edges %.1f us apart, "
+                      "B edges %.1f us after them\n",
+                      2 * i + k, j->peak_v, j->gidx == 0 ? "m/s" : "rad/s", j->peak_v * j->cpu,
+                      1e6 / (j->peak_v * j->cpu), 0.5e6 / (j->peak_v * j->cpu));
+        }
+    if (G.n_nodes > 1)
+        logf_("bus: %llu driver enable(s) while another node's driver was on (collisions on a "
+              "real RS-485 line; %.1f us in all); closest hand-over between two nodes' drivers "
+              "%.1f us\n",
+              (unsigned long long)G.collisions, G.collision_us,
+              G.de_gap_min == UINT64_MAX ? 0.0 : (double)G.de_gap_min * 1e6 / F_CPU);
+    if (G.plant) {
+        logf_("plant anat: %llu steps of %.0f us (%.3f s)\n", (unsigned long long)G.plant_steps,
+              (double)CHUNK_CYCLES * 1e6 / F_CPU, anat_plant_time(G.plant));
+        anat_plant_free(G.plant);
+    }
     if (G.trace)
         fclose(G.trace);
     if (G.events)
         fclose(G.events);
-    return 0;
+    return exit_code;
 }
