@@ -3,14 +3,19 @@
 //! logic is in `anat_hw::hwloop` and `anat_hw::emulator`; this module parses
 //! options, opens ports, handles Ctrl-C and prints.
 
-use anat_core::control::{ComputedTorque, Controller, Gains, Hierarchical, PdGravity, SlotineLi};
+use crate::config::{
+    DEFAULT_ROBUST_K_FACTOR, DEFAULT_ROBUST_PHI_PRISMATIC, DEFAULT_ROBUST_PHI_REVOLUTE,
+};
+use anat_core::control::{
+    ComputedTorque, Controller, Gains, Hierarchical, PdGravity, Robust, SlotineLi,
+};
 use anat_core::experiment::{anat_rectangle, anat_rest, validate_plan};
 use anat_core::{Ik, IkConfig, Model, SimConfig, Trajectory};
 use anat_hw::drive::{anat_drives, channel_layout};
 use anat_hw::emulator::{Clock, Emulator, EmulatorConfig};
 use anat_hw::hwloop::{
     lock_memory, node_maps, set_realtime_priority, status_names, CycleRecord, HostConfig, HwLoop,
-    Pacing,
+    Pacing, StopReason,
 };
 use anat_hw::transport::{SerialTransport, BAUD};
 use clap::{Args, ValueEnum};
@@ -28,8 +33,19 @@ const EXIT_USAGE: u8 = 2;
 const RUN_AFTER_HELP: &str = "\
 The trajectory is the paper's rectangle from the rest posture (8 s per lap),
 sampled through the closed-loop IK at each cycle. The robot must stand at the
-rest posture with homed encoders (count 0 = joint position 0). Nodes: addresses
-1..N, the first 5-N of them drive two joints, the others one, in joint order.
+rest posture (within 0.05 m or rad per joint) with homed encoders (count 0 =
+joint position 0), or, with --home-at-rest, be parked there: the counts read at
+start-up are then taken as the rest posture (the offsets are printed at the
+end). Nodes: addresses 1..N, the first 5-N of them drive two joints, the others
+one, in joint order.
+
+One port is one line: with several nodes on it (an RS-485 bus) their replies
+share the return line and must not overlap (docs/protocol.md section 7):
+--shared-bus sends one request at a time and awaits each reply before the next
+node's. An exchange with the reference firmware takes the request (130 us),
+its State reply (ends ~340 us after the request) and the adapter's turnaround:
+~0.65 ms per node on the simulated firmware, so 3 nodes fit --rate 400, not
+1000.
 
 Telemetry (--telemetry, one row per cycle, SI units): measured q, estimated v,
 desired q_d, tool position x (from q) and x_d, torque and duty sent, lost
@@ -64,6 +80,9 @@ per round of set-points (plant time then follows the host, not the wall clock)."
 pub enum HwController {
     /// The paper's hierarchical sliding-mode law, eq. (24), paper gains.
     Hierarchical,
+    /// Eq. (24) plus the reaching term k·sat(S/φ): k = 1.5 × the model's
+    /// Coulomb friction, φ = 2 mm/s on the lift, 0.05 rad/s elsewhere (as `simulate`).
+    HierarchicalRobust,
     /// PD + gravity compensation, paper gains.
     PdGravity,
     /// Computed torque, critically damped at 20 rad/s.
@@ -132,6 +151,22 @@ pub struct RunArgs {
     /// Wait this long after opening the port (a node that resets on open boots).
     #[arg(long, default_value_t = 0, value_name = "MS")]
     pub boot_wait_ms: u64,
+    /// The arm is parked at the rest posture: take the current encoder counts
+    /// as that posture (incremental encoders, no homing switches). Without it
+    /// count 0 must be joint position 0, and an arm away from the rest posture
+    /// is refused.
+    #[arg(long)]
+    pub home_at_rest: bool,
+    /// The nodes share the port's return line (RS-485 bus): one request in
+    /// flight at a time, each node's reply awaited (up to --exchange-timeout-us)
+    /// before the next node's request, so that the replies never overlap
+    /// (protocol section 7).
+    #[arg(long)]
+    pub shared_bus: bool,
+    /// With --shared-bus: how long a reply is awaited before the next node is
+    /// asked anyway, us.
+    #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u32).range(100..=100_000))]
+    pub exchange_timeout_us: u32,
 }
 
 /// Options of `anat mcu-sim`.
@@ -180,6 +215,23 @@ fn stop_flag() -> Arc<AtomicBool> {
 fn controller(kind: HwController, model: &Model<5>) -> Result<Box<dyn Controller<5>>, String> {
     Ok(match kind {
         HwController::Hierarchical => Box::new(Hierarchical::new(model, Gains::paper())),
+        HwController::HierarchicalRobust => {
+            let robust = Robust {
+                k: *model.coulomb() * DEFAULT_ROBUST_K_FACTOR,
+                phi: nalgebra::SVector::from_fn(|i, _| {
+                    if model.joints()[i].is_revolute() {
+                        DEFAULT_ROBUST_PHI_REVOLUTE
+                    } else {
+                        DEFAULT_ROBUST_PHI_PRISMATIC
+                    }
+                }),
+            };
+            Box::new(
+                Hierarchical::new(model, Gains::paper())
+                    .with_robust(robust)
+                    .map_err(|e| e.to_string())?,
+            )
+        }
         HwController::PdGravity => Box::new(PdGravity::new(model, Gains::paper())),
         HwController::ComputedTorque => {
             Box::new(ComputedTorque::critically_damped(model, 20.0).map_err(|e| e.to_string())?)
@@ -284,6 +336,9 @@ pub fn run_hardware(args: RunArgs) -> ExitCode {
     cfg.watchdog_ms = args.watchdog_ms;
     cfg.max_lost = args.max_lost;
     cfg.retries = args.retries;
+    cfg.home_at_start = args.home_at_rest;
+    cfg.shared_line = args.shared_bus;
+    cfg.exchange_timeout = Duration::from_micros(u64::from(args.exchange_timeout_us));
 
     if let Some(dir) = args
         .telemetry
@@ -331,7 +386,7 @@ pub fn run_hardware(args: RunArgs) -> ExitCode {
     };
     eprintln!(
         "anat run: {} on {} ({} nodes, channels {:?}), {} Hz{}, {:.3} s of the rectangle \
-         ({} lap(s)), watchdog {} ms, K = {}",
+         ({} lap(s)), watchdog {} ms, K = {}{}{}",
         ctrl.name(),
         args.port,
         args.nodes,
@@ -345,7 +400,17 @@ pub fn run_hardware(args: RunArgs) -> ExitCode {
         duration,
         args.laps,
         args.watchdog_ms,
-        args.max_lost
+        args.max_lost,
+        if args.shared_bus {
+            ", shared bus: one request at a time"
+        } else {
+            ""
+        },
+        if args.home_at_rest {
+            ", encoders homed at the rest posture"
+        } else {
+            ""
+        }
     );
     let report = hw.run(ctrl.as_mut(), &mut ik, &traj, &stop, &mut |r| {
         if csv_error.is_none() {
@@ -361,6 +426,32 @@ pub fn run_hardware(args: RunArgs) -> ExitCode {
         eprintln!("run {}", report.reason);
     } else {
         eprintln!("error: {}", report.reason);
+        if matches!(&report.reason, StopReason::Startup(s) if s.contains("homed"))
+            && !args.home_at_rest
+        {
+            eprintln!(
+                "hint: if the arm is parked at the rest posture, --home-at-rest takes the \
+                 present encoder counts as that posture"
+            );
+        }
+    }
+    if let Some(h) = &report.homing {
+        let joints: Vec<String> = (0..5)
+            .map(|j| {
+                format!(
+                    "joint {} count {} + {} = {:.6} {}",
+                    j + 1,
+                    h.raw[j],
+                    h.offset[j],
+                    anat_drives()[j].position(i64::from(h.raw[j]) + h.offset[j]),
+                    JOINT_UNITS[j]
+                )
+            })
+            .collect();
+        eprintln!(
+            "homing (--home-at-rest): counts read at start-up taken as the rest posture: {}",
+            joints.join(", ")
+        );
     }
     let sd = &report.shutdown;
     if sd.not_acknowledged.is_empty() {

@@ -9,7 +9,9 @@
 //! counts per revolution from the [`Drive`]s), its state read (the measured
 //! posture must be within [`HostConfig::start_tolerance`] of the start
 //! posture), and enabled. Every request is retried up to
-//! [`HostConfig::retries`] times.
+//! [`HostConfig::retries`] times. Encoders are incremental: count 0 is
+//! position 0 unless [`HostConfig::home_at_start`] takes the counts read at
+//! start-up as the start posture ([`RunReport::homing`] keeps the offsets).
 //!
 //! # One cycle (pipelined, protocol §7)
 //! At each absolute deadline `start + k · period`:
@@ -33,7 +35,12 @@
 //! 7. **gate**: a non-finite torque or a duty outside the limits is never
 //!    sent: it stops the run; so does a measured position outside the joint
 //!    limits by more than [`HostConfig::position_margin`].
-//! 8. **send**: one write, `0x00` then one `SetDuty` per node.
+//! 8. **send**: one write, `0x00` then one `SetDuty` per node. On a shared
+//!    return line ([`HostConfig::shared_line`]: several nodes answering on one
+//!    line, an RS-485 bus) the replies must not overlap (protocol §7), so the
+//!    host polls: `SetDuty` to a node, its `State` awaited (up to
+//!    [`HostConfig::exchange_timeout`]), then the next node; the last node's
+//!    reply is read at the next deadline as usual. Retry rounds go the same way.
 //!
 //! A deadline found already passed is a *miss*: counted, the cycles in
 //! between are skipped (never run in a burst). With [`Pacing::FreeRun`] there
@@ -175,11 +182,26 @@ pub struct HostConfig {
     pub start_tolerance: f64,
     /// Compensate the one-period age of the state (`q + v · period`).
     pub predict: bool,
+    /// Homing by placement: the robot is parked at the start posture, and the
+    /// encoder counts read at start-up are taken as that posture (per joint
+    /// offset = the start posture's count − the count read). `false`: count 0
+    /// is position 0, and a robot away from the start posture is refused.
+    pub home_at_start: bool,
+    /// The nodes share one return line (a bus): one request in flight at a
+    /// time, each reply awaited before the next node's request (module docs).
+    /// `false`: every node's request in one write (one link per node, or an
+    /// emulator).
+    pub shared_line: bool,
+    /// With [`HostConfig::shared_line`]: how long a reply is awaited before
+    /// the next node's request goes out anyway.
+    pub exchange_timeout: Duration,
 }
 
 impl HostConfig {
     /// Real-time defaults: 1 kHz, watchdog 50 ms, K = 3, 3 retry rounds,
-    /// 200 µs reply grace, 300 µs per round within 700 µs, 100 Hz velocity filter.
+    /// 200 µs reply grace, 300 µs per round within 700 µs, 100 Hz velocity
+    /// filter; no homing; requests in one write (a 2 ms exchange timeout
+    /// should [`HostConfig::shared_line`] be set).
     pub fn realtime(duration: f64) -> HostConfig {
         HostConfig {
             period: Duration::from_millis(1),
@@ -196,11 +218,15 @@ impl HostConfig {
             position_margin: 0.05,
             start_tolerance: 0.05,
             predict: true,
+            home_at_start: false,
+            shared_line: false,
+            exchange_timeout: Duration::from_millis(2),
         }
     }
 
     /// Free-run defaults for a lock-step emulator: as [`HostConfig::realtime`]
-    /// but no deadlines, replies awaited up to 100 ms, watchdog 1 s (a free
+    /// but no deadlines, replies (and shared-line exchanges) awaited up to
+    /// 100 ms, watchdog 1 s (a free
     /// run on a loaded machine may pause).
     pub fn free_run(duration: f64) -> HostConfig {
         HostConfig {
@@ -210,6 +236,7 @@ impl HostConfig {
             retry_timeout: Duration::from_millis(100),
             retry_budget: Duration::from_millis(400),
             request_timeout: Duration::from_millis(200),
+            exchange_timeout: Duration::from_millis(100),
             ..HostConfig::realtime(duration)
         }
     }
@@ -630,6 +657,17 @@ pub struct RunReport<const N: usize> {
     pub metrics: Metrics<N>,
     /// The safe stop.
     pub shutdown: ShutdownReport,
+    /// The encoder offsets set at start-up ([`HostConfig::home_at_start`]).
+    pub homing: Option<Homing<N>>,
+}
+
+/// What homing by placement ([`HostConfig::home_at_start`]) did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Homing<const N: usize> {
+    /// Per joint: the encoder count the node reported at start-up.
+    pub raw: [i32; N],
+    /// Per joint: the offset added to it, counts (position = (raw + offset) / counts per unit).
+    pub offset: [i64; N],
 }
 
 impl<const N: usize> RunReport<N> {
@@ -663,6 +701,10 @@ pub struct HwLoop<'m, T: Transport, const N: usize> {
     q: SVector<f64, N>,
     v: SVector<f64, N>,
     data: Data<N>,
+    homing: Option<Homing<N>>,
+    /// Shared line: the last request whose reply has not come yet (node
+    /// index, seq, when its reply is surely over).
+    pending: Option<(usize, u8, Instant)>,
 }
 
 impl<T: Transport, const N: usize> fmt::Debug for HwLoop<'_, T, N> {
@@ -746,6 +788,8 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             counts: [0; N],
             q: SVector::zeros(),
             v: SVector::zeros(),
+            homing: None,
+            pending: None,
         })
     }
 
@@ -792,6 +836,55 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             n += f.encode(out).map_err(|e| e.to_string())?;
         }
         self.write(buf.get(..n).unwrap_or(&[]))
+    }
+
+    /// Shared line: sends `frame` to node `k` (making it outstanding with
+    /// the frame's seq) and, with `wait`, collects until its reply is in or
+    /// `until`.
+    fn exchange(
+        &mut self,
+        k: usize,
+        frame: &Frame,
+        wait: bool,
+        until: Instant,
+        cycle: u64,
+    ) -> Result<Option<StopReason>, String> {
+        if let Some(r) = self.settle(Some(k), cycle)? {
+            return Ok(Some(r));
+        }
+        self.outstanding[k] = Some(frame.seq);
+        self.send_frames(core::slice::from_ref(frame))?;
+        self.pending = Some((k, frame.seq, Instant::now() + self.cfg.exchange_timeout));
+        if wait {
+            return self.collect(until, cycle, Some(k));
+        }
+        Ok(None)
+    }
+
+    /// Shared line: before a request to node `next` (`None`: any node), waits
+    /// until the reply to the last unanswered request is in or surely over
+    /// (a node's own replies never overlap, so none for the same node). A
+    /// reply that comes meanwhile is taken as the node's state.
+    fn settle(&mut self, next: Option<usize>, cycle: u64) -> Result<Option<StopReason>, String> {
+        let Some((k, seq, quiet)) = self.pending else {
+            return Ok(None);
+        };
+        if next == Some(k) {
+            return Ok(None);
+        }
+        if Instant::now() < quiet {
+            let was = self.outstanding[k];
+            self.outstanding[k] = Some(seq);
+            let r = self.collect(quiet, cycle, Some(k))?;
+            if self.outstanding[k].is_some() {
+                self.outstanding[k] = was;
+            }
+            if r.is_some() {
+                return Ok(r);
+            }
+        }
+        self.pending = None;
+        Ok(None)
     }
 
     /// One request with its retries; returns the matching reply (`None`
@@ -928,6 +1021,20 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 None => return Err(self.no_answer(node, MsgType::GetState)),
             }
         }
+        if self.cfg.home_at_start {
+            let mut h = Homing {
+                raw: self.raw,
+                offset: [0; N],
+            };
+            for j in 0..N {
+                let d = &self.drives[j];
+                let offset = d.counts(self.q_start[j]) - self.counts[j];
+                self.counts[j] += offset;
+                self.q[j] = d.position(self.counts[j]);
+                h.offset[j] = offset;
+            }
+            self.homing = Some(h);
+        }
         for j in 0..N {
             let d = (self.q[j] - self.q_start[j]).abs();
             if d > self.cfg.start_tolerance {
@@ -975,15 +1082,24 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         }
     }
 
-    /// Reads replies until every outstanding one is in, or as many
-    /// candidates as there were outstanding replies arrived (a bad candidate
-    /// of a State reply's length is a corrupted reply: waiting longer for it
-    /// is pointless), or `until` passes.
-    fn collect(&mut self, until: Instant, cycle: u64) -> Result<Option<StopReason>, String> {
-        let expected = self.outstanding.iter().filter(|o| o.is_some()).count();
+    /// Reads replies until every outstanding one is in (with `only`: node
+    /// `only`'s), or as many candidates as there were outstanding replies
+    /// arrived (a bad candidate of a State reply's length is a corrupted
+    /// reply: waiting longer for it is pointless), or `until` passes.
+    fn collect(
+        &mut self,
+        until: Instant,
+        cycle: u64,
+        only: Option<usize>,
+    ) -> Result<Option<StopReason>, String> {
+        let missing = |o: &[Option<u8>]| match only {
+            Some(k) => usize::from(o.get(k).is_some_and(Option::is_some)),
+            None => o.iter().filter(|o| o.is_some()).count(),
+        };
+        let expected = missing(&self.outstanding);
         let mut bad = 0;
-        while self.outstanding.iter().any(Option::is_some) {
-            let left_replies = self.outstanding.iter().filter(|o| o.is_some()).count();
+        while missing(&self.outstanding) > 0 {
+            let left_replies = missing(&self.outstanding);
             if bad > 0 && bad + (expected - left_replies) >= expected {
                 break;
             }
@@ -997,6 +1113,12 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                         continue;
                     };
                     self.outstanding[k] = None;
+                    if self
+                        .pending
+                        .is_some_and(|(p, seq, _)| p == k && seq == f.seq)
+                    {
+                        self.pending = None;
+                    }
                     match f.message {
                         Message::State(s) => self.fresh[k] = Some(s),
                         Message::Nack(nack) if nack.code == NackCode::FaultLatched => {
@@ -1030,10 +1152,18 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
 
     /// The read phase of cycle `k` (module docs, step 1).
     fn read_states(&mut self, deadline: Instant, cycle: u64) -> Result<Option<StopReason>, String> {
-        if let Some(r) = self.collect(deadline + self.cfg.reply_grace, cycle)? {
+        let mut grace_end = deadline + self.cfg.reply_grace;
+        if let Some((k, seq, quiet)) = self.pending {
+            // Shared line: the last request of the previous cycle went out
+            // late in it; its reply is not overdue before `quiet`.
+            if self.outstanding.get(k) == Some(&Some(seq)) {
+                grace_end = grace_end.max(quiet);
+            }
+        }
+        if let Some(r) = self.collect(grace_end, cycle, None)? {
             return Ok(Some(r));
         }
-        let budget_end = deadline + self.cfg.retry_budget.max(self.cfg.reply_grace);
+        let budget_end = grace_end + self.cfg.retry_budget.saturating_sub(self.cfg.reply_grace);
         let missing = self.outstanding.iter().filter(|o| o.is_some()).count() as u64;
         self.stats.timeouts += missing;
         // Rounds of GetState to every node still missing, in one write each.
@@ -1041,6 +1171,23 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             let now = Instant::now();
             if now >= budget_end || self.outstanding.iter().all(Option::is_none) {
                 break;
+            }
+            let until = (now + self.cfg.retry_timeout).min(budget_end);
+            if self.cfg.shared_line {
+                // One at a time, each reply awaited (module docs).
+                for k in 0..self.nodes.len() {
+                    if self.outstanding[k].is_none() {
+                        continue;
+                    }
+                    let seq = self.next_seq();
+                    let f = Frame::new(self.nodes[k].address, seq, Message::GetState);
+                    self.stats.retries += 1;
+                    let end = (Instant::now() + self.cfg.retry_timeout).min(budget_end);
+                    if let Some(r) = self.exchange(k, &f, true, end, cycle)? {
+                        return Ok(Some(r));
+                    }
+                }
+                continue;
             }
             let mut frames = [Frame::new(Address::BROADCAST, 0, Message::Ping); MAX_NODES];
             let mut n = 0;
@@ -1054,8 +1201,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             }
             self.stats.retries += n as u64;
             self.send_frames(frames.get(..n).unwrap_or(&[]))?;
-            let until = (now + self.cfg.retry_timeout).min(budget_end);
-            if let Some(r) = self.collect(until, cycle)? {
+            if let Some(r) = self.collect(until, cycle, None)? {
                 return Ok(Some(r));
             }
         }
@@ -1117,6 +1263,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             stats: self.stats.clone(),
             metrics: acc.finish(),
             shutdown,
+            homing: self.homing,
         }
     }
 
@@ -1188,7 +1335,8 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 .wake_latency
                 .push(wake.saturating_duration_since(deadline));
             // 1. Read states.
-            self.fresh.iter_mut().for_each(|s| *s = None);
+            // (`fresh` holds the replies that came in since the last cycle
+            // took them: on a shared line, most arrive during the send phase.)
             match self.read_states(deadline, k) {
                 Err(error) => {
                     return StopReason::Transport {
@@ -1219,7 +1367,9 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                     }
                     continue;
                 }
-                let Some(s) = self.fresh[i] else { continue };
+                let Some(s) = self.fresh[i].take() else {
+                    continue;
+                };
                 self.lost_run[i] = 0;
                 self.last_reply[i] = Some(k);
                 if s.status.has(Status::FAULT) || !s.status.has(Status::ENABLED) {
@@ -1309,7 +1459,24 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 self.outstanding[i] = Some(seq);
             }
             let n = self.nodes.len();
-            if let Err(error) = self.send_frames(frames.get(..n).unwrap_or(&[])) {
+            if self.cfg.shared_line {
+                // One request in flight at a time; the last reply is read at
+                // the next deadline.
+                for (i, f) in frames.iter().enumerate().take(n) {
+                    let until = Instant::now() + self.cfg.exchange_timeout;
+                    match self.exchange(i, f, i + 1 < n, until, k) {
+                        Ok(None) => {}
+                        Ok(Some(r)) => return r,
+                        Err(error) => {
+                            return StopReason::Transport {
+                                error,
+                                cycle: k,
+                                last_reply_cycle: last_all,
+                            }
+                        }
+                    }
+                }
+            } else if let Err(error) = self.send_frames(frames.get(..n).unwrap_or(&[])) {
                 return StopReason::Transport {
                     error,
                     cycle: k,
@@ -1362,6 +1529,10 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
     /// The safe stop: PWM off on every node (module docs).
     fn shutdown(&mut self) -> ShutdownReport {
         let mut rep = ShutdownReport::default();
+        // A reply still on a shared line would collide with the Disables' Acks.
+        if let Err(e) = self.settle(None, 0) {
+            rep.error = Some(e);
+        }
         self.outstanding.iter_mut().for_each(|o| *o = None);
         for _ in 0..2 {
             let seq = self.next_seq();

@@ -622,3 +622,125 @@ fn stop_flag_interrupts_and_disables() {
     assert_eq!(r.shutdown.node_stats.len(), 3);
     all_disabled(&emu);
 }
+
+/// Records every write: how many frames (delimiters after data) each held.
+struct Writes<T> {
+    inner: T,
+    frames_per_write: Arc<std::sync::Mutex<Vec<usize>>>,
+}
+
+impl<T: Transport> Transport for Writes<T> {
+    type Error = T::Error;
+    fn read(&mut self, buf: &mut [u8], timeout: Duration) -> Result<usize, T::Error> {
+        self.inner.read(buf, timeout)
+    }
+    fn write_all(&mut self, bytes: &[u8]) -> Result<(), T::Error> {
+        let frames = bytes.windows(2).filter(|w| w[0] != 0 && w[1] == 0).count();
+        self.frames_per_write.lock().unwrap().push(frames);
+        self.inner.write_all(bytes)
+    }
+}
+
+fn lockstep_run(shared_line: bool) -> (Host, Vec<usize>) {
+    let (host_port, node_port) = memory_link();
+    let emu = spawn(emulator(Clock::LockStep, |_| {}), node_port);
+    let writes = Arc::new(std::sync::Mutex::new(Vec::new()));
+    let port = Writes {
+        inner: host_port,
+        frames_per_write: Arc::clone(&writes),
+    };
+    let mut cfg = HostConfig::free_run(2.0);
+    cfg.shared_line = shared_line;
+    let stop = AtomicBool::new(false);
+    let host = run_host(port, cfg, &mut hierarchical(), &stop);
+    let (emu, _) = emu.finish();
+    assert_eq!(host.report.reason, StopReason::Completed);
+    assert_eq!(host.report.stats.lost, 0);
+    applied_were_sent(&emu, &host.records);
+    all_disabled(&emu);
+    let w = writes.lock().unwrap().clone();
+    (host, w)
+}
+
+/// On a shared return line the host polls: every write carries one request
+/// (never several replies in flight), and against a lock-step emulator the
+/// run is the very same as with every node's request in one write.
+#[test]
+fn shared_line_polls_one_node_at_a_time() {
+    let _one = serial();
+    let (all, w_all) = lockstep_run(false);
+    let (polled, w_polled) = lockstep_run(true);
+    assert_eq!(w_all.iter().max(), Some(&NODES), "one write per cycle");
+    assert_eq!(w_polled.iter().max(), Some(&1), "one request per write");
+    assert!(w_polled.len() >= NODES * polled.records.len());
+    assert_eq!(all.records.len(), polled.records.len());
+    for (a, p) in all.records.iter().zip(&polled.records) {
+        assert_eq!(
+            (a.q, a.tau, a.duty),
+            (p.q, p.tau, p.duty),
+            "cycle {}",
+            a.cycle
+        );
+    }
+    eprintln!(
+        "2 s lock-step, {} cycles: identical with and without polling; {} writes vs {}",
+        all.records.len(),
+        w_polled.len(),
+        w_all.len()
+    );
+}
+
+/// Homing by placement: an arm parked away from the rest posture (its
+/// encoders count from where they are) is refused without it; with it the
+/// counts read are taken as the rest posture, the offsets are reported and
+/// the run completes.
+#[test]
+fn homing_takes_the_counts_read_as_the_start_posture() {
+    let _one = serial();
+    let parked = anat_rest() + SVector::<f64, 5>::from([0.01, 0.2, -0.1, 0.0, 0.05]);
+    let run = |home: bool| {
+        let (host_port, node_port) = memory_link();
+        let cfg = EmulatorConfig::new(channel_layout(5, NODES).unwrap(), Clock::LockStep);
+        let emu = Emulator::new(&Model::anat(), sim_config(), parked, anat_drives(), cfg).unwrap();
+        let emu = spawn(emu, node_port);
+        let mut hc = HostConfig::free_run(0.5);
+        hc.home_at_start = home;
+        let stop = AtomicBool::new(false);
+        let host = run_host(host_port, hc, &mut hierarchical(), &stop);
+        let (emu, _) = emu.finish();
+        all_disabled(&emu);
+        host
+    };
+    let refused = run(false);
+    eprintln!("{}", refused.report.reason);
+    assert!(
+        matches!(&refused.report.reason, StopReason::Startup(s) if s.contains("joint 2 is at 0.5999") && s.contains("homed")),
+        "{:?}",
+        refused.report.reason
+    );
+    assert_eq!(refused.report.exit_code(), EXIT_STARTUP);
+    assert_eq!(refused.report.homing, None);
+
+    let homed = run(true);
+    assert_eq!(homed.report.reason, StopReason::Completed);
+    let h = homed.report.homing.expect("homing reported");
+    let d = anat_drives();
+    for j in 0..5 {
+        assert_eq!(i64::from(h.raw[j]), d[j].counts(parked[j]), "joint {j} raw");
+        assert_eq!(
+            h.offset[j],
+            d[j].counts(anat_rest()[j]) - d[j].counts(parked[j]),
+            "joint {j} offset"
+        );
+        // The first cycle measures the rest posture (to one count).
+        let q0 = homed.records[0].q[j];
+        assert!(
+            (q0 - anat_rest()[j]).abs() <= 1.0 / d[j].counts_per_unit(),
+            "{j}: {q0}"
+        );
+    }
+    assert!(
+        homed.report.metrics.ws_rms < 5e-3,
+        "tracks in the homed frame"
+    );
+}
