@@ -177,7 +177,7 @@ static struct {
     AnatPlant *plant;
     uint64_t plant_steps;
     /* bus: two nodes' drivers enabled at once (a collision on a real RS-485 line) */
-    uint64_t collisions, de_checked_to, de_gap_min;
+    uint64_t collisions, collisions_behind, de_checked_to, de_gap_min;
     double collision_us;
 } G;
 
@@ -552,8 +552,11 @@ static void de_hook(avr_irq_t *irq, uint32_t value, void *param)
 /* After a chunk (every node has run to `now`): a driver enabled while another node's was
  * still on is a collision on a real bus (this simulator forwards both frames whole, one
  * after the other). Each is counted once, by the driver that came on second; the gap
- * between one node's release and the next node's enable is kept too. */
-static void bus_check(uint64_t now)
+ * between one node's release and the next node's enable is kept too. `behind`: the
+ * simulator is more than 1 ms behind the wall clock (this machine stalled it), so the
+ * host's timeouts ran out meanwhile and its requests arrive in a burst: such collisions
+ * are counted apart. */
+static void bus_check(uint64_t now, int behind)
 {
     for (int a = 0; a < G.n_nodes; a++) {
         node_t *na = &G.node[a];
@@ -576,8 +579,15 @@ static void bus_check(uint64_t now)
                         uint64_t end = off_b == 0 ? now : off_b;
                         if (off_a && off_a < end)
                             end = off_a;
-                        G.collisions++;
+                        if (behind)
+                            G.collisions_behind++;
+                        else
+                            G.collisions++;
                         G.collision_us += (double)(end - on_a) * 1e6 / F_CPU;
+                        if (G.events)
+                            fprintf(G.events, "%.3f bus collision: node %d driver on while node "
+                                    "%d's%s\n", (double)on_a * 1e6 / F_CPU, na->addr, nb->addr,
+                                    behind ? " (simulator behind the wall clock)" : "");
                     } else if (on_a - off_b < G.de_gap_min) {
                         G.de_gap_min = on_a - off_b;
                     }
@@ -1018,7 +1028,7 @@ int main(int argc, char **argv)
                 }
             }
         }
-        bus_check(target);
+        bus_check(target, speed > 0 && now_s() - t0 - (double)target / F_CPU / speed > 1e-3);
         while (G.trace && G.next_trace <= target) {
             write_trace((double)G.next_trace / F_CPU);
             G.next_trace += G.trace_every;
@@ -1040,8 +1050,12 @@ int main(int argc, char **argv)
             } else {
                 if (-ahead > max_lag)
                     max_lag = -ahead;
-                if (-ahead > 1e-3)
+                if (-ahead > 1e-3) {
                     lag_chunks++;
+                    if (G.events)
+                        fprintf(G.events, "%.3f behind the wall clock by %.3f ms\n",
+                                (double)target * 1e6 / F_CPU, -ahead * 1e3);
+                }
             }
         }
     }
@@ -1121,9 +1135,10 @@ int main(int argc, char **argv)
         }
     if (G.n_nodes > 1)
         logf_("bus: %llu driver enable(s) while another node's driver was on (collisions on a "
-              "real RS-485 line; %.1f us in all); closest hand-over between two nodes' drivers "
-              "%.1f us\n",
-              (unsigned long long)G.collisions, G.collision_us,
+              "real RS-485 line), %llu more while the simulator was behind the wall clock by "
+              "> 1 ms (%.1f us in all); closest hand-over between two nodes' drivers %.1f us\n",
+              (unsigned long long)G.collisions, (unsigned long long)G.collisions_behind,
+              G.collision_us,
               G.de_gap_min == UINT64_MAX ? 0.0 : (double)G.de_gap_min * 1e6 / F_CPU);
     if (G.plant) {
         logf_("plant anat: %llu steps of %.0f us (%.3f s)\n", (unsigned long long)G.plant_steps,
