@@ -5,7 +5,8 @@
 #   make sim      the simulation harness build/anat_sim (links the ANAT plant of the Rust
 #                 crates, crates/anat-plant-ffi, which it builds with cargo --release)
 #   make check    everything above + the tests in the simulated chip (installs the
-#                 toolchain with apt-get when missing and we are root on Debian)
+#                 toolchain with apt-get when missing and we are root on Debian), then
+#                 `make hostloop`: `anat run` through the simulated firmware (cargo test)
 
 MCU      := atmega16
 F_CPU    := 16000000UL
@@ -40,7 +41,7 @@ PLANT_SYSLIBS := -lgcc_s -lutil -lrt -lpthread -lm -ldl
 FLASH_LIMIT := 14336
 RAM_LIMIT   := 768
 
-.PHONY: all firmware test sim check clean size toolchain FORCE
+.PHONY: all firmware test sim check clean size toolchain hostloop FORCE
 all: firmware
 
 firmware: $(BUILD)/anat_node.elf $(BUILD)/anat_node.hex size
@@ -99,7 +100,15 @@ check:
 	if [ $$rc -eq 2 ]; then echo "firmware: simulated-chip tests skipped (no AVR toolchain)"; exit 0; fi; \
 	$(MAKE) --no-print-directory firmware sim $(BUILD)/sim_tests || exit 1; \
 	$(BUILD)/sim_tests --sim $(BUILD)/anat_sim --elf $(BUILD)/anat_node.elf \
-	    --vectors $(VECTORS) --speed $(SIM_SPEED)
+	    --vectors $(VECTORS) --speed $(SIM_SPEED) || exit 1; \
+	$(MAKE) --no-print-directory hostloop
+
+# `anat run --port` against the firmware on the simulated bus (--plant anat), compared with
+# the same run against the Rust emulator: tests/firmware_loop.rs (~25 s; builds the anat
+# binary in release if needed).
+hostloop: $(BUILD)/anat_sim $(BUILD)/anat_node.elf
+	CARGO_TARGET_DIR=$(PLANT_TARGET) $(CARGO) test --release -q --manifest-path ../Cargo.toml \
+	    --test firmware_loop -- --ignored --test-threads=1 --show-output
 
 clean:
 	rm -rf $(BUILD)

@@ -1,0 +1,363 @@
+//! `anat run --port` through the real node firmware: `firmware/build/anat_sim
+//! --plant anat --joints 5` runs the ATmega16 ELF on three simulated chips on
+//! one RS-485 bus, around the plant `anat mcu-sim` uses (anat_hw::plant,
+//! linked in through crates/anat-plant-ffi). The default experiment
+//! (hierarchical law, one lap of the rectangle) runs against it and, with the
+//! same host options, against the Rust emulator; the two telemetry files are
+//! compared, and the simulator's own checks (the firmware's encoder counts
+//! against the plant, collisions on the bus) are read from its report.
+//!
+//! Needs the AVR toolchain and simavr: `make -C firmware check` builds the
+//! firmware and the simulator, then runs these tests with
+//! `cargo test --release --test firmware_loop -- --ignored`; a plain `cargo
+//! test` lists them as ignored. Both processes run with `--rt` (SCHED_FIFO
+//! when permitted), as in tests/hw_loop.rs.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc::channel;
+use std::sync::Mutex;
+use std::thread;
+use std::time::{Duration, Instant};
+
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+const BIN: &str = env!("CARGO_BIN_EXE_anat");
+
+/// The loop rate on the shared bus: each node's exchange (request, State
+/// reply, the pty's turnaround) takes ~0.65 ms on the simulated line, three
+/// of them fit 2.5 ms (README, "Known limits").
+const RATE: &str = "400";
+/// Stated in the README: workspace RMS and max error through the firmware.
+const WS_RMS_BOUND: f64 = 0.020;
+const WS_MAX_BOUND: f64 = 0.030;
+/// Through the firmware within this factor of the same run against the emulator.
+const RATIO_BOUND: f64 = 1.5;
+/// The firmware's lift count against the plant (1 count = 1 µm): the ×2
+/// decoding reads channel B up to ~17 µs after an A edge (README).
+const LIFT_COUNT_BOUND: i64 = 500;
+/// The revolute joints move slowly enough never to miscount.
+const REVOLUTE_COUNT_BOUND: i64 = 0;
+
+fn firmware_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("firmware")
+}
+
+fn need(path: &Path) -> &Path {
+    assert!(
+        path.exists(),
+        "{} is missing: build it with `make -C firmware firmware sim` \
+         (`make -C firmware check` runs these tests)",
+        path.display()
+    );
+    path
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("anat-fw-loop-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+/// A running simulator (or emulator) that printed `pty: PATH`.
+struct Nodes {
+    child: Child,
+    path: String,
+    stderr: PathBuf,
+}
+
+impl Drop for Nodes {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn spawn(mut cmd: Command, stderr: PathBuf) -> Nodes {
+    let mut child = cmd
+        .stdout(Stdio::piped())
+        .stderr(std::fs::File::create(&stderr).unwrap())
+        .spawn()
+        .expect("spawn the nodes");
+    let out = child.stdout.take().unwrap();
+    let (tx, rx) = channel();
+    thread::spawn(move || {
+        let mut lines = BufReader::new(out).lines();
+        if let Some(Ok(l)) = lines.next() {
+            let _ = tx.send(l);
+        }
+        for _ in lines {}
+    });
+    let first = rx
+        .recv_timeout(Duration::from_secs(10))
+        .expect("the nodes print their pty first");
+    let path = first
+        .strip_prefix("pty: ")
+        .unwrap_or_else(|| panic!("first line is `pty: PATH`, got {first:?}"))
+        .to_string();
+    Nodes {
+        child,
+        path,
+        stderr,
+    }
+}
+
+fn firmware_nodes(tag: &str) -> Nodes {
+    let dir = firmware_dir();
+    let sim = need(&dir.join("build/anat_sim")).to_path_buf();
+    let elf = need(&dir.join("build/anat_node.elf")).to_path_buf();
+    let mut cmd = Command::new(sim);
+    cmd.current_dir(&dir)
+        .args(["--plant", "anat", "--joints", "5", "--speed", "1", "--rt"])
+        .arg("--elf")
+        .arg(elf);
+    spawn(cmd, tmp(&format!("{tag}.sim.err")))
+}
+
+fn emulator_nodes(tag: &str) -> Nodes {
+    let mut cmd = Command::new(BIN);
+    cmd.args(["mcu-sim", "--rt"]);
+    spawn(cmd, tmp(&format!("{tag}.emu.err")))
+}
+
+/// SIGINT, wait, and the report on stderr.
+fn stop(mut nodes: Nodes) -> String {
+    let _ = Command::new("kill")
+        .args(["-INT", &nodes.child.id().to_string()])
+        .status();
+    let end = Instant::now() + Duration::from_secs(10);
+    while nodes.child.try_wait().unwrap().is_none() {
+        assert!(Instant::now() < end, "the nodes did not stop on SIGINT");
+        thread::sleep(Duration::from_millis(20));
+    }
+    std::fs::read_to_string(&nodes.stderr).unwrap()
+}
+
+/// `anat run` to the end: exit code, stderr, wall time.
+fn host(port: &str, extra: &[&str], csv: &Path) -> (i32, String, Duration) {
+    let t0 = Instant::now();
+    let out = Command::new(BIN)
+        .args(["run", "--rt", "--port", port, "--telemetry"])
+        .arg(csv)
+        .args(extra)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .output()
+        .expect("run anat run");
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    (out.status.code().unwrap_or(-1), err, t0.elapsed())
+}
+
+/// Workspace tracking from a telemetry CSV (tool position from the measured
+/// joints against the desired one), over every row.
+#[derive(Debug)]
+struct Tracking {
+    cycles: usize,
+    rms: f64,
+    max: f64,
+    lost: u64,
+    last_cycle: u64,
+}
+
+fn tracking(csv: &Path) -> Tracking {
+    let text = std::fs::read_to_string(csv).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| {
+        head.iter()
+            .position(|h| *h == name)
+            .unwrap_or_else(|| panic!("no column {name} in {head:?}"))
+    };
+    let x = [col("x_m"), col("y_m"), col("z_m")];
+    let xd = [col("x_d_m"), col("y_d_m"), col("z_d_m")];
+    let (lost, cycle) = (col("lost"), col("cycle"));
+    let mut t = Tracking {
+        cycles: 0,
+        rms: 0.0,
+        max: 0.0,
+        lost: 0,
+        last_cycle: 0,
+    };
+    for l in lines {
+        let v: Vec<&str> = l.split(',').collect();
+        let f = |i: usize| v[i].parse::<f64>().unwrap();
+        let e2: f64 = (0..3).map(|a| (f(x[a]) - f(xd[a])).powi(2)).sum();
+        t.rms += e2;
+        t.max = t.max.max(e2.sqrt());
+        t.lost += v[lost].parse::<u64>().unwrap();
+        t.last_cycle = v[cycle].parse().unwrap();
+        t.cycles += 1;
+    }
+    assert!(t.cycles > 0, "{} has no rows", csv.display());
+    t.rms = (t.rms / t.cycles as f64).sqrt();
+    t
+}
+
+/// The number after `key` on the first line of `s` that contains `line_key`.
+fn number(s: &str, line_key: &str, key: &str) -> Option<f64> {
+    let line = s.lines().find(|l| l.contains(line_key))?;
+    let at = line.find(key)? + key.len();
+    let num: String = line[at..]
+        .chars()
+        .take_while(|c| c.is_ascii_digit() || *c == '.' || *c == '-')
+        .collect();
+    num.parse().ok()
+}
+
+/// The headline check: one lap of the rectangle, hierarchical law, through
+/// the firmware on the shared bus, against the same run on the Rust emulator.
+#[test]
+#[ignore = "needs the AVR toolchain and simavr: run by `make -C firmware check`"]
+fn firmware_tracks_like_the_emulator() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let t_all = Instant::now();
+    let args = [
+        "--home-at-rest",
+        "--shared-bus",
+        "--rate",
+        RATE,
+        // A pty hands bytes over in a kernel worker at normal priority: on a
+        // loaded machine a reply can be milliseconds late (tests/hw_loop.rs).
+        "--max-lost",
+        "25",
+    ];
+
+    let fw = firmware_nodes("fw");
+    let fw_csv = tmp("fw.csv");
+    let (code, fw_err, fw_wall) = host(&fw.path, &args, &fw_csv);
+    let sim_report = stop(fw);
+    eprintln!("--- anat run through the firmware ({fw_wall:.2?}):\n{fw_err}");
+    eprintln!("--- anat_sim:\n{sim_report}");
+    assert_eq!(code, 0, "through the firmware: {fw_err}");
+    assert!(
+        fw_err.contains("homing (--home-at-rest): counts read at start-up"),
+        "{fw_err}"
+    );
+
+    let emu = emulator_nodes("emu");
+    let emu_csv = tmp("emu.csv");
+    let (code, emu_err, emu_wall) = host(&emu.path, &args, &emu_csv);
+    let _ = stop(emu);
+    eprintln!("--- anat run against the emulator ({emu_wall:.2?}):\n{emu_err}");
+    assert_eq!(code, 0, "against the emulator: {emu_err}");
+
+    let f = tracking(&fw_csv);
+    let e = tracking(&emu_csv);
+    let period = 1.0 / RATE.parse::<f64>().unwrap();
+    let expected = (8.0 / period) as u64 + 1;
+    eprintln!(
+        "workspace error, 1 lap at {RATE} Hz: firmware RMS {:.3} mm max {:.3} mm ({} cycles, \
+         {} lost), emulator RMS {:.3} mm max {:.3} mm ({} cycles, {} lost): ratio {:.3}; \
+         test wall time {:.1?}",
+        f.rms * 1e3,
+        f.max * 1e3,
+        f.cycles,
+        f.lost,
+        e.rms * 1e3,
+        e.max * 1e3,
+        e.cycles,
+        e.lost,
+        f.rms / e.rms,
+        t_all.elapsed()
+    );
+    for t in [&f, &e] {
+        assert_eq!(t.last_cycle + 1, expected, "ran to the end: {t:?}");
+        assert!(
+            t.cycles as u64 * 100 >= expected * 95,
+            "few missed deadlines: {t:?}"
+        );
+        assert!(
+            t.lost * 100 <= t.cycles as u64,
+            "under 1 % lost replies: {t:?}"
+        );
+    }
+    assert!(f.rms <= WS_RMS_BOUND, "firmware RMS {} m", f.rms);
+    assert!(f.max <= WS_MAX_BOUND, "firmware max {} m", f.max);
+    assert!(
+        f.rms <= RATIO_BOUND * e.rms,
+        "firmware {} m vs emulator {} m",
+        f.rms,
+        e.rms
+    );
+
+    // The simulator's checks: every encoder count against the plant, the bus.
+    for j in 0..5 {
+        let key = format!("joint {j} (node");
+        let diff = number(&sim_report, &key, "max |difference| ")
+            .unwrap_or_else(|| panic!("no encoder check for joint {j}")) as i64;
+        let bound = if j == 0 {
+            LIFT_COUNT_BOUND
+        } else {
+            REVOLUTE_COUNT_BOUND
+        };
+        assert!(
+            diff <= bound,
+            "joint {j}: the firmware's count is {diff} off the plant's"
+        );
+    }
+    // Polling keeps the replies apart: no collision while the simulator kept
+    // real time. When this machine stalls the simulator for a few ms (seen:
+    // up to 5 ms), the host's 2 ms exchange timeout runs out in the meantime
+    // and requests reach it in a burst; those are counted apart.
+    let collisions = number(&sim_report, "bus: ", "bus: ").expect("bus report");
+    let stalled = number(&sim_report, "bus: ", "line), ").expect("bus report");
+    assert_eq!(collisions, 0.0, "collisions on the bus while in real time");
+    assert!(
+        stalled <= (f.cycles / 100) as f64,
+        "{stalled} collisions during stalls of the simulator in {} cycles",
+        f.cycles
+    );
+}
+
+/// Without `--home-at-rest` the encoders' boot count 0 is not the rest
+/// posture: `anat run` refuses to start (exit 3) and says what to do.
+#[test]
+#[ignore = "needs the AVR toolchain and simavr: run by `make -C firmware check`"]
+fn firmware_unhomed_start_is_refused() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let fw = firmware_nodes("unhomed");
+    let (code, err, _) = host(&fw.path, &["--shared-bus"], &tmp("unhomed.csv"));
+    let report = stop(fw);
+    eprintln!("{err}");
+    assert_eq!(code, 3, "{err}");
+    assert!(err.contains("are the encoders homed?"), "{err}");
+    assert!(err.contains("hint: if the arm is parked"), "{err}");
+    assert!(err.contains("acknowledged by nodes [1, 2, 3]"), "{err}");
+    assert!(!err.contains("homing (--home-at-rest)"), "{err}");
+    assert!(report.contains("plant anat:"), "{report}");
+}
+
+/// Bad options of the simulator: a clear message and exit code 2, no pty.
+#[test]
+#[ignore = "needs the AVR toolchain and simavr: run by `make -C firmware check`"]
+fn simulator_rejects_bad_plant_options() {
+    let dir = firmware_dir();
+    let sim = need(&dir.join("build/anat_sim")).to_path_buf();
+    for (args, says) in [
+        (
+            &["--plant", "anat", "--joints", "3"][..],
+            "--plant anat is the 5-joint ANAT arm",
+        ),
+        (&["--plant", "arm"][..], "--plant arm: unknown plant"),
+        (
+            &["--plant", "anat", "--joints", "5", "--preset", "wild"][..],
+            "--preset wild: unknown preset",
+        ),
+        (
+            &["--plant", "anat", "--joints", "5", "--seed", "x1"][..],
+            "--seed x1 is not a number",
+        ),
+    ] {
+        let out = Command::new(&sim)
+            .current_dir(&dir)
+            .args(args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+        assert!(out.stdout.is_empty(), "{args:?}: no pty");
+    }
+}
