@@ -5,8 +5,9 @@
 //! Encoders are incremental and mounted on the motor shaft: a joint moves
 //! `counts_per_rev · N / 2π` counts per radian (revolute) or per metre
 //! (prismatic, where the "gear ratio" `N` of [`DcMotor`] is the motor angle
-//! per metre of travel, `2π / lead`). Count 0 is joint position 0: the host
-//! assumes homed encoders (homing is out of scope; see the README).
+//! per metre of travel, `2π / lead`). Count 0 is joint position 0, unless the
+//! host homes by placement (`hwloop::HostConfig::home_at_start`: the counts
+//! read at start-up are the start posture).
 //!
 //! [`anat_drives`] lists the *assumed* ANAT drives, chosen so that the encoder
 //! resolution equals the simulator's `realistic` preset (40 000 counts per
