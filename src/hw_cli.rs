@@ -434,6 +434,15 @@ pub fn run_hardware(args: RunArgs) -> ExitCode {
                  present encoder counts as that posture"
             );
         }
+        if matches!(report.reason, StopReason::LinkLost { .. })
+            && !args.shared_bus
+            && args.nodes > 1
+        {
+            eprintln!(
+                "hint: several nodes on one RS-485 line answer on a shared return line: \
+                 --shared-bus (and a --rate the bus can carry, e.g. 400) keeps their replies apart"
+            );
+        }
     }
     if let Some(h) = &report.homing {
         let joints: Vec<String> = (0..5)
