@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Side-by-side of our Rust dynamics benches and C++ Pinocchio.
 
-    python3 benches/peers/compare.py [--no-cargo] [--no-cpp] [--batches N] [--cpu C]
+    python3 benches/peers/compare.py [--no-cargo] [--no-cpp] [--batches N] [--cpu C] [--repeat K]
 
 (a) runs benches/peers/build/pinocchio_bench (building it with build.sh first if it
     is missing or older than its source; the model archives are rewritten from the
@@ -13,6 +13,10 @@
     are ours, ids `dynibo/...` naming an algorithm and a robot go into a dynibo column;
 (c) prints `algorithm robot anat_ns pinocchio_ns ratio [dynibo_ns]`
     (ratio = anat_ns / pinocchio_ns; < 1 means we are faster).
+
+--repeat K runs (a) and (b) alternately K times and keeps each row's smallest
+time on each side: on a shared VM a neighbour's burst can slow one whole run by
+50 %, and the minimum is the run it did not hit.
 
 If our bench target does not exist (yet) or fails, it says so and prints the
 Pinocchio side alone.  --no-cargo skips running cargo but still reads criterion
@@ -157,19 +161,33 @@ def main() -> int:
     ap.add_argument("--cpu", default="1", help="CPU to pin to with taskset (default 1)")
     ap.add_argument("--batches", type=int, default=1000, help="C++ timed batches per median")
     ap.add_argument("--rounds", type=int, default=3, help="C++ medians taken (smallest reported)")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="alternate both sides K times, keep each row's minimum (default 1)")
     ap.add_argument("--no-cargo", action="store_true", help="do not run cargo bench; read existing results")
     ap.add_argument("--no-cpp", action="store_true", help="do not run the C++ Pinocchio bench")
     ap.add_argument("robots", nargs="*", default=ROBOTS)
     args = ap.parse_args()
 
-    pin_ns = {} if args.no_cpp else run_cpp(args.cpu, args.batches, args.rounds, args.robots)
-    ran = False if args.no_cargo else run_cargo(args.cpu)
-    ours, dynibo = ({}, {})
-    if ran or args.no_cargo:
-        ours, dynibo = read_criterion(target_dir())
-        if not ours and not dynibo:
-            print("note: no criterion results for rnea/crba/aba/jacobian/coriolis found under "
-                  f"{os.path.join(target_dir(), 'criterion')}", file=sys.stderr)
+    def keep_min(acc: dict, new: dict) -> None:
+        for k, v in new.items():
+            acc[k] = min(v, acc.get(k, v))
+
+    pin_ns, ours, dynibo = {}, {}, {}
+    for rep in range(max(1, args.repeat)):
+        if args.repeat > 1:
+            print(f"== repeat {rep + 1} of {args.repeat}", file=sys.stderr)
+        if not args.no_cpp:
+            keep_min(pin_ns, run_cpp(args.cpu, args.batches, args.rounds, args.robots))
+        ran = False if args.no_cargo else run_cargo(args.cpu)
+        if ran or args.no_cargo:
+            o, d = read_criterion(target_dir())
+            keep_min(ours, o)
+            keep_min(dynibo, d)
+            if not o and not d:
+                print("note: no criterion results for rnea/crba/aba/jacobian/coriolis found under "
+                      f"{os.path.join(target_dir(), 'criterion')}", file=sys.stderr)
+        if args.no_cargo and args.no_cpp:
+            break
 
     robots = list(args.robots)
     for (_, r) in list(ours) + list(dynibo):
