@@ -27,7 +27,7 @@ impl OriginInertia {
     /// Body inertia `y` (body frame, about its com) in the base frame, for the
     /// body at pose `o`.
     #[inline(always)]
-    fn new(o: &Se3, y: &Inertia) -> Self {
+    fn new<const PRINCIPAL: bool>(o: &Se3, y: &Inertia) -> Self {
         let r = &o.rot;
         let (r00, r01, r02) = (r[(0, 0)], r[(0, 1)], r[(0, 2)]);
         let (r10, r11, r12) = (r[(1, 0)], r[(1, 1)], r[(1, 2)]);
@@ -47,9 +47,14 @@ impl OriginInertia {
                 ra0 * ixz + ra1 * iyz + ra2 * izz,
             )
         };
-        let (t00, t01, t02) = t(r00, r01, r02);
-        let (t10, t11, t12) = t(r10, r11, r12);
-        let (t20, t21, t22) = t(r20, r21, r22);
+        // Principal axes (off-diagonals exactly 0, as many URDFs give): T = R D,
+        // a third of the products.
+        let d = |ra0: f64, ra1: f64, ra2: f64| (ra0 * ixx, ra1 * iyy, ra2 * izz);
+        let ((t00, t01, t02), (t10, t11, t12), (t20, t21, t22)) = if PRINCIPAL {
+            (d(r00, r01, r02), d(r10, r11, r12), d(r20, r21, r22))
+        } else {
+            (t(r00, r01, r02), t(r10, r11, r12), t(r20, r21, r22))
+        };
         let m = y.mass;
         let (hx, hy, hz) = (m * cx, m * cy, m * cz);
         // Parallel axis: + m(|c|² 1 − c cᵀ), i.e. diagonal + m(c_b² + c_c²).
@@ -121,12 +126,25 @@ pub fn crba<'a, const N: usize>(
     q: &SVector<f64, N>,
 ) -> &'a SMatrix<f64, N, N> {
     forward_kinematics(model, data, q);
+    // One branch per call, not per body.
+    if model.principal_inertias {
+        composite::<N, true>(model, data);
+    } else {
+        composite::<N, false>(model, data);
+    }
+    &data.mass_matrix
+}
+
+/// The CRBA proper, from the poses in `data`. Out of line: inlining both
+/// instances into `crba` measured slower.
+#[inline(never)]
+fn composite<const N: usize, const PRINCIPAL: bool>(model: &Model<N>, data: &mut Data<N>) {
     // Both arrays are written whole by the forward loop before any read.
     let mut yc = [MaybeUninit::<OriginInertia>::uninit(); N];
     let mut s_w = [MaybeUninit::<[f64; 6]>::uninit(); N];
     for i in 0..N {
         let o = &data.o_m_i[i];
-        yc[i] = MaybeUninit::new(OriginInertia::new(o, &model.inertias[i]));
+        yc[i] = MaybeUninit::new(OriginInertia::new::<PRINCIPAL>(o, &model.inertias[i]));
         let a = world_axis(&model.joints[i], &o.rot);
         s_w[i] = MaybeUninit::new(if model.joints[i].is_revolute() {
             let l = o.trans.cross(&a);
@@ -162,5 +180,4 @@ pub fn crba<'a, const N: usize>(
             yc[p].add(&yi);
         }
     }
-    &data.mass_matrix
 }

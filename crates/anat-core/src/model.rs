@@ -82,6 +82,9 @@ pub struct Model<const N: usize> {
     pub(crate) joints: [JointKind; N],
     pub(crate) placements: [Se3; N],
     pub(crate) inertias: [Inertia; N],
+    /// Every body inertia given in principal axes (off-diagonals exactly 0):
+    /// CRBA rotates those with a third of the products. Scaling keeps it.
+    pub(crate) principal_inertias: bool,
     pub(crate) limits: [JointLimits; N],
     pub(crate) damping: SVector<f64, N>,
     pub(crate) friction: SVector<f64, N>,
@@ -161,6 +164,10 @@ impl<const N: usize> Model<N> {
             joints: core::array::from_fn(|i| bodies[i].joint),
             placements: core::array::from_fn(|i| bodies[i].placement),
             inertias: core::array::from_fn(|i| bodies[i].inertia),
+            principal_inertias: bodies.iter().all(|b| {
+                let i = &b.inertia.rot_inertia;
+                i[(0, 1)] == 0.0 && i[(0, 2)] == 0.0 && i[(1, 2)] == 0.0
+            }),
             limits: core::array::from_fn(|i| bodies[i].limits),
             damping: SVector::from_fn(|i, _| bodies[i].damping),
             friction: SVector::from_fn(|i, _| bodies[i].friction),
