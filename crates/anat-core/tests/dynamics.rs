@@ -114,6 +114,9 @@ fn identities_hold_on_random_chains_and_trees() {
     identities(&random_model::<6>(13, false), 14);
     identities(&random_model::<10>(15, false), 16);
     identities(&random_model::<1>(17, false), 18);
+    // CRBA's principal-axes path (every inertia diagonal in its body frame).
+    identities(&random_model_with::<7>(19, true, true), 20);
+    identities(&random_model_with::<8>(21, false, true), 22);
 }
 
 /// Free motion (τ = 0, no friction, gravity off) conserves kinetic energy, and

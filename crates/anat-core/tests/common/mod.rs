@@ -83,6 +83,12 @@ fn random_rotation(r: &mut SmallRng) -> Matrix3<f64> {
 /// A random kinematic tree (or chain when `chain`) with mixed joint kinds,
 /// including general axes, parents-first and depth-first.
 pub fn random_model<const N: usize>(seed: u64, chain: bool) -> Model<N> {
+    random_model_with(seed, chain, false)
+}
+
+/// [`random_model`], optionally with every inertia in principal axes (diagonal
+/// in the body frame), which CRBA handles on its own path.
+pub fn random_model_with<const N: usize>(seed: u64, chain: bool, principal: bool) -> Model<N> {
     let mut r = rng(seed);
     // Random parent array, then relabel depth-first.
     let parents_raw: Vec<usize> = (0..N)
@@ -139,10 +145,12 @@ pub fn random_model<const N: usize>(seed: u64, chain: bool) -> Model<N> {
                 r.random_range(0.05..0.3),
                 r.random_range(0.05..0.3),
             );
-            let ic = rot
-                * Matrix3::from_diagonal(&Vector3::new(d.y + d.z, d.x + d.z, d.x + d.y))
-                * rot.transpose()
-                * 0.1;
+            let principal_moments = Vector3::new(d.y + d.z, d.x + d.z, d.x + d.y) * 0.1;
+            let ic = if principal {
+                Matrix3::from_diagonal(&principal_moments)
+            } else {
+                rot * Matrix3::from_diagonal(&principal_moments) * rot.transpose()
+            };
             BodySpec {
                 name: name(&format!("j{i}")),
                 parent: if parents_raw[i] == BASE {
