@@ -927,12 +927,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 n.code.name(),
                 n.arg
             )),
-            Some(other) => Err(format!(
-                "node {} answered {} with {}",
-                node.get(),
-                t.name(),
-                other.msg_type().name()
-            )),
+            Some(other) => Err(unexpected(node, t, &other)),
             None => Err(self.no_answer(node, t)),
         }
     }
@@ -990,13 +985,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                         ));
                     }
                 }
-                Some(m) => {
-                    return Err(format!(
-                        "node {} answered Ping with {}",
-                        node.get(),
-                        m.msg_type().name()
-                    ))
-                }
+                Some(m) => return Err(unexpected(node, MsgType::Ping, &m)),
                 None => return Err(self.no_answer(node, MsgType::Ping)),
             }
         }
@@ -1011,13 +1000,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 Some(Message::State(s)) => {
                     self.absorb(k, &s, true);
                 }
-                Some(m) => {
-                    return Err(format!(
-                        "node {} answered GetState with {}",
-                        node.get(),
-                        m.msg_type().name()
-                    ))
-                }
+                Some(m) => return Err(unexpected(node, MsgType::GetState, &m)),
                 None => return Err(self.no_answer(node, MsgType::GetState)),
             }
         }
@@ -1618,6 +1601,16 @@ pub fn lock_memory() -> std::io::Result<()> {
         std::io::ErrorKind::Unsupported,
         "mlockall is only implemented on Linux",
     ))
+}
+
+/// "node N answered REQUEST with REPLY": a reply of the wrong type.
+fn unexpected(node: Address, request: MsgType, reply: &Message) -> String {
+    format!(
+        "node {} answered {} with {}",
+        node.get(),
+        request.name(),
+        reply.msg_type().name()
+    )
 }
 
 #[cfg(test)]
