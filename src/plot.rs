@@ -243,6 +243,22 @@ fn info_lines(r: &RunResult, context: &str) -> Vec<String> {
     v
 }
 
+/// The legend box every figure uses, at `pos`, in a `size`-point font.
+fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    pos: SeriesLabelPosition,
+    size: u32,
+) -> DrawResult<DB> {
+    chart
+        .configure_series_labels()
+        .position(pos)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.4))
+        .label_font(font(size))
+        .draw()?;
+    Ok(())
+}
+
 /// Paper Fig. 5: q and q_d per joint.
 struct JointTracking<'a> {
     r: &'a RunResult,
@@ -310,13 +326,7 @@ impl Figure for JointTracking<'_> {
                 .legend(|(x, y)| {
                     PathElement::new(vec![(x, y), (x + 24, y)], MEASURED.stroke_width(2))
                 });
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK.mix(0.4))
-                .label_font(font(15))
-                .draw()?;
+            draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 15)?;
         }
         if rows * cols > n {
             draw_info(&cells[n], &info_lines(r, self.context))?;
@@ -390,13 +400,7 @@ impl Figure for JointErrors<'_> {
                 .legend(|(x, y)| {
                     PathElement::new(vec![(x, y), (x + 24, y)], ERROR.stroke_width(2))
                 });
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK.mix(0.4))
-                .label_font(font(15))
-                .draw()?;
+            draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 15)?;
         }
         if rows * cols > n {
             draw_info(&cells[n], &info_lines(r, self.context))?;
@@ -500,13 +504,7 @@ impl<'a> Figure for Workspace<'a> {
             ),
             Text::new("z [mm]", (lo0, hi2 + 0.12 * half, hi1), axis_font.clone()),
         ])?;
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.4))
-            .label_font(font(15))
-            .draw()?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperLeft, 15)?;
 
         // Per axis, then the error norm.
         let rows = right.split_evenly((4, 1));
@@ -542,12 +540,7 @@ impl<'a> Figure for Workspace<'a> {
             ))?
             .label(format!("{name} measured"))
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], MEASURED.stroke_width(2)));
-            c.configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK.mix(0.4))
-                .label_font(font(14))
-                .draw()?;
+            draw_legend(&mut c, SeriesLabelPosition::UpperRight, 14)?;
         }
         let (f, eu) = fine_unit(r.metrics.ws_max * 1e3, "mm");
         let err = |k: usize| {
@@ -579,12 +572,7 @@ impl<'a> Figure for Workspace<'a> {
                 r.metrics.ws_max * 1e3 * f
             ))
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], ERROR.stroke_width(2)));
-        c.configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.4))
-            .label_font(font(14))
-            .draw()?;
+        draw_legend(&mut c, SeriesLabelPosition::UpperRight, 14)?;
         Ok(())
     }
 }
@@ -669,13 +657,7 @@ impl Figure for Comparison<'_> {
                     PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3))
                 });
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.4))
-            .label_font(font(16))
-            .draw()?;
+        draw_legend(&mut chart, SeriesLabelPosition::LowerRight, 16)?;
         Ok(())
     }
 }
@@ -737,13 +719,7 @@ impl Figure for Sweep<'_> {
                 });
             chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 2 + w, c.filled())))?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.4))
-            .label_font(font(16))
-            .draw()?;
+        draw_legend(&mut chart, SeriesLabelPosition::LowerRight, 16)?;
         Ok(())
     }
 }
