@@ -1,77 +1,78 @@
 //! Options of the experiment: the command-line flags, the same keys in a TOML
 //! file (`--config`), and their resolution into concrete [`Settings`]
-//! (flags override the file, the file overrides the defaults).
+//! (flags override the file, the file overrides the defaults). The options
+//! come in groups — model, trajectory, control, simulation, output — so that
+//! `anat run` takes exactly the groups that apply to the robot (model,
+//! trajectory, control), with the same names, units and defaults.
 
 use crate::error::{AppError, AppResult};
-use anat_core::SimConfig;
-use clap::{Args, ValueEnum};
+use anat_core::control::registry::{
+    DEFAULT_ROBUST_K_FACTOR, DEFAULT_ROBUST_PHI_PRISMATIC, DEFAULT_ROBUST_PHI_REVOLUTE, DEFAULT_WN,
+};
+use anat_core::plan::{DEFAULT_CONTROL_DT, DEFAULT_EDGE_TIME, DEFAULT_LAPS};
+use anat_core::{Law, SimConfig};
+use clap::builder::PossibleValue;
+use clap::{Args, CommandFactory, Parser, ValueEnum};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
 /// Default control laws of `simulate`: the paper's law, its robust variant (it
 /// rejects the lift's unmodelled Coulomb friction) and the three baselines.
-pub const DEFAULT_CONTROLLERS: [ControllerKind; 5] = [
-    ControllerKind::Hierarchical,
-    ControllerKind::HierarchicalRobust,
-    ControllerKind::PdGravity,
-    ControllerKind::ComputedTorque,
-    ControllerKind::SlotineLi,
-];
+pub const DEFAULT_CONTROLLERS: [Law; 5] = Law::ALL;
 
 /// Every control law, in table order.
-pub const ALL_CONTROLLERS: [ControllerKind; 5] = [
-    ControllerKind::Hierarchical,
-    ControllerKind::HierarchicalRobust,
-    ControllerKind::PdGravity,
-    ControllerKind::ComputedTorque,
-    ControllerKind::SlotineLi,
-];
+pub const ALL_CONTROLLERS: [Law; 5] = Law::ALL;
 
-/// Default laps of the trajectory.
-pub const DEFAULT_LAPS: u32 = 2;
-/// Default time per rectangle edge / line leg; a circle lap takes 4× this [s].
-pub const DEFAULT_EDGE_TIME: f64 = 2.0;
-/// Default natural frequency of the computed-torque baseline [rad/s].
-pub const DEFAULT_WN: f64 = 20.0;
-/// Default robust gain: this factor × the model's Coulomb friction per joint.
-pub const DEFAULT_ROBUST_K_FACTOR: f64 = 1.5;
-/// Default boundary layer of the robust term on revolute joints [rad/s].
-pub const DEFAULT_ROBUST_PHI_REVOLUTE: f64 = 0.05;
-/// Default boundary layer of the robust term on prismatic joints [m/s].
-pub const DEFAULT_ROBUST_PHI_PRISMATIC: f64 = 0.002;
 /// Default output directory.
 pub const DEFAULT_OUT: &str = "out";
 
-/// A control law.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, ValueEnum, Deserialize)]
-#[serde(rename_all = "snake_case")]
-#[value(rename_all = "snake_case")]
-pub enum ControllerKind {
-    /// The paper's hierarchical sliding-mode law, eq. (24), gains --kp/--kd.
-    Hierarchical,
-    /// Eq. (24) plus the reaching term k·sat(S/φ) (--robust-k, --robust-phi).
-    HierarchicalRobust,
-    /// PD + gravity compensation, gains --kp/--kd.
-    PdGravity,
-    /// Computed torque (feedback linearisation), critically damped at --wn.
-    ComputedTorque,
-    /// Slotine-Li passivity-based law (non-adaptive), Λ = Kp/Kd, K_D = Kd.
-    SlotineLi,
-    /// All of the above.
+/// A `--controller` value: one law of the core's registry, or `all`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LawArg {
+    /// One law.
+    One(Law),
+    /// Every law.
     All,
 }
 
-impl ControllerKind {
-    /// The name used in tables and file names (the core's `Controller::name`).
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Hierarchical => "hierarchical",
-            Self::HierarchicalRobust => "hierarchical_robust",
-            Self::PdGravity => "pd_gravity",
-            Self::ComputedTorque => "computed_torque",
-            Self::SlotineLi => "slotine_li",
-            Self::All => "all",
-        }
+/// Every `--controller` value, in help order.
+const LAW_ARGS: [LawArg; 6] = [
+    LawArg::One(Law::Hierarchical),
+    LawArg::One(Law::HierarchicalRobust),
+    LawArg::One(Law::PdGravity),
+    LawArg::One(Law::ComputedTorque),
+    LawArg::One(Law::SlotineLi),
+    LawArg::All,
+];
+
+impl ValueEnum for LawArg {
+    fn value_variants<'a>() -> &'a [Self] {
+        &LAW_ARGS
+    }
+    fn to_possible_value(&self) -> Option<PossibleValue> {
+        Some(match self {
+            LawArg::One(l) => PossibleValue::new(l.name()).help(l.summary()),
+            LawArg::All => PossibleValue::new("all").help("every law above"),
+        })
+    }
+}
+
+impl<'de> Deserialize<'de> for LawArg {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        LawArg::from_str(s.trim(), false).map_err(|_| {
+            let names: Vec<&str> = LAW_ARGS
+                .iter()
+                .map(|a| match a {
+                    LawArg::One(l) => l.name(),
+                    LawArg::All => "all",
+                })
+                .collect();
+            serde::de::Error::custom(format!(
+                "unknown controller `{s}`; expected one of {}",
+                names.join(", ")
+            ))
+        })
     }
 }
 
@@ -121,81 +122,158 @@ pub enum TrajectoryKind {
     Csv,
 }
 
-/// Options of one experiment, shared by `simulate` and `sweep`. Every field is
-/// optional so that the flags can override a `--config` file.
+/// `controller = "a,b"` or `controller = ["a", "b"]` in a config file.
+fn controllers_from_toml<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<Option<Vec<LawArg>>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum OneOrMany {
+        One(String),
+        Many(Vec<String>),
+    }
+    let names: Vec<String> = match OneOrMany::deserialize(d)? {
+        OneOrMany::One(s) => s.split(',').map(|x| x.trim().to_string()).collect(),
+        OneOrMany::Many(v) => v,
+    };
+    names
+        .into_iter()
+        .map(|n| LawArg::deserialize(serde::de::value::StringDeserializer::<D::Error>::new(n)))
+        .collect::<Result<Vec<_>, _>>()
+        .map(Some)
+}
+
+fn parse_laps(s: &str) -> Result<u32, String> {
+    let v: i64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("laps must be a whole number ≥ 1, got `{s}`"))?;
+    if v < 1 {
+        return Err(format!("laps must be ≥ 1, got {v}"));
+    }
+    u32::try_from(v).map_err(|_| format!("laps must be ≤ {}, got {v}", u32::MAX))
+}
+
+/// `self.x.or(other.x)` for every listed field.
+macro_rules! or_fields {
+    ($a:expr, $b:expr; $($f:ident),* $(,)?) => {
+        Self { $($f: $a.$f.or($b.$f)),* }
+    };
+}
+
+fn list(v: &[f64]) -> String {
+    v.iter()
+        .map(|x| x.to_string())
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+fn kp_help() -> String {
+    format!(
+        "Proportional gains Kp, one per joint, comma-separated [N/m for prismatic, N·m/rad for \
+         revolute joints]; for hierarchical, hierarchical_robust, pd_gravity and slotine_li \
+         [default: the paper's {} on the ANAT; required for other models]",
+        list(anat_core::Gains::paper().kp.as_slice())
+    )
+}
+
+fn kd_help() -> String {
+    format!(
+        "Derivative gains Kd, one per joint, comma-separated [N·s/m, N·m·s/rad] [default: the \
+         paper's {} on the ANAT]",
+        list(anat_core::Gains::paper().kd.as_slice())
+    )
+}
+
+fn wn_help() -> String {
+    format!(
+        "Natural frequency of the computed-torque baseline's critically damped error dynamics \
+         [rad/s] [default: {DEFAULT_WN}]"
+    )
+}
+
+fn robust_k_help() -> String {
+    let k = *anat_core::Model::anat().coulomb() * DEFAULT_ROBUST_K_FACTOR;
+    format!(
+        "Switching gains k of hierarchical_robust, one per joint [N, N·m] [default: \
+         {DEFAULT_ROBUST_K_FACTOR} × the model's Coulomb friction: {} on the ANAT]",
+        list(k.as_slice())
+    )
+}
+
+fn robust_phi_help() -> String {
+    format!(
+        "Boundary-layer widths φ of hierarchical_robust, one per joint [m/s, rad/s] [default: \
+         {DEFAULT_ROBUST_PHI_PRISMATIC} on prismatic, {DEFAULT_ROBUST_PHI_REVOLUTE} on revolute \
+         joints]"
+    )
+}
+
+fn control_dt_help() -> String {
+    format!(
+        "Control period [s]; in simulation a whole multiple of --plant-dt [default: \
+         {DEFAULT_CONTROL_DT}, {} Hz]",
+        1.0 / DEFAULT_CONTROL_DT
+    )
+}
+
+fn laps_help() -> String {
+    format!(
+        "Number of laps of the trajectory, ≥ 1 [default: {DEFAULT_LAPS} (`anat run`: 1), or \
+         enough to cover --duration; 1 for a waypoint path that does not end at its start]"
+    )
+}
+
+fn edge_time_help() -> String {
+    format!(
+        "Time per rectangle edge or line leg; a circle lap takes 4× this [s] [default: \
+         {DEFAULT_EDGE_TIME}]"
+    )
+}
+
+/// Gains, the robust term and the control period: what a control law needs.
 #[derive(Args, Deserialize, Debug, Clone, Default, PartialEq)]
-#[serde(deny_unknown_fields, rename_all = "kebab-case")]
-pub struct ExperimentArgs {
-    /// TOML file with any of these options as keys (long names, e.g.
-    /// `laps = 3`, `kp = [100, 35, 20, 25, 20]`, `controller = ["hierarchical"]`);
-    /// flags given on the command line override it. Relative paths inside it
-    /// are taken relative to the file's folder.
-    #[arg(long, value_name = "FILE")]
-    #[serde(skip)]
-    pub config: Option<PathBuf>,
-
-    /// Control laws to run, comma-separated, or `all`
-    /// [default: hierarchical,hierarchical_robust,pd_gravity,computed_torque,slotine_li; for `sweep`: all]
-    #[arg(
-        long,
-        short = 'c',
-        value_delimiter = ',',
-        value_name = "NAME[,NAME...]",
-        help_heading = "Control"
-    )]
-    #[serde(default, deserialize_with = "controllers_from_toml")]
-    pub controller: Option<Vec<ControllerKind>>,
-
-    /// Proportional gains Kp, one per joint, comma-separated [N/m for the
-    /// prismatic joint 1, N·m/rad for revolute joints]; for pd_gravity,
-    /// hierarchical and slotine_li [default: the paper's 100,35,20,25,20]
-    #[arg(
-        long,
-        value_delimiter = ',',
-        allow_hyphen_values = true,
-        value_name = "LIST",
-        help_heading = "Control"
-    )]
+#[serde(rename_all = "kebab-case")]
+pub struct ControlArgs {
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, value_name = "LIST",
+          help = kp_help(), help_heading = "Control")]
+    #[allow(missing_docs)]
     pub kp: Option<Vec<f64>>,
 
-    /// Derivative gains Kd, one per joint, comma-separated [N·s/m, N·m·s/rad]
-    /// [default: the paper's 100,1.85,2,4,4]
-    #[arg(
-        long,
-        value_delimiter = ',',
-        allow_hyphen_values = true,
-        value_name = "LIST",
-        help_heading = "Control"
-    )]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, value_name = "LIST",
+          help = kd_help(), help_heading = "Control")]
+    #[allow(missing_docs)]
     pub kd: Option<Vec<f64>>,
 
-    /// Natural frequency of the computed-torque baseline's critically damped
-    /// error dynamics [rad/s] [default: 20]
-    #[arg(long, value_name = "RAD_PER_S", help_heading = "Control")]
+    #[arg(long, value_name = "RAD_PER_S", help = wn_help(), help_heading = "Control")]
+    #[allow(missing_docs)]
     pub wn: Option<f64>,
 
-    /// Switching gains k of hierarchical_robust, one per joint [N, N·m]
-    /// [default: 1.5 × the model's Coulomb friction: 3,0.03,0.03,0.03,0.03 on the ANAT]
-    #[arg(
-        long,
-        value_delimiter = ',',
-        allow_hyphen_values = true,
-        value_name = "LIST",
-        help_heading = "Control"
-    )]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, value_name = "LIST",
+          help = robust_k_help(), help_heading = "Control")]
+    #[allow(missing_docs)]
     pub robust_k: Option<Vec<f64>>,
 
-    /// Boundary-layer widths φ of hierarchical_robust, one per joint [m/s, rad/s]
-    /// [default: 0.002 on prismatic, 0.05 on revolute joints]
-    #[arg(
-        long,
-        value_delimiter = ',',
-        allow_hyphen_values = true,
-        value_name = "LIST",
-        help_heading = "Control"
-    )]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, value_name = "LIST",
+          help = robust_phi_help(), help_heading = "Control")]
+    #[allow(missing_docs)]
     pub robust_phi: Option<Vec<f64>>,
 
+    #[arg(long, value_name = "SECONDS", help = control_dt_help(), help_heading = "Control")]
+    #[allow(missing_docs)]
+    pub control_dt: Option<f64>,
+}
+
+impl ControlArgs {
+    fn or(self, other: Self) -> Self {
+        or_fields!(self, other; kp, kd, wn, robust_k, robust_phi, control_dt)
+    }
+}
+
+/// The workspace trajectory and how long to run it.
+#[derive(Args, Deserialize, Debug, Clone, Default, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub struct TrajectoryArgs {
     /// Workspace trajectory of the tool point [default: rectangle]
     #[arg(long, short = 't', value_name = "SHAPE", help_heading = "Trajectory")]
     pub trajectory: Option<TrajectoryKind>,
@@ -207,12 +285,12 @@ pub struct ExperimentArgs {
     #[arg(long, value_name = "FILE", help_heading = "Trajectory")]
     pub csv: Option<PathBuf>,
 
-    /// Number of laps of the trajectory, ≥ 1 [default: 2, or enough to cover
-    /// --duration; 1 for a waypoint path that does not end at its start]
-    #[arg(long, short = 'l', value_name = "N", value_parser = parse_laps, allow_negative_numbers = true, help_heading = "Trajectory")]
+    #[arg(long, short = 'l', value_name = "N", value_parser = parse_laps,
+          allow_negative_numbers = true, help = laps_help(), help_heading = "Trajectory")]
+    #[allow(missing_docs)]
     pub laps: Option<u32>,
 
-    /// Simulated time [s]; the tool holds the last point if it exceeds the
+    /// Time to run [s]; the tool holds the last point if it exceeds the
     /// trajectory [default: the trajectory's duration, 16 s for the default]
     #[arg(
         long,
@@ -223,43 +301,22 @@ pub struct ExperimentArgs {
     )]
     pub duration: Option<f64>,
 
-    /// Time per rectangle edge or line leg; a circle lap takes 4× this [s]
-    /// [default: 2]
-    #[arg(
-        long,
-        value_name = "SECONDS",
-        allow_negative_numbers = true,
-        help_heading = "Trajectory"
-    )]
+    #[arg(long, value_name = "SECONDS", allow_negative_numbers = true,
+          help = edge_time_help(), help_heading = "Trajectory")]
+    #[allow(missing_docs)]
     pub edge_time: Option<f64>,
+}
 
-    /// Simulator preset [default: realistic]
-    #[arg(long, short = 'p', value_name = "NAME", help_heading = "Simulation")]
-    pub preset: Option<Preset>,
+impl TrajectoryArgs {
+    fn or(self, other: Self) -> Self {
+        or_fields!(self, other; trajectory, csv, laps, duration, edge_time)
+    }
+}
 
-    /// Model mismatch [%]: the simulated plant's masses and inertias are
-    /// (1 + mismatch/100) × the controllers' model; > −100 [default: 0]
-    #[arg(
-        long,
-        short = 'm',
-        value_name = "PERCENT",
-        allow_negative_numbers = true,
-        help_heading = "Simulation"
-    )]
-    pub mismatch: Option<f64>,
-
-    /// Seed of the simulator's torque noise [default: 1]
-    #[arg(long, value_name = "N", help_heading = "Simulation")]
-    pub seed: Option<u64>,
-
-    /// Control period [s]; a whole multiple of --plant-dt [default: 0.001, 1 kHz]
-    #[arg(long, value_name = "SECONDS", help_heading = "Simulation")]
-    pub control_dt: Option<f64>,
-
-    /// Plant integration step (RK4) [s] [default: 0.0001, 10 kHz]
-    #[arg(long, value_name = "SECONDS", help_heading = "Simulation")]
-    pub plant_dt: Option<f64>,
-
+/// The robot model: the embedded ANAT or a URDF, and the rest posture.
+#[derive(Args, Deserialize, Debug, Clone, Default, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub struct ModelArgs {
     /// Locked position of the ANAT's tool pitch, joint 6 [rad] [default: 0,
     /// tool pointing down]
     #[arg(
@@ -280,7 +337,7 @@ pub struct ExperimentArgs {
     pub q7: Option<f64>,
 
     /// Use this URDF instead of the embedded ANAT (1–12 active joints after
-    /// locking; --kp and --kd are then required)
+    /// locking; --kp and --kd are then required unless it is the ANAT)
     #[arg(long, value_name = "FILE", help_heading = "Robot")]
     pub urdf: Option<PathBuf>,
 
@@ -310,7 +367,53 @@ pub struct ExperimentArgs {
         help_heading = "Robot"
     )]
     pub q_rest: Option<Vec<f64>>,
+}
 
+impl ModelArgs {
+    fn or(self, other: Self) -> Self {
+        or_fields!(self, other; q6, q7, urdf, tip, lock, q_rest)
+    }
+}
+
+/// The simulated plant: preset, mismatch, noise seed, integration step.
+#[derive(Args, Deserialize, Debug, Clone, Default, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub struct SimArgs {
+    /// Simulator preset [default: realistic]
+    #[arg(long, short = 'p', value_name = "NAME", help_heading = "Simulation")]
+    pub preset: Option<Preset>,
+
+    /// Model mismatch [fraction]: the simulated plant's masses and inertias
+    /// are (1 + mismatch) × the controllers' model, e.g. 0.1 for 10 % heavier;
+    /// > −1 [default: 0]
+    #[arg(
+        long,
+        short = 'm',
+        value_name = "FRACTION",
+        allow_negative_numbers = true,
+        help_heading = "Simulation"
+    )]
+    pub mismatch: Option<f64>,
+
+    /// Seed of the simulator's torque noise [default: 1]
+    #[arg(long, value_name = "N", help_heading = "Simulation")]
+    pub seed: Option<u64>,
+
+    /// Plant integration step (RK4) [s] [default: 0.0001, 10 kHz]
+    #[arg(long, value_name = "SECONDS", help_heading = "Simulation")]
+    pub plant_dt: Option<f64>,
+}
+
+impl SimArgs {
+    fn or(self, other: Self) -> Self {
+        or_fields!(self, other; preset, mismatch, seed, plant_dt)
+    }
+}
+
+/// Where results go.
+#[derive(Args, Deserialize, Debug, Clone, Default, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub struct OutputArgs {
     /// Output folder for CSV files and plots (created if missing) [default: out]
     #[arg(long, short = 'o', value_name = "DIR", help_heading = "Output")]
     pub out: Option<PathBuf>,
@@ -321,51 +424,90 @@ pub struct ExperimentArgs {
     pub no_plot: bool,
 }
 
-/// `controller = "a,b"` or `controller = ["a", "b"]` in a config file.
-fn controllers_from_toml<'de, D: serde::Deserializer<'de>>(
-    d: D,
-) -> Result<Option<Vec<ControllerKind>>, D::Error> {
-    #[derive(Deserialize)]
-    #[serde(untagged)]
-    enum OneOrMany {
-        One(String),
-        Many(Vec<String>),
+impl OutputArgs {
+    fn or(self, other: Self) -> Self {
+        Self {
+            out: self.out.or(other.out),
+            no_plot: self.no_plot || other.no_plot,
+        }
     }
-    let names: Vec<String> = match OneOrMany::deserialize(d)? {
-        OneOrMany::One(s) => s.split(',').map(|x| x.trim().to_string()).collect(),
-        OneOrMany::Many(v) => v,
-    };
-    names
-        .iter()
-        .map(|n| {
-            ControllerKind::from_str(n, false).map_err(|_| {
-                let valid: Vec<String> = ControllerKind::value_variants()
-                    .iter()
-                    .filter_map(|v| v.to_possible_value().map(|p| p.get_name().to_string()))
-                    .collect();
-                serde::de::Error::custom(format!(
-                    "unknown controller `{n}`; expected one of {}",
-                    valid.join(", ")
-                ))
-            })
-        })
-        .collect::<Result<Vec<_>, _>>()
-        .map(Some)
 }
 
-fn parse_laps(s: &str) -> Result<u32, String> {
-    let v: i64 = s
-        .trim()
-        .parse()
-        .map_err(|_| format!("laps must be a whole number ≥ 1, got `{s}`"))?;
-    if v < 1 {
-        return Err(format!("laps must be ≥ 1, got {v}"));
-    }
-    u32::try_from(v).map_err(|_| format!("laps must be ≤ {}, got {v}", u32::MAX))
+/// Options of one experiment, shared by `simulate` and `sweep` (and, but for
+/// the simulation and output groups, `anat run`). Every field is optional so
+/// that the flags can override a `--config` file.
+#[derive(Args, Deserialize, Debug, Clone, Default, PartialEq)]
+#[serde(rename_all = "kebab-case")]
+pub struct ExperimentArgs {
+    /// TOML file with any of these options as keys (long names, e.g.
+    /// `laps = 3`, `kp = [100, 35, 20, 25, 20]`, `controller = ["hierarchical"]`);
+    /// flags given on the command line override it. Relative paths inside it
+    /// are taken relative to the file's folder.
+    #[arg(long, value_name = "FILE")]
+    #[serde(skip)]
+    pub config: Option<PathBuf>,
+
+    /// Control laws to run, comma-separated, or `all`
+    /// [default: every law; `anat run`: hierarchical]
+    #[arg(
+        long,
+        short = 'c',
+        value_delimiter = ',',
+        value_name = "NAME[,NAME...]",
+        help_heading = "Control"
+    )]
+    #[serde(default, deserialize_with = "controllers_from_toml")]
+    pub controller: Option<Vec<LawArg>>,
+
+    #[command(flatten)]
+    #[serde(flatten)]
+    #[allow(missing_docs)]
+    pub control: ControlArgs,
+
+    #[command(flatten)]
+    #[serde(flatten)]
+    #[allow(missing_docs)]
+    pub traj: TrajectoryArgs,
+
+    #[command(flatten)]
+    #[serde(flatten)]
+    #[allow(missing_docs)]
+    pub robot: ModelArgs,
+
+    #[command(flatten)]
+    #[serde(flatten)]
+    #[allow(missing_docs)]
+    pub sim: SimArgs,
+
+    #[command(flatten)]
+    #[serde(flatten)]
+    #[allow(missing_docs)]
+    pub output: OutputArgs,
 }
 
-/// Read a TOML config file. Keys that are not experiment options (`levels` of
-/// the sweep) are returned separately.
+/// The experiment's options as a command, to read their names.
+#[derive(Parser)]
+struct AllOptions {
+    #[command(flatten)]
+    exp: ExperimentArgs,
+}
+
+/// Config-file keys: the long names of every experiment option (the TOML
+/// keys are the flags' names), so a new option is a new key automatically.
+pub fn config_keys() -> Vec<String> {
+    AllOptions::command()
+        .get_arguments()
+        .filter_map(|a| a.get_long().map(str::to_string))
+        .filter(|k| k != "config" && k != "help")
+        .collect()
+}
+
+/// Config-file keys that are not experiment options but belong to a command.
+const COMMAND_KEYS: [&str; 1] = ["levels"];
+
+/// Read a TOML config file. Keys of a command rather than the experiment
+/// (`levels` of the sweep) are returned separately; any other unknown key is
+/// an error naming it.
 pub fn read_config(path: &Path) -> AppResult<(ExperimentArgs, toml::Table)> {
     let text = std::fs::read_to_string(path).map_err(|e| {
         AppError::input(format!("cannot read config file `{}`: {e}", path.display()))
@@ -374,18 +516,31 @@ pub fn read_config(path: &Path) -> AppResult<(ExperimentArgs, toml::Table)> {
         .parse()
         .map_err(|e| AppError::input(format!("config file `{}`: {e}", path.display())))?;
     let mut extra = toml::Table::new();
-    for key in ["levels"] {
+    for key in COMMAND_KEYS {
         if let Some(v) = table.remove(key) {
             extra.insert(key.to_string(), v);
         }
+    }
+    let known = config_keys();
+    if let Some(k) = table.keys().find(|k| !known.contains(k)) {
+        return Err(AppError::input(format!(
+            "config file `{}`: unknown key `{k}`; known keys: {}, {}",
+            path.display(),
+            known.join(", "),
+            COMMAND_KEYS.join(", ")
+        )));
     }
     let mut args: ExperimentArgs = toml::Value::Table(table)
         .try_into()
         .map_err(|e| AppError::input(format!("config file `{}`: {e}", path.display())))?;
     let base = path.parent().unwrap_or(Path::new("."));
-    for p in [&mut args.csv, &mut args.urdf, &mut args.out]
-        .into_iter()
-        .flatten()
+    for p in [
+        &mut args.traj.csv,
+        &mut args.robot.urdf,
+        &mut args.output.out,
+    ]
+    .into_iter()
+    .flatten()
     {
         if p.is_relative() {
             *p = base.join(&*p);
@@ -400,38 +555,17 @@ impl ExperimentArgs {
         ExperimentArgs {
             config: self.config.or(other.config),
             controller: self.controller.or(other.controller),
-            kp: self.kp.or(other.kp),
-            kd: self.kd.or(other.kd),
-            wn: self.wn.or(other.wn),
-            robust_k: self.robust_k.or(other.robust_k),
-            robust_phi: self.robust_phi.or(other.robust_phi),
-            trajectory: self.trajectory.or(other.trajectory),
-            csv: self.csv.or(other.csv),
-            laps: self.laps.or(other.laps),
-            duration: self.duration.or(other.duration),
-            edge_time: self.edge_time.or(other.edge_time),
-            preset: self.preset.or(other.preset),
-            mismatch: self.mismatch.or(other.mismatch),
-            seed: self.seed.or(other.seed),
-            control_dt: self.control_dt.or(other.control_dt),
-            plant_dt: self.plant_dt.or(other.plant_dt),
-            q6: self.q6.or(other.q6),
-            q7: self.q7.or(other.q7),
-            urdf: self.urdf.or(other.urdf),
-            tip: self.tip.or(other.tip),
-            lock: self.lock.or(other.lock),
-            q_rest: self.q_rest.or(other.q_rest),
-            out: self.out.or(other.out),
-            no_plot: self.no_plot || other.no_plot,
+            control: self.control.or(other.control),
+            traj: self.traj.or(other.traj),
+            robot: self.robot.or(other.robot),
+            sim: self.sim.or(other.sim),
+            output: self.output.or(other.output),
         }
     }
 
     /// Merge with the `--config` file (if any) and resolve into [`Settings`].
     /// Returns the extra (non-experiment) keys of the file too.
-    pub fn resolve(
-        self,
-        default_controllers: &[ControllerKind],
-    ) -> AppResult<(Settings, toml::Table)> {
+    pub fn resolve(self, default_controllers: &[Law]) -> AppResult<(Settings, toml::Table)> {
         let (args, extra) = match &self.config {
             Some(path) => {
                 let (file, extra) = read_config(path)?;
@@ -442,16 +576,18 @@ impl ExperimentArgs {
         Ok((args.into_settings(default_controllers)?, extra))
     }
 
-    fn into_settings(self, default_controllers: &[ControllerKind]) -> AppResult<Settings> {
-        let mut controllers: Vec<ControllerKind> = Vec::new();
-        for c in self
-            .controller
-            .unwrap_or_else(|| default_controllers.to_vec())
-        {
-            let add: &[ControllerKind] = if c == ControllerKind::All {
-                &ALL_CONTROLLERS
-            } else {
-                std::slice::from_ref(&c)
+    fn into_settings(self, default_controllers: &[Law]) -> AppResult<Settings> {
+        let mut controllers: Vec<Law> = Vec::new();
+        let given: Vec<LawArg> = self.controller.unwrap_or_else(|| {
+            default_controllers
+                .iter()
+                .map(|&l| LawArg::One(l))
+                .collect()
+        });
+        for c in given {
+            let add: &[Law] = match &c {
+                LawArg::All => &ALL_CONTROLLERS,
+                LawArg::One(l) => std::slice::from_ref(l),
             };
             for a in add {
                 if !controllers.contains(a) {
@@ -462,8 +598,67 @@ impl ExperimentArgs {
         if controllers.is_empty() {
             return Err(AppError::input("no controller given"));
         }
+        let robot = self.robot.resolve()?;
+        let q_rest = self.robot.q_rest.clone();
+        let traj = self.traj.resolve()?;
+        let control = self.control.resolve()?;
 
-        let robot = match self.urdf {
+        let preset = self.sim.preset.unwrap_or(Preset::Realistic);
+        let mut sim = preset.config();
+        let mismatch = self.sim.mismatch.unwrap_or(0.0);
+        if !(mismatch.is_finite() && mismatch > -1.0) {
+            return Err(AppError::input(format!(
+                "--mismatch must be a fraction > −1 (0.1 = plant 10 % heavier), got {mismatch}"
+            )));
+        }
+        sim.mismatch = mismatch;
+        if let Some(s) = self.sim.seed {
+            sim.seed = s;
+        }
+        sim.control_dt = control.control_dt;
+        if let Some(dt) = self.sim.plant_dt {
+            sim.plant_dt = positive("--plant-dt", dt)?;
+        }
+        let ratio = sim.control_dt / sim.plant_dt;
+        if ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-9 * ratio {
+            return Err(AppError::input(format!(
+                "--control-dt ({} s) must be a whole multiple of --plant-dt ({} s)",
+                sim.control_dt, sim.plant_dt
+            )));
+        }
+        Ok(Settings {
+            robot,
+            controllers,
+            trajectory: traj.trajectory,
+            laps: traj.laps,
+            duration: traj.duration,
+            edge_time: traj.edge_time,
+            preset,
+            sim,
+            kp: control.kp,
+            kd: control.kd,
+            wn: control.wn,
+            robust_k: control.robust_k,
+            robust_phi: control.robust_phi,
+            q_rest,
+            out: self
+                .output
+                .out
+                .unwrap_or_else(|| PathBuf::from(DEFAULT_OUT)),
+            plot: !self.output.no_plot,
+        })
+    }
+}
+
+impl ModelArgs {
+    /// The robot these options name (the rest posture stays in `q_rest`).
+    pub fn resolve(&self) -> AppResult<RobotSpec> {
+        if let Some(v) = &self.q_rest {
+            for x in v {
+                finite("--q-rest", *x)?;
+            }
+        }
+        Ok(match &self.urdf {
             Some(path) => {
                 if self.q6.is_some() || self.q7.is_some() {
                     return Err(AppError::input(
@@ -471,7 +666,7 @@ impl ExperimentArgs {
                     ));
                 }
                 let mut locks = Vec::new();
-                for l in self.lock.unwrap_or_default() {
+                for l in self.lock.clone().unwrap_or_default() {
                     let (j, v) = l.split_once('=').ok_or_else(|| {
                         AppError::input(format!("--lock `{l}`: expected JOINT=VALUE"))
                     })?;
@@ -481,8 +676,8 @@ impl ExperimentArgs {
                     locks.push((j.trim().to_string(), finite("--lock value", v)?));
                 }
                 RobotSpec::Urdf {
-                    path,
-                    tip: self.tip,
+                    path: path.clone(),
+                    tip: self.tip.clone(),
                     locks,
                 }
             }
@@ -495,8 +690,26 @@ impl ExperimentArgs {
                     q7: finite("--q7", self.q7.unwrap_or(0.0))?,
                 }
             }
-        };
+        })
+    }
+}
 
+/// The trajectory options, checked.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrajSettings {
+    /// The shape.
+    pub trajectory: TrajSpec,
+    /// Laps if given.
+    pub laps: Option<u32>,
+    /// Time to run if given [s].
+    pub duration: Option<f64>,
+    /// Edge / leg time [s].
+    pub edge_time: f64,
+}
+
+impl TrajectoryArgs {
+    /// Check the options and read the waypoint file.
+    pub fn resolve(self) -> AppResult<TrajSettings> {
         let kind = match (self.trajectory, &self.csv) {
             (None, Some(_)) => TrajectoryKind::Csv,
             (Some(TrajectoryKind::Csv), None) => {
@@ -529,83 +742,71 @@ impl ExperimentArgs {
                 TrajSpec::Csv { path, text }
             }
         };
-
         let edge_time = self.edge_time.unwrap_or(DEFAULT_EDGE_TIME);
         if !(edge_time.is_finite() && edge_time > 0.0) {
             return Err(AppError::input(format!(
-                "--edge-time must be > 0 s, got {edge_time}"
+                "--edge-time must be > 0 s, got {edge_time} s"
             )));
         }
         if let Some(d) = self.duration {
             if !(d.is_finite() && d > 0.0) {
                 return Err(AppError::input(format!(
-                    "--duration must be > 0 s, got {d}"
+                    "--duration must be > 0 s, got {d} s"
                 )));
             }
         }
-        if let Some(l) = self.laps {
-            if l == 0 {
-                return Err(AppError::input("laps must be ≥ 1, got 0"));
-            }
+        if self.laps == Some(0) {
+            return Err(AppError::input("laps must be ≥ 1, got 0"));
         }
+        Ok(TrajSettings {
+            trajectory,
+            laps: self.laps,
+            duration: self.duration,
+            edge_time,
+        })
+    }
+}
 
-        let preset = self.preset.unwrap_or(Preset::Realistic);
-        let mut sim = preset.config();
-        let mismatch = self.mismatch.unwrap_or(0.0);
-        if !(mismatch.is_finite() && mismatch > -100.0) {
-            return Err(AppError::input(format!(
-                "--mismatch must be > −100 %, got {mismatch} %"
-            )));
-        }
-        sim.mismatch = mismatch / 100.0;
-        if let Some(s) = self.seed {
-            sim.seed = s;
-        }
-        if let Some(dt) = self.control_dt {
-            sim.control_dt = positive("--control-dt", dt)?;
-        }
-        if let Some(dt) = self.plant_dt {
-            sim.plant_dt = positive("--plant-dt", dt)?;
-        }
-        let ratio = sim.control_dt / sim.plant_dt;
-        if ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-9 * ratio {
-            return Err(AppError::input(format!(
-                "--control-dt ({} s) must be a whole multiple of --plant-dt ({} s)",
-                sim.control_dt, sim.plant_dt
-            )));
-        }
+/// The control options, checked (lengths are checked against the model later).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControlSettings {
+    /// Kp if given.
+    pub kp: Option<Vec<f64>>,
+    /// Kd if given.
+    pub kd: Option<Vec<f64>>,
+    /// Computed-torque natural frequency [rad/s].
+    pub wn: f64,
+    /// Robust gains if given.
+    pub robust_k: Option<Vec<f64>>,
+    /// Robust boundary layers if given.
+    pub robust_phi: Option<Vec<f64>>,
+    /// Control period [s].
+    pub control_dt: f64,
+}
 
-        let wn = positive("--wn", self.wn.unwrap_or(DEFAULT_WN))?;
+impl ControlArgs {
+    /// Check the options.
+    pub fn resolve(self) -> AppResult<ControlSettings> {
         for (what, v) in [
             ("--kp", &self.kp),
             ("--kd", &self.kd),
             ("--robust-k", &self.robust_k),
             ("--robust-phi", &self.robust_phi),
-            ("--q-rest", &self.q_rest),
         ] {
-            if let Some(v) = v {
-                for x in v {
-                    finite(what, *x)?;
-                }
+            for x in v.iter().flatten() {
+                finite(what, *x)?;
             }
         }
-        Ok(Settings {
-            robot,
-            controllers,
-            trajectory,
-            laps: self.laps,
-            duration: self.duration,
-            edge_time,
-            preset,
-            sim,
+        Ok(ControlSettings {
+            wn: positive("--wn", self.wn.unwrap_or(DEFAULT_WN))?,
+            control_dt: positive(
+                "--control-dt",
+                self.control_dt.unwrap_or(DEFAULT_CONTROL_DT),
+            )?,
             kp: self.kp,
             kd: self.kd,
-            wn,
             robust_k: self.robust_k,
             robust_phi: self.robust_phi,
-            q_rest: self.q_rest,
-            out: self.out.unwrap_or_else(|| PathBuf::from(DEFAULT_OUT)),
-            plot: !self.no_plot,
         })
     }
 }
@@ -697,7 +898,7 @@ pub struct Settings {
     /// The robot.
     pub robot: RobotSpec,
     /// Control laws, in run order, without duplicates.
-    pub controllers: Vec<ControllerKind>,
+    pub controllers: Vec<Law>,
     /// The trajectory.
     pub trajectory: TrajSpec,
     /// Laps if given.
@@ -745,18 +946,62 @@ mod tests {
     }
 
     #[test]
+    fn every_law_is_a_controller_value() {
+        for l in Law::ALL {
+            assert!(
+                LAW_ARGS.contains(&LawArg::One(l)),
+                "{l} missing from LAW_ARGS"
+            );
+            assert_eq!(LawArg::from_str(l.name(), false), Ok(LawArg::One(l)));
+        }
+        assert_eq!(LawArg::from_str("all", false), Ok(LawArg::All));
+    }
+
+    #[test]
+    fn help_states_the_registry_defaults() {
+        // The numbers in --help come from the constants, not from a copy.
+        assert!(robust_k_help().contains("1.5 ×"), "{}", robust_k_help());
+        assert!(robust_k_help().contains("3,0.03,0.03,0.03,0.03"));
+        assert!(robust_phi_help().contains("0.002 on prismatic, 0.05 on revolute"));
+        assert!(wn_help().contains("[default: 20]"));
+        assert!(kp_help().contains("100,35,20,25,20"));
+        assert!(kd_help().contains("100,1.85,2,4,4"));
+        assert!(control_dt_help().contains("0.001, 1000 Hz"));
+    }
+
+    #[test]
+    fn config_keys_are_the_long_flags() {
+        let keys = config_keys();
+        for k in [
+            "kp",
+            "robust-phi",
+            "control-dt",
+            "q-rest",
+            "mismatch",
+            "no-plot",
+            "lock",
+        ] {
+            assert!(keys.iter().any(|x| x == k), "{k} not in {keys:?}");
+        }
+        assert!(!keys.iter().any(|x| x == "config"));
+    }
+
+    #[test]
     fn flags_override_the_file_and_all_expands() {
         let dir = std::env::temp_dir().join(format!("anat-config-test-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let f = dir.join("c.toml");
         std::fs::write(
             &f,
-            "laps = 3\npreset = \"ideal\"\ncontroller = [\"all\"]\nout = \"res\"\nmismatch = 20\nlevels = [0, 5]\n",
+            "laps = 3\npreset = \"ideal\"\ncontroller = [\"all\"]\nout = \"res\"\nmismatch = 0.2\nlevels = [0, 0.05]\nkp = [1, 2, 3, 4, 5]\n",
         )
         .unwrap();
         let args = ExperimentArgs {
             config: Some(f.clone()),
-            laps: Some(1),
+            traj: TrajectoryArgs {
+                laps: Some(1),
+                ..Default::default()
+            },
             ..Default::default()
         };
         let (s, extra) = args.resolve(&DEFAULT_CONTROLLERS).unwrap();
@@ -764,7 +1009,9 @@ mod tests {
         assert_eq!(s.preset, Preset::Ideal);
         assert_eq!(s.controllers.len(), 5);
         assert_eq!(s.out, dir.join("res"));
-        assert!((s.sim.mismatch - 0.2).abs() < 1e-15);
+        assert_eq!(s.sim.mismatch, 0.2);
+        // Integers in the file are numbers like any other.
+        assert_eq!(s.kp, Some(vec![1.0, 2.0, 3.0, 4.0, 5.0]));
         assert!(extra.contains_key("levels"));
         std::fs::write(&f, "controller = \"pd_gravity, slotine_li\"\n").unwrap();
         let (s, _) = ExperimentArgs {
@@ -773,10 +1020,7 @@ mod tests {
         }
         .resolve(&DEFAULT_CONTROLLERS)
         .unwrap();
-        assert_eq!(
-            s.controllers,
-            vec![ControllerKind::PdGravity, ControllerKind::SlotineLi]
-        );
+        assert_eq!(s.controllers, vec![Law::PdGravity, Law::SlotineLi]);
         std::fs::write(&f, "controller = [\"nope\"]\n").unwrap();
         let err = ExperimentArgs {
             config: Some(f.clone()),
@@ -795,8 +1039,22 @@ mod tests {
         }
         .resolve(&DEFAULT_CONTROLLERS)
         .unwrap_err();
-        assert!(err.to_string().contains("lapz"), "{err}");
+        assert!(err.to_string().contains("unknown key `lapz`"), "{err}");
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn mismatch_is_a_fraction() {
+        let bad = ExperimentArgs {
+            sim: SimArgs {
+                mismatch: Some(-1.0),
+                ..Default::default()
+            },
+            ..Default::default()
+        }
+        .resolve(&DEFAULT_CONTROLLERS)
+        .unwrap_err();
+        assert!(bad.to_string().contains("fraction > −1"), "{bad}");
     }
 
     #[test]

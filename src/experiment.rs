@@ -3,25 +3,18 @@
 //! one control law with per-step timing. The results leave here without their
 //! DOF in the type, so reports and plots are plain code.
 
-use crate::config::{
-    ControllerKind, RobotSpec, Settings, TrajSpec, DEFAULT_LAPS, DEFAULT_ROBUST_K_FACTOR,
-    DEFAULT_ROBUST_PHI_PRISMATIC, DEFAULT_ROBUST_PHI_REVOLUTE,
-};
+use crate::config::{RobotSpec, Settings, TrajSpec};
 use crate::error::{AppError, AppResult};
-use anat_core::control::{
-    ComputedTorque, ControlOutput, Controller, Gains, Hierarchical, PdGravity, Robust, SlotineLi,
-};
-use anat_core::experiment::{
-    anat_rectangle, anat_rest, solve_position, validate_plan, MetricsAcc, PlanSummary, Runner,
-};
+use anat_core::control::registry;
+use anat_core::experiment::{MetricsAcc, PlanSummary, Runner};
+use anat_core::plan::{PlanSpec, Shape};
 use anat_core::trajectory::polyline_from_csv;
 use anat_core::{
-    tip_position, with_dof, Circle, Data, Ik, IkConfig, Model, Polyline, Record, SimConfig,
-    Simulator, Trajectory, UrdfModel, UrdfOptions, WorkspaceTrajectory,
+    with_dof, ControlOutput, Controller, Gains, Ik, IkConfig, Law, LawParams, Model, Record,
+    SimConfig, Simulator, UrdfModel, UrdfOptions, WorkspaceTrajectory,
 };
 use indicatif::ProgressBar;
-use nalgebra::{SVector, Vector3};
-use std::any::Any;
+use nalgebra::SVector;
 use std::time::Instant;
 
 /// Memory a stored run may take (records and their flat copies) [bytes].
@@ -162,14 +155,12 @@ pub struct Plan<const N: usize> {
     pub q0: SVector<f64, N>,
     /// IK settings.
     pub ik_cfg: IkConfig<N>,
-    /// Gains of hierarchical, pd_gravity, slotine_li.
-    pub gains: Gains<N>,
-    /// Robust term of hierarchical_robust.
-    pub robust: Robust<N>,
-    /// Computed-torque natural frequency [rad/s].
-    pub wn: f64,
+    /// Gains, robust term and computed-torque gains of every law.
+    pub params: LawParams<N>,
     /// Control periods to run.
     pub steps: usize,
+    /// Control period [s].
+    pub control_dt: f64,
     /// Laps of the trajectory.
     pub laps: u32,
     /// Duration of one lap [s].
@@ -235,217 +226,121 @@ fn vector<const N: usize>(what: &str, v: &[f64]) -> AppResult<SVector<f64, N>> {
     Ok(SVector::from_column_slice(v))
 }
 
-/// Edges of the experiment rectangle: 0.10 m along −x, then 0.08 m in a plane
-/// tilted 30° from horizontal (as `anat_core::experiment::anat_rectangle`).
-fn rectangle_edges() -> (Vector3<f64>, Vector3<f64>) {
-    let tilt = 30f64.to_radians();
-    (
-        Vector3::new(-0.10, 0.0, 0.0),
-        Vector3::new(0.0, -tilt.cos(), tilt.sin()) * 0.08,
-    )
+/// Resolve gains (the registry's defaults where the model has them) and the
+/// other laws' parameters; every law is built once here so bad values are
+/// input errors before anything runs.
+pub fn law_params<const N: usize>(model: &Model<N>, s: &Settings) -> AppResult<LawParams<N>> {
+    let defaults = Gains::default_for(model);
+    let kp = match (&s.kp, &defaults) {
+        (Some(kp), _) => vector("--kp", kp)?,
+        (None, Some(g)) => g.kp,
+        (None, None) => {
+            return Err(AppError::input(format!(
+                "no default gains for this {N}-joint model (the paper's are for the 5-DOF ANAT): give --kp and --kd with {N} values each"
+            )))
+        }
+    };
+    let kd = match (&s.kd, &defaults) {
+        (Some(kd), _) => vector("--kd", kd)?,
+        (None, Some(g)) => g.kd,
+        (None, None) => {
+            return Err(AppError::input(format!(
+                "no default gains for this {N}-joint model: give --kd with {N} values"
+            )))
+        }
+    };
+    let gains = Gains::new(kp, kd).map_err(|e| AppError::input(format!("gains: {e}")))?;
+    let mut params = LawParams::new(model, gains)
+        .and_then(|p| p.with_wn(s.wn))
+        .map_err(|e| AppError::input(format!("--wn: {e}")))?;
+    if let Some(k) = &s.robust_k {
+        params.robust.k = vector("--robust-k", k)?;
+    }
+    if let Some(p) = &s.robust_phi {
+        params.robust.phi = vector("--robust-phi", p)?;
+    }
+    for law in Law::ALL {
+        registry::build(law, model, &params).map_err(|e| AppError::input(format!("{law}: {e}")))?;
+    }
+    Ok(params)
 }
 
-/// Radius of the circle trajectory [m].
-pub const CIRCLE_RADIUS: f64 = 0.04;
-/// Length of the line trajectory [m].
-pub const LINE_LENGTH: f64 = 0.10;
-
-fn build_trajectory<const N: usize>(
-    model: &Model<N>,
-    s: &Settings,
-    q_rest: &SVector<f64, N>,
-    is_anat_default: bool,
-    laps: u32,
-) -> AppResult<WorkspaceTrajectory> {
-    let start = tip_position(model, &mut Data::new(model), q_rest);
-    let e = s.edge_time;
-    let bad = |err: anat_core::Error| AppError::input(format!("trajectory: {err}"));
-    Ok(match &s.trajectory {
-        TrajSpec::Rectangle => {
-            let m5 = (model as &dyn Any).downcast_ref::<Model<5>>();
-            let poly = match m5 {
-                // The core's definition of the paper's experiment, retimed.
-                Some(m5) if is_anat_default => {
-                    let rect = anat_rectangle(m5, 1).map_err(bad)?;
-                    Polyline::new(rect.points(), &[e; 4], laps).map_err(bad)?
-                }
-                _ => {
-                    let (e1, e2) = rectangle_edges();
-                    Polyline::rectangle(start, e1, e2, (e, e), laps).map_err(bad)?
-                }
-            };
-            WorkspaceTrajectory::Polyline(poly)
+/// The plan check's verdicts (reach, limits) are plan rejections; anything
+/// else the core refuses is bad input.
+fn plan_error(context: &str, e: anat_core::Error) -> AppError {
+    use anat_core::Error as E;
+    match e {
+        E::OutOfReach { .. } | E::LimitViolated { .. } | E::Unreachable { .. } => {
+            AppError::Plan(format!("{context}: {e}"))
         }
-        TrajSpec::Line => WorkspaceTrajectory::Polyline(
-            Polyline::line(start, start + Vector3::new(-LINE_LENGTH, 0.0, 0.0), e, laps)
-                .map_err(bad)?,
-        ),
-        TrajSpec::Circle => WorkspaceTrajectory::Circle(
-            Circle::new(
-                start,
-                Vector3::x(),
-                Vector3::z(),
-                CIRCLE_RADIUS,
-                4.0 * e,
-                laps,
-            )
-            .map_err(bad)?,
-        ),
-        TrajSpec::Csv { path, text } => {
-            WorkspaceTrajectory::Polyline(polyline_from_csv(text, laps).map_err(|m| {
-                AppError::input(format!("trajectory file `{}`: {m}", path.display()))
-            })?)
-        }
-    })
+        _ => AppError::input(format!("{context}: {e}")),
+    }
 }
 
-/// Resolve gains, start posture and trajectory for `model`, and check the plan
-/// with the core's `validate_plan` (reachability, joint, velocity and torque
-/// limits) before anything runs.
+/// Resolve gains, start posture and trajectory for `model` through the core's
+/// [`anat_core::Plan`], which checks the plan (reachability, joint, velocity
+/// and torque limits) before anything runs.
 pub fn plan<const N: usize>(model: Model<N>, s: &Settings) -> AppResult<Plan<N>> {
-    let is_anat = matches!(s.robot, RobotSpec::Anat { .. });
     let joints: Vec<JointInfo> = (0..N)
         .map(|i| JointInfo {
             name: model.joint_names()[i].as_str().to_string(),
             prismatic: !model.joints()[i].is_revolute(),
         })
         .collect();
-
-    let paper = Gains::paper();
-    let (kp, kd) = match (&s.kp, &s.kd, is_anat && N == 5) {
-        (Some(kp), Some(kd), _) => (kp.clone(), kd.clone()),
-        (kp, kd, true) => (
-            kp.clone().unwrap_or_else(|| paper.kp.as_slice().to_vec()),
-            kd.clone().unwrap_or_else(|| paper.kd.as_slice().to_vec()),
-        ),
-        _ => {
-            return Err(AppError::input(format!(
-                "the paper's gains are for the 5-DOF ANAT; give --kp and --kd with {N} values each"
-            )))
-        }
-    };
-    let gains = Gains::new(vector("--kp", &kp)?, vector("--kd", &kd)?)
-        .map_err(|e| AppError::input(format!("gains: {e}")))?;
-
-    let coulomb = *model.coulomb();
-    let robust = Robust {
-        k: match &s.robust_k {
-            Some(k) => vector("--robust-k", k)?,
-            None => coulomb * DEFAULT_ROBUST_K_FACTOR,
-        },
-        phi: match &s.robust_phi {
-            Some(p) => vector("--robust-phi", p)?,
-            None => SVector::from_fn(|i, _| {
-                if joints[i].prismatic {
-                    DEFAULT_ROBUST_PHI_PRISMATIC
-                } else {
-                    DEFAULT_ROBUST_PHI_REVOLUTE
-                }
-            }),
-        },
-    };
-    // Check the robust term now (bad values are input errors).
-    Hierarchical::new(&model, gains)
-        .with_robust(robust)
-        .map_err(|e| AppError::input(format!("robust term: {e}")))?;
-    ComputedTorque::critically_damped(&model, s.wn)
-        .map_err(|e| AppError::input(format!("--wn: {e}")))?;
-
-    let default_rest = if is_anat && N == 5 {
-        SVector::from_column_slice(anat_rest().as_slice())
-    } else {
-        SVector::zeros()
-    };
+    let params = law_params(&model, s)?;
     let q_rest = match &s.q_rest {
-        Some(q) => vector("--q-rest", q)?,
-        None => default_rest,
-    };
-    model
-        .check_position_limits(&q_rest)
-        .map_err(|e| AppError::input(format!("--q-rest: {e}")))?;
-    let is_anat_default = is_anat && q_rest == default_rest;
-
-    // Lap time from a one-lap trajectory, then the laps that cover --duration.
-    let one = build_trajectory(&model, s, &q_rest, is_anat_default, 1)?;
-    let lap_time = one.duration();
-    // A waypoint path that does not end where it starts cannot be repeated
-    // (the next lap would jump back to the start).
-    let open = match &one {
-        WorkspaceTrajectory::Polyline(p) => {
-            let pts = p.points();
-            (pts[pts.len() - 1] - pts[0]).norm() > 1e-9
+        Some(q) => {
+            let q = vector("--q-rest", q)?;
+            model
+                .check_position_limits(&q)
+                .map_err(|e| AppError::input(format!("--q-rest: {e}")))?;
+            Some(q)
         }
-        WorkspaceTrajectory::Circle(_) => false,
+        None => None,
     };
-    let laps = match (s.laps, s.duration) {
-        (Some(l), _) if open && l > 1 => {
-            return Err(AppError::input(format!(
-                "the waypoint path of {} does not end where it starts, so it cannot be repeated: use --laps 1 or add the start as the last row",
-                s.trajectory.name()
-            )))
+    let shape = match &s.trajectory {
+        TrajSpec::Rectangle => Shape::Rectangle,
+        TrajSpec::Line => Shape::Line,
+        TrajSpec::Circle => Shape::Circle,
+        TrajSpec::Csv { path, text } => {
+            Shape::Waypoints(polyline_from_csv(text, 1).map_err(|m| {
+                AppError::input(format!("trajectory file `{}`: {m}", path.display()))
+            })?)
         }
-        (Some(l), _) => l,
-        (None, _) if open => 1,
-        (None, Some(d)) => ((d / lap_time - 1e-9).ceil().max(1.0)) as u32,
-        (None, None) => DEFAULT_LAPS,
     };
-    let traj = build_trajectory(&model, s, &q_rest, is_anat_default, laps)?;
-
-    let q0 = match &s.trajectory {
-        TrajSpec::Csv { path, .. } => {
-            let x0 = traj.sample(0.0).x;
-            solve_position(&model, &x0, q_rest, 1e-9).map_err(|e| {
-                AppError::Plan(format!(
-                    "first waypoint of `{}` cannot be reached: {e}",
-                    path.display()
-                ))
-            })?
-        }
-        _ => q_rest,
+    let spec = PlanSpec {
+        shape,
+        edge_time: s.edge_time,
+        laps: s.laps,
+        duration: s.duration,
+        q_rest,
+        q0: None,
+        control_dt: s.sim.control_dt,
+        check: true,
     };
-    let ik_cfg = IkConfig::new(q_rest);
-    let dt = s.sim.control_dt;
-    let summary = validate_plan(&model, &traj, ik_cfg, q0, dt)
-        .map_err(|e| AppError::Plan(format!("{} trajectory: {e}", s.trajectory.name())))?;
-
-    let duration = s.duration.unwrap_or(traj.duration());
-    let steps = (duration / dt).round() as usize + 1;
+    let core = anat_core::Plan::new(&model, &spec).map_err(|e| match (&s.trajectory, e) {
+        (TrajSpec::Csv { path, .. }, e @ anat_core::Error::Unreachable { .. }) => plan_error(
+            &format!("first waypoint of `{}` cannot be reached", path.display()),
+            e,
+        ),
+        (_, e) => plan_error(&format!("{} trajectory", s.trajectory.name()), e),
+    })?;
+    let summary = core
+        .summary
+        .ok_or_else(|| AppError::runtime("the plan was not checked"))?;
     Ok(Plan {
         model,
-        traj,
-        q0,
-        ik_cfg,
-        gains,
-        robust,
-        wn: s.wn,
-        steps,
-        laps,
-        lap_time,
-        duration,
+        traj: core.traj,
+        q0: core.q0,
+        ik_cfg: core.ik_cfg,
+        params,
+        steps: core.steps,
+        control_dt: core.control_dt,
+        laps: core.laps,
+        lap_time: core.lap_time,
+        duration: core.duration,
         summary,
         joints,
-    })
-}
-
-fn controller<const N: usize>(
-    kind: ControllerKind,
-    plan: &Plan<N>,
-) -> AppResult<Box<dyn Controller<N>>> {
-    let m = &plan.model;
-    let bad = |e: anat_core::Error| AppError::input(format!("{}: {e}", kind.name()));
-    Ok(match kind {
-        ControllerKind::Hierarchical => Box::new(Hierarchical::new(m, plan.gains)),
-        ControllerKind::HierarchicalRobust => Box::new(
-            Hierarchical::new(m, plan.gains)
-                .with_robust(plan.robust)
-                .map_err(bad)?,
-        ),
-        ControllerKind::PdGravity => Box::new(PdGravity::new(m, plan.gains)),
-        ControllerKind::ComputedTorque => {
-            Box::new(ComputedTorque::critically_damped(m, plan.wn).map_err(bad)?)
-        }
-        ControllerKind::SlotineLi => Box::new(SlotineLi::new(m, plan.gains)),
-        ControllerKind::All => return Err(AppError::input("`all` is not a single controller")),
     })
 }
 
@@ -498,7 +393,7 @@ pub const PROGRESS_TICK: usize = 500;
 /// CSV and plots). `progress`: advanced by the number of control periods.
 pub fn run<const N: usize>(
     plan: &Plan<N>,
-    kind: ControllerKind,
+    kind: Law,
     cfg: SimConfig,
     store: bool,
     progress: Option<&ProgressBar>,
@@ -515,10 +410,11 @@ pub fn run<const N: usize>(
         )));
     }
     let m = &plan.model;
-    let mut ctl = controller(kind, plan)?;
+    let mut ctl = registry::build(kind, m, &plan.params)
+        .map_err(|e| AppError::input(format!("{kind}: {e}")))?;
     let name = ctl.name();
     let mut timed = Timed {
-        inner: ctl.as_mut(),
+        inner: &mut ctl,
         ns: Vec::with_capacity(plan.steps),
     };
     let mut step_ns: Vec<u32> = Vec::with_capacity(plan.steps);
@@ -613,18 +509,26 @@ mod tests {
     }
 
     #[test]
-    fn own_rectangle_matches_the_cores_experiment() {
-        let m = Model::<5>::anat();
-        let core = anat_rectangle(&m, 2).unwrap();
+    fn default_plan_is_the_papers_rectangle() {
+        use anat_core::Trajectory;
         let s = settings(ExperimentArgs::default());
-        let p = plan(m.clone(), &s).unwrap();
-        // Same waypoints through the core's function and through our own geometry.
-        let mine = build_trajectory(&m, &s, &anat_rest(), false, 2).unwrap();
-        for k in 0..=160 {
-            let t = k as f64 * 0.1;
-            let a = core.sample(t).x;
-            assert!((p.traj.sample(t).x - a).norm() < 1e-12);
-            assert!((mine.sample(t).x - a).norm() < 1e-12, "t = {t}");
+        let p = plan(Model::<5>::anat(), &s).unwrap();
+        // Expected corners by hand: eq. (5) at the rest posture, then the
+        // edges 0.10 m along −x and 0.08 m at 30° (cos 30° = √3/2).
+        let start = anat_core::robots::anat_eq5(&[0.0, 0.4, 0.5, 0.5, 0.4], 0.0);
+        let start = nalgebra::Vector3::from(start);
+        let e1 = nalgebra::Vector3::new(-0.10, 0.0, 0.0);
+        let e2 = nalgebra::Vector3::new(0.0, -0.04 * 3f64.sqrt(), 0.04);
+        for (t, x) in [
+            (0.0, start),
+            (2.0, start + e1),
+            (4.0, start + e1 + e2),
+            (6.0, start + e2),
+            (8.0, start),
+            (10.0, start + e1),
+        ] {
+            let got = p.traj.sample(t).x;
+            assert!((got - x).norm() < 1e-12, "t = {t}: {got:?} vs {x:?}");
         }
         assert_eq!(p.steps, 16_001);
         assert_eq!(p.laps, 2);
@@ -633,7 +537,10 @@ mod tests {
     #[test]
     fn duration_picks_enough_laps() {
         let s = settings(ExperimentArgs {
-            duration: Some(9.0),
+            traj: crate::config::TrajectoryArgs {
+                duration: Some(9.0),
+                ..Default::default()
+            },
             ..Default::default()
         });
         let p = plan(Model::<5>::anat(), &s).unwrap();
@@ -644,11 +551,14 @@ mod tests {
     #[test]
     fn timing_adapter_and_short_run() {
         let s = settings(ExperimentArgs {
-            duration: Some(0.2),
+            traj: crate::config::TrajectoryArgs {
+                duration: Some(0.2),
+                ..Default::default()
+            },
             ..Default::default()
         });
         let p = plan(Model::<5>::anat(), &s).unwrap();
-        let r = run(&p, ControllerKind::Hierarchical, s.sim, true, None).unwrap();
+        let r = run(&p, Law::Hierarchical, s.sim, true, None).unwrap();
         assert_eq!(r.len(), 201);
         assert_eq!(r.q.len(), 201 * 5);
         assert!(r.timing.update_mean_us > 0.0);

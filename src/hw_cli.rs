@@ -3,14 +3,12 @@
 //! logic is in `anat_hw::hwloop` and `anat_hw::emulator`; this module parses
 //! options, opens ports, handles Ctrl-C and prints.
 
-use crate::config::{
-    DEFAULT_ROBUST_K_FACTOR, DEFAULT_ROBUST_PHI_PRISMATIC, DEFAULT_ROBUST_PHI_REVOLUTE,
-};
-use anat_core::control::{
-    ComputedTorque, Controller, Gains, Hierarchical, PdGravity, Robust, SlotineLi,
-};
-use anat_core::experiment::{anat_rectangle, anat_rest, validate_plan};
-use anat_core::{Ik, IkConfig, Model, SimConfig, Trajectory};
+use crate::config::{ControlArgs, ExperimentArgs, LawArg, ModelArgs, Preset, TrajectoryArgs};
+use crate::error::{AppError, AppResult};
+use crate::experiment::{self, with_model, DofTask};
+use anat_core::control::registry;
+use anat_core::experiment::anat_rest;
+use anat_core::{Controller, Ik, Law, Model, SimConfig};
 use anat_hw::drive::{anat_drives, channel_layout};
 use anat_hw::emulator::{Clock, Emulator, EmulatorConfig};
 use anat_hw::hwloop::{
@@ -18,7 +16,7 @@ use anat_hw::hwloop::{
     Pacing, StopReason,
 };
 use anat_hw::transport::{SerialTransport, BAUD};
-use clap::{Args, ValueEnum};
+use clap::Args;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
@@ -31,8 +29,12 @@ use std::time::Duration;
 const EXIT_USAGE: u8 = 2;
 
 const RUN_AFTER_HELP: &str = "\
-The trajectory is the paper's rectangle from the rest posture (8 s per lap),
-sampled through the closed-loop IK at each cycle. The robot must stand at the
+The model, trajectory and control options are those of `anat` (same names,
+units and defaults, also from --config), except that one law runs and the
+default is one lap (8 s of the paper's rectangle), sampled through the
+closed-loop IK at each cycle. The hardware loop drives the ANAT's 5 joints
+through its drives (anat_hw::drive::anat_drives): a --urdf must have 5 active
+joints. The robot must stand at the
 rest posture (within 0.05 m or rad per joint) with homed encoders (count 0 =
 joint position 0), or, with --home-at-rest, be parked there: the counts read at
 start-up are then taken as the rest posture (the offsets are printed at the
@@ -44,8 +46,8 @@ share the return line and must not overlap (docs/protocol.md section 7):
 --shared-bus sends one request at a time and awaits each reply before the next
 node's. An exchange with the reference firmware takes the request (130 us),
 its State reply (ends ~340 us after the request) and the adapter's turnaround:
-~0.65 ms per node on the simulated firmware, so 3 nodes fit --rate 400, not
-1000.
+~0.65 ms per node on the simulated firmware, so 3 nodes fit --control-dt
+0.0025 (400 Hz), not 0.001.
 
 Telemetry (--telemetry, one row per cycle, SI units): measured q, estimated v,
 desired q_d, tool position x (from q) and x_d, torque and duty sent, lost
@@ -74,33 +76,6 @@ bridge is off. Over-current trip 8 A. The plant is anat-core's simulator
 (--preset) at 1 kHz: in real time (default) or, with --lockstep, one period
 per round of set-points (plant time then follows the host, not the wall clock).";
 
-/// Control law of the hardware loop.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-#[value(rename_all = "snake_case")]
-pub enum HwController {
-    /// The paper's hierarchical sliding-mode law, eq. (24), paper gains.
-    Hierarchical,
-    /// Eq. (24) plus the reaching term k·sat(S/φ): k = 1.5 × the model's
-    /// Coulomb friction, φ = 2 mm/s on the lift, 0.05 rad/s elsewhere (as `simulate`).
-    HierarchicalRobust,
-    /// PD + gravity compensation, paper gains.
-    PdGravity,
-    /// Computed torque, critically damped at 20 rad/s.
-    ComputedTorque,
-    /// Slotine-Li, Λ = Kp/Kd, K_D = Kd (paper gains).
-    SlotineLi,
-}
-
-/// The emulated plant's simulator preset.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-#[value(rename_all = "snake_case")]
-pub enum PlantPreset {
-    /// No Coulomb friction, no saturation, no torque noise.
-    Ideal,
-    /// Coulomb friction, effort saturation, torque noise (anat-core's `realistic`).
-    Realistic,
-}
-
 /// Options of `anat run`.
 #[derive(Args, Debug, Clone, PartialEq)]
 #[command(after_help = RUN_AFTER_HELP)]
@@ -112,18 +87,22 @@ pub struct RunArgs {
     /// Baud rate.
     #[arg(long, default_value_t = BAUD)]
     pub baud: u32,
-    /// Seconds to run [default: the whole trajectory, 8 s per lap].
-    #[arg(long, value_name = "SECONDS")]
-    pub duration: Option<f64>,
-    /// Control law.
-    #[arg(short, long, value_enum, default_value_t = HwController::Hierarchical)]
-    pub controller: HwController,
-    /// Laps of the rectangle.
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
-    pub laps: u32,
-    /// Control rate, Hz.
-    #[arg(long, default_value_t = 1000.0)]
-    pub rate: f64,
+    /// TOML file with `anat`'s option keys (model, trajectory, control;
+    /// simulation and output keys are ignored here); flags override it.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// The control law [default: hierarchical]
+    #[arg(long, short = 'c', value_name = "NAME", help_heading = "Control")]
+    pub controller: Option<LawArg>,
+    #[command(flatten)]
+    #[allow(missing_docs)]
+    pub control: ControlArgs,
+    #[command(flatten)]
+    #[allow(missing_docs)]
+    pub traj: TrajectoryArgs,
+    #[command(flatten)]
+    #[allow(missing_docs)]
+    pub robot: ModelArgs,
     /// Motor nodes on the line (3..=5 for the 5 joints).
     #[arg(long, default_value_t = 3)]
     pub nodes: usize,
@@ -187,8 +166,8 @@ pub struct McuSimArgs {
     #[arg(long)]
     pub lockstep: bool,
     /// Simulator preset of the plant.
-    #[arg(long, value_enum, default_value_t = PlantPreset::Realistic)]
-    pub preset: PlantPreset,
+    #[arg(long, value_enum, default_value_t = Preset::Realistic)]
+    pub preset: Preset,
     /// Seed of the plant's torque noise.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -212,32 +191,40 @@ fn stop_flag() -> Arc<AtomicBool> {
     stop
 }
 
-fn controller(kind: HwController, model: &Model<5>) -> Result<Box<dyn Controller<5>>, String> {
-    Ok(match kind {
-        HwController::Hierarchical => Box::new(Hierarchical::new(model, Gains::paper())),
-        HwController::HierarchicalRobust => {
-            let robust = Robust {
-                k: *model.coulomb() * DEFAULT_ROBUST_K_FACTOR,
-                phi: nalgebra::SVector::from_fn(|i, _| {
-                    if model.joints()[i].is_revolute() {
-                        DEFAULT_ROBUST_PHI_REVOLUTE
-                    } else {
-                        DEFAULT_ROBUST_PHI_PRISMATIC
-                    }
-                }),
-            };
-            Box::new(
-                Hierarchical::new(model, Gains::paper())
-                    .with_robust(robust)
-                    .map_err(|e| e.to_string())?,
-            )
+impl RunArgs {
+    /// The experiment these options describe, resolved as `anat` resolves it
+    /// (the config file first, the flags over it), with `run`'s defaults: one
+    /// law, hierarchical, and one lap.
+    fn settings(&self) -> AppResult<crate::config::Settings> {
+        let controller = match self.controller {
+            None => None,
+            Some(LawArg::One(l)) => Some(vec![LawArg::One(l)]),
+            Some(LawArg::All) => {
+                return Err(AppError::input(
+                    "`anat run` drives one control law at a time; `all` is for simulation",
+                ))
+            }
+        };
+        let exp = ExperimentArgs {
+            config: self.config.clone(),
+            controller,
+            control: self.control.clone(),
+            traj: self.traj.clone(),
+            robot: self.robot.clone(),
+            ..Default::default()
+        };
+        let (mut s, _) = exp.resolve(&[Law::Hierarchical])?;
+        if s.controllers.len() != 1 {
+            return Err(AppError::input(format!(
+                "`anat run` drives one control law at a time; the config file names {}",
+                s.controllers.len()
+            )));
         }
-        HwController::PdGravity => Box::new(PdGravity::new(model, Gains::paper())),
-        HwController::ComputedTorque => {
-            Box::new(ComputedTorque::critically_damped(model, 20.0).map_err(|e| e.to_string())?)
+        if s.laps.is_none() && s.duration.is_none() {
+            s.laps = Some(1);
         }
-        HwController::SlotineLi => Box::new(SlotineLi::new(model, Gains::paper())),
-    })
+        Ok(s)
+    }
 }
 
 const JOINT_UNITS: [&str; 5] = ["m", "rad", "rad", "rad", "rad"];
@@ -291,9 +278,49 @@ pub fn run_hardware(args: RunArgs) -> ExitCode {
         eprintln!("error: {msg}");
         ExitCode::from(EXIT_USAGE)
     };
-    if !(args.rate.is_finite() && args.rate > 0.0 && args.rate <= 20_000.0) {
-        return usage(format!("--rate {} must be in (0, 20000] Hz", args.rate));
+    let settings = match args.settings() {
+        Ok(s) => s,
+        Err(e) => return usage(e.to_string()),
+    };
+    match with_model(
+        &settings.robot,
+        HwTask {
+            args: &args,
+            s: &settings,
+        },
+    ) {
+        Ok(code) => code,
+        Err(e) => usage(e.to_string()),
     }
+}
+
+/// `anat run` once the model's DOF is known: the loop drives the ANAT's five
+/// joints, so any other DOF is refused.
+struct HwTask<'a> {
+    args: &'a RunArgs,
+    s: &'a crate::config::Settings,
+}
+
+impl DofTask for HwTask<'_> {
+    type Output = ExitCode;
+
+    fn run<const N: usize>(self, model: Model<N>) -> AppResult<ExitCode> {
+        let any: Box<dyn std::any::Any> = Box::new(model);
+        let model = any.downcast::<Model<5>>().map_err(|_| {
+            AppError::input(format!(
+                "the hardware loop drives the ANAT's 5 joints (its drives, anat_hw::drive::anat_drives); this model has {N} active joints"
+            ))
+        })?;
+        let plan = experiment::plan(*model, self.s)?;
+        Ok(run_plan(self.args, self.s.controllers[0], &plan))
+    }
+}
+
+fn run_plan(args: &RunArgs, law: Law, plan: &experiment::Plan<5>) -> ExitCode {
+    let usage = |msg: String| {
+        eprintln!("error: {msg}");
+        ExitCode::from(EXIT_USAGE)
+    };
     let Some(layout) = channel_layout(5, args.nodes) else {
         return usage(format!(
             "--nodes {} cannot drive 5 joints (3..=5)",
@@ -303,27 +330,17 @@ pub fn run_hardware(args: RunArgs) -> ExitCode {
     let Some(nodes) = node_maps(&layout) else {
         return usage("too many nodes".into());
     };
-    let model = Model::anat();
-    let traj = match anat_rectangle(&model, args.laps) {
-        Ok(t) => t,
-        Err(e) => return usage(format!("trajectory: {e}")),
-    };
-    let period = Duration::from_secs_f64(1.0 / args.rate);
-    let dt = period.as_secs_f64();
-    let rest = anat_rest();
-    if let Err(e) = validate_plan(&model, &traj, IkConfig::new(rest), rest, dt) {
-        return usage(format!("plan rejected: {e}"));
-    }
-    let duration = match args.duration {
-        Some(d) if d.is_finite() && d >= 0.0 => d,
-        Some(d) => return usage(format!("--duration {d} must be >= 0")),
-        None => traj.duration(),
-    };
-    let mut ctrl = match controller(args.controller, &model) {
+    let model = &plan.model;
+    let traj = &plan.traj;
+    let dt = plan.control_dt;
+    let period = Duration::from_secs_f64(dt);
+    let rest = plan.q0;
+    let duration = plan.duration;
+    let mut ctrl = match registry::build(law, model, &plan.params) {
         Ok(c) => c,
-        Err(e) => return usage(e),
+        Err(e) => return usage(format!("{law}: {e}")),
     };
-    let mut ik = match Ik::new(&model, rest, IkConfig::new(rest)) {
+    let mut ik = match Ik::new(model, rest, plan.ik_cfg) {
         Ok(ik) => ik,
         Err(e) => return usage(format!("IK: {e}")),
     };
@@ -380,25 +397,26 @@ pub fn run_hardware(args: RunArgs) -> ExitCode {
             Err(e) => eprintln!("warning: --rt: SCHED_FIFO refused ({e}); going on without"),
         }
     }
-    let mut hw = match HwLoop::new(port, &model, anat_drives(), nodes, cfg, rest) {
+    let mut hw = match HwLoop::new(port, model, anat_drives(), nodes, cfg, rest) {
         Ok(h) => h,
         Err(e) => return usage(e),
     };
     eprintln!(
-        "anat run: {} on {} ({} nodes, channels {:?}), {} Hz{}, {:.3} s of the rectangle \
-         ({} lap(s)), watchdog {} ms, K = {}{}{}",
+        "anat run: {} on {} ({} nodes, channels {:?}), control period {} s ({:.0} Hz){}, \
+         {:.3} s of the trajectory ({} lap(s)), watchdog {} ms, K = {}{}{}",
         ctrl.name(),
         args.port,
         args.nodes,
         layout,
-        args.rate,
+        dt,
+        1.0 / dt,
         if cfg.pacing == Pacing::FreeRun {
             " free run"
         } else {
             ""
         },
         duration,
-        args.laps,
+        plan.laps,
         args.watchdog_ms,
         args.max_lost,
         if args.shared_bus {
@@ -412,7 +430,7 @@ pub fn run_hardware(args: RunArgs) -> ExitCode {
             ""
         }
     );
-    let report = hw.run(ctrl.as_mut(), &mut ik, &traj, &stop, &mut |r| {
+    let report = hw.run(&mut ctrl, &mut ik, traj, &stop, &mut |r| {
         if csv_error.is_none() {
             csv_error = csv_row(&mut csv, r).err();
         }
@@ -440,7 +458,7 @@ pub fn run_hardware(args: RunArgs) -> ExitCode {
         {
             eprintln!(
                 "hint: several nodes on one RS-485 line answer on a shared return line: \
-                 --shared-bus (and a --rate the bus can carry, e.g. 400) keeps their replies apart"
+                 --shared-bus (and a --control-dt the bus can carry, e.g. 0.0025) keeps their replies apart"
             );
         }
     }
@@ -526,10 +544,7 @@ pub fn run_mcu_sim(args: McuSimArgs) -> ExitCode {
     }
     let sim = SimConfig {
         seed: args.seed,
-        ..match args.preset {
-            PlantPreset::Ideal => SimConfig::ideal(),
-            PlantPreset::Realistic => SimConfig::realistic(),
-        }
+        ..args.preset.config()
     };
     let clock = if args.lockstep {
         Clock::LockStep
@@ -561,10 +576,7 @@ pub fn run_mcu_sim(args: McuSimArgs) -> ExitCode {
         out,
         "emulating {} nodes (channels {layout:?}), {} preset, {}, {} baud{}; Ctrl-C stops",
         args.nodes,
-        match args.preset {
-            PlantPreset::Ideal => "ideal",
-            PlantPreset::Realistic => "realistic",
-        },
+        args.preset.name(),
         if args.lockstep {
             "lock-step"
         } else {

@@ -99,10 +99,10 @@ mod tests {
     fn no_subcommand_means_simulate() {
         let cli = Cli::try_parse_from(["anat", "--laps", "1", "-c", "hierarchical"]).unwrap();
         assert!(cli.command.is_none());
-        assert_eq!(cli.simulate.exp.laps, Some(1));
-        let cli = Cli::try_parse_from(["anat", "sweep", "--levels", "0,25"]).unwrap();
+        assert_eq!(cli.simulate.exp.traj.laps, Some(1));
+        let cli = Cli::try_parse_from(["anat", "sweep", "--levels", "0,0.25"]).unwrap();
         match cli.command {
-            Some(Command::Sweep(a)) => assert_eq!(a.levels, Some(vec![0.0, 25.0])),
+            Some(Command::Sweep(a)) => assert_eq!(a.levels, Some(vec![0.0, 0.25])),
             other => panic!("{other:?}"),
         }
         assert!(Cli::try_parse_from(["anat", "--laps", "-1"]).is_err());

@@ -17,19 +17,20 @@ use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::time::Instant;
 
-/// Default mismatch levels [%].
-pub const DEFAULT_LEVELS: [f64; 6] = [0.0, 10.0, 20.0, 30.0, 40.0, 50.0];
+/// Default mismatch levels [fraction].
+pub const DEFAULT_LEVELS: [f64; 6] = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5];
 
 /// Options of `sweep`.
 #[derive(Args, Debug, Clone, Default, PartialEq)]
 pub struct SweepArgs {
-    /// Mismatch levels to run [%], comma-separated; each > −100. The config
-    /// file key is `levels = [0, 10, 20]` [default: 0,10,20,30,40,50]
+    /// Mismatch levels to run [fraction, as --mismatch], comma-separated, each
+    /// above −1. The config file key is `levels = [0, 0.1, 0.2]`
+    /// [default: 0,0.1,0.2,0.3,0.4,0.5]
     #[arg(
         long,
         value_delimiter = ',',
         allow_hyphen_values = true,
-        value_name = "PERCENT,...",
+        value_name = "FRACTION,...",
         help_heading = "Sweep"
     )]
     pub levels: Option<Vec<f64>>,
@@ -40,7 +41,7 @@ pub struct SweepArgs {
 }
 
 fn levels_from_toml(v: &toml::Value) -> AppResult<Vec<f64>> {
-    let bad = || AppError::input("config key `levels` must be an array of numbers [%]");
+    let bad = || AppError::input("config key `levels` must be an array of numbers [fraction]");
     v.as_array()
         .ok_or_else(bad)?
         .iter()
@@ -55,7 +56,7 @@ fn levels_from_toml(v: &toml::Value) -> AppResult<Vec<f64>> {
 /// Run the command.
 pub fn main(args: SweepArgs) -> AppResult<()> {
     let t0 = Instant::now();
-    if args.exp.mismatch.is_some() {
+    if args.exp.sim.mismatch.is_some() {
         return Err(AppError::input(
             "`sweep` sets the mismatch itself: give the levels with --levels instead of --mismatch",
         ));
@@ -69,9 +70,9 @@ pub fn main(args: SweepArgs) -> AppResult<()> {
     if levels.is_empty() {
         return Err(AppError::input("--levels is empty"));
     }
-    if let Some(l) = levels.iter().find(|l| !(l.is_finite() && **l > -100.0)) {
+    if let Some(l) = levels.iter().find(|l| !(l.is_finite() && **l > -1.0)) {
         return Err(AppError::input(format!(
-            "mismatch level {l} % is out of range: each must be > −100 %"
+            "mismatch level {l} is out of range: each must be a fraction > −1"
         )));
     }
     with_model(
@@ -99,7 +100,7 @@ impl DofTask for Sweep<'_> {
         let s = self.s;
         let plan = experiment::plan(model, s)?;
         print_header(s, &plan, "sweep");
-        let jobs: Vec<(f64, crate::config::ControllerKind)> = self
+        let jobs: Vec<(f64, anat_core::Law)> = self
             .levels
             .iter()
             .flat_map(|&l| s.controllers.iter().map(move |&c| (l, c)))
@@ -128,7 +129,7 @@ impl DofTask for Sweep<'_> {
             .par_iter()
             .map(|&(level, kind)| {
                 let mut cfg = s.sim;
-                cfg.mismatch = level / 100.0;
+                cfg.mismatch = level;
                 (
                     level,
                     kind.name(),
@@ -164,7 +165,7 @@ impl DofTask for Sweep<'_> {
                     points: cells
                         .iter()
                         .filter(|x| x.1 == c.name())
-                        .filter_map(|x| x.2.as_ref().ok().map(|r| (x.0, r.metrics.ws_rms)))
+                        .filter_map(|x| x.2.as_ref().ok().map(|r| (x.0 * 100.0, r.metrics.ws_rms)))
                         .collect(),
                 })
                 .collect();
@@ -188,11 +189,7 @@ impl DofTask for Sweep<'_> {
     }
 }
 
-fn sweep_tables(
-    cells: &[Cell],
-    levels: &[f64],
-    controllers: &[crate::config::ControllerKind],
-) -> String {
+fn sweep_tables(cells: &[Cell], levels: &[f64], controllers: &[anat_core::Law]) -> String {
     let mut out = String::new();
     for (title, pick) in [
         (
@@ -205,7 +202,7 @@ fn sweep_tables(
         ),
     ] {
         let mut h = vec!["controller".to_string()];
-        h.extend(levels.iter().map(|l| format!("{l} %")));
+        h.extend(levels.iter().map(|l| format!("{} %", report::pct(*l))));
         let mut t = Table::new(h);
         for c in controllers {
             let mut row = vec![c.name().to_string()];
@@ -262,7 +259,7 @@ fn write_sweep_csv(
                 let m = &r.metrics;
                 let mut row = vec![
                     name.to_string(),
-                    format!("{level}"),
+                    report::pct(*level),
                     "ok".into(),
                     format!("{:e}", m.ws_rms),
                     format!("{:e}", m.ws_max),
@@ -278,7 +275,7 @@ fn write_sweep_csv(
                 let _ = writeln!(text, "{}", row.join(","));
             }
             Err(e) => {
-                let mut row = vec![name.to_string(), format!("{level}"), "fault".into()];
+                let mut row = vec![name.to_string(), report::pct(*level), "fault".into()];
                 row.extend(std::iter::repeat_n(String::new(), 2 + 3 * joints.len()));
                 row.push(format!("\"{}\"", e.to_string().replace('"', "'")));
                 let _ = writeln!(text, "{}", row.join(","));

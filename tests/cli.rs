@@ -140,7 +140,7 @@ fn help_explains_every_option_with_units_and_defaults() {
     }
     for unit in [
         "[s]",
-        "[%]",
+        "[fraction]",
         "[rad/s]",
         "N·m/rad",
         "[default: realistic]",
@@ -151,7 +151,7 @@ fn help_explains_every_option_with_units_and_defaults() {
     let o = run(&["sweep", "--help"]);
     assert!(o.status.success());
     let h = String::from_utf8_lossy(&o.stdout);
-    assert!(h.contains("--levels") && h.contains("0,10,20,30,40,50"));
+    assert!(h.contains("--levels") && h.contains("0,0.1,0.2,0.3,0.4,0.5"));
 }
 
 #[test]
@@ -289,7 +289,7 @@ fn sweep_runs_every_level_and_hides_the_progress_bar_off_terminal() {
     let o = run(&[
         "sweep",
         "--levels",
-        "0,50",
+        "0,0.5",
         "-c",
         "hierarchical,pd_gravity",
         "--duration",
@@ -314,7 +314,7 @@ fn sweep_runs_every_level_and_hides_the_progress_bar_off_terminal() {
     );
     assert!(dir.join("sweep.png").exists() && dir.join("sweep.svg").exists());
     // Mismatch is swept, not set.
-    let o = run(&["sweep", "--mismatch", "10"]);
+    let o = run(&["sweep", "--mismatch", "0.1"]);
     assert_eq!(o.status.code(), Some(2));
 }
 
@@ -366,7 +366,10 @@ fn bad_input_exits_2_with_a_clear_message() {
             vec!["--duration".into(), "-3".into()],
             "--duration must be > 0",
         ),
-        (vec!["--mismatch".into(), "-150".into()], "--mismatch"),
+        (
+            vec!["--mismatch".into(), "-1.5".into()],
+            "--mismatch must be a fraction > −1",
+        ),
         (vec!["--trajectory".into(), "csv".into()], "--csv FILE"),
     ];
     for (args, msg) in cases {

@@ -30,6 +30,8 @@ const BIN: &str = env!("CARGO_BIN_EXE_anat");
 /// reply, the pty's turnaround) takes ~0.65 ms on the simulated line, three
 /// of them fit 2.5 ms (README, "Known limits").
 const RATE: &str = "400";
+/// The control period of [`RATE`] [s], as `anat run --control-dt` takes it.
+const CONTROL_DT: &str = "0.0025";
 /// Stated in the README: workspace RMS and max error through the firmware.
 const WS_RMS_BOUND: f64 = 0.020;
 const WS_MAX_BOUND: f64 = 0.030;
@@ -216,8 +218,8 @@ fn firmware_tracks_like_the_emulator() {
     let args = [
         "--home-at-rest",
         "--shared-bus",
-        "--rate",
-        RATE,
+        "--control-dt",
+        CONTROL_DT,
         // A pty hands bytes over in a kernel worker at normal priority: on a
         // loaded machine a reply can be milliseconds late (tests/hw_loop.rs).
         "--max-lost",

@@ -17,11 +17,11 @@ pub enum Error {
         got: usize,
     },
     /// An input contains NaN or ±∞.
-    #[error("`{what}`[{index}] is not finite ({value})")]
+    #[error("`{what}`: entry {} is not finite ({value})", index + 1)]
     NonFinite {
         /// The argument.
         what: &'static str,
-        /// First offending index.
+        /// First offending index (from 0; the message counts from 1).
         index: usize,
         /// The value found.
         value: f64,
@@ -35,9 +35,9 @@ pub enum Error {
         got: usize,
     },
     /// A body description is invalid (used by [`crate::Model::from_bodies`]).
-    #[error("body {body}: {reason} (value {value})")]
+    #[error("body {} (joint {}): {reason} (value {value})", body + 1, body + 1)]
     InvalidBody {
-        /// Index of the body, in model order.
+        /// Index of the body, in model order (from 0; the message counts from 1).
         body: usize,
         /// What is wrong.
         reason: &'static str,
@@ -91,11 +91,11 @@ pub enum Error {
         residual: f64,
     },
     /// A trajectory violates a joint limit.
-    #[error("trajectory at t = {t:.3} s: joint {joint} {quantity} {value:.4} exceeds its limit {limit:.4}")]
+    #[error("trajectory at t = {t:.3} s: joint {joint} {quantity} {value:.4} {unit} exceeds its limit {limit:.4} {unit}")]
     LimitViolated {
         /// Time along the trajectory \[s\].
         t: f64,
-        /// Joint index.
+        /// The joint, counted from 1.
         joint: usize,
         /// "position", "velocity" or "torque".
         quantity: &'static str,
@@ -103,6 +103,32 @@ pub enum Error {
         value: f64,
         /// The limit.
         limit: f64,
+        /// SI unit of `value` and `limit` (m, m/s, N or rad, rad/s, N·m).
+        unit: &'static str,
+    },
+    /// A control law name that the registry does not know.
+    #[error("unknown control law `{name}`; known: {known}")]
+    UnknownLaw {
+        /// The name given (cut to 48 bytes).
+        name: heapless::String<48>,
+        /// The names known.
+        known: &'static str,
+    },
+    /// A joint position (a posture, not a trajectory) is outside its limits.
+    #[error(
+        "joint {joint} position {value} {unit} is outside its limits [{lower}, {upper}] {unit}"
+    )]
+    PositionOutOfLimits {
+        /// The joint, counted from 1.
+        joint: usize,
+        /// The position given.
+        value: f64,
+        /// Lower limit.
+        lower: f64,
+        /// Upper limit.
+        upper: f64,
+        /// SI unit (m or rad).
+        unit: &'static str,
     },
     /// A URDF problem (parse error or invalid content).
     #[cfg(feature = "std")]
@@ -122,6 +148,18 @@ pub fn check_finite(what: &'static str, x: &[f64]) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// `s` cut to at most 48 bytes (at a character boundary), for an error that
+/// must carry a name without allocating.
+pub fn truncated(s: &str) -> heapless::String<48> {
+    let mut out = heapless::String::new();
+    for c in s.chars() {
+        if out.push(c).is_err() {
+            break;
+        }
+    }
+    out
 }
 
 /// Check a slice length.

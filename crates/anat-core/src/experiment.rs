@@ -250,32 +250,36 @@ pub fn validate_plan<const N: usize>(
         let tau = *rnea(model, &mut data, &js.q, &js.v, &js.a) + model.damping.component_mul(&js.v);
         for i in 0..N {
             let l = &model.limits[i];
+            let kind = &model.joints()[i];
             if js.q[i] < l.lower || js.q[i] > l.upper {
                 let limit = if js.q[i] < l.lower { l.lower } else { l.upper };
                 return Err(Error::LimitViolated {
                     t,
-                    joint: i,
+                    joint: i + 1,
                     quantity: "position",
                     value: js.q[i],
                     limit,
+                    unit: kind.position_unit(),
                 });
             }
             if js.v[i].abs() > l.velocity {
                 return Err(Error::LimitViolated {
                     t,
-                    joint: i,
+                    joint: i + 1,
                     quantity: "velocity",
                     value: js.v[i],
                     limit: l.velocity,
+                    unit: kind.velocity_unit(),
                 });
             }
             if tau[i].abs() > l.effort {
                 return Err(Error::LimitViolated {
                     t,
-                    joint: i,
+                    joint: i + 1,
                     quantity: "torque",
                     value: tau[i],
                     limit: l.effort,
+                    unit: kind.effort_unit(),
                 });
             }
             s.velocity_ratio = s.velocity_ratio.max(js.v[i].abs() / l.velocity);
@@ -326,21 +330,14 @@ pub fn solve_position<const N: usize>(
     })
 }
 
-/// Rest posture of the ANAT experiment [m, rad]: a folded, non-singular pose.
+/// Rest posture of the ANAT experiment \[m, rad\]: [`crate::plan::ANAT_REST`].
 pub fn anat_rest() -> SVector<f64, 5> {
-    SVector::from([0.0, 0.4, 0.5, 0.5, 0.4])
+    SVector::from(crate::plan::ANAT_REST)
 }
 
-/// The default experiment trajectory: a 0.10 m × 0.08 m rectangle starting at
-/// the tool position of [`anat_rest`], first edge along −x, second edge in a
-/// plane tilted 30° from horizontal (so the lift, joint 1, moves too); 2 s per
-/// edge, rest-to-rest at each corner.
+/// The default experiment trajectory on the 5-DOF ANAT: the rectangle of
+/// [`crate::plan::Shape::Rectangle`] from the tool position of [`anat_rest`],
+/// [`crate::plan::DEFAULT_EDGE_TIME`] per edge, rest-to-rest at each corner.
 pub fn anat_rectangle(model: &Model<5>, laps: u32) -> Result<Polyline> {
-    let mut data = Data::new(model);
-    forward_kinematics(model, &mut data, &anat_rest());
-    let start = data.o_m_tip.trans;
-    let tilt = 30f64.to_radians();
-    let e1 = Vector3::new(-0.10, 0.0, 0.0);
-    let e2 = Vector3::new(0.0, -libm::cos(tilt), libm::sin(tilt)) * 0.08;
-    Polyline::rectangle(start, e1, e2, (2.0, 2.0), laps)
+    crate::plan::rectangle(model, &anat_rest(), crate::plan::DEFAULT_EDGE_TIME, laps)
 }

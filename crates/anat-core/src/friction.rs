@@ -16,7 +16,7 @@ pub fn coulomb_smooth<const N: usize>(
     v: &SVector<f64, N>,
     v_eps: f64,
 ) -> SVector<f64, N> {
-    SVector::from_fn(|i, _| model.friction[i] * libm::tanh(v[i] / v_eps.max(f64::MIN_POSITIVE)))
+    SVector::from_fn(|i, _| model.coulomb[i] * libm::tanh(v[i] / v_eps.max(f64::MIN_POSITIVE)))
 }
 
 /// Stiction-aware Coulomb friction: while a joint is (nearly) at rest the
@@ -29,7 +29,7 @@ pub fn coulomb_stiction<const N: usize>(
     v_stick: f64,
 ) -> SVector<f64, N> {
     SVector::from_fn(|i, _| {
-        let fc = model.friction[i];
+        let fc = model.coulomb[i];
         if v[i].abs() < v_stick {
             tau_other[i].clamp(-fc, fc)
         } else {

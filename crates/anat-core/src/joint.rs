@@ -60,6 +60,33 @@ impl JointKind {
         )
     }
 
+    /// SI unit of the joint's position: `rad` or `m`.
+    pub fn position_unit(&self) -> &'static str {
+        if self.is_revolute() {
+            "rad"
+        } else {
+            "m"
+        }
+    }
+
+    /// SI unit of the joint's velocity: `rad/s` or `m/s`.
+    pub fn velocity_unit(&self) -> &'static str {
+        if self.is_revolute() {
+            "rad/s"
+        } else {
+            "m/s"
+        }
+    }
+
+    /// SI unit of the joint's generalised force: `N·m` or `N`.
+    pub fn effort_unit(&self) -> &'static str {
+        if self.is_revolute() {
+            "N·m"
+        } else {
+            "N"
+        }
+    }
+
     /// The unit axis in the joint frame.
     #[inline(always)]
     pub fn axis(&self) -> Vector3<f64> {

@@ -23,6 +23,7 @@ pub mod joint;
 pub mod kinematics;
 mod math;
 pub mod model;
+pub mod plan;
 pub mod rnea;
 pub mod rng;
 #[cfg(feature = "std")]
@@ -36,7 +37,8 @@ pub mod urdf;
 
 pub use aba::aba;
 pub use control::{
-    ComputedTorque, ControlOutput, Controller, Gains, Hierarchical, PdGravity, Robust, SlotineLi,
+    AnyController, ComputedTorque, ControlOutput, Controller, Gains, Hierarchical, Law, LawParams,
+    PdGravity, Robust, SlotineLi,
 };
 pub use crba::crba;
 pub use data::Data;
@@ -48,6 +50,7 @@ pub use kinematics::{
     forward_kinematics, jacobian, jdot_qdot, position_jacobian, tip_pose, tip_position,
 };
 pub use model::{BodySpec, JointLimits, Model, TipSpec, BASE, MAX_DOF};
+pub use plan::{Plan, PlanSpec, Shape};
 pub use rnea::{coriolis_matrix, gravity_torque, modified_rnea, rnea};
 pub use sim::{SimConfig, Simulator};
 pub use spatial::{Force, Inertia, Motion, Se3};

@@ -57,7 +57,7 @@ pub struct BodySpec {
     /// Viscous friction coefficient `F` of eq. (1) \[N·m·s/rad or N·s/m\].
     pub damping: f64,
     /// Coulomb friction \[N·m or N\].
-    pub friction: f64,
+    pub coulomb: f64,
 }
 
 /// The tool frame the kinematics report.
@@ -87,7 +87,7 @@ pub struct Model<const N: usize> {
     pub(crate) principal_inertias: bool,
     pub(crate) limits: [JointLimits; N],
     pub(crate) damping: SVector<f64, N>,
-    pub(crate) friction: SVector<f64, N>,
+    pub(crate) coulomb: SVector<f64, N>,
     pub(crate) armature: SVector<f64, N>,
     pub(crate) names: [Name; N],
     pub(crate) subtree_end: [usize; N],
@@ -170,7 +170,7 @@ impl<const N: usize> Model<N> {
             }),
             limits: core::array::from_fn(|i| bodies[i].limits),
             damping: SVector::from_fn(|i, _| bodies[i].damping),
-            friction: SVector::from_fn(|i, _| bodies[i].friction),
+            coulomb: SVector::from_fn(|i, _| bodies[i].coulomb),
             armature: SVector::zeros(),
             names: core::array::from_fn(|i| bodies[i].name.clone()),
             subtree_end,
@@ -226,7 +226,7 @@ impl<const N: usize> Model<N> {
     }
     /// Coulomb friction levels.
     pub fn coulomb(&self) -> &SVector<f64, N> {
-        &self.friction
+        &self.coulomb
     }
     /// Reflected rotor inertia of each joint's drive, `N_gear² J_rotor`
     /// [kg·m² or kg]: added to the diagonal of `B(q)` (Pinocchio's and MuJoCo's
@@ -309,12 +309,12 @@ impl<const N: usize> Model<N> {
         for i in 0..N {
             let l = &self.limits[i];
             if q[i] < l.lower || q[i] > l.upper {
-                return Err(Error::LimitViolated {
-                    t: 0.0,
-                    joint: i,
-                    quantity: "position",
+                return Err(Error::PositionOutOfLimits {
+                    joint: i + 1,
                     value: q[i],
-                    limit: if q[i] < l.lower { l.lower } else { l.upper },
+                    lower: l.lower,
+                    upper: l.upper,
+                    unit: self.joints[i].position_unit(),
                 });
             }
         }
@@ -399,8 +399,8 @@ fn validate_body(i: usize, b: &BodySpec) -> Result<()> {
     if !b.damping.is_finite() || b.damping < 0.0 {
         return Err(bad("damping must be finite and >= 0", b.damping));
     }
-    if !b.friction.is_finite() || b.friction < 0.0 {
-        return Err(bad("friction must be finite and >= 0", b.friction));
+    if !b.coulomb.is_finite() || b.coulomb < 0.0 {
+        return Err(bad("Coulomb friction must be finite and >= 0", b.coulomb));
     }
     Ok(())
 }

@@ -155,6 +155,36 @@ impl Polyline {
     pub fn points(&self) -> &[Vector3<f64>] {
         &self.points
     }
+
+    /// Laps the path runs.
+    pub fn laps(&self) -> u32 {
+        self.laps
+    }
+
+    /// Duration of one lap \[s\].
+    pub fn lap_time(&self) -> f64 {
+        self.lap
+    }
+
+    /// Whether the path ends where it starts (so laps can repeat it).
+    pub fn is_closed(&self) -> bool {
+        (self.points[0] - self.points[self.points.len() - 1]).norm() <= 1e-12
+    }
+
+    /// The same path run `laps` times (≥ 1; more than 1 only if closed).
+    pub fn with_laps(&self, laps: u32) -> Result<Self> {
+        let mut durations: heapless::Vec<f64, MAX_WAYPOINTS> = heapless::Vec::new();
+        let n = self.starts.len();
+        for k in 0..n {
+            let end = if k + 1 < n {
+                self.starts[k + 1]
+            } else {
+                self.lap
+            };
+            let _ = durations.push(end - self.starts[k]);
+        }
+        Self::new(&self.points, &durations, laps)
+    }
 }
 
 impl Trajectory for Polyline {

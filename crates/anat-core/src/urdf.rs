@@ -179,7 +179,7 @@ pub struct UrdfOptions {
     /// Tip link (default: the single leaf link).
     pub tip: Option<String>,
     /// Joints folded into fixed transforms at the given position \[rad or m\].
-    pub locked: Vec<(String, f64)>,
+    pub lock: Vec<(String, f64)>,
     /// Gravity in the base frame \[m/s²\].
     pub gravity: [f64; 3],
     /// Reflected rotor inertia per joint name \[kg·m² or kg\] (URDF has no field for it).
@@ -190,7 +190,7 @@ impl Default for UrdfOptions {
     fn default() -> Self {
         Self {
             tip: None,
-            locked: Vec::new(),
+            lock: Vec::new(),
             gravity: DEFAULT_GRAVITY,
             armature: Vec::new(),
         }
@@ -210,7 +210,7 @@ impl UrdfOptions {
     }
     /// Options with one more locked joint.
     pub fn lock(mut self, joint: &str, position: f64) -> Self {
-        self.locked.push((joint.into(), position));
+        self.lock.push((joint.into(), position));
         self
     }
 }
@@ -568,7 +568,7 @@ impl Loader<'_> {
             .map(|j| j.name.as_str())
             .collect();
         let mut locked: HashMap<&str, f64> = HashMap::new();
-        for (name, pos) in &self.opts.locked {
+        for (name, pos) in &self.opts.lock {
             let Some(j) = robot.joints.iter().find(|j| &j.name == name) else {
                 return Err(UrdfError::BadLock {
                     file: file.into(),
@@ -659,7 +659,7 @@ impl Loader<'_> {
                             inertia: Inertia::ZERO,
                             limits,
                             damping,
-                            friction,
+                            coulomb: friction,
                         });
                         (bodies.len() - 1, Se3::IDENTITY)
                     }

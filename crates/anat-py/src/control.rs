@@ -3,49 +3,28 @@
 
 use crate::convert::{array1, core_err, floats_n};
 use crate::model::{AnyModel, PyModel};
-use anat_core::control::{
-    ComputedTorque, Controller, Gains, Hierarchical, PdGravity, Robust, SlotineLi,
-};
-use anat_core::{Error, Model};
+use anat_core::control::registry;
+use anat_core::{Controller, Error, Gains, Law, LawParams, Model, Robust};
 use nalgebra::SVector;
 use numpy::PyArray1;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-/// Which law, by the names the core reports.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Kind {
-    Hierarchical,
-    PdGravity,
-    ComputedTorque,
-    SlotineLi,
+/// The law by name, as every front end names it (the core's registry).
+pub fn parse_law(name: &str) -> PyResult<Law> {
+    Law::from_name(name).map_err(|e| PyValueError::new_err(e.to_string()))
 }
 
-impl Kind {
-    pub const NAMES: &'static str = "hierarchical, pd_gravity, computed_torque, slotine_li";
-
-    pub fn parse(name: &str) -> PyResult<Self> {
-        match name {
-            "hierarchical" => Ok(Self::Hierarchical),
-            "pd_gravity" => Ok(Self::PdGravity),
-            "computed_torque" => Ok(Self::ComputedTorque),
-            "slotine_li" => Ok(Self::SlotineLi),
-            other => Err(PyValueError::new_err(format!(
-                "unknown controller '{other}' (known: {})",
-                Self::NAMES
-            ))),
-        }
-    }
-}
-
-/// Everything needed to rebuild a controller for any model of the right DOF.
+/// Everything needed to rebuild a controller for any model of the right DOF,
+/// without the DOF in the type. `kp`, `kd` are the law's gains: for
+/// computed torque its error-dynamics gains (1/s², 1/s).
 #[derive(Clone, Debug)]
 pub struct Spec {
-    pub kind: Kind,
+    pub law: Law,
     pub kp: Vec<f64>,
     pub kd: Vec<f64>,
-    /// Robust reaching term (k, φ) of the hierarchical law.
+    /// Robust reaching term (k, φ) of hierarchical_robust (`None`: the defaults).
     pub robust: Option<(Vec<f64>, Vec<f64>)>,
 }
 
@@ -61,31 +40,30 @@ impl Spec {
         Ok(())
     }
 
-    /// The core controller on `model`.
+    /// The registry's parameters for this spec on `model`.
+    pub fn params<const N: usize>(&self, model: &Model<N>) -> Result<LawParams<N>, Error> {
+        let gains = Gains::<N>::from_slices(&self.kp, &self.kd)?;
+        let mut p = LawParams::new(model, gains)?;
+        if self.law == Law::ComputedTorque {
+            p.computed_torque = gains;
+        }
+        if let Some((k, phi)) = &self.robust {
+            anat_core::error::check_len("robust_k", k, N)?;
+            anat_core::error::check_len("robust_phi", phi, N)?;
+            p.robust = Robust {
+                k: SVector::from_column_slice(k),
+                phi: SVector::from_column_slice(phi),
+            };
+        }
+        Ok(p)
+    }
+
+    /// The core controller on `model`, built by the registry.
     pub fn build<const N: usize>(
         &self,
         model: &Model<N>,
-    ) -> Result<Box<dyn Controller<N> + Send + Sync>, Error> {
-        let gains = Gains::<N>::from_slices(&self.kp, &self.kd)?;
-        Ok(match self.kind {
-            Kind::Hierarchical => {
-                let h = Hierarchical::new(model, gains);
-                match &self.robust {
-                    None => Box::new(h),
-                    Some((k, phi)) => {
-                        anat_core::error::check_len("robust_k", k, N)?;
-                        anat_core::error::check_len("robust_phi", phi, N)?;
-                        Box::new(h.with_robust(Robust {
-                            k: SVector::from_column_slice(k),
-                            phi: SVector::from_column_slice(phi),
-                        })?)
-                    }
-                }
-            }
-            Kind::PdGravity => Box::new(PdGravity::new(model, gains)),
-            Kind::ComputedTorque => Box::new(ComputedTorque::new(model, gains)),
-            Kind::SlotineLi => Box::new(SlotineLi::new(model, gains)),
-        })
+    ) -> Result<anat_core::AnyController<N>, Error> {
+        registry::build(self.law, model, &self.params(model)?)
     }
 }
 
@@ -96,7 +74,7 @@ pub trait DynController: Send + Sync {
     fn update(&mut self, x: [&[f64]; 5]) -> Result<[Vec<f64>; 4], Error>;
 }
 
-struct Typed<const N: usize>(Box<dyn Controller<N> + Send + Sync>);
+struct Typed<const N: usize>(anat_core::AnyController<N>);
 
 impl<const N: usize> DynController for Typed<N> {
     fn name(&self) -> &'static str {
@@ -132,14 +110,14 @@ pub struct PyController {
 impl PyController {
     fn make(
         model: &PyModel,
-        kind: Kind,
+        law: Law,
         kp: &Bound<'_, PyAny>,
         kd: &Bound<'_, PyAny>,
         robust: Option<(Vec<f64>, Vec<f64>)>,
     ) -> PyResult<Self> {
         let n = model.inner.dof();
         let spec = Spec {
-            kind,
+            law,
             kp: floats_n(kp, "kp", n)?,
             kd: floats_n(kd, "kd", n)?,
             robust,
@@ -235,7 +213,7 @@ impl PyController {
     fn __repr__(&self) -> String {
         format!(
             "anat.{}(dof={}, kp={:?}, kd={:?})",
-            class_name(self.spec.kind),
+            class_name(self.spec.law),
             self.model.dof(),
             self.spec.kp,
             self.spec.kd
@@ -243,12 +221,13 @@ impl PyController {
     }
 }
 
-fn class_name(k: Kind) -> &'static str {
-    match k {
-        Kind::Hierarchical => "HierarchicalController",
-        Kind::PdGravity => "PdGravityController",
-        Kind::ComputedTorque => "ComputedTorqueController",
-        Kind::SlotineLi => "SlotineLiController",
+fn class_name(law: Law) -> &'static str {
+    match law {
+        Law::Hierarchical | Law::HierarchicalRobust => "HierarchicalController",
+        Law::PdGravity => "PdGravityController",
+        Law::ComputedTorque => "ComputedTorqueController",
+        Law::SlotineLi => "SlotineLiController",
+        _ => "Controller",
     }
 }
 
@@ -281,14 +260,15 @@ impl PyHierarchical {
                 ))
             }
         };
-        Ok(PyClassInitializer::from(PyController::make(
-            &model,
-            Kind::Hierarchical,
-            kp,
-            kd,
-            robust,
-        )?)
-        .add_subclass(Self))
+        let law = if robust.is_some() {
+            Law::HierarchicalRobust
+        } else {
+            Law::Hierarchical
+        };
+        Ok(
+            PyClassInitializer::from(PyController::make(&model, law, kp, kd, robust)?)
+                .add_subclass(Self),
+        )
     }
 }
 
@@ -305,7 +285,7 @@ impl PyPdGravity {
         kd: &Bound<'_, PyAny>,
     ) -> PyResult<PyClassInitializer<Self>> {
         Ok(
-            PyClassInitializer::from(PyController::make(&model, Kind::PdGravity, kp, kd, None)?)
+            PyClassInitializer::from(PyController::make(&model, Law::PdGravity, kp, kd, None)?)
                 .add_subclass(Self),
         )
     }
@@ -326,7 +306,7 @@ impl PyComputedTorque {
     ) -> PyResult<PyClassInitializer<Self>> {
         Ok(PyClassInitializer::from(PyController::make(
             &model,
-            Kind::ComputedTorque,
+            Law::ComputedTorque,
             kp,
             kd,
             None,
@@ -348,7 +328,7 @@ impl PySlotineLi {
         kd: &Bound<'_, PyAny>,
     ) -> PyResult<PyClassInitializer<Self>> {
         Ok(
-            PyClassInitializer::from(PyController::make(&model, Kind::SlotineLi, kp, kd, None)?)
+            PyClassInitializer::from(PyController::make(&model, Law::SlotineLi, kp, kd, None)?)
                 .add_subclass(Self),
         )
     }

@@ -200,13 +200,13 @@ fn name_values(what: &str, d: Option<&Bound<'_, PyDict>>) -> PyResult<Vec<(Strin
 
 fn options(
     tip: Option<String>,
-    locked: Option<&Bound<'_, PyDict>>,
+    lock: Option<&Bound<'_, PyDict>>,
     gravity: Option<&Bound<'_, PyAny>>,
     armature: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<UrdfOptions> {
     let mut o = UrdfOptions {
         tip,
-        locked: name_values("locked", locked)?,
+        lock: name_values("lock", lock)?,
         armature: name_values("armature", armature)?,
         ..UrdfOptions::default()
     };
@@ -230,18 +230,19 @@ pub struct PyModel {
 #[pymethods]
 impl PyModel {
     /// Load a URDF file. `tip`: link name (default: the single leaf);
-    /// `locked`: {joint_name: position}; `gravity`: 3 floats [m/s²];
+    /// `lock`: {joint_name: position} [rad or m] (the CLI's `--lock`);
+    /// `gravity`: 3 floats [m/s²];
     /// `armature`: {joint_name: reflected rotor inertia} (URDF has no field for it).
     #[staticmethod]
-    #[pyo3(signature = (path, tip=None, locked=None, gravity=None, armature=None))]
+    #[pyo3(signature = (path, tip=None, lock=None, gravity=None, armature=None))]
     fn from_urdf(
         path: PathBuf,
         tip: Option<String>,
-        locked: Option<&Bound<'_, PyDict>>,
+        lock: Option<&Bound<'_, PyDict>>,
         gravity: Option<&Bound<'_, PyAny>>,
         armature: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        let opts = options(tip, locked, gravity, armature)?;
+        let opts = options(tip, lock, gravity, armature)?;
         let text = std::fs::read_to_string(&path).map_err(|e| io_err(&path, e))?;
         let urdf = UrdfModel::from_str_labeled(&text, &path.display().to_string(), &opts)
             .map_err(urdf_err)?;
@@ -252,15 +253,15 @@ impl PyModel {
 
     /// Parse URDF text (same options as `from_urdf`).
     #[staticmethod]
-    #[pyo3(signature = (text, tip=None, locked=None, gravity=None, armature=None))]
+    #[pyo3(signature = (text, tip=None, lock=None, gravity=None, armature=None))]
     fn from_urdf_string(
         text: &str,
         tip: Option<String>,
-        locked: Option<&Bound<'_, PyDict>>,
+        lock: Option<&Bound<'_, PyDict>>,
         gravity: Option<&Bound<'_, PyAny>>,
         armature: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        let opts = options(tip, locked, gravity, armature)?;
+        let opts = options(tip, lock, gravity, armature)?;
         let urdf = UrdfModel::from_str_labeled(text, "<string>", &opts).map_err(urdf_err)?;
         Ok(Self {
             inner: AnyModel::from_urdf(&urdf)?,
@@ -391,19 +392,19 @@ impl PyModel {
         })
     }
 
-    /// The modified recursion `B(q) a + C(q, qd) w + G(q)` (Christoffel-consistent C).
+    /// The modified recursion `B(q) a + C(q, v) w + G(q)` (Christoffel-consistent C).
     fn modified_rnea<'py>(
         &mut self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
-        qd: &Bound<'py, PyAny>,
+        v: &Bound<'py, PyAny>,
         w: &Bound<'py, PyAny>,
         a: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         dispatch!(&mut self.inner, s, N => {
-            let (q, qd) = (vector::<N>(q, "q")?, vector::<N>(qd, "qd")?);
+            let (q, v) = (vector::<N>(q, "q")?, vector::<N>(v, "v")?);
             let (w, a) = (vector::<N>(w, "w")?, vector::<N>(a, "a")?);
-            Ok(array1(py, anat_core::modified_rnea(&s.model, &mut s.data, &q, &qd, &w, &a).as_slice()))
+            Ok(array1(py, anat_core::modified_rnea(&s.model, &mut s.data, &q, &v, &w, &a).as_slice()))
         })
     }
 
@@ -417,6 +418,15 @@ impl PyModel {
             let q = vector::<N>(q, "q")?;
             Ok(array2(py, anat_core::crba(&s.model, &mut s.data, &q)))
         })
+    }
+
+    /// Pinocchio's name for `mass_matrix`: the composite-rigid-body algorithm.
+    fn crba<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        self.mass_matrix(py, q)
     }
 
     /// Christoffel-consistent Coriolis matrix `C(q, v)`, shape (dof, dof).
@@ -462,6 +472,17 @@ impl PyModel {
             }
             Ok(array1(py, ddq.as_slice()))
         })
+    }
+
+    /// Pinocchio's name for `forward_dynamics`: the articulated-body algorithm.
+    fn aba<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        v: &Bound<'py, PyAny>,
+        tau: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        self.forward_dynamics(py, q, v, tau)
     }
 
     /// Pose of the tip in the base frame, 4×4 homogeneous matrix.

@@ -2,13 +2,13 @@
 //! controller → simulated plant → direct kinematics), run by the core's
 //! `experiment::Runner` with the GIL released.
 
-use crate::control::{Kind, PyController, Spec};
+use crate::control::{parse_law, PyController, Spec};
 use crate::convert::{array1, array2_rows, core_err, floats_n};
 use crate::model::{AnyModel, PyModel, Slot};
-use anat_core::experiment::{
-    anat_rectangle, anat_rest, solve_position, validate_plan, PlanSummary, Runner,
-};
-use anat_core::{Error, Ik, IkConfig, Model, Polyline, Record, SimConfig, Simulator, Trajectory};
+use anat_core::control::registry::DEFAULT_WN;
+use anat_core::experiment::{PlanSummary, Runner};
+use anat_core::plan::{PlanSpec, Shape};
+use anat_core::{Error, Gains, Ik, Law, Model, Plan, Polyline, Record, SimConfig, Simulator};
 use nalgebra::{SVector, Vector3};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
@@ -17,13 +17,32 @@ use pyo3::types::{PyDict, PyString};
 /// The workspace trajectory, as given.
 #[derive(Clone, Debug)]
 enum TrajSpec {
-    /// The paper's experiment rectangle (5-DOF ANAT), `laps` times.
-    Rectangle,
+    /// One of the built-in shapes, from the tool position at the rest posture.
+    Builtin(BuiltinShape),
     /// Rest-to-rest straight segments through waypoints.
     Waypoints {
         points: Vec<[f64; 3]>,
         durations: Vec<f64>,
     },
+}
+
+/// The built-in shapes (the CLI's `--trajectory` values).
+#[derive(Clone, Copy, Debug)]
+enum BuiltinShape {
+    Rectangle,
+    Line,
+    Circle,
+}
+
+impl TrajSpec {
+    fn name(&self) -> &'static str {
+        match self {
+            TrajSpec::Builtin(BuiltinShape::Rectangle) => "rectangle",
+            TrajSpec::Builtin(BuiltinShape::Line) => "line",
+            TrajSpec::Builtin(BuiltinShape::Circle) => "circle",
+            TrajSpec::Waypoints { .. } => "waypoints",
+        }
+    }
 }
 
 /// Everything a run needs, owned (so it can leave the GIL).
@@ -32,7 +51,9 @@ struct Job {
     ctl_model: AnyModel,
     spec: Spec,
     traj: TrajSpec,
-    laps: u32,
+    laps: Option<u32>,
+    duration: Option<f64>,
+    edge_time: f64,
     cfg: SimConfig,
     q0: Option<Vec<f64>>,
     q_rest: Option<Vec<f64>>,
@@ -51,6 +72,7 @@ struct Output {
     plan: Option<PlanSummary>,
     controller: &'static str,
     q0: Vec<f64>,
+    laps: u32,
 }
 
 /// `anat_core::Metrics` without its DOF.
@@ -74,70 +96,56 @@ const COLS: [&str; 7] = ["q", "v", "q_d", "v_d", "a_d", "tau", "sliding"];
 
 fn run<const N: usize>(plant: &Model<N>, ctl_model: &Model<N>, job: &Job) -> Result<Output, Error> {
     let sv = |v: &Vec<f64>| SVector::<f64, N>::from_column_slice(v);
-    // Start posture: given, else the ANAT rest posture, else the IK's solution
-    // for the first waypoint from q_rest (or zero).
-    let rest_default: SVector<f64, N> = if N == 5 {
-        SVector::from_column_slice(anat_rest().as_slice())
-    } else {
-        SVector::zeros()
-    };
-    let traj = match &job.traj {
-        TrajSpec::Rectangle => {
-            if N != 5 {
-                return Err(Error::OutOfRange {
-                    what: "trajectory",
-                    value: N as f64,
-                    expected: "'rectangle' is the ANAT experiment (a 5-DOF model); give waypoints for other models",
-                });
-            }
-            // N == 5 here: the core helper takes a Model<5>.
-            let m5 = (plant as &dyn std::any::Any)
-                .downcast_ref::<Model<5>>()
-                .ok_or(Error::DofMismatch {
-                    expected: 5,
-                    got: N,
-                })?;
-            anat_rectangle(m5, job.laps)?
-        }
+    let shape = match &job.traj {
+        TrajSpec::Builtin(BuiltinShape::Rectangle) => Shape::Rectangle,
+        TrajSpec::Builtin(BuiltinShape::Line) => Shape::Line,
+        TrajSpec::Builtin(BuiltinShape::Circle) => Shape::Circle,
         TrajSpec::Waypoints { points, durations } => {
             let pts: Vec<Vector3<f64>> = points.iter().map(|p| Vector3::from(*p)).collect();
-            Polyline::new(&pts, durations, job.laps)?
+            Shape::Waypoints(Polyline::new(&pts, durations, 1)?)
         }
     };
     let cfg = job.cfg;
-    let mut runner = Runner::new(plant, cfg.control_dt);
-    let periods = traj.duration() / cfg.control_dt;
+    let spec = PlanSpec {
+        shape,
+        edge_time: job.edge_time,
+        laps: job.laps,
+        duration: job.duration,
+        q_rest: job.q_rest.as_ref().map(sv),
+        q0: job.q0.as_ref().map(sv),
+        control_dt: cfg.control_dt,
+        check: job.check_plan,
+    };
     // (NaN fails too: durations are checked finite, control_dt > 0.)
+    let periods = job.duration.unwrap_or(0.0) / cfg.control_dt;
     if periods.is_nan() || periods > MAX_STEPS as f64 {
         return Err(Error::OutOfRange {
-            what: "trajectory duration / control_dt",
+            what: "duration / control_dt",
             value: periods,
             expected: "at most 1e6 control periods (records are kept in memory)",
         });
     }
-    let steps = runner.steps_for(&traj);
-    let q_rest = job.q_rest.as_ref().map(sv).unwrap_or(rest_default);
-    let q0 = match (&job.q0, &job.traj) {
-        (Some(q), _) => sv(q),
-        (None, TrajSpec::Rectangle) => q_rest,
-        (None, TrajSpec::Waypoints { points, .. }) => {
-            solve_position(plant, &Vector3::from(points[0]), q_rest, 1e-9)?
-        }
-    };
-    let ik_cfg = IkConfig::new(q_rest);
-    let plan = if job.check_plan {
-        Some(validate_plan(plant, &traj, ik_cfg, q0, cfg.control_dt)?)
-    } else {
-        None
-    };
+    let plan = Plan::new(plant, &spec)?;
+    if plan.steps > MAX_STEPS + 1 {
+        return Err(Error::OutOfRange {
+            what: "trajectory duration / control_dt",
+            value: plan.steps as f64,
+            expected: "at most 1e6 control periods (records are kept in memory)",
+        });
+    }
+    let (q0, traj, steps) = (plan.q0, &plan.traj, plan.steps);
     let mut ctl = job.spec.build::<N>(ctl_model)?;
     let mut sim = Simulator::new(plant, cfg, q0)?;
-    let mut ik = Ik::new(plant, q0, ik_cfg)?;
+    let mut ik = Ik::new(plant, q0, plan.ik_cfg)?;
+    let mut runner = Runner::new(plant, cfg.control_dt);
     let mut recs: Vec<Record<N>> = Vec::with_capacity(steps);
-    let metrics = runner.run(plant, ctl.as_mut(), &mut sim, &mut ik, &traj, |r| {
-        recs.push(*r);
-        true
-    })?;
+    let mut acc = anat_core::experiment::MetricsAcc::default();
+    for k in 0..steps {
+        let r = runner.step(k, plant, &mut ctl, &mut sim, &mut ik, traj)?;
+        acc.push(&r, ik.status().position_error);
+        recs.push(r);
+    }
+    let metrics = acc.finish();
     let k = recs.len();
     let mut cols: [Vec<f64>; 7] = Default::default();
     for c in cols.iter_mut() {
@@ -180,9 +188,10 @@ fn run<const N: usize>(plant: &Model<N>, ctl_model: &Model<N>, job: &Job) -> Res
         x,
         x_d,
         metrics: m,
-        plan,
-        controller: ctl.name(),
+        plan: plan.summary,
+        controller: anat_core::Controller::name(&ctl),
         q0: q0.as_slice().to_vec(),
+        laps: plan.laps,
     })
 }
 
@@ -202,18 +211,50 @@ fn as_same<const N: usize>(m: &AnyModel) -> Option<&Model<N>> {
     })
 }
 
-/// The CLI's defaults of the robust term (src/config.rs): k = 1.5 × the
-/// joint's Coulomb friction, φ = 0.05 rad/s (revolute) or 0.002 m/s (prismatic).
-fn default_robust(m: &AnyModel) -> (Vec<f64>, Vec<f64>) {
-    crate::dispatch!(m, s, N => {
-        let k = s.model.coulomb().iter().map(|c| 1.5 * c).collect();
-        let phi = s
-            .model
-            .joints()
-            .iter()
-            .map(|j| if j.is_revolute() { 0.05 } else { 0.002 })
-            .collect();
-        (k, phi)
+/// The spec of the law called `law` on `plant`: the given gains or the
+/// model's defaults (the paper's on the ANAT), computed torque critically
+/// damped at `wn` (its default from the registry), the robust term given or
+/// the registry's default.
+fn named_spec(
+    plant: &AnyModel,
+    law: Law,
+    given: Option<(Vec<f64>, Vec<f64>)>,
+    wn: Option<f64>,
+    robust: Option<(Vec<f64>, Vec<f64>)>,
+) -> PyResult<Spec> {
+    if law != Law::ComputedTorque && wn.is_some() {
+        return Err(PyValueError::new_err(
+            "`wn` applies to the computed_torque controller only",
+        ));
+    }
+    crate::dispatch!(plant, s, N => {
+        let m = &s.model;
+        let n = N;
+        let (kp, kd) = if law == Law::ComputedTorque {
+            let g = Gains::<N>::critically_damped(wn.unwrap_or(DEFAULT_WN)).map_err(core_err)?;
+            (g.kp.as_slice().to_vec(), g.kd.as_slice().to_vec())
+        } else {
+            match given {
+                Some(g) => g,
+                None => {
+                    let g = Gains::default_for(m).ok_or_else(|| {
+                        PyValueError::new_err(format!(
+                            "`kp` and `kd` are required for this {n}-DOF model (the defaults are the paper's, for the 5-DOF ANAT)"
+                        ))
+                    })?;
+                    (g.kp.as_slice().to_vec(), g.kd.as_slice().to_vec())
+                }
+            }
+        };
+        let robust = match (robust, law.is_robust()) {
+            (Some(r), _) => Some(r),
+            (None, true) => {
+                let r = anat_core::Robust::default_for(m);
+                Some((r.k.as_slice().to_vec(), r.phi.as_slice().to_vec()))
+            }
+            (None, false) => None,
+        };
+        Ok(Spec { law, kp, kd, robust })
     })
 }
 
@@ -232,8 +273,8 @@ fn opt_pos(name: &str, v: Option<f64>) -> PyResult<Option<f64>> {
 #[pyfunction]
 #[pyo3(signature = (
     model=None, controller=None, trajectory=None, preset="realistic", *,
-    kp=None, kd=None, robust_k=None, robust_phi=None, laps=None, q0=None, q_rest=None,
-    durations=None, segment_time=None, plant_dt=None, control_dt=None,
+    kp=None, kd=None, wn=None, robust_k=None, robust_phi=None, laps=None, duration=None,
+    q0=None, q_rest=None, durations=None, edge_time=None, plant_dt=None, control_dt=None,
     counts_per_rev=None, counts_per_m=None, velocity_cutoff_hz=None, coulomb=None,
     saturate=None, torque_noise=None, mismatch=None, seed=None, check_plan=true
 ))]
@@ -246,13 +287,15 @@ pub fn simulate_raw<'py>(
     preset: &str,
     kp: Option<&Bound<'py, PyAny>>,
     kd: Option<&Bound<'py, PyAny>>,
+    wn: Option<f64>,
     robust_k: Option<&Bound<'py, PyAny>>,
     robust_phi: Option<&Bound<'py, PyAny>>,
     laps: Option<i64>,
+    duration: Option<f64>,
     q0: Option<&Bound<'py, PyAny>>,
     q_rest: Option<&Bound<'py, PyAny>>,
     durations: Option<&Bound<'py, PyAny>>,
-    segment_time: Option<f64>,
+    edge_time: Option<f64>,
     plant_dt: Option<f64>,
     control_dt: Option<f64>,
     counts_per_rev: Option<f64>,
@@ -271,13 +314,20 @@ pub fn simulate_raw<'py>(
         None => AnyModel::from(Slot::new(Model::<5>::anat())),
     };
     let n = plant.dof();
-    // The controller: a name (gains from kp/kd, or the paper's for the 5-DOF
-    // ANAT) or a Controller object (its law, gains and model).
+    // The controller: a name (built by the core's registry: gains from
+    // kp/kd or the model's defaults, the robust term and computed torque's
+    // ωn from their defaults unless given) or a Controller object (its law,
+    // gains and model).
     let (spec, ctl_model) = match controller {
         Some(c) if c.is_instance_of::<PyController>() => {
-            if kp.is_some() || kd.is_some() || robust_k.is_some() || robust_phi.is_some() {
+            if kp.is_some()
+                || kd.is_some()
+                || wn.is_some()
+                || robust_k.is_some()
+                || robust_phi.is_some()
+            {
                 return Err(PyValueError::new_err(
-                    "`kp`, `kd`, `robust_k`, `robust_phi` come from the controller object; do not pass them too",
+                    "`kp`, `kd`, `wn`, `robust_k`, `robust_phi` come from the controller object; do not pass them too",
                 ));
             }
             let c = c.cast::<PyController>()?.borrow();
@@ -296,42 +346,20 @@ pub fn simulate_raw<'py>(
                     PyTypeError::new_err("`controller` must be a name (str) or an anat.Controller")
                 })?,
             };
-            let (kind, robust_name) = match name.as_str() {
-                "hierarchical_robust" => (Kind::Hierarchical, true),
-                s => (
-                    Kind::parse(s).map_err(|_| {
-                        PyValueError::new_err(format!(
-                            "unknown controller '{name}' (known: {}, hierarchical_robust)",
-                            Kind::NAMES
-                        ))
-                    })?,
-                    false,
-                ),
-            };
-            let (kp, kd) = match (kp, kd) {
-                (Some(p), Some(d)) => (floats_n(p, "kp", n)?, floats_n(d, "kd", n)?),
-                (None, None) if n == 5 => {
-                    let g = if kind == Kind::ComputedTorque {
-                        // Critically damped at 20 rad/s: accelerations per error.
-                        (vec![400.0; 5], vec![40.0; 5])
-                    } else {
-                        let g = anat_core::Gains::<5>::paper();
-                        (g.kp.as_slice().to_vec(), g.kd.as_slice().to_vec())
-                    };
-                    g
+            let law = parse_law(&name)?;
+            let given = match (kp, kd) {
+                (Some(p), Some(d)) => Some((floats_n(p, "kp", n)?, floats_n(d, "kd", n)?)),
+                (None, None) => None,
+                _ => {
+                    return Err(PyValueError::new_err(
+                        "`kp` and `kd` go together: give both or neither",
+                    ))
                 }
-                (None, None) => {
-                    return Err(PyValueError::new_err(format!(
-                        "`kp` and `kd` are required for a {n}-DOF model (the defaults are the paper's 5 gains)"
-                    )))
-                }
-                _ => return Err(PyValueError::new_err("`kp` and `kd` go together: give both or neither")),
             };
             let robust = match (robust_k, robust_phi) {
                 (Some(k), Some(p)) => {
                     Some((floats_n(k, "robust_k", n)?, floats_n(p, "robust_phi", n)?))
                 }
-                (None, None) if robust_name => Some(default_robust(&plant)),
                 (None, None) => None,
                 _ => {
                     return Err(PyValueError::new_err(
@@ -339,33 +367,28 @@ pub fn simulate_raw<'py>(
                     ))
                 }
             };
-            if robust.is_some() && kind != Kind::Hierarchical {
+            if robust.is_some() && !law.is_robust() {
                 return Err(PyValueError::new_err(
-                    "`robust_k`/`robust_phi` apply to the hierarchical controller only",
+                    "`robust_k`/`robust_phi` apply to the hierarchical_robust controller only",
                 ));
             }
-            (
-                Spec {
-                    kind,
-                    kp,
-                    kd,
-                    robust,
-                },
-                plant.clone(),
-            )
+            let spec = named_spec(&plant, law, given, wn, robust)?;
+            (spec, plant.clone())
         }
     };
     spec.check(n)?;
     // The trajectory.
     let traj = match trajectory {
-        None => TrajSpec::Rectangle,
+        None => TrajSpec::Builtin(BuiltinShape::Rectangle),
         Some(t) if t.is_instance_of::<PyString>() => {
             let s: String = t.extract()?;
             match s.as_str() {
-                "rectangle" => TrajSpec::Rectangle,
+                "rectangle" => TrajSpec::Builtin(BuiltinShape::Rectangle),
+                "line" => TrajSpec::Builtin(BuiltinShape::Line),
+                "circle" => TrajSpec::Builtin(BuiltinShape::Circle),
                 other => {
                     return Err(PyValueError::new_err(format!(
-                        "unknown trajectory '{other}' (known: rectangle; or give waypoints, an (k, 3) array)"
+                        "unknown trajectory '{other}' (known: rectangle, line, circle; or give waypoints, an (k, 3) array)"
                     )))
                 }
             }
@@ -390,42 +413,39 @@ pub fn simulate_raw<'py>(
                 let p = floats_n(r, &format!("trajectory[{i}]"), 3)?;
                 points.push([p[0], p[1], p[2]]);
             }
-            let durations = match (durations, segment_time) {
+            let durations = match (durations, edge_time) {
                 (Some(d), None) => floats_n(d, "durations", points.len() - 1)?,
                 (None, Some(s)) => vec![s; points.len() - 1],
-                (None, None) => vec![2.0; points.len() - 1],
+                (None, None) => vec![anat_core::plan::DEFAULT_EDGE_TIME; points.len() - 1],
                 (Some(_), Some(_)) => {
                     return Err(PyValueError::new_err(
-                        "give `durations` or `segment_time`, not both",
+                        "give `durations` or `edge_time`, not both",
                     ))
                 }
             };
             TrajSpec::Waypoints { points, durations }
         }
     };
-    if matches!(traj, TrajSpec::Rectangle) && (durations.is_some() || segment_time.is_some()) {
+    if !matches!(traj, TrajSpec::Waypoints { .. }) && durations.is_some() {
         return Err(PyValueError::new_err(
-            "`durations`/`segment_time` apply to waypoint trajectories",
+            "`durations` apply to waypoint trajectories (the built-in shapes take `edge_time`)",
         ));
     }
-    // The paper's rectangle runs twice by default (as the CLI); an open
-    // waypoint path once, and it may only repeat if it is closed.
-    let laps = laps.unwrap_or(if matches!(traj, TrajSpec::Rectangle) {
-        2
-    } else {
-        1
-    });
-    if let TrajSpec::Waypoints { points, .. } = &traj {
-        if laps > 1 && points.first() != points.last() {
-            return Err(PyValueError::new_err(
-                "`laps` > 1 needs a closed waypoint path (last waypoint = first)",
-            ));
+    if let Some(l) = laps {
+        if !(1..=10_000).contains(&l) {
+            return Err(PyValueError::new_err(format!(
+                "`laps` = {l} must be in 1..=10000"
+            )));
         }
     }
-    if !(1..=10_000).contains(&laps) {
-        return Err(PyValueError::new_err(format!(
-            "`laps` = {laps} must be in 1..=10000"
-        )));
+    for (what, v) in [("duration", duration), ("edge_time", edge_time)] {
+        if let Some(x) = v {
+            if !(x.is_finite() && x > 0.0) {
+                return Err(PyValueError::new_err(format!(
+                    "`{what}` = {x} must be > 0 s"
+                )));
+            }
+        }
     }
     // The plant settings: the preset, then the overrides.
     let mut cfg = SimConfig::preset(preset).ok_or_else(|| {
@@ -475,7 +495,9 @@ pub fn simulate_raw<'py>(
         ctl_model,
         spec,
         traj,
-        laps: laps as u32,
+        laps: laps.map(|l| l as u32),
+        duration,
+        edge_time: edge_time.unwrap_or(anat_core::plan::DEFAULT_EDGE_TIME),
         cfg,
         q0: q0.map(|q| floats_n(q, "q0", n)).transpose()?,
         q_rest: q_rest.map(|q| floats_n(q, "q_rest", n)).transpose()?,
@@ -523,14 +545,8 @@ fn to_dict<'py>(
     let info = PyDict::new(py);
     info.set_item("controller", o.controller)?;
     info.set_item("preset", preset)?;
-    info.set_item(
-        "trajectory",
-        match job.traj {
-            TrajSpec::Rectangle => "rectangle",
-            TrajSpec::Waypoints { .. } => "waypoints",
-        },
-    )?;
-    info.set_item("laps", job.laps)?;
+    info.set_item("trajectory", job.traj.name())?;
+    info.set_item("laps", o.laps)?;
     info.set_item("dof", n)?;
     info.set_item("joint_names", crate::dispatch!(&job.plant, s, N => s.model.joint_names().iter().map(|x| x.to_string()).collect::<Vec<_>>()))?;
     info.set_item("joint_types", job.plant.joint_types())?;

@@ -90,9 +90,9 @@ def _pin_build(text: str, locked: dict[str, float], armature: dict[str, float]):
 
 def _case(name: str, text: str, path: Optional[Path], tip: str, locked: dict[str, float], armature: dict[str, float]) -> Case:
     if path is not None:
-        m = anat.Model.from_urdf(path, tip=tip, locked=locked or None, armature=armature or None)
+        m = anat.Model.from_urdf(path, tip=tip, lock=locked or None, armature=armature or None)
     else:
-        m = anat.Model.from_urdf_string(text, tip=tip, locked=locked or None, armature=armature or None)
+        m = anat.Model.from_urdf_string(text, tip=tip, lock=locked or None, armature=armature or None)
     pm, to_pin_q = _pin_build(text, locked, armature)
     assert pm.nv == m.dof
     assert [pm.names[i] for i in range(1, pm.njoints)] == m.joint_names

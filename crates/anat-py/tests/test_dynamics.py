@@ -156,7 +156,7 @@ def test_anat_helpers() -> None:
 
 @pytest.mark.parametrize("gravity", [[0.0, 0.0, 0.0], [0.0, 9.81, 0.0]])
 def test_gravity_option(gravity: list[float]) -> None:
-    m = anat.Model.from_urdf_string(anat.anat_urdf(), tip="tool", locked={"joint6": 0.0, "joint7": 0.0}, gravity=gravity)
+    m = anat.Model.from_urdf_string(anat.anat_urdf(), tip="tool", lock={"joint6": 0.0, "joint7": 0.0}, gravity=gravity)
     assert np.array_equal(m.gravity, gravity)
     g = m.gravity_torque(np.zeros(5))
     if gravity == [0.0, 0.0, 0.0]:

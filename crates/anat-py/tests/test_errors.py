@@ -71,7 +71,7 @@ def test_urdf_errors(tmp_path: Path) -> None:
     with pytest.raises(anat.UrdfError, match="tip link 'nope' does not exist"):
         anat.Model.from_urdf_string(anat.anat_urdf(), tip="nope")
     with pytest.raises(anat.UrdfError, match="cannot lock joint 'nope'"):
-        anat.Model.from_urdf_string(anat.anat_urdf(), tip="tool", locked={"nope": 0.0})
+        anat.Model.from_urdf_string(anat.anat_urdf(), tip="tool", lock={"nope": 0.0})
     # The Panda has two leaves (the fingers) and a mimic joint.
     with pytest.raises(anat.UrdfError, match="several leaf links|mimic"):
         anat.Model.from_urdf(URDF_DIR / "panda.urdf")
@@ -84,14 +84,14 @@ def test_urdf_errors(tmp_path: Path) -> None:
 def test_bad_options() -> None:
     with pytest.raises(ValueError, match="`gravity` has length 2"):
         anat.Model.from_urdf_string(anat.anat_urdf(), tip="tool", gravity=[0.0, 1.0])
-    with pytest.raises(ValueError, match=r"`locked`\['joint6'\] is not finite"):
-        anat.Model.from_urdf_string(anat.anat_urdf(), tip="tool", locked={"joint6": math.nan})
+    with pytest.raises(ValueError, match=r"`lock`\['joint6'\] is not finite"):
+        anat.Model.from_urdf_string(anat.anat_urdf(), tip="tool", lock={"joint6": math.nan})
     with pytest.raises(ValueError, match="`q6`"):
         anat.Model.anat(q6=math.inf)
     with pytest.raises(ValueError, match="`gravity`"):
         anat.Model.anat().with_gravity([0, 0, math.nan])
     with pytest.raises(TypeError):
-        anat.Model.from_urdf_string(anat.anat_urdf(), tip="tool", locked={"joint6": "a"})
+        anat.Model.from_urdf_string(anat.anat_urdf(), tip="tool", lock={"joint6": "a"})
 
 
 @pytest.mark.parametrize("cls", [anat.HierarchicalController, anat.PdGravityController,
@@ -154,7 +154,7 @@ def test_simulate_errors(m: anat.Model) -> None:
     with pytest.raises(ValueError, match="`counts_per_rev`"):
         anat.simulate(counts_per_rev=-5.0)
     with pytest.raises(ValueError, match="unreachable|exceeds its limit"):
-        anat.simulate(trajectory=[[0.5, 0.2, 0.2], [5.0, 0.0, 0.2]], segment_time=20.0, preset="ideal")
+        anat.simulate(trajectory=[[0.5, 0.2, 0.2], [5.0, 0.0, 0.2]], edge_time=20.0, preset="ideal")
     with pytest.raises(ValueError, match=r"`trajectory\[1\]` has length 2"):
         anat.simulate(trajectory=[[0.5, 0.2, 0.2], [0.5, 0.0]])
     ur5 = anat.Model.from_urdf(URDF_DIR / "ur5.urdf", tip="tool0")

@@ -103,7 +103,7 @@ def test_laps_and_waypoints() -> None:
     assert w.metrics["ws_max"] < 1e-4
     with pytest.raises(ValueError, match="closed waypoint path"):
         anat.simulate(trajectory=pts, laps=2)
-    closed = anat.simulate(trajectory=np.vstack([pts, pts[:1]]), segment_time=1.0, laps=2, preset="ideal")
+    closed = anat.simulate(trajectory=np.vstack([pts, pts[:1]]), edge_time=1.0, laps=2, preset="ideal")
     assert len(closed.t) == 6001
 
 
@@ -114,7 +114,7 @@ def test_other_model_ur5() -> None:
     q_rest = np.array([0.0, -1.2, 1.5, -1.9, -1.5, 0.0])
     x0 = ur5.tip_position(q_rest)
     r = anat.simulate(model=ur5, controller="computed_torque", trajectory=[x0, x0 + [0.0, 0.1, 0.05]],
-                      segment_time=2.0, preset="ideal", kp=[400.0] * 6, kd=[40.0] * 6, q_rest=q_rest)
+                      edge_time=2.0, preset="ideal", kp=[400.0] * 6, kd=[40.0] * 6, q_rest=q_rest)
     assert r.q.shape == (2001, 6)
     assert r.metrics["ws_max"] < 1e-3
 

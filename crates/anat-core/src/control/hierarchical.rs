@@ -77,6 +77,11 @@ impl<const N: usize> Hierarchical<N> {
         &self.gains
     }
 
+    /// The robust term, if any.
+    pub fn robust(&self) -> Option<&Robust<N>> {
+        self.robust.as_ref()
+    }
+
     /// The controller's model.
     pub fn model(&self) -> &Model<N> {
         &self.model

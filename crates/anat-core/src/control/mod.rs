@@ -4,11 +4,13 @@
 mod computed_torque;
 mod hierarchical;
 mod pd_gravity;
+pub mod registry;
 mod slotine_li;
 
 pub use computed_torque::ComputedTorque;
 pub use hierarchical::{Hierarchical, Robust};
 pub use pd_gravity::PdGravity;
+pub use registry::{build, AnyController, Law, LawParams};
 pub use slotine_li::SlotineLi;
 
 use crate::error::{check_finite, Error, Result};

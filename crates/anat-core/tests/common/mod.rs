@@ -178,7 +178,7 @@ pub fn random_model_with<const N: usize>(seed: u64, chain: bool, principal: bool
                 ),
                 limits: JointLimits::default(),
                 damping: 0.1,
-                friction: 0.05,
+                coulomb: 0.05,
             }
         })
         .collect();

@@ -57,8 +57,8 @@ __all__ = [
 #: Keyword options ``simulate`` accepts besides model/controller/trajectory/preset.
 SIMULATE_OPTIONS = frozenset(
     {
-        "kp", "kd", "robust_k", "robust_phi", "laps", "q0", "q_rest",
-        "durations", "segment_time", "plant_dt", "control_dt",
+        "kp", "kd", "wn", "robust_k", "robust_phi", "laps", "duration", "q0", "q_rest",
+        "durations", "edge_time", "plant_dt", "control_dt",
         "counts_per_rev", "counts_per_m", "velocity_cutoff_hz", "coulomb",
         "saturate", "torque_noise", "mismatch", "seed", "check_plan",
     }
@@ -137,26 +137,32 @@ def simulate(
     """Run the paper's tracking loop (workspace trajectory -> closed-loop IK ->
     controller at 1 kHz -> simulated plant, RK4 -> direct kinematics).
 
+    The options are the CLI's (``anat --help``), with the same names (``-`` as
+    ``_``), units and defaults; the table in ``docs/vocabulary.md`` lists them.
+
     ``model``: the plant (default: ``Model.anat()``). ``controller``: a name
     (``hierarchical``, ``hierarchical_robust``, ``pd_gravity``,
-    ``computed_torque``, ``slotine_li``; gains from ``kp``/``kd``, default the
-    paper's for a 5-DOF model, and for ``computed_torque`` critically damped at
-    20 rad/s; ``robust_k``/``robust_phi`` default to 1.5 x the Coulomb friction
-    and 0.05 rad/s or 0.002 m/s, as the CLI) or a ``Controller`` object (its law, gains and
-    model; the plant may differ). ``trajectory``: ``"rectangle"`` (the paper's
-    experiment, 5-DOF ANAT) or a (k, 3) array of waypoints [m] joined by
-    rest-to-rest segments (``durations`` per segment or ``segment_time``, 2 s
-    default). ``preset``: ``"ideal"`` (the plant is the model, exact sensing)
-    or ``"realistic"`` (encoders, filtered velocity, Coulomb friction,
-    saturation, torque noise).
+    ``computed_torque``, ``slotine_li``), built by the core's registry: gains
+    ``kp``/``kd`` (default: the paper's on the ANAT), ``wn`` [rad/s] for
+    ``computed_torque`` (default 20), ``robust_k``/``robust_phi`` for
+    ``hierarchical_robust`` (default 1.5 x the Coulomb friction and 0.05 rad/s
+    or 0.002 m/s); or a ``Controller`` object (its law, gains and model; the
+    plant may differ). ``trajectory``: ``"rectangle"`` (the paper's
+    experiment), ``"line"``, ``"circle"`` (from the tool position at the rest
+    posture, ``edge_time`` [s] per edge, default 2) or a (k, 3) array of
+    waypoints [m] joined by rest-to-rest segments (``durations`` per segment,
+    or ``edge_time`` each). ``preset``: ``"ideal"`` (the plant is the model,
+    exact sensing) or ``"realistic"`` (encoders, filtered velocity, Coulomb
+    friction, saturation, torque noise).
 
     Options override the preset: ``plant_dt``, ``control_dt`` [s];
     ``counts_per_rev``, ``counts_per_m``, ``velocity_cutoff_hz`` (0 = exact);
     ``coulomb``, ``saturate`` (bool); ``torque_noise`` [N m]; ``mismatch``
-    (plant inertia = (1 + mismatch) x model); ``seed``; ``laps`` (default 2 for the
-    rectangle, as the CLI; 1 for waypoints); ``q0``,
-    ``q_rest`` (start and IK rest posture); ``check_plan`` (reject an
-    unreachable or too fast trajectory before running, default True).
+    [fraction] (plant inertia = (1 + mismatch) x model); ``seed``; ``laps``
+    (default 2, or enough to cover ``duration`` [s]; 1 for an open waypoint
+    path); ``q0``, ``q_rest`` (start and IK rest posture); ``check_plan``
+    (reject an unreachable or too fast trajectory before running, default
+    True).
 
     Releases the GIL: several runs proceed in parallel threads.
     """
