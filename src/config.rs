@@ -385,7 +385,7 @@ pub struct SimArgs {
 
     /// Model mismatch [fraction]: the simulated plant's masses and inertias
     /// are (1 + mismatch) × the controllers' model, e.g. 0.1 for 10 % heavier;
-    /// > −1 [default: 0]
+    /// above −1 [default: 0]
     #[arg(
         long,
         short = 'm',

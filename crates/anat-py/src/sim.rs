@@ -227,6 +227,11 @@ fn named_spec(
             "`wn` applies to the computed_torque controller only",
         ));
     }
+    if law == Law::ComputedTorque && given.is_some() {
+        return Err(PyValueError::new_err(
+            "computed_torque is critically damped at `wn` [rad/s] (as the CLI's --wn); `kp`/`kd` are the other laws' gains. For its own gains pass an anat.ComputedTorqueController",
+        ));
+    }
     crate::dispatch!(plant, s, N => {
         let m = &s.model;
         let n = N;

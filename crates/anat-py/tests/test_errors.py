@@ -30,7 +30,7 @@ def m() -> anat.Model:
 def test_wrong_length_and_nonfinite(m: anat.Model, method: str, nargs: int) -> None:
     f = getattr(m, method)
     names = {"rnea": "qva", "coriolis_matrix": "qv", "forward_dynamics": ["q", "v", "tau"],
-             "modified_rnea": ["q", "qd", "w", "a"]}.get(method, "q")
+             "modified_rnea": ["q", "v", "w", "a"]}.get(method, "q")
     for k in range(nargs):
         args = [Z5] * nargs
         args[k] = [0.0] * 4
@@ -131,7 +131,7 @@ def test_robust_errors(m: anat.Model) -> None:
 
 
 def test_simulate_errors(m: anat.Model) -> None:
-    with pytest.raises(ValueError, match="unknown controller 'nope'"):
+    with pytest.raises(ValueError, match="unknown control law `nope`"):
         anat.simulate(controller="nope")
     with pytest.raises(ValueError, match="unknown preset 'nope'"):
         anat.simulate(preset="nope")
@@ -158,8 +158,8 @@ def test_simulate_errors(m: anat.Model) -> None:
     with pytest.raises(ValueError, match=r"`trajectory\[1\]` has length 2"):
         anat.simulate(trajectory=[[0.5, 0.2, 0.2], [0.5, 0.0]])
     ur5 = anat.Model.from_urdf(URDF_DIR / "ur5.urdf", tip="tool0")
-    with pytest.raises(ValueError, match="rectangle"):
-        anat.simulate(model=ur5, kp=[1.0] * 6, kd=[1.0] * 6)
+    with pytest.raises(ValueError, match="`kp` has length 5, expected 6"):
+        anat.simulate(model=ur5, kp=[1.0] * 5, kd=[1.0] * 5)
     with pytest.raises(ValueError, match="`kp` and `kd` are required"):
         anat.simulate(model=ur5, trajectory=[[0.4, 0.1, 0.4], [0.4, 0.0, 0.4]])
     ctl6 = anat.PdGravityController(ur5, [1.0] * 6, [1.0] * 6)

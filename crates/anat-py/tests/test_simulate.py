@@ -101,20 +101,33 @@ def test_laps_and_waypoints() -> None:
     assert len(w.t) == 2501 and w.info["trajectory"] == "waypoints"
     assert np.allclose(w.x_d[-1], pts[-1], atol=1e-12)
     assert w.metrics["ws_max"] < 1e-4
-    with pytest.raises(ValueError, match="closed waypoint path"):
+    with pytest.raises(ValueError, match="cannot be repeated"):
         anat.simulate(trajectory=pts, laps=2)
     closed = anat.simulate(trajectory=np.vstack([pts, pts[:1]]), edge_time=1.0, laps=2, preset="ideal")
     assert len(closed.t) == 6001
+    # The CLI's shapes, from the rest tool position: a line lap is there and back (2 x 2 s).
+    line = anat.simulate(trajectory="line", preset="ideal", laps=1)
+    assert len(line.t) == 4001 and np.allclose(line.x_d[2000], x0 + [-0.10, 0.0, 0.0], atol=1e-12)
+    # A closed waypoint path repeats like the CLI's: 2 laps unless told.
+    assert anat.simulate(trajectory=np.vstack([pts, pts[:1]]), edge_time=1.0, preset="ideal",
+                         duration=0.5).info["laps"] == 1
+
+
+def test_computed_torque_takes_wn_not_kp() -> None:
+    with pytest.raises(ValueError, match="critically damped at `wn`"):
+        anat.simulate(controller="computed_torque", kp=[1.0] * 5, kd=[1.0] * 5)
+    with pytest.raises(ValueError, match="`wn` applies to the computed_torque"):
+        anat.simulate(controller="hierarchical", wn=10.0)
 
 
 def test_other_model_ur5() -> None:
-    """Any URDF: the UR5 along a waypoint line, gains given (computed torque: per-joint accelerations,
-    independent of the small wrist inertias), start found by IK."""
+    """Any URDF: the UR5 along a waypoint line (computed torque at wn = 20 rad/s: per-joint
+    accelerations, independent of the small wrist inertias), start found by IK."""
     ur5 = anat.Model.from_urdf(URDF_DIR / "ur5.urdf", tip="tool0")
     q_rest = np.array([0.0, -1.2, 1.5, -1.9, -1.5, 0.0])
     x0 = ur5.tip_position(q_rest)
     r = anat.simulate(model=ur5, controller="computed_torque", trajectory=[x0, x0 + [0.0, 0.1, 0.05]],
-                      edge_time=2.0, preset="ideal", kp=[400.0] * 6, kd=[40.0] * 6, q_rest=q_rest)
+                      edge_time=2.0, preset="ideal", wn=20.0, q_rest=q_rest)
     assert r.q.shape == (2001, 6)
     assert r.metrics["ws_max"] < 1e-3
 
