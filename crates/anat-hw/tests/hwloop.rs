@@ -159,7 +159,7 @@ fn pure_sim_ws_rms(duration: Option<f64>) -> f64 {
     let m = runner
         .run(&model, &mut ctrl, &mut sim, &mut ik, &traj, |_| {
             k += 1;
-            steps.map_or(true, |s| k < s)
+            steps.is_none_or(|s| k < s)
         })
         .unwrap();
     m.ws_rms
