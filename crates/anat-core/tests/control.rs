@@ -5,7 +5,7 @@ use anat_core::control::{
     ComputedTorque, Controller, Gains, Hierarchical, PdGravity, Robust, SlotineLi,
 };
 use anat_core::experiment::{anat_rectangle, anat_rest, validate_plan, Runner};
-use anat_core::ik::{pseudo_inverse, velocity_ik, Ik, IkConfig};
+use anat_core::ik::{damped_pseudo_inverse, pseudo_inverse, velocity_ik, Ik, IkConfig};
 use anat_core::sim::{SimConfig, Simulator};
 use anat_core::trajectory::Trajectory;
 use anat_core::{coriolis_matrix, crba, gravity_torque, Data, Model};
@@ -129,15 +129,67 @@ fn paper_pseudo_inverse_maps_workspace_velocity() {
     let jp = pseudo_inverse(&j).unwrap();
     let null = SMatrix::<f64, 5, 5>::identity() - jp * j;
     assert!((null * qd).norm() < 1e-12);
-    // A stretched-out arm in the horizontal plane with no lift axis... q1 alone
-    // always gives z, so make J rank-deficient by zeroing with a 2-DOF chain.
-    let planar = random_model::<1>(9, true);
-    let mut d1 = Data::new(&planar);
-    let j1 = anat_core::position_jacobian(&planar, &mut d1, &SVector::zeros());
-    assert!(matches!(
-        pseudo_inverse(&j1),
-        Err(anat_core::Error::Singular { .. })
+}
+
+/// The ANAT's planar joints 2–5 stretched straight (q2 … q5 = 0) with the tool
+/// pointing down: every revolute joint moves the tool only along y, so J loses
+/// the x direction (rank 2). Expected values by hand from eq. (5) with the
+/// documented lengths L1 = 0.10, L = 0.20, L3 = 0.12 m (docs/design.md).
+#[test]
+fn pseudo_inverse_at_the_stretched_anat_singularity() {
+    let m = Model::<5>::anat();
+    let mut d = Data::new(&m);
+    let q = SVector::<f64, 5>::from([0.05, 0.0, 0.0, 0.0, 0.0]);
+    let j = anat_core::position_jacobian(&m, &mut d, &q);
+    // ∂(x, y, z)/∂q at q2..q5 = 0, q6 = 0: ∂x/∂q = 0 (all sines vanish), ∂y/∂q_k
+    // is the reach beyond joint k, ∂z/∂q1 = 1.
+    let (l, l3) = (0.20, 0.12);
+    let row_y = [0.0, 3.0 * l + l3, 2.0 * l + l3, l + l3, l3];
+    let j_hand = SMatrix::<f64, 3, 5>::from_fn(|r, c| match (r, c) {
+        (1, c) => row_y[c],
+        (2, 0) => 1.0,
+        _ => 0.0,
+    });
+    assert!((j - j_hand).norm() < 1e-12, "J = {j}, by hand {j_hand}");
+    // Singular values, independently: the rows are orthogonal, so σ = |row z| = 1,
+    // |row y| = √0.9056 and 0; nalgebra's SVD of J agrees.
+    let ny2: f64 = row_y.iter().map(|v| v * v).sum();
+    assert!((ny2 - 0.9056).abs() < 1e-12);
+    let mut sv: Vec<f64> = j.svd(false, false).singular_values.iter().copied().collect();
+    sv.sort_by(f64::total_cmp);
+    assert!(sv[0] < 1e-12, "σ_min {} (rank 3 left)", sv[0]);
+    assert!((sv[1] - ny2.sqrt()).abs() < 1e-12 && (sv[2] - 1.0).abs() < 1e-12, "{sv:?}");
+
+    // Eq. (4) has no answer there: a typed error with the evidence, not infinities.
+    match pseudo_inverse(&j) {
+        Err(anat_core::Error::Singular { what, value }) => {
+            assert_eq!(what, "J Jᵀ (eq. 4)");
+            assert!(value < 1e-6, "reported σ_min {value}");
+        }
+        other => panic!("expected Error::Singular, got {other:?}"),
+    }
+
+    // The damped inverse takes full damping λ = λ_max at σ = 0 and is then
+    // Jᵀ diag(1/λ², 1/(0.9056 + λ²), 1/(1 + λ²)) since J Jᵀ = diag(0, 0.9056, 1).
+    let lambda_max = 0.05;
+    let (jp, sigma, lambda) = damped_pseudo_inverse(&j, 0.02, lambda_max).unwrap();
+    assert!(sigma < 1e-6, "σ {sigma}");
+    assert!((lambda - lambda_max).abs() < 1e-9, "λ {lambda}");
+    let l2 = lambda_max * lambda_max;
+    let inv = nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(
+        1.0 / l2,
+        1.0 / (ny2 + l2),
+        1.0 / (1.0 + l2),
     ));
+    let jp_hand = j_hand.transpose() * inv;
+    assert!((jp - jp_hand).norm() < 1e-9, "J⁺ = {jp}, by hand {jp_hand}");
+    // Asked to move along the lost x direction, the joints do not move at all;
+    // along y the tool gets the fraction 0.9056 / (0.9056 + λ²) of the request.
+    let x = nalgebra::Vector3::new(1.0, 0.0, 0.0);
+    assert!((jp * x).norm() < 1e-12, "q̇ for ẋ along x: {}", jp * x);
+    let y = nalgebra::Vector3::new(0.0, 1.0, 0.0);
+    let got = (j * (jp * y))[1];
+    assert!((got - ny2 / (ny2 + l2)).abs() < 1e-12, "{got}");
 }
 
 fn ideal_run<C: Controller<5>>(ctl: &mut C, laps: u32) -> anat_core::Metrics<5> {
