@@ -155,10 +155,18 @@ fn pseudo_inverse_at_the_stretched_anat_singularity() {
     // |row y| = √0.9056 and 0; nalgebra's SVD of J agrees.
     let ny2: f64 = row_y.iter().map(|v| v * v).sum();
     assert!((ny2 - 0.9056).abs() < 1e-12);
-    let mut sv: Vec<f64> = j.svd(false, false).singular_values.iter().copied().collect();
+    let mut sv: Vec<f64> = j
+        .svd(false, false)
+        .singular_values
+        .iter()
+        .copied()
+        .collect();
     sv.sort_by(f64::total_cmp);
-    assert!(sv[0] < 1e-12, "σ_min {} (rank 3 left)", sv[0]);
-    assert!((sv[1] - ny2.sqrt()).abs() < 1e-12 && (sv[2] - 1.0).abs() < 1e-12, "{sv:?}");
+    assert!(sv[0] < 1e-12, "σ_min {} (J still has rank 3)", sv[0]);
+    assert!(
+        (sv[1] - ny2.sqrt()).abs() < 1e-12 && (sv[2] - 1.0).abs() < 1e-12,
+        "{sv:?}"
+    );
 
     // Eq. (4) has no answer there: a typed error with the evidence, not infinities.
     match pseudo_inverse(&j) {
