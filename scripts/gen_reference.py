@@ -58,7 +58,7 @@ SEEDS = {"panda": 1001, "ur5": 1002, "anat": 1003, "anat_q6": 1004}
 GRAVITY = [0.0, 0.0, -9.81]
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
-# Assumed ANAT geometry (DESIGN.md §2), used by the independent eq. (5) check.
+# Assumed ANAT geometry (docs/design.md), used by the independent eq. (5) check.
 L1, L2, L, L3, L4 = 0.10, 0.30, 0.20, 0.12, 0.10
 
 

@@ -1,6 +1,6 @@
 //! Fuzz the streaming decoder and the one-shot frame decoder.
 //!
-//! `cargo +nightly fuzz run decoder` (from `/work/main/fuzz` or the repo root).
+//! `cargo +nightly fuzz run decoder` (from `fuzz/` or the repo root).
 //! Properties: no panic for any input or chunking; counters add up; every
 //! accepted frame re-encodes to exactly the bytes it was decoded from
 //! (COBS is bijective at our frame sizes), and decodes to itself again.

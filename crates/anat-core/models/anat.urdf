@@ -7,7 +7,7 @@
     x = L4 c2345 s6 + L3 c2345 + L (c234 + c23 + c2) + L1
     y = L4 s2345 s6 + L3 s2345 + L (s234 + s23 + s2)
     z = -L4 c6 + L2 + q1
-  with the assumed lengths (DESIGN.md 2)  L1 = 0.10 m, L2 = 0.30 m, L = 0.20 m, L3 = 0.12 m, L4 = 0.10 m.
+  with the assumed lengths (docs/design.md)  L1 = 0.10 m, L2 = 0.30 m, L = 0.20 m, L3 = 0.12 m, L4 = 0.10 m.
 
   joint1  prismatic along z (vertical lift of the whole trunk)
   joint2..joint4  revolute about z: three identical modules of length L

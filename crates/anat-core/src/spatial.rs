@@ -1,6 +1,6 @@
 //! Spatial algebra: rigid transforms, motion and force vectors, rigid-body inertia.
 //!
-//! Conventions (DESIGN.md §4): spatial vectors are `[linear; angular]`; a transform
+//! Conventions (docs/design.md): spatial vectors are `[linear; angular]`; a transform
 //! `a_m_b` maps coordinates in frame `b` to frame `a` (Pinocchio's `aMb`).
 
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};

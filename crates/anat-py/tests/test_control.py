@@ -1,6 +1,6 @@
 """Controllers against their formulas recomputed in Python from the Model's
 mass_matrix, coriolis_matrix and gravity_torque: the hierarchical law, eq. (24)
-as DESIGN.md §3 states it, and the baselines."""
+as docs/control-law.md states it, and the baselines."""
 
 from __future__ import annotations
 

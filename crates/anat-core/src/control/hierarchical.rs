@@ -1,4 +1,4 @@
-//! The paper's hierarchical sliding-mode law, eq. (24) as DESIGN.md §3 states it.
+//! The paper's hierarchical sliding-mode law, eq. (24) as docs/control-law.md states it.
 
 use super::{check_inputs, ControlOutput, Controller, Gains};
 use crate::data::Data;
