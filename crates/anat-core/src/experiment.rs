@@ -134,7 +134,7 @@ impl<const N: usize> Runner<N> {
     }
 
     /// Number of control periods that cover `traj` (final sample included).
-    pub fn steps_for(&self, traj: &impl Trajectory) -> usize {
+    pub fn steps_for<T: Trajectory + ?Sized>(&self, traj: &T) -> usize {
         libm::round(traj.duration() / self.dt) as usize + 1
     }
 
@@ -181,11 +181,27 @@ impl<const N: usize> Runner<N> {
         sim: &mut Simulator<N>,
         ik: &mut Ik<N>,
         traj: &T,
+        on_step: impl FnMut(&Record<N>) -> bool,
+    ) -> Result<Metrics<N>> {
+        let n = self.steps_for(traj);
+        self.run_for(n, model, ctrl, sim, ik, traj, on_step)
+    }
+
+    /// [`Runner::run`] for `steps` control periods (past the trajectory's end
+    /// the tool holds its last point).
+    #[allow(clippy::too_many_arguments)]
+    pub fn run_for<C: Controller<N> + ?Sized, T: Trajectory + ?Sized>(
+        &mut self,
+        steps: usize,
+        model: &Model<N>,
+        ctrl: &mut C,
+        sim: &mut Simulator<N>,
+        ik: &mut Ik<N>,
+        traj: &T,
         mut on_step: impl FnMut(&Record<N>) -> bool,
     ) -> Result<Metrics<N>> {
         let mut acc = MetricsAcc::default();
-        let n = libm::round(traj.duration() / self.dt) as usize + 1;
-        for k in 0..n {
+        for k in 0..steps {
             let rec = self.step(k, model, ctrl, sim, ik, traj)?;
             acc.push(&rec, ik.status().position_error);
             if !on_step(&rec) {

@@ -139,13 +139,10 @@ fn run<const N: usize>(plant: &Model<N>, ctl_model: &Model<N>, job: &Job) -> Res
     let mut ik = Ik::new(plant, q0, plan.ik_cfg)?;
     let mut runner = Runner::new(plant, cfg.control_dt);
     let mut recs: Vec<Record<N>> = Vec::with_capacity(steps);
-    let mut acc = anat_core::experiment::MetricsAcc::default();
-    for k in 0..steps {
-        let r = runner.step(k, plant, &mut ctl, &mut sim, &mut ik, traj)?;
-        acc.push(&r, ik.status().position_error);
-        recs.push(r);
-    }
-    let metrics = acc.finish();
+    let metrics = runner.run_for(steps, plant, &mut ctl, &mut sim, &mut ik, traj, |r| {
+        recs.push(*r);
+        true
+    })?;
     let k = recs.len();
     let mut cols: [Vec<f64>; 7] = Default::default();
     for c in cols.iter_mut() {
