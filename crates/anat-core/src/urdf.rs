@@ -253,7 +253,13 @@ impl UrdfModel {
     /// Parse URDF text; `file` labels the errors.
     pub fn from_str_labeled(text: &str, file: &str, opts: &UrdfOptions) -> Result<Self, UrdfError> {
         let robot = parse_robot(text, file)?;
-        Loader { file, opts }.load(&robot)
+        let drives = transmissions(text, file)?;
+        Loader {
+            file,
+            opts,
+            drives: &drives,
+        }
+        .load(&robot)
     }
 
     /// Number of active joints.
@@ -309,6 +315,10 @@ fn parse_robot(text: &str, file: &str) -> Result<urdf_rs::Robot, UrdfError> {
                 message = "the file is empty".into();
             } else if message == "No elements found" {
                 message = "no complete XML element: the file is truncated or has no <robot>".into();
+            } else if message.contains("Unbound namespace prefix") {
+                message.push_str(
+                    " (declare each prefix on <robot>, e.g. xmlns:drake=\"http://drake.mit.edu\" for drake:rotor_inertia)",
+                );
             }
             UrdfError::Parse {
                 file: file.into(),
@@ -421,6 +431,99 @@ fn check_numbers(text: &str, file: &str) -> Result<(), UrdfError> {
 struct Loader<'a> {
     file: &'a str,
     opts: &'a UrdfOptions,
+    /// Armature declared in the file's `<transmission>`s: (joint, N² J).
+    drives: &'a [(String, f64)],
+}
+
+/// The drives' armature a URDF declares, as Drake writes it: a
+/// `<transmission>` naming a `<joint>` whose `<actuator>` has
+/// `<drake:rotor_inertia value="J"/>` \[kg·m²\] and optionally
+/// `<drake:gear_ratio value="N"/>` (default 1): armature = N² J. Returns
+/// (joint, armature) pairs in file order.
+fn transmissions(text: &str, file: &str) -> Result<Vec<(String, f64)>, UrdfError> {
+    let robot = match text.parse::<xml::Element>() {
+        Ok(r) => r,
+        // urdf-rs accepted the file; refuse rather than silently drop a
+        // drive's inertia that this parser cannot see.
+        Err(e) if text.contains("rotor_inertia") => {
+            return Err(UrdfError::Parse {
+                file: file.into(),
+                message: format!(
+                    "cannot read the <transmission> elements ({e}); is the `drake:` prefix declared (xmlns:drake=\"http://drake.mit.edu\")?"
+                ),
+            })
+        }
+        Err(_) => return Ok(Vec::new()),
+    };
+    let children = |e: &xml::Element| -> Vec<xml::Element> {
+        e.children
+            .iter()
+            .filter_map(|c| match c {
+                xml::Xml::ElementNode(c) => Some(c.clone()),
+                _ => None,
+            })
+            .collect()
+    };
+    let mut out = Vec::new();
+    for t in children(&robot).iter().filter(|c| c.name == "transmission") {
+        let tname = t.get_attribute("name", None).unwrap_or("?").to_string();
+        let element = format!("transmission '{tname}'");
+        let kids = children(t);
+        let Some(joint) = kids
+            .iter()
+            .find(|c| c.name == "joint")
+            .and_then(|j| j.get_attribute("name", None))
+        else {
+            continue;
+        };
+        let mut rotor = None;
+        let mut gear = 1.0;
+        for a in kids.iter().filter(|c| c.name == "actuator") {
+            for p in children(a) {
+                let what: &'static str = match p.name.as_str() {
+                    "rotor_inertia" => "rotor_inertia value",
+                    "gear_ratio" => "gear_ratio value",
+                    _ => continue,
+                };
+                let raw = p.get_attribute("value", None).unwrap_or("");
+                let v: f64 = raw.trim().parse().map_err(|_| UrdfError::InvalidValue {
+                    file: file.into(),
+                    element: element.clone(),
+                    attribute: what,
+                    value: format!("\"{raw}\""),
+                    reason: "expected a number",
+                })?;
+                let ok = v.is_finite()
+                    && if p.name == "gear_ratio" {
+                        v > 0.0
+                    } else {
+                        v >= 0.0
+                    };
+                if !ok {
+                    return Err(UrdfError::InvalidValue {
+                        file: file.into(),
+                        element: element.clone(),
+                        attribute: what,
+                        value: v.to_string(),
+                        reason: if p.name == "gear_ratio" {
+                            "must be finite and > 0"
+                        } else {
+                            "must be finite and >= 0 [kg·m²]"
+                        },
+                    });
+                }
+                if p.name == "gear_ratio" {
+                    gear = v;
+                } else {
+                    rotor = Some(v);
+                }
+            }
+        }
+        if let Some(j) = rotor {
+            out.push((joint.to_string(), gear * gear * j));
+        }
+    }
+    Ok(out)
 }
 
 enum Kind {
@@ -723,6 +826,21 @@ impl Loader<'_> {
             placement: tp,
         };
         let mut armature = vec![0.0; bodies.len()];
+        // The file's drives first; a locked joint's drive does not move.
+        for (name, a) in self.drives {
+            if let Some(b) = bodies.iter().position(|b| b.name.as_str() == name) {
+                armature[b] = *a;
+            } else if !locked.contains_key(name.as_str()) {
+                let known: Vec<&str> = bodies.iter().map(|b| b.name.as_str()).collect();
+                return Err(UrdfError::UnknownJoint {
+                    file: file.into(),
+                    option: "transmission",
+                    joint: name.clone(),
+                    known: known.join(", "),
+                });
+            }
+        }
+        // Options override the file.
         for (name, a) in &self.opts.armature {
             let Some(b) = bodies.iter().position(|b| b.name.as_str() == name) else {
                 let known: Vec<&str> = bodies.iter().map(|b| b.name.as_str()).collect();

@@ -645,3 +645,90 @@ fn the_wrong_dof_is_a_dof_mismatch() {
     assert!(e.to_string().contains("7 active joints") && e.to_string().contains("6-DOF"));
     assert!(Model::<7>::from_urdf_file(&panda, &opts).is_ok());
 }
+
+/// A two-joint arm whose drives are declared as Drake writes them.
+fn drive_urdf(rotor: &str, gear: &str, prefix_declared: bool) -> String {
+    let ns = if prefix_declared {
+        r#" xmlns:drake="http://drake.mit.edu""#
+    } else {
+        ""
+    };
+    format!(
+        r#"<robot name="two"{ns}>
+  <link name="base"/>
+  <link name="l1"><inertial><mass value="1"/><origin xyz="0.1 0 0"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  <link name="l2"><inertial><mass value="1"/><origin xyz="0.1 0 0"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="10" velocity="5"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0.2 0 0"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="10" velocity="5"/></joint>
+  <transmission name="t2"><type>transmission_interface/SimpleTransmission</type>
+    <joint name="j2"><hardwareInterface>EffortJointInterface</hardwareInterface></joint>
+    <actuator name="m2"><drake:rotor_inertia value="{rotor}"/><drake:gear_ratio value="{gear}"/></actuator>
+  </transmission>
+</robot>"#
+    )
+}
+
+#[test]
+fn drives_declared_in_the_urdf_give_the_armature() {
+    let u = UrdfModel::from_str_labeled(&drive_urdf("5e-6", "100", true), "two.urdf", &defaults())
+        .unwrap();
+    // N² J = 100² × 5e-6 kg·m², by hand.
+    assert_eq!(u.armature, vec![0.0, 0.05]);
+    let m = u.build::<2>().unwrap();
+    let q = SVector::<f64, 2>::new(0.3, -0.2);
+    let b_with = crba(&m, &mut Data::new(&m), &q).clone_owned();
+    let plain = UrdfModel::from_str_labeled(&drive_urdf("0", "1", true), "two.urdf", &defaults())
+        .unwrap()
+        .build::<2>()
+        .unwrap();
+    let b_without = crba(&plain, &mut Data::new(&plain), &q).clone_owned();
+    // Armature adds to the diagonal only.
+    let d = b_with - b_without;
+    assert!((d[(1, 1)] - 0.05).abs() < 1e-15 && d[(0, 0)].abs() < 1e-15 && d[(0, 1)].abs() < 1e-15);
+    // An option overrides the file.
+    let o = UrdfModel::from_str_labeled(
+        &drive_urdf("5e-6", "100", true),
+        "two.urdf",
+        &UrdfOptions::default().armature("j2", 0.01),
+    )
+    .unwrap();
+    assert_eq!(o.armature, vec![0.0, 0.01]);
+    // A locked joint's drive is ignored.
+    let l = UrdfModel::from_str_labeled(
+        &drive_urdf("5e-6", "100", true),
+        "two.urdf",
+        &UrdfOptions::default().lock("j2", 0.0),
+    )
+    .unwrap();
+    assert_eq!(l.armature, vec![0.0]);
+}
+
+#[test]
+fn bad_drive_declarations_name_the_transmission() {
+    let e = UrdfModel::from_str_labeled(&drive_urdf("-1", "100", true), "two.urdf", &defaults())
+        .unwrap_err();
+    assert!(
+        matches!(&e, UrdfError::InvalidValue { element, attribute: "rotor_inertia value", .. } if element == "transmission 't2'"),
+        "{e}"
+    );
+    assert!(
+        e.to_string().contains("two.urdf") && e.to_string().contains("-1"),
+        "{e}"
+    );
+    let e = UrdfModel::from_str_labeled(&drive_urdf("5e-6", "zero", true), "two.urdf", &defaults())
+        .unwrap_err();
+    assert!(
+        e.to_string().contains("gear_ratio value") && e.to_string().contains("\"zero\""),
+        "{e}"
+    );
+    // An undeclared `drake:` prefix is refused, never silently dropped.
+    let e = UrdfModel::from_str_labeled(&drive_urdf("5e-6", "100", false), "two.urdf", &defaults());
+    match e {
+        Err(e) => assert!(e.to_string().contains("xmlns:drake"), "{e}"),
+        Ok(u) => assert_eq!(u.armature, vec![0.0, 0.05], "read without the declaration"),
+    }
+}
