@@ -1,7 +1,7 @@
 # ANAT motor-node firmware (ATmega16 @ 16 MHz), its host-side tests and the simavr harness.
 #
 #   make          firmware: build/anat_node.elf (+ .hex), prints flash / RAM use
-#   make test     host gcc: protocol codec against ../crates/anat-hw/tests/data/vectors.txt
+#   make test     host gcc: protocol codec against ../crates/anat-protocol/tests/data/vectors.txt
 #   make sim      the simulation harness build/anat_sim (links the ANAT plant of the Rust
 #                 crates, crates/anat-plant-ffi, which it builds with cargo --release)
 #   make check    everything above + the tests in the simulated chip (installs the
@@ -15,7 +15,7 @@ AVRCC    ?= avr-gcc
 AVRSIZE  ?= avr-size
 AVROBJCOPY ?= avr-objcopy
 CC       ?= gcc
-VECTORS  ?= ../crates/anat-hw/tests/data/vectors.txt
+VECTORS  ?= ../crates/anat-protocol/tests/data/vectors.txt
 
 FW_SRC   := src/main.c src/node.c src/protocol.c src/hal_avr.c
 FW_HDR   := $(wildcard src/*.h)

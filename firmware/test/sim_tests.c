@@ -34,7 +34,7 @@ static char g_speed_arg[32];
 #define WALL_MS(ms) ((int)((ms) / g_speed + 0.5))
 static void ssleep(double sim_s) { sleep_s(sim_s / g_speed); }
 static const char *g_sim = "build/anat_sim", *g_elf = "build/anat_node.elf";
-static const char *g_vectors = "../crates/anat-hw/tests/data/vectors.txt";
+static const char *g_vectors = "../crates/anat-protocol/tests/data/vectors.txt";
 
 #define CHECK(cond, ...)                                                                      \
     do {                                                                                      \

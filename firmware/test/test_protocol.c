@@ -1,6 +1,6 @@
 /*
  * test_protocol - the C codec (src/protocol.c) against the shared byte-level vectors
- * (crates/anat-hw/tests/data/vectors.txt, format in docs/protocol.md section 9).
+ * (crates/anat-protocol/tests/data/vectors.txt, format in docs/protocol.md section 9).
  *
  * Valid vectors: the message built from the named fields encodes to exactly raw= and
  * frame=; frame= decodes (one-shot and byte-by-byte through the streaming receiver)
@@ -180,7 +180,7 @@ static int bitflips_rejected(const uint8_t *frame, int n, const char *name)
 
 int main(int argc, char **argv)
 {
-    const char *path = argc > 1 ? argv[1] : "../crates/anat-hw/tests/data/vectors.txt";
+    const char *path = argc > 1 ? argv[1] : "../crates/anat-protocol/tests/data/vectors.txt";
     FILE *f = fopen(path, "r");
     if (!f) {
         printf("cannot open %s\n", path);

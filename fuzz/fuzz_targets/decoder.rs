@@ -1,13 +1,13 @@
 //! Fuzz the streaming decoder and the one-shot frame decoder.
 //!
-//! `cargo +nightly fuzz run decoder` (from `/work/main/fuzz` or the repo root).
+//! `cargo +nightly fuzz run decoder` (from `fuzz/` or the repository root).
 //! Properties: no panic for any input or chunking; counters add up; every
 //! accepted frame re-encodes to exactly the bytes it was decoded from
 //! (COBS is bijective at our frame sizes), and decodes to itself again.
 #![no_main]
 
-use anat_hw::frame::{Frame, MAX_ENCODED, MAX_WIRE};
-use anat_hw::Decoder;
+use anat_protocol::frame::{Frame, MAX_ENCODED, MAX_WIRE};
+use anat_protocol::Decoder;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

@@ -4,27 +4,26 @@
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 #![cfg_attr(docsrs, feature(doc_cfg))]
 
-pub mod cobs;
-pub mod crc;
-pub mod decoder;
+/// The wire protocol: the `anat-protocol` crate (its modules are also
+/// re-exported below, so `anat_hw::frame::MAX_WIRE` and the like keep working).
+pub use anat_protocol as protocol;
+pub use anat_protocol::{cobs, crc, decoder, error, frame, message};
+
 pub mod drive;
 #[cfg(feature = "std")]
 pub mod emulator;
-pub mod error;
-pub mod frame;
 #[cfg(feature = "std")]
 pub mod hwloop;
-pub mod message;
 pub mod motor;
 #[cfg(feature = "std")]
 pub mod plant;
 #[cfg(feature = "std")]
 pub mod transport;
 
-pub use decoder::{Decoder, DecoderStats};
-pub use error::{EncodeError, ErrorKind, FrameError};
-pub use frame::{Address, Frame};
-pub use message::{
+pub use anat_protocol::{Decoder, DecoderStats};
+pub use anat_protocol::{EncodeError, ErrorKind, FrameError};
+pub use anat_protocol::{Address, Frame};
+pub use anat_protocol::{
     ChannelConfig, ChannelState, Config, Message, MsgType, Nack, NackCode, Pong, State, Stats,
     Status,
 };

@@ -2,6 +2,7 @@
 //! serial-port path through a pseudo-terminal pair.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+#[path = "../../anat-protocol/tests/common/mod.rs"]
 mod common;
 
 use anat_hw::transport::{

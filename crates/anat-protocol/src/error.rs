@@ -242,9 +242,6 @@ impl fmt::Display for EncodeError {
     }
 }
 
-#[cfg(feature = "std")]
-impl std::error::Error for FrameError {}
-#[cfg(feature = "std")]
-impl std::error::Error for EncodeError {}
-#[cfg(feature = "std")]
-impl std::error::Error for CobsError {}
+impl core::error::Error for FrameError {}
+impl core::error::Error for EncodeError {}
+impl core::error::Error for CobsError {}

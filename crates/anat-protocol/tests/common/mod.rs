@@ -1,8 +1,8 @@
 //! Shared test helpers: random valid frames (seeded), stream corruption.
 #![allow(dead_code, clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use anat_hw::frame::MAX_WIRE;
-use anat_hw::{
+use anat_protocol::frame::MAX_WIRE;
+use anat_protocol::{
     Address, ChannelConfig, ChannelState, Config, Frame, Message, MsgType, Nack, NackCode, Pong,
     State, Stats, Status,
 };

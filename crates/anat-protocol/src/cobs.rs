@@ -8,8 +8,8 @@
 /// Bytes of COBS output for `len` raw bytes (worst case, without the delimiter).
 ///
 /// ```
-/// assert_eq!(anat_hw::cobs::max_encoded_len(25), 26);
-/// assert_eq!(anat_hw::cobs::max_encoded_len(0), 1);
+/// assert_eq!(anat_protocol::cobs::max_encoded_len(25), 26);
+/// assert_eq!(anat_protocol::cobs::max_encoded_len(0), 1);
 /// ```
 pub const fn max_encoded_len(len: usize) -> usize {
     len + len / 254 + 1
@@ -46,9 +46,9 @@ pub enum CobsError {
 ///
 /// ```
 /// let mut out = [0u8; 8];
-/// let n = anat_hw::cobs::encode(&[0x11, 0x00, 0x22], &mut out)?;
+/// let n = anat_protocol::cobs::encode(&[0x11, 0x00, 0x22], &mut out)?;
 /// assert_eq!(&out[..n], &[0x02, 0x11, 0x02, 0x22]);
-/// # Ok::<(), anat_hw::cobs::CobsError>(())
+/// # Ok::<(), anat_protocol::cobs::CobsError>(())
 /// ```
 pub fn encode(raw: &[u8], out: &mut [u8]) -> Result<usize, CobsError> {
     let needed = max_encoded_len(raw.len());
@@ -87,9 +87,9 @@ pub fn encode(raw: &[u8], out: &mut [u8]) -> Result<usize, CobsError> {
 ///
 /// ```
 /// let mut out = [0u8; 8];
-/// let n = anat_hw::cobs::decode(&[0x02, 0x11, 0x02, 0x22], &mut out)?;
+/// let n = anat_protocol::cobs::decode(&[0x02, 0x11, 0x02, 0x22], &mut out)?;
 /// assert_eq!(&out[..n], &[0x11, 0x00, 0x22]);
-/// # Ok::<(), anat_hw::cobs::CobsError>(())
+/// # Ok::<(), anat_protocol::cobs::CobsError>(())
 /// ```
 pub fn decode(enc: &[u8], out: &mut [u8]) -> Result<usize, CobsError> {
     let mut r = 0usize;

@@ -1,12 +1,12 @@
 //! Random byte corruption at 1 %: no corrupt frame may ever be accepted.
 //!
 //! `corruption_1e5` runs in the normal suite. The long soak is ignored:
-//! `cargo test --release -p anat-hw --test corruption -- --ignored --nocapture`.
+//! `cargo test --release -p anat-protocol --test corruption -- --ignored --nocapture`.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod common;
 
-use anat_hw::{Decoder, DecoderStats, Frame};
+use anat_protocol::{Decoder, DecoderStats, Frame};
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
 use std::collections::VecDeque;
@@ -34,7 +34,7 @@ fn soak(n: u64, p: f64, seed: u64) -> Report {
     while r.sent < n {
         wire.clear();
         for _ in 0..64 {
-            wire.extend_from_slice(&[anat_hw::frame::DELIMITER]);
+            wire.extend_from_slice(&[anat_protocol::frame::DELIMITER]);
             for _ in 0..3 {
                 let f = common::random_frame(&mut rng);
                 common::push_wire(&mut wire, &f);

@@ -42,7 +42,7 @@ pub static TABLE: [u32; 256] = make_table();
 /// CRC-32C of `data` (table-driven).
 ///
 /// ```
-/// assert_eq!(anat_hw::crc::crc32c(b"123456789"), anat_hw::crc::CHECK);
+/// assert_eq!(anat_protocol::crc::crc32c(b"123456789"), anat_protocol::crc::CHECK);
 /// ```
 pub fn crc32c(data: &[u8]) -> u32 {
     !crc32c_update(0xFFFF_FFFF, data)
@@ -54,7 +54,7 @@ pub fn crc32c(data: &[u8]) -> u32 {
 /// receiver can compute the CRC byte by byte as bytes arrive.
 ///
 /// ```
-/// use anat_hw::crc::{crc32c, crc32c_update};
+/// use anat_protocol::crc::{crc32c, crc32c_update};
 /// let reg = crc32c_update(crc32c_update(0xFFFF_FFFF, b"1234"), b"56789");
 /// assert_eq!(!reg, crc32c(b"123456789"));
 /// ```
@@ -71,7 +71,7 @@ pub fn crc32c_update(mut reg: u32, data: &[u8]) -> u32 {
 /// targets (what an AVR without room for the 1 KiB table runs).
 ///
 /// ```
-/// use anat_hw::crc::{crc32c, crc32c_bitwise};
+/// use anat_protocol::crc::{crc32c, crc32c_bitwise};
 /// assert_eq!(crc32c_bitwise(b"anat"), crc32c(b"anat"));
 /// ```
 pub fn crc32c_bitwise(data: &[u8]) -> u32 {

@@ -75,7 +75,7 @@ impl DecoderStats {
 /// dropped as [`FrameError::Overflow`] when its delimiter arrives.
 ///
 /// ```
-/// use anat_hw::{Address, Decoder, Frame, Message};
+/// use anat_protocol::{Address, Decoder, Frame, Message};
 /// let f = Frame::new(Address::node(1).unwrap(), 9, Message::GetState);
 /// let mut wire = [0u8; 64];
 /// wire[..5].copy_from_slice(&[0x13, 0x37, 0x00, 0xAA, 0x00]); // garbage

@@ -39,7 +39,7 @@ impl Address {
     /// Node address `n`, or `None` for `0` and `255`.
     ///
     /// ```
-    /// use anat_hw::Address;
+    /// use anat_protocol::Address;
     /// assert_eq!(Address::node(3).map(|a| a.get()), Some(3));
     /// assert!(Address::node(0).is_none());
     /// assert!(Address::node(255).is_none());
@@ -121,13 +121,13 @@ impl Frame {
     /// returns its length.
     ///
     /// ```
-    /// use anat_hw::{Address, Frame, Message};
+    /// use anat_protocol::{Address, Frame, Message};
     /// let f = Frame::new(Address::node(1).unwrap(), 7, Message::Ping);
-    /// let mut raw = [0u8; anat_hw::frame::MAX_RAW];
+    /// let mut raw = [0u8; anat_protocol::frame::MAX_RAW];
     /// let n = f.encode_raw(&mut raw)?;
     /// assert_eq!(&raw[..3], &[0x01, 0x01, 0x07]);
     /// assert_eq!(n, 7);
-    /// # Ok::<(), anat_hw::EncodeError>(())
+    /// # Ok::<(), anat_protocol::EncodeError>(())
     /// ```
     pub fn encode_raw(&self, out: &mut [u8]) -> Result<usize, EncodeError> {
         let t = self.check()?;
@@ -158,14 +158,14 @@ impl Frame {
     /// and returns its length ([`Frame::wire_len`]). No allocation.
     ///
     /// ```
-    /// use anat_hw::{Address, Frame, Message};
+    /// use anat_protocol::{Address, Frame, Message};
     /// let f = Frame::new(Address::node(2).unwrap(), 1, Message::SetDuty { duty: [16384, -16384] });
-    /// let mut buf = [0u8; anat_hw::frame::MAX_WIRE];
+    /// let mut buf = [0u8; anat_protocol::frame::MAX_WIRE];
     /// let n = f.encode(&mut buf)?;
     /// assert_eq!(n, 13);
     /// assert_eq!(buf[n - 1], 0x00);
     /// assert_eq!(Frame::decode(&buf[..n]), Ok(f));
-    /// # Ok::<(), anat_hw::EncodeError>(())
+    /// # Ok::<(), anat_protocol::EncodeError>(())
     /// ```
     pub fn encode(&self, out: &mut [u8]) -> Result<usize, EncodeError> {
         let mut raw = [0u8; MAX_RAW];

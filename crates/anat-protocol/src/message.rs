@@ -76,7 +76,7 @@ impl MsgType {
     /// The type with code `code`, if any.
     ///
     /// ```
-    /// use anat_hw::MsgType;
+    /// use anat_protocol::MsgType;
     /// assert_eq!(MsgType::from_code(0x05), Some(MsgType::SetDuty));
     /// assert_eq!(MsgType::from_code(0x42), None);
     /// ```
@@ -254,7 +254,7 @@ impl Status {
     /// and Fault together, and a fault cause only together with Fault.
     ///
     /// ```
-    /// use anat_hw::Status;
+    /// use anat_protocol::Status;
     /// assert!(Status(Status::FAULT | Status::FAULT_WATCHDOG).is_valid());
     /// assert!(!Status(Status::ENABLED | Status::FAULT).is_valid());
     /// assert!(!Status(Status::FAULT_ESTOP).is_valid());
@@ -380,7 +380,7 @@ pub enum Message {
         duty: [i16; CHANNELS],
     },
     /// Motor-current set-point per channel in mA, `-32767..=32767`
-    /// (torque set-point: τ = k_t · N · i, see [`crate::motor`]).
+    /// (torque set-point: τ = k_t · N · i, see `anat_hw::motor`).
     SetCurrent {
         /// Current per channel.
         current_ma: [i16; CHANNELS],
@@ -443,7 +443,7 @@ impl Message {
     /// Range checks of every field (the same ones on encode and decode).
     ///
     /// ```
-    /// use anat_hw::Message;
+    /// use anat_protocol::Message;
     /// assert!(Message::SetDuty { duty: [-32767, 32767] }.validate().is_ok());
     /// let err = Message::SetDuty { duty: [0, i16::MIN] }.validate().unwrap_err();
     /// assert_eq!((err.field, err.offset), ("duty1", 2));

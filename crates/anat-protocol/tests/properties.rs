@@ -3,8 +3,8 @@
 
 mod common;
 
-use anat_hw::frame::{MAX_ENCODED, MAX_WIRE};
-use anat_hw::{Decoder, ErrorKind, Frame, FrameError};
+use anat_protocol::frame::{MAX_ENCODED, MAX_WIRE};
+use anat_protocol::{Decoder, ErrorKind, Frame, FrameError};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngSeed};
 use rand::rngs::SmallRng;
@@ -48,7 +48,7 @@ proptest! {
         let mut buf = vec![0u8; len];
         match f.encode(&mut buf) {
             Ok(n) => prop_assert!(n <= len && n == f.wire_len()),
-            Err(anat_hw::EncodeError::BufferTooSmall { needed, available }) => {
+            Err(anat_protocol::EncodeError::BufferTooSmall { needed, available }) => {
                 prop_assert!(needed > available && available == len);
             }
             Err(e) => prop_assert!(false, "unexpected {e}"),
