@@ -20,10 +20,10 @@ pub mod plant;
 #[cfg(feature = "std")]
 pub mod transport;
 
-pub use anat_protocol::{Decoder, DecoderStats};
-pub use anat_protocol::{EncodeError, ErrorKind, FrameError};
 pub use anat_protocol::{Address, Frame};
 pub use anat_protocol::{
     ChannelConfig, ChannelState, Config, Message, MsgType, Nack, NackCode, Pong, State, Stats,
     Status,
 };
+pub use anat_protocol::{Decoder, DecoderStats};
+pub use anat_protocol::{EncodeError, ErrorKind, FrameError};

@@ -1,0 +1,316 @@
+//! Exchanges on the line: requests with retries, reading and matching
+//! replies, the shared-bus polling, the read phase of a cycle.
+
+use super::report::StopReason;
+use super::run::HwLoop;
+use super::MAX_NODES;
+use crate::frame::{Address, Frame, MAX_WIRE};
+use crate::message::{Message, MsgType, NackCode, Status};
+use crate::transport::{LinkError, Transport};
+use std::string::{String, ToString};
+use std::time::{Duration, Instant};
+
+pub(super) enum Read {
+    Frame(Frame),
+    /// A dropped candidate of this many encoded bytes.
+    Bad(u64),
+    Timeout,
+}
+
+/// Encoded length (without the delimiter) of a State reply: a candidate of
+/// this length that fails to decode is taken as a corrupted reply.
+pub(super) const STATE_ENCODED: u64 = MsgType::State.wire_len() as u64 - 1;
+
+/// "node N answered REQUEST with REPLY": a reply of the wrong type.
+pub(super) fn unexpected(node: Address, request: MsgType, reply: &Message) -> String {
+    format!(
+        "node {} answered {} with {}",
+        node.get(),
+        request.name(),
+        reply.msg_type().name()
+    )
+}
+
+impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
+    pub(super) fn next_seq(&mut self) -> u8 {
+        self.seq = self.seq.wrapping_add(1);
+        self.seq
+    }
+
+    pub(super) fn read(&mut self, timeout: Duration) -> Result<Read, String> {
+        let before = *self.link.decoder().stats();
+        match self.link.recv_any(timeout) {
+            Ok(Some(Ok(f))) => Ok(Read::Frame(f)),
+            Ok(Some(Err(_))) => {
+                // Bytes since the last candidate: idle zeros, this one, its delimiter.
+                let after = self.link.decoder().stats();
+                let len = (after.bytes - before.bytes)
+                    .saturating_sub(after.empty - before.empty)
+                    .saturating_sub(1);
+                Ok(Read::Bad(len))
+            }
+            Ok(None) => Ok(Read::Timeout),
+            Err(LinkError::Transport(e)) => Err(e.to_string()),
+            Err(e) => Err(e.to_string()),
+        }
+    }
+
+    pub(super) fn write(&mut self, bytes: &[u8]) -> Result<(), String> {
+        self.link
+            .transport_mut()
+            .write_all(bytes)
+            .map_err(|e| e.to_string())
+    }
+
+    pub(super) fn send_frames(&mut self, frames: &[Frame]) -> Result<(), String> {
+        let mut buf = [0u8; 1 + MAX_NODES * 2 * MAX_WIRE];
+        let mut n = 1;
+        for f in frames {
+            let out = buf.get_mut(n..).unwrap_or(&mut []);
+            n += f.encode(out).map_err(|e| e.to_string())?;
+        }
+        self.write(buf.get(..n).unwrap_or(&[]))
+    }
+
+    /// Shared line: sends `frame` to node `k` (making it outstanding with
+    /// the frame's seq) and, with `wait`, collects until its reply is in or
+    /// `until`.
+    pub(super) fn exchange(
+        &mut self,
+        k: usize,
+        frame: &Frame,
+        wait: bool,
+        until: Instant,
+        cycle: u64,
+    ) -> Result<Option<StopReason>, String> {
+        if let Some(r) = self.settle(Some(k), cycle)? {
+            return Ok(Some(r));
+        }
+        self.outstanding[k] = Some(frame.seq);
+        self.send_frames(core::slice::from_ref(frame))?;
+        self.pending = Some((k, frame.seq, Instant::now() + self.cfg.exchange_timeout));
+        if wait {
+            return self.collect(until, cycle, Some(k));
+        }
+        Ok(None)
+    }
+
+    /// Shared line: before a request to node `next` (`None`: any node), waits
+    /// until the reply to the last unanswered request is in or surely over
+    /// (a node's own replies never overlap, so none for the same node). A
+    /// reply that comes meanwhile is taken as the node's state.
+    pub(super) fn settle(
+        &mut self,
+        next: Option<usize>,
+        cycle: u64,
+    ) -> Result<Option<StopReason>, String> {
+        let Some((k, seq, quiet)) = self.pending else {
+            return Ok(None);
+        };
+        if next == Some(k) {
+            return Ok(None);
+        }
+        if Instant::now() < quiet {
+            let was = self.outstanding[k];
+            self.outstanding[k] = Some(seq);
+            let r = self.collect(quiet, cycle, Some(k))?;
+            if self.outstanding[k].is_some() {
+                self.outstanding[k] = was;
+            }
+            if r.is_some() {
+                return Ok(r);
+            }
+        }
+        self.pending = None;
+        Ok(None)
+    }
+
+    /// One request with its retries; returns the matching reply (`None`
+    /// after every try timed out).
+    pub(super) fn request(
+        &mut self,
+        node: Address,
+        msg: Message,
+    ) -> Result<Option<Message>, String> {
+        for attempt in 0..=self.cfg.retries {
+            if attempt > 0 {
+                self.stats.retries += 1;
+            }
+            let seq = self.next_seq();
+            self.send_frames(&[Frame::new(node, seq, msg)])?;
+            let until = Instant::now() + self.cfg.request_timeout;
+            loop {
+                let left = until.saturating_duration_since(Instant::now());
+                match self.read(left)? {
+                    Read::Frame(f) if f.address == node && f.seq == seq => {
+                        return Ok(Some(f.message))
+                    }
+                    Read::Frame(_) => self.stats.unexpected += 1,
+                    Read::Bad(_) => {}
+                    Read::Timeout => break,
+                }
+                if left.is_zero() {
+                    break;
+                }
+            }
+        }
+        Ok(None)
+    }
+
+    pub(super) fn expect_ack(&mut self, k: usize, msg: Message) -> Result<(), String> {
+        let node = self.nodes[k].address;
+        let t = msg.msg_type();
+        match self.request(node, msg)? {
+            Some(Message::Ack { request }) if request == t => Ok(()),
+            Some(Message::Nack(n)) => Err(format!(
+                "node {} refused {}: {} (arg {})",
+                node.get(),
+                t.name(),
+                n.code.name(),
+                n.arg
+            )),
+            Some(other) => Err(unexpected(node, t, &other)),
+            None => Err(self.no_answer(node, t)),
+        }
+    }
+
+    pub(super) fn no_answer(&self, node: Address, t: MsgType) -> String {
+        format!(
+            "node {} does not answer {} ({} tries of {} ms)",
+            node.get(),
+            t.name(),
+            self.cfg.retries + 1,
+            self.cfg.request_timeout.as_millis()
+        )
+    }
+
+    /// Reads replies until every outstanding one is in (with `only`: node
+    /// `only`'s), or as many candidates as there were outstanding replies
+    /// arrived (a bad candidate of a State reply's length is a corrupted
+    /// reply: waiting longer for it is pointless), or `until` passes.
+    pub(super) fn collect(
+        &mut self,
+        until: Instant,
+        cycle: u64,
+        only: Option<usize>,
+    ) -> Result<Option<StopReason>, String> {
+        let missing = |o: &[Option<u8>]| match only {
+            Some(k) => usize::from(o.get(k).is_some_and(Option::is_some)),
+            None => o.iter().filter(|o| o.is_some()).count(),
+        };
+        let expected = missing(&self.outstanding);
+        let mut bad = 0;
+        while missing(&self.outstanding) > 0 {
+            let left_replies = missing(&self.outstanding);
+            if bad > 0 && bad + (expected - left_replies) >= expected {
+                break;
+            }
+            let left = until.saturating_duration_since(Instant::now());
+            match self.read(left)? {
+                Read::Frame(f) => {
+                    let k = self.nodes.iter().position(|m| m.address == f.address);
+                    let matched = k.filter(|&k| self.outstanding[k] == Some(f.seq));
+                    let Some(k) = matched else {
+                        self.stats.unexpected += 1;
+                        continue;
+                    };
+                    self.outstanding[k] = None;
+                    if self
+                        .pending
+                        .is_some_and(|(p, seq, _)| p == k && seq == f.seq)
+                    {
+                        self.pending = None;
+                    }
+                    match f.message {
+                        Message::State(s) => self.fresh[k] = Some(s),
+                        Message::Nack(nack) if nack.code == NackCode::FaultLatched => {
+                            return Ok(Some(StopReason::NodeFault {
+                                node: f.address.get(),
+                                status: Status(u16::from(nack.arg)),
+                                cycle,
+                            }))
+                        }
+                        Message::Nack(nack) => {
+                            return Ok(Some(StopReason::NodeRefused {
+                                node: f.address.get(),
+                                nack,
+                                cycle,
+                            }))
+                        }
+                        _ => self.stats.unexpected += 1,
+                    }
+                }
+                // A corrupted reply (not garbage of another length).
+                Read::Bad(len) if len == STATE_ENCODED => bad += 1,
+                Read::Bad(_) => {}
+                Read::Timeout => break,
+            }
+            if left.is_zero() {
+                break;
+            }
+        }
+        Ok(None)
+    }
+
+    /// The read phase of cycle `k` (module docs, step 1).
+    pub(super) fn read_states(
+        &mut self,
+        deadline: Instant,
+        cycle: u64,
+    ) -> Result<Option<StopReason>, String> {
+        let mut grace_end = deadline + self.cfg.reply_grace;
+        if let Some((k, seq, quiet)) = self.pending {
+            // Shared line: the last request of the previous cycle went out
+            // late in it; its reply is not overdue before `quiet`.
+            if self.outstanding.get(k) == Some(&Some(seq)) {
+                grace_end = grace_end.max(quiet);
+            }
+        }
+        if let Some(r) = self.collect(grace_end, cycle, None)? {
+            return Ok(Some(r));
+        }
+        let budget_end = grace_end + self.cfg.retry_budget.saturating_sub(self.cfg.reply_grace);
+        let missing = self.outstanding.iter().filter(|o| o.is_some()).count() as u64;
+        self.stats.timeouts += missing;
+        // Rounds of GetState to every node still missing, in one write each.
+        for _ in 0..self.cfg.retries {
+            let now = Instant::now();
+            if now >= budget_end || self.outstanding.iter().all(Option::is_none) {
+                break;
+            }
+            let until = (now + self.cfg.retry_timeout).min(budget_end);
+            if self.cfg.shared_line {
+                // One at a time, each reply awaited (module docs).
+                for k in 0..self.nodes.len() {
+                    if self.outstanding[k].is_none() {
+                        continue;
+                    }
+                    let seq = self.next_seq();
+                    let f = Frame::new(self.nodes[k].address, seq, Message::GetState);
+                    self.stats.retries += 1;
+                    let end = (Instant::now() + self.cfg.retry_timeout).min(budget_end);
+                    if let Some(r) = self.exchange(k, &f, true, end, cycle)? {
+                        return Ok(Some(r));
+                    }
+                }
+                continue;
+            }
+            let mut frames = [Frame::new(Address::BROADCAST, 0, Message::Ping); MAX_NODES];
+            let mut n = 0;
+            for k in 0..self.nodes.len() {
+                if self.outstanding[k].is_some() {
+                    let seq = self.next_seq();
+                    self.outstanding[k] = Some(seq);
+                    frames[n] = Frame::new(self.nodes[k].address, seq, Message::GetState);
+                    n += 1;
+                }
+            }
+            self.stats.retries += n as u64;
+            self.send_frames(frames.get(..n).unwrap_or(&[]))?;
+            if let Some(r) = self.collect(until, cycle, None)? {
+                return Ok(Some(r));
+            }
+        }
+        Ok(None)
+    }
+}

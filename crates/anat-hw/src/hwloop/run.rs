@@ -1,0 +1,620 @@
+//! The loop: start-up, the cycles, the safe stop (module docs of [`super`]).
+
+use super::bus::{unexpected, Read};
+use super::config::{HostConfig, NodeMap, Pacing};
+use super::report::{
+    CycleRecord, Homing, LoopStats, RunReport, SentCommand, ShutdownReport, StopReason,
+};
+use super::MAX_NODES;
+use crate::drive::Drive;
+use crate::frame::{Address, Frame};
+use crate::message::{
+    ChannelConfig, Config, Message, MsgType, State, Status, CHANNELS, PROTOCOL_VERSION,
+};
+use crate::transport::{Link, Transport};
+use anat_core::control::Controller;
+use anat_core::experiment::{MetricsAcc, Record};
+use anat_core::kinematics::forward_kinematics;
+use anat_core::trajectory::Trajectory;
+use anat_core::{Data, Ik, Model};
+use nalgebra::SVector;
+use std::fmt;
+use std::string::String;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+use std::vec::Vec;
+
+/// The loop (module docs).
+pub struct HwLoop<'m, T: Transport, const N: usize> {
+    pub(super) link: Link<T>,
+    pub(super) model: &'m Model<N>,
+    pub(super) drives: [Drive; N],
+    pub(super) nodes: Vec<NodeMap>,
+    pub(super) cfg: HostConfig,
+    pub(super) q_start: SVector<f64, N>,
+    pub(super) seq: u8,
+    pub(super) stats: LoopStats,
+    pub(super) outstanding: Vec<Option<u8>>,
+    pub(super) fresh: Vec<Option<State>>,
+    pub(super) last_ts: Vec<Option<u32>>,
+    pub(super) lost_run: Vec<u32>,
+    pub(super) last_reply: Vec<Option<u64>>,
+    pub(super) raw: [i32; N],
+    pub(super) counts: [i64; N],
+    pub(super) q: SVector<f64, N>,
+    pub(super) v: SVector<f64, N>,
+    pub(super) data: Data<N>,
+    pub(super) homing: Option<Homing<N>>,
+    /// Shared line: the last request whose reply has not come yet (node
+    /// index, seq, when its reply is surely over).
+    pub(super) pending: Option<(usize, u8, Instant)>,
+}
+
+impl<T: Transport, const N: usize> fmt::Debug for HwLoop<'_, T, N> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("HwLoop")
+            .field("nodes", &self.nodes)
+            .field("cfg", &self.cfg)
+            .finish_non_exhaustive()
+    }
+}
+
+fn secs(d: Duration) -> f64 {
+    d.as_secs_f64()
+}
+
+/// The deadline of cycle `k`.
+fn at(start: Instant, period: Duration, k: u64) -> Instant {
+    let ns = u64::try_from(period.as_nanos()).unwrap_or(u64::MAX);
+    start + Duration::from_nanos(ns.saturating_mul(k))
+}
+
+impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
+    /// A loop over `transport` for `model` with `drives`, nodes per `nodes`
+    /// (every joint on exactly one channel), expecting the robot at `q_start`.
+    pub fn new(
+        transport: T,
+        model: &'m Model<N>,
+        drives: [Drive; N],
+        nodes: Vec<NodeMap>,
+        cfg: HostConfig,
+        q_start: SVector<f64, N>,
+    ) -> Result<Self, String> {
+        let mut hits = [0usize; N];
+        for m in &nodes {
+            for j in m.joints.iter().flatten() {
+                match hits.get_mut(*j) {
+                    Some(h) => *h += 1,
+                    None => return Err(format!("joint index {j} out of range (model has {N})")),
+                }
+            }
+        }
+        if hits.iter().any(|&h| h != 1) {
+            return Err(format!(
+                "every joint must be on exactly one node channel (per joint: {hits:?})"
+            ));
+        }
+        if nodes.len() > MAX_NODES {
+            return Err(format!("at most {MAX_NODES} nodes"));
+        }
+        if !(cfg.period > Duration::ZERO && cfg.duration.is_finite() && cfg.duration >= 0.0) {
+            return Err("period must be > 0 and duration finite and >= 0".into());
+        }
+        let n = nodes.len();
+        Ok(HwLoop {
+            link: Link::new(transport),
+            data: Data::new(model),
+            model,
+            drives,
+            nodes,
+            cfg,
+            q_start,
+            seq: 0,
+            stats: LoopStats::default(),
+            outstanding: vec![None; n],
+            fresh: vec![None; n],
+            last_ts: vec![None; n],
+            lost_run: vec![0; n],
+            last_reply: vec![None; n],
+            raw: [0; N],
+            counts: [0; N],
+            q: SVector::zeros(),
+            v: SVector::zeros(),
+            homing: None,
+            pending: None,
+        })
+    }
+
+    /// The transport.
+    pub fn transport_mut(&mut self) -> &mut T {
+        self.link.transport_mut()
+    }
+
+    fn config_of(&self, k: usize) -> Config {
+        let mut c = Config {
+            watchdog_ms: self.cfg.watchdog_ms,
+            ..Config::default()
+        };
+        for (ch, j) in self.nodes[k].joints.iter().enumerate() {
+            c.channels[ch] = match j {
+                Some(j) => self.drives[*j].channel_config(),
+                None => ChannelConfig {
+                    duty_limit: 0,
+                    current_limit_ma: 0,
+                    counts_per_rev: 0,
+                },
+            };
+        }
+        c
+    }
+
+    /// Start-up (module docs), up to and excluding Enable.
+    fn startup(&mut self) -> Result<(), String> {
+        self.write(&[0])?;
+        // Drop whatever was waiting on the line.
+        while !matches!(self.read(Duration::ZERO)?, Read::Timeout) {}
+        for k in 0..self.nodes.len() {
+            let node = self.nodes[k].address;
+            match self.request(node, Message::Ping)? {
+                Some(Message::Pong(p)) => {
+                    if p.protocol_version != PROTOCOL_VERSION {
+                        return Err(format!(
+                            "node {} speaks protocol {}, expected {PROTOCOL_VERSION}",
+                            node.get(),
+                            p.protocol_version
+                        ));
+                    }
+                    if p.channels != self.nodes[k].channels() {
+                        return Err(format!(
+                            "node {} has {} channels, expected {}",
+                            node.get(),
+                            p.channels,
+                            self.nodes[k].channels()
+                        ));
+                    }
+                }
+                Some(m) => return Err(unexpected(node, MsgType::Ping, &m)),
+                None => return Err(self.no_answer(node, MsgType::Ping)),
+            }
+        }
+        for k in 0..self.nodes.len() {
+            self.expect_ack(k, Message::Disable)?;
+            let c = self.config_of(k);
+            self.expect_ack(k, Message::Configure(c))?;
+        }
+        for k in 0..self.nodes.len() {
+            let node = self.nodes[k].address;
+            match self.request(node, Message::GetState)? {
+                Some(Message::State(s)) => {
+                    self.absorb(k, &s, true);
+                }
+                Some(m) => return Err(unexpected(node, MsgType::GetState, &m)),
+                None => return Err(self.no_answer(node, MsgType::GetState)),
+            }
+        }
+        if self.cfg.home_at_start {
+            let mut h = Homing {
+                raw: self.raw,
+                offset: [0; N],
+            };
+            for j in 0..N {
+                let d = &self.drives[j];
+                let offset = d.counts(self.q_start[j]) - self.counts[j];
+                self.counts[j] += offset;
+                self.q[j] = d.position(self.counts[j]);
+                h.offset[j] = offset;
+            }
+            self.homing = Some(h);
+        }
+        for j in 0..N {
+            let d = (self.q[j] - self.q_start[j]).abs();
+            if d > self.cfg.start_tolerance {
+                return Err(format!(
+                    "joint {} is at {:.4}, {:.4} from the start posture {:.4} \
+                     (tolerance {}; are the encoders homed?)",
+                    j + 1,
+                    self.q[j],
+                    d,
+                    self.q_start[j],
+                    self.cfg.start_tolerance
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Takes node `k`'s state: encoder counts → positions, velocity filter.
+    fn absorb(&mut self, k: usize, s: &State, initial: bool) {
+        let dt = match (initial, self.last_ts[k]) {
+            (false, Some(t0)) => f64::from(s.timestamp_us.wrapping_sub(t0)) * 1e-6,
+            _ => 0.0,
+        };
+        self.last_ts[k] = Some(s.timestamp_us);
+        let fc = self.cfg.velocity_cutoff_hz;
+        for (ch, j) in self.nodes[k].joints.iter().enumerate() {
+            let Some(j) = *j else { continue };
+            let raw = s.channels[ch].encoder;
+            if initial {
+                self.counts[j] = i64::from(raw);
+            } else {
+                self.counts[j] += i64::from(raw.wrapping_sub(self.raw[j]));
+            }
+            self.raw[j] = raw;
+            let q = self.drives[j].position(self.counts[j]);
+            if initial {
+                self.q[j] = q;
+                self.v[j] = 0.0;
+            } else if dt > 0.0 {
+                let v_raw = (q - self.q[j]) / dt;
+                let alpha = dt / (dt + 1.0 / (core::f64::consts::TAU * fc));
+                self.v[j] += (v_raw - self.v[j]) * alpha;
+                self.q[j] = q;
+            }
+        }
+    }
+
+    fn gate(&self, j: usize, tau: f64, duty: i16, cycle: u64) -> Option<StopReason> {
+        let lim = i32::from(self.drives[j].duty_limit.min(32767));
+        if !tau.is_finite() {
+            return Some(StopReason::UnsafeCommand {
+                joint: j,
+                what: "torque is not finite",
+                value: tau,
+                cycle,
+            });
+        }
+        let effort = self.model.limits()[j].effort;
+        if tau.abs() > effort {
+            return Some(StopReason::UnsafeCommand {
+                joint: j,
+                what: "torque beyond the effort limit",
+                value: tau,
+                cycle,
+            });
+        }
+        if i32::from(duty).abs() > lim {
+            return Some(StopReason::UnsafeCommand {
+                joint: j,
+                what: "duty beyond the duty limit",
+                value: f64::from(duty),
+                cycle,
+            });
+        }
+        None
+    }
+
+    /// Runs: start-up, enable, the cycles, the safe stop. `telemetry` sees
+    /// every cycle after its send (keep it short: it runs inside the cycle).
+    pub fn run<Tr: Trajectory + ?Sized>(
+        &mut self,
+        ctrl: &mut dyn Controller<N>,
+        ik: &mut Ik<N>,
+        traj: &Tr,
+        stop: &AtomicBool,
+        telemetry: &mut dyn FnMut(&CycleRecord<N>),
+    ) -> RunReport<N> {
+        let mut acc = MetricsAcc::default();
+        let reason = match self.startup() {
+            Err(e) => StopReason::Startup(e),
+            Ok(()) => match self.enable_all() {
+                Err(e) => StopReason::Startup(e),
+                Ok(()) => self.cycles(ctrl, ik, traj, stop, telemetry, &mut acc),
+            },
+        };
+        let shutdown = self.shutdown();
+        self.stats.decoder = *self.link.decoder().stats();
+        RunReport {
+            reason,
+            stats: self.stats.clone(),
+            metrics: acc.finish(),
+            shutdown,
+            homing: self.homing,
+        }
+    }
+
+    fn enable_all(&mut self) -> Result<(), String> {
+        for k in 0..self.nodes.len() {
+            self.expect_ack(k, Message::Enable)?;
+        }
+        Ok(())
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn cycles<Tr: Trajectory + ?Sized>(
+        &mut self,
+        ctrl: &mut dyn Controller<N>,
+        ik: &mut Ik<N>,
+        traj: &Tr,
+        stop: &AtomicBool,
+        telemetry: &mut dyn FnMut(&CycleRecord<N>),
+        acc: &mut MetricsAcc<N>,
+    ) -> StopReason {
+        let period = self.cfg.period;
+        let dt = secs(period);
+        let n_cycles = (self.cfg.duration / dt).round() as u64 + 1;
+        let start = Instant::now();
+        let mut k: u64 = 0;
+        let mut last_all = Some(0u64);
+        loop {
+            if stop.load(Ordering::Relaxed) {
+                return StopReason::Interrupted { cycle: k };
+            }
+            if k >= n_cycles {
+                return StopReason::Completed;
+            }
+            // Pacing.
+            let (wake, deadline) = match self.cfg.pacing {
+                Pacing::RealTime => {
+                    let mut deadline = at(start, period, k);
+                    let now = Instant::now();
+                    if now < deadline {
+                        std::thread::sleep(deadline - now);
+                    }
+                    let wake = Instant::now();
+                    let late = wake.saturating_duration_since(deadline);
+                    if late >= period {
+                        // Missed: skip to the current period, never catch up in a burst.
+                        let skip = (late.as_nanos() / period.as_nanos()) as u64;
+                        self.stats.deadline_misses += skip;
+                        for s in 0..skip.min(1000) {
+                            // Keep the reference continuous (IK state only).
+                            let t = (k + s) as f64 * dt;
+                            if let Err(error) = ik.step(self.model, &traj.sample(t), dt) {
+                                return StopReason::Control { error, cycle: k };
+                            }
+                        }
+                        k += skip;
+                        if k >= n_cycles {
+                            return StopReason::Completed;
+                        }
+                        deadline = at(start, period, k);
+                    }
+                    (wake, deadline)
+                }
+                Pacing::FreeRun => {
+                    let now = Instant::now();
+                    (now, now)
+                }
+            };
+            self.stats
+                .wake_latency
+                .push(wake.saturating_duration_since(deadline));
+            // 1. Read states.
+            // (`fresh` holds the replies that came in since the last cycle
+            // took them: on a shared line, most arrive during the send phase.)
+            match self.read_states(deadline, k) {
+                Err(error) => {
+                    return StopReason::Transport {
+                        error,
+                        cycle: k,
+                        last_reply_cycle: last_all,
+                    }
+                }
+                Ok(Some(r)) => return r,
+                Ok(None) => {}
+            }
+            let mut lost_now = 0;
+            let mut all = true;
+            for i in 0..self.nodes.len() {
+                let node = self.nodes[i].address.get();
+                if self.outstanding[i].take().is_some() {
+                    all = false;
+                    lost_now += 1;
+                    self.stats.lost += 1;
+                    self.lost_run[i] += 1;
+                    if self.lost_run[i] >= self.cfg.max_lost {
+                        return StopReason::LinkLost {
+                            node,
+                            lost: self.lost_run[i],
+                            cycle: k,
+                            last_reply_cycle: self.last_reply[i],
+                        };
+                    }
+                    continue;
+                }
+                let Some(s) = self.fresh[i].take() else {
+                    continue;
+                };
+                self.lost_run[i] = 0;
+                self.last_reply[i] = Some(k);
+                if s.status.has(Status::FAULT) || !s.status.has(Status::ENABLED) {
+                    return StopReason::NodeFault {
+                        node,
+                        status: s.status,
+                        cycle: k,
+                    };
+                }
+                // 2. Positions and velocities.
+                self.absorb(i, &s, false);
+            }
+            if all {
+                last_all = Some(k);
+            }
+            for j in 0..N {
+                let l = &self.model.limits()[j];
+                let q = self.q[j];
+                let m = self.cfg.position_margin;
+                if !(q >= l.lower - m && q <= l.upper + m) {
+                    return StopReason::JointLimit {
+                        joint: j,
+                        position: q,
+                        cycle: k,
+                    };
+                }
+            }
+            // 3. Desired sample.
+            let t = k as f64 * dt;
+            let xs = traj.sample(t);
+            let js = match ik.step(self.model, &xs, dt) {
+                Ok(js) => js,
+                Err(error) => return StopReason::Control { error, cycle: k },
+            };
+            // 4. Controller.
+            let q_ctrl = if self.cfg.predict {
+                self.q + self.v * dt
+            } else {
+                self.q
+            };
+            let out = match ctrl.update(&q_ctrl, &self.v, &js.q, &js.v, &js.a) {
+                Ok(o) => o,
+                Err(error) => return StopReason::Control { error, cycle: k },
+            };
+            // 5.–7. Torque limits, torque → duty, gate.
+            let mut tau = out.tau;
+            let mut duty = [0i16; N];
+            for j in 0..N {
+                if !tau[j].is_finite() {
+                    return StopReason::UnsafeCommand {
+                        joint: j,
+                        what: "torque is not finite",
+                        value: tau[j],
+                        cycle: k,
+                    };
+                }
+                let effort = self.model.limits()[j].effort;
+                if tau[j].abs() > effort {
+                    self.stats.torque_clamped += 1;
+                    tau[j] = tau[j].clamp(-effort, effort);
+                }
+                let d = &self.drives[j];
+                let lim = d.duty_limit.min(32767) as i16;
+                duty[j] = d.motor.duty_for_torque(tau[j], self.v[j]).clamp(-lim, lim);
+                if let Some(r) = self.gate(j, tau[j], duty[j], k) {
+                    return r;
+                }
+            }
+            // 8. Send.
+            let mut frames = [Frame::new(Address::BROADCAST, 0, Message::Ping); MAX_NODES];
+            let mut sent = [SentCommand::default(); MAX_NODES];
+            for i in 0..self.nodes.len() {
+                let mut d = [0i16; CHANNELS];
+                for (ch, j) in self.nodes[i].joints.iter().enumerate() {
+                    if let Some(j) = j {
+                        d[ch] = duty[*j];
+                    }
+                }
+                let seq = self.next_seq();
+                let node = self.nodes[i].address;
+                frames[i] = Frame::new(node, seq, Message::SetDuty { duty: d });
+                sent[i] = SentCommand {
+                    node: node.get(),
+                    seq,
+                    duty: d,
+                };
+                self.outstanding[i] = Some(seq);
+            }
+            let n = self.nodes.len();
+            if self.cfg.shared_line {
+                // One request in flight at a time; the last reply is read at
+                // the next deadline.
+                for (i, f) in frames.iter().enumerate().take(n) {
+                    let until = Instant::now() + self.cfg.exchange_timeout;
+                    match self.exchange(i, f, i + 1 < n, until, k) {
+                        Ok(None) => {}
+                        Ok(Some(r)) => return r,
+                        Err(error) => {
+                            return StopReason::Transport {
+                                error,
+                                cycle: k,
+                                last_reply_cycle: last_all,
+                            }
+                        }
+                    }
+                }
+            } else if let Err(error) = self.send_frames(frames.get(..n).unwrap_or(&[])) {
+                return StopReason::Transport {
+                    error,
+                    cycle: k,
+                    last_reply_cycle: last_all,
+                };
+            }
+            let busy = wake.elapsed();
+            self.stats.cycle_time.push(busy);
+            self.stats.cycles += 1;
+            forward_kinematics(self.model, &mut self.data, &self.q);
+            let x = self.data.o_m_tip.trans;
+            let rec = Record {
+                t,
+                q: self.q,
+                v: self.v,
+                q_d: js.q,
+                v_d: js.v,
+                a_d: js.a,
+                x,
+                x_d: xs.x,
+                tau,
+                sliding: out.sliding,
+            };
+            acc.push(&rec, ik.status().position_error);
+            telemetry(&CycleRecord {
+                cycle: k,
+                t,
+                wall: secs(wake.saturating_duration_since(start)),
+                q: self.q,
+                v: self.v,
+                q_d: js.q,
+                v_d: js.v,
+                x,
+                x_d: xs.x,
+                tau,
+                duty,
+                sent,
+                sent_len: n,
+                lost: lost_now,
+                busy_us: busy.as_micros().min(u128::from(u32::MAX)) as u32,
+                late_us: wake
+                    .saturating_duration_since(deadline)
+                    .as_micros()
+                    .min(u128::from(u32::MAX)) as u32,
+            });
+            k += 1;
+        }
+    }
+
+    /// The safe stop: PWM off on every node (module docs).
+    fn shutdown(&mut self) -> ShutdownReport {
+        let mut rep = ShutdownReport::default();
+        // A reply still on a shared line would collide with the Disables' Acks.
+        if let Err(e) = self.settle(None, 0) {
+            rep.error = Some(e);
+        }
+        self.outstanding.iter_mut().for_each(|o| *o = None);
+        for _ in 0..2 {
+            let seq = self.next_seq();
+            if let Err(e) =
+                self.send_frames(&[Frame::new(Address::BROADCAST, seq, Message::Disable)])
+            {
+                rep.error = Some(e);
+            }
+        }
+        if rep.error.is_some() {
+            rep.not_acknowledged = self.nodes.iter().map(|m| m.address.get()).collect();
+            return rep;
+        }
+        for k in 0..self.nodes.len() {
+            let node = self.nodes[k].address.get();
+            match self.expect_ack(k, Message::Disable) {
+                Ok(()) => rep.disabled.push(node),
+                Err(e) => {
+                    rep.not_acknowledged.push(node);
+                    if rep.error.is_none() && !e.contains("does not answer") {
+                        rep.error = Some(e);
+                    }
+                }
+            }
+        }
+        let saved = self.cfg.retries;
+        self.cfg.retries = 0;
+        for k in 0..self.nodes.len() {
+            let node = self.nodes[k].address;
+            if rep.not_acknowledged.contains(&node.get()) {
+                continue;
+            }
+            if let Ok(Some(Message::Stats(s))) = self.request(node, Message::GetStats) {
+                rep.node_stats.push((node.get(), s));
+            }
+        }
+        self.cfg.retries = saved;
+        rep
+    }
+}
