@@ -15,7 +15,7 @@ use anat_hw::drive::{anat_drives, channel_layout};
 use anat_hw::emulator::{Clock, Emulator, EmulatorConfig};
 use anat_hw::hwloop::{
     lock_memory, node_maps, set_realtime_priority, status_names, CycleRecord, HostConfig, HwLoop,
-    Pacing, StopReason,
+    Pacing, StartupError, StopReason, EXIT_STARTUP,
 };
 use anat_hw::transport::{SerialTransport, BAUD};
 use clap::{Args, ValueEnum};
@@ -29,6 +29,9 @@ use std::time::Duration;
 
 /// Exit code for bad options (as clap's usage errors).
 const EXIT_USAGE: u8 = 2;
+/// Exit code when the telemetry file cannot be written (the loop's own
+/// codes, 0 and 3–8, come from [`anat_hw::hwloop::RunReport::exit_code`]).
+const EXIT_TELEMETRY: u8 = 1;
 
 const RUN_AFTER_HELP: &str = "\
 The trajectory is the paper's rectangle from the rest posture (8 s per lap),
@@ -55,9 +58,10 @@ Exit codes: 0 completed; 2 bad options or plan rejected; 3 start-up failed
 (port, a node not answering, wrong node, not at the rest posture); 4
 interrupted (Ctrl-C, SIGTERM); 5 link lost (K consecutive lost replies, a
 transport error, or a node that did not acknowledge the final Disable); 6 node
-fault (watchdog, e-stop, over-current) or refused set-point; 7 unsafe command
-refused (non-finite, beyond limits) or joint outside its limits; 8 IK or
-controller failure; 1 other (telemetry file). Whatever the reason, every node
+fault (watchdog, e-stop, over-current) or refused set-point; 7 a non-finite
+torque from the controller (never sent) or a measured joint outside its limits
+(beyond 0.05 m or rad); 8 IK or controller failure; 1 the telemetry file could
+not be written. Whatever the reason, every node
 is sent Disable (PWM off) before exit.";
 
 const MCU_AFTER_HELP: &str = "\
@@ -332,12 +336,12 @@ pub fn run_hardware(args: RunArgs) -> ExitCode {
     } else {
         HostConfig::realtime(duration)
     };
-    cfg.period = period;
+    cfg.control_dt = period;
     cfg.watchdog_ms = args.watchdog_ms;
     cfg.max_lost = args.max_lost;
     cfg.retries = args.retries;
-    cfg.home_at_start = args.home_at_rest;
-    cfg.shared_line = args.shared_bus;
+    cfg.home_at_rest = args.home_at_rest;
+    cfg.shared_bus = args.shared_bus;
     cfg.exchange_timeout = Duration::from_micros(u64::from(args.exchange_timeout_us));
 
     if let Some(dir) = args
@@ -347,14 +351,14 @@ pub fn run_hardware(args: RunArgs) -> ExitCode {
     {
         if let Err(e) = std::fs::create_dir_all(dir) {
             eprintln!("error: cannot create {}: {e}", dir.display());
-            return ExitCode::from(1);
+            return ExitCode::from(EXIT_TELEMETRY);
         }
     }
     let mut csv = match File::create(&args.telemetry) {
         Ok(f) => BufWriter::new(f),
         Err(e) => {
             eprintln!("error: cannot create {}: {e}", args.telemetry.display());
-            return ExitCode::from(1);
+            return ExitCode::from(EXIT_TELEMETRY);
         }
     };
     let mut csv_error = csv_header(&mut csv).err();
@@ -363,7 +367,7 @@ pub fn run_hardware(args: RunArgs) -> ExitCode {
         Ok(p) => p,
         Err(e) => {
             eprintln!("error: cannot open {}: {e}", args.port);
-            return ExitCode::from(anat_hw::hwloop::EXIT_STARTUP);
+            return ExitCode::from(EXIT_STARTUP);
         }
     };
     if args.boot_wait_ms > 0 {
@@ -382,7 +386,7 @@ pub fn run_hardware(args: RunArgs) -> ExitCode {
     }
     let mut hw = match HwLoop::new(port, &model, anat_drives(), nodes, cfg, rest) {
         Ok(h) => h,
-        Err(e) => return usage(e),
+        Err(e) => return usage(e.to_string()),
     };
     eprintln!(
         "anat run: {} on {} ({} nodes, channels {:?}), {} Hz{}, {:.3} s of the rectangle \
@@ -426,8 +430,10 @@ pub fn run_hardware(args: RunArgs) -> ExitCode {
         eprintln!("run {}", report.reason);
     } else {
         eprintln!("error: {}", report.reason);
-        if matches!(&report.reason, StopReason::Startup(s) if s.contains("homed"))
-            && !args.home_at_rest
+        if matches!(
+            report.reason,
+            StopReason::Startup(StartupError::AwayFromStart { .. })
+        ) && !args.home_at_rest
         {
             eprintln!(
                 "hint: if the arm is parked at the rest posture, --home-at-rest takes the \
@@ -499,7 +505,7 @@ pub fn run_hardware(args: RunArgs) -> ExitCode {
         Some(e) => {
             eprintln!("error: telemetry {}: {e}", args.telemetry.display());
             if code == 0 {
-                return ExitCode::from(1);
+                return ExitCode::from(EXIT_TELEMETRY);
             }
         }
         None => eprintln!("telemetry: {}", args.telemetry.display()),

@@ -1,6 +1,9 @@
 //! `anat run` against `anat mcu-sim` as separate processes over a real
 //! pseudo-terminal: the emulator killed mid-run, the host killed mid-run,
-//! Ctrl-C, a node that never answers, a port that does not exist.
+//! Ctrl-C, a node that never answers, a port that does not exist, a short
+//! completed run, bad options and an unwritable telemetry file: every exit
+//! code of `anat run --help` that needs the process (0–5 and 1, 2; 6–8 are
+//! reached in `crates/anat-hw/tests/hwloop.rs` against the in-process emulator).
 //!
 //! Both processes run with `--rt` (SCHED_FIFO when permitted, else a warning):
 //! on a loaded 2-core machine a normal-priority 1 kHz loop can lose replies.
@@ -290,4 +293,46 @@ fn missing_port() {
         err.contains("cannot open /dev/does-not-exist-anat"),
         "{err}"
     );
+}
+
+/// A short run that completes: exit code 0, every node disabled.
+#[test]
+fn short_run_completes() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let emu = mcu_sim(&[]);
+    let csv = tmp("complete.csv");
+    let h = host(&emu.path, &["--duration", "0.3", "--max-lost", "50"], &csv);
+    let (code, err) = finish(h, Duration::from_secs(20));
+    eprintln!("{err}");
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("run completed"), "{err}");
+    assert!(err.contains("acknowledged by nodes [1, 2, 3]"), "{err}");
+    // 0.3 s at 1 kHz: cycles 0..=300, one telemetry row each after the header.
+    let rows = std::fs::read_to_string(&csv).unwrap().lines().count() - 1;
+    assert_eq!(rows, 301, "telemetry rows");
+}
+
+/// Bad options: exit code 2 before any port is opened.
+#[test]
+fn bad_options_exit_2() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let h = host(
+        "/dev/does-not-exist-anat",
+        &["--nodes", "7"],
+        &tmp("bad.csv"),
+    );
+    let (code, err) = finish(h, Duration::from_secs(10));
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--nodes 7 cannot drive 5 joints"), "{err}");
+}
+
+/// A telemetry file that cannot be created: exit code 1 before any port is opened.
+#[test]
+fn telemetry_not_writable_exit_1() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let csv = std::path::Path::new("/dev/null/anat/run.csv");
+    let h = host("/dev/does-not-exist-anat", &[], csv);
+    let (code, err) = finish(h, Duration::from_secs(10));
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("cannot create /dev/null/anat"), "{err}");
 }

@@ -6,7 +6,7 @@
 //! `counts_per_rev · N / 2π` counts per radian (revolute) or per metre
 //! (prismatic, where the "gear ratio" `N` of [`DcMotor`] is the motor angle
 //! per metre of travel, `2π / lead`). Count 0 is joint position 0, unless the
-//! host homes by placement (`hwloop::HostConfig::home_at_start`: the counts
+//! host homes by placement (`hwloop::HostConfig::home_at_rest`: the counts
 //! read at start-up are the start posture).
 //!
 //! [`anat_drives`] lists the *assumed* ANAT drives, chosen so that the encoder

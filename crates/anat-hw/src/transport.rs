@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 /// The caller supplies the buffers; nothing here allocates per call.
 pub trait Transport {
     /// Error type of the transport.
-    type Error: fmt::Debug + fmt::Display;
+    type Error: std::error::Error + Send + Sync + 'static;
 
     /// Reads the bytes that are available into `buf`, waiting at most
     /// `timeout` for the first one. Returns the number of bytes read; `0`

@@ -286,7 +286,9 @@ fn motors_drive_the_plant_and_encoders_count() {
     let (c1, ma) = counts(&mut e);
     let q = e.simulator().q()[2];
     assert!(q > anat_rest()[2] + 0.01, "joint 3 moved: {q}");
-    let expect = anat_drives()[2].counts(q) as i32;
+    // floor(q · 400 counts/rev · 100 / 2π): the documented drive of joint 3,
+    // not `Drive::counts`.
+    let expect = (q * 400.0 * 100.0 / std::f64::consts::TAU).floor() as i32;
     assert_eq!(c1, expect);
     assert!(c1 > c0);
     // 4.8 V into 2 Ω minus back-EMF: positive, below the 2.4 A stall current.

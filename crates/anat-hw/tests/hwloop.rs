@@ -12,10 +12,11 @@ use anat_core::{Data, Ik, IkConfig, Model, SimConfig, Simulator, Trajectory};
 use anat_hw::drive::{anat_drives, channel_layout, Drive};
 use anat_hw::emulator::{Clock, Emulator, EmulatorConfig, Event, EventKind, Mute, NodeMode};
 use anat_hw::hwloop::{
-    node_maps, CycleRecord, HostConfig, HwLoop, RunReport, SentCommand, StopReason, EXIT_LINK,
-    EXIT_NODE_FAULT, EXIT_STARTUP, EXIT_UNSAFE,
+    node_maps, CycleRecord, HostConfig, HwLoop, RequestError, RunReport, SentCommand, StartupError,
+    StopReason, EXIT_LINK, EXIT_NODE_FAULT, EXIT_STARTUP, EXIT_UNSAFE,
 };
 use anat_hw::transport::{memory_link, FaultConfig, SerialTransport, Transport, BAUD};
+use anat_hw::MsgType;
 use nalgebra::SVector;
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
@@ -25,6 +26,20 @@ use std::thread;
 use std::time::Duration;
 
 const SEED: u64 = 0x0A4A_7001;
+
+/// The encoder count of joint `j` (from 0) at position `q`, from the drive
+/// constants documented in `anat_hw::drive::anat_drives` (not its code):
+/// the lift, 4000 counts per revolution of a 4 mm lead screw = 10^6 counts
+/// per metre; joints 2–5, 400 counts per motor revolution through 100:1 =
+/// 40 000 counts per joint revolution. Count = floor(q · counts per unit).
+fn counts_by_hand(j: usize, q: f64) -> i64 {
+    let per_unit = if j == 0 {
+        4000.0 / 0.004
+    } else {
+        400.0 * 100.0 / std::f64::consts::TAU
+    };
+    (q * per_unit).floor() as i64
+}
 
 /// The tests run one at a time (each has two busy threads; the machine may
 /// have 2 cores). Real-time ones also put their threads at SCHED_FIFO when
@@ -407,7 +422,15 @@ fn node_that_never_answers_fails_startup() {
     let r = &host.report;
     eprintln!("{}", r.reason);
     assert!(
-        matches!(&r.reason, StopReason::Startup(s) if s.contains("node 2 does not answer Ping")),
+        matches!(
+            r.reason,
+            StopReason::Startup(StartupError::Request(RequestError::NoAnswer {
+                node: 2,
+                request: MsgType::Ping,
+                tries: 4,
+                timeout_ms: 20,
+            }))
+        ),
         "{:?}",
         r.reason
     );
@@ -539,9 +562,10 @@ fn non_finite_command_is_never_sent() {
     assert!(
         matches!(
             r.reason,
-            StopReason::UnsafeCommand {
-                joint: 3,
+            StopReason::NonFiniteTorque {
+                joint: 4,
                 cycle: 200,
+                unit: "N·m",
                 ..
             }
         ),
@@ -552,6 +576,157 @@ fn non_finite_command_is_never_sent() {
     assert_eq!(host.records.len(), 200);
     assert_eq!(applied_were_sent(&emu, &host.records), 200 * NODES);
     all_disabled(&emu);
+}
+
+/// A controller that fails (returns an error) from its `at`-th call on.
+struct Failing {
+    inner: Hierarchical<5>,
+    calls: usize,
+    at: usize,
+}
+
+impl Controller<5> for Failing {
+    fn name(&self) -> &'static str {
+        "failing"
+    }
+    fn update(
+        &mut self,
+        q: &SVector<f64, 5>,
+        v: &SVector<f64, 5>,
+        q_d: &SVector<f64, 5>,
+        v_d: &SVector<f64, 5>,
+        a_d: &SVector<f64, 5>,
+    ) -> anat_core::Result<ControlOutput<5>> {
+        self.calls += 1;
+        if self.calls > self.at {
+            return Err(anat_core::Error::NonFinite {
+                what: "q",
+                index: 2,
+                value: f64::NAN,
+            });
+        }
+        self.inner.update(q, v, q_d, v_d, a_d)
+    }
+}
+
+/// A controller that fails stops the run at that cycle with its error, every
+/// node is disabled, exit code 8.
+#[test]
+fn controller_failure_stops_the_run() {
+    let _one = serial();
+    let (host_port, node_port) = memory_link();
+    let emu = spawn(emulator(Clock::LockStep, |_| {}), node_port);
+    let stop = AtomicBool::new(false);
+    let mut ctrl = Failing {
+        inner: hierarchical(),
+        calls: 0,
+        at: 50,
+    };
+    let host = run_host(host_port, HostConfig::free_run(8.0), &mut ctrl, &stop);
+    let (emu, _) = emu.finish();
+    let r = &host.report;
+    eprintln!("{}", r.reason);
+    assert!(
+        matches!(
+            r.reason,
+            StopReason::Control {
+                error: anat_core::Error::NonFinite { index: 2, .. },
+                cycle: 50,
+            }
+        ),
+        "{:?}",
+        r.reason
+    );
+    assert_eq!(r.exit_code(), 8);
+    assert_eq!(host.records.len(), 50);
+    all_disabled(&emu);
+}
+
+/// A measured joint outside its limits (here: joint 3's upper limit moved
+/// 0.1 rad below the rest posture, beyond the 0.05 rad margin) stops the run
+/// in the first cycle, before any set-point; exit code 7.
+#[test]
+fn joint_outside_its_limits_stops_the_run() {
+    let _one = serial();
+    let (host_port, node_port) = memory_link();
+    let emu = spawn(emulator(Clock::LockStep, |_| {}), node_port);
+    let anat = Model::anat();
+    let mut limits = *anat.limits();
+    limits[2].upper = anat_rest()[2] - 0.1;
+    let model = anat.with_limits(limits);
+    let traj = anat_rectangle(&anat, 1).unwrap();
+    let mut ik = Ik::new(&anat, anat_rest(), IkConfig::new(anat_rest())).unwrap();
+    let nodes = node_maps(&channel_layout(5, NODES).unwrap()).unwrap();
+    let cfg = HostConfig::free_run(1.0);
+    let mut hw = HwLoop::new(host_port, &model, anat_drives(), nodes, cfg, anat_rest()).unwrap();
+    let stop = AtomicBool::new(false);
+    let mut records = 0;
+    let r = hw.run(&mut hierarchical(), &mut ik, &traj, &stop, &mut |_| {
+        records += 1
+    });
+    let (emu, _) = emu.finish();
+    eprintln!("{}", r.reason);
+    let StopReason::JointLimit {
+        joint,
+        position,
+        upper,
+        margin,
+        unit,
+        cycle,
+        ..
+    } = r.reason
+    else {
+        panic!("{:?}", r.reason)
+    };
+    assert_eq!((joint, unit, cycle), (3, "rad", 0));
+    assert!((position - anat_rest()[2]).abs() < 1e-3, "{position}");
+    assert_eq!((upper, margin), (anat_rest()[2] - 0.1, cfg.position_margin));
+    assert_eq!(r.exit_code(), EXIT_UNSAFE);
+    assert_eq!(records, 0);
+    assert!(emu.log().applied.is_empty(), "no set-point applied");
+    all_disabled(&emu);
+}
+
+/// `HwLoop::new` refuses a node map that leaves a joint out, one that names
+/// a joint the model lacks, and a zero control period, each with the evidence.
+#[test]
+fn bad_loop_configuration_is_refused() {
+    use anat_hw::hwloop::ConfigError;
+    let model = Model::anat();
+    let new = |nodes, cfg| {
+        let (host_port, _node_port) = memory_link();
+        HwLoop::new(host_port, &model, anat_drives(), nodes, cfg, anat_rest()).map(|_| ())
+    };
+    let cfg = HostConfig::free_run(1.0);
+    // Joints 1–4 only.
+    let short = node_maps(&[2, 2]).unwrap();
+    assert_eq!(
+        new(short, cfg),
+        Err(ConfigError::JointChannels {
+            joint: 5,
+            channels: 0
+        })
+    );
+    // A third node with a sixth joint.
+    let long = node_maps(&[2, 2, 2]).unwrap();
+    assert_eq!(
+        new(long, cfg),
+        Err(ConfigError::NoSuchJoint {
+            node: 3,
+            channel: 2,
+            joint: 6,
+            joints: 5
+        })
+    );
+    let nodes = node_maps(&channel_layout(5, NODES).unwrap()).unwrap();
+    let zero = HostConfig {
+        control_dt: Duration::ZERO,
+        ..cfg
+    };
+    assert_eq!(
+        new(nodes, zero),
+        Err(ConfigError::ControlDt { control_dt_s: 0.0 })
+    );
 }
 
 /// A node fault (over-current: node 2's trip set to 50 mA) stops the run
@@ -589,7 +764,7 @@ fn node_fault_stops_the_run() {
     assert_eq!(r.exit_code(), EXIT_NODE_FAULT);
     assert!(events
         .iter()
-        .any(|e| e.node == 2 && matches!(e.kind, EventKind::OverCurrent { channel: 0, .. })));
+        .any(|e| e.node == 2 && matches!(e.kind, EventKind::OverCurrent { channel: 1, .. })));
     all_disabled(&emu);
 }
 
@@ -641,7 +816,7 @@ impl<T: Transport> Transport for Writes<T> {
     }
 }
 
-fn lockstep_run(shared_line: bool) -> (Host, Vec<usize>) {
+fn lockstep_run(shared_bus: bool) -> (Host, Vec<usize>) {
     let (host_port, node_port) = memory_link();
     let emu = spawn(emulator(Clock::LockStep, |_| {}), node_port);
     let writes = Arc::new(std::sync::Mutex::new(Vec::new()));
@@ -650,7 +825,7 @@ fn lockstep_run(shared_line: bool) -> (Host, Vec<usize>) {
         frames_per_write: Arc::clone(&writes),
     };
     let mut cfg = HostConfig::free_run(2.0);
-    cfg.shared_line = shared_line;
+    cfg.shared_bus = shared_bus;
     let stop = AtomicBool::new(false);
     let host = run_host(port, cfg, &mut hierarchical(), &stop);
     let (emu, _) = emu.finish();
@@ -666,7 +841,7 @@ fn lockstep_run(shared_line: bool) -> (Host, Vec<usize>) {
 /// (never several replies in flight), and against a lock-step emulator the
 /// run is the very same as with every node's request in one write.
 #[test]
-fn shared_line_polls_one_node_at_a_time() {
+fn shared_bus_polls_one_node_at_a_time() {
     let _one = serial();
     let (all, w_all) = lockstep_run(false);
     let (polled, w_polled) = lockstep_run(true);
@@ -704,7 +879,7 @@ fn homing_takes_the_counts_read_as_the_start_posture() {
         let emu = Emulator::new(&Model::anat(), sim_config(), parked, anat_drives(), cfg).unwrap();
         let emu = spawn(emu, node_port);
         let mut hc = HostConfig::free_run(0.5);
-        hc.home_at_start = home;
+        hc.home_at_rest = home;
         let stop = AtomicBool::new(false);
         let host = run_host(host_port, hc, &mut hierarchical(), &stop);
         let (emu, _) = emu.finish();
@@ -714,7 +889,11 @@ fn homing_takes_the_counts_read_as_the_start_posture() {
     let refused = run(false);
     eprintln!("{}", refused.report.reason);
     assert!(
-        matches!(&refused.report.reason, StopReason::Startup(s) if s.contains("joint 2 is at 0.5999") && s.contains("homed")),
+        matches!(
+            refused.report.reason,
+            StopReason::Startup(StartupError::AwayFromStart { joint: 2, position, unit: "rad", .. })
+                if (position - parked[1]).abs() < 1e-3
+        ),
         "{:?}",
         refused.report.reason
     );
@@ -726,11 +905,18 @@ fn homing_takes_the_counts_read_as_the_start_posture() {
     let h = homed.report.homing.expect("homing reported");
     let d = anat_drives();
     for j in 0..5 {
-        assert_eq!(i64::from(h.raw[j]), d[j].counts(parked[j]), "joint {j} raw");
+        // The emulated plant stands still until Enable: the count read is the parked posture's.
+        assert_eq!(
+            i64::from(h.raw[j]),
+            counts_by_hand(j, parked[j]),
+            "joint {} raw",
+            j + 1
+        );
         assert_eq!(
             h.offset[j],
-            d[j].counts(anat_rest()[j]) - d[j].counts(parked[j]),
-            "joint {j} offset"
+            counts_by_hand(j, anat_rest()[j]) - counts_by_hand(j, parked[j]),
+            "joint {} offset",
+            j + 1
         );
         // The first cycle measures the rest posture (to one count).
         let q0 = homed.records[0].q[j];

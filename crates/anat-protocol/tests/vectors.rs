@@ -5,6 +5,8 @@
 //! committed file; run with `ANAT_HW_REGEN_VECTORS=1` to rewrite it.
 //! `vectors_file_roundtrip` parses the committed file the way the C test does
 //! and checks encode/decode byte for byte.
+//! `vectors_agree_with_independent_crc_and_cobs` checks the committed bytes
+//! against the `crc` and `cobs` crates, so the encoder is not its own judge.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use anat_protocol::crc::crc32c;
@@ -699,5 +701,66 @@ fn vectors_file_roundtrip() {
     assert!(
         valid >= 30 && invalid >= 10,
         "{valid} valid, {invalid} invalid"
+    );
+}
+
+/// The committed vectors against implementations that share no code with
+/// this crate: CRC-32C from the `crc` crate (`CRC_32_ISCSI`, the Castagnoli
+/// polynomial, reflected, init and xor-out `0xFFFFFFFF`) and COBS from the
+/// `cobs` crate. Every valid line: `raw` = header (address, type, seq as
+/// on the line) + payload + CRC-32C of what precedes it, little-endian;
+/// `frame` = COBS(`raw`) + `00`, and COBS-decodes back to `raw`. Every
+/// `BadCrc` line COBS-decodes to a body whose CRC does not match.
+#[test]
+fn vectors_agree_with_independent_crc_and_cobs() {
+    let crc32c = crc::Crc::<u32>::new(&crc::CRC_32_ISCSI);
+    assert_eq!(crc32c.checksum(b"123456789"), 0xE306_9283, "check value");
+    assert_eq!(
+        crc32c.checksum(b"123456789"),
+        anat_protocol::crc::crc32c(b"123456789")
+    );
+    let text = std::fs::read_to_string(path()).unwrap();
+    let (mut valid, mut bad_crc) = (0, 0);
+    for line in text.lines().map(str::trim) {
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let tok: Vec<&str> = line.split_whitespace().collect();
+        let kv: BTreeMap<&str, &str> = tok[4..].iter().filter_map(|t| t.split_once('=')).collect();
+        let wire = unhex(kv["frame"]);
+        let (delimiter, encoded) = wire.split_last().unwrap();
+        assert_eq!(*delimiter, 0, "{}: ends with the delimiter", tok[0]);
+        if tok[1] == "INVALID" {
+            if kv["error"] == "BadCrc" {
+                let body = cobs::decode_vec(encoded).unwrap();
+                let (msg, tail) = body.split_at(body.len() - 4);
+                let carried = u32::from_le_bytes(tail.try_into().unwrap());
+                assert_ne!(crc32c.checksum(msg), carried, "{}", tok[0]);
+                bad_crc += 1;
+            }
+            continue;
+        }
+        let raw = unhex(kv["raw"]);
+        assert_eq!(i64::from(raw[0]), int(tok[2]), "{}: address", tok[0]);
+        assert_eq!(i64::from(raw[2]), int(tok[3]), "{}: seq", tok[0]);
+        let (msg, tail) = raw.split_at(raw.len() - 4);
+        assert_eq!(
+            crc32c.checksum(msg),
+            u32::from_le_bytes(tail.try_into().unwrap()),
+            "{}: CRC-32C",
+            tok[0]
+        );
+        assert_eq!(cobs::encode_vec(&raw), encoded, "{}: COBS encode", tok[0]);
+        assert_eq!(
+            cobs::decode_vec(encoded).unwrap(),
+            raw,
+            "{}: COBS decode",
+            tok[0]
+        );
+        valid += 1;
+    }
+    assert!(
+        valid >= 30 && bad_crc >= 3,
+        "{valid} valid, {bad_crc} BadCrc"
     );
 }

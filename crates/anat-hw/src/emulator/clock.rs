@@ -108,7 +108,7 @@ impl<const N: usize> Emulator<N> {
                     t_us: now_us,
                     node: node.address().get(),
                     kind: EventKind::OverCurrent {
-                        channel: c,
+                        channel: c + 1,
                         current_ma: i_ma,
                     },
                 });

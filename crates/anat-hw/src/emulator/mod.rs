@@ -124,28 +124,33 @@ impl EmulatorConfig {
 }
 
 /// Errors of the emulator.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum EmulatorError<E> {
-    /// The configuration does not fit the model.
-    Config(String),
+    /// The nodes' channels do not drive the model's joints one to one.
+    #[error(
+        "emulator configuration: nodes with {channels:?} channels do not drive exactly {joints} \
+         joints (1 or 2 channels per node)"
+    )]
+    ChannelLayout {
+        /// Channels per node, as given.
+        channels: Vec<u8>,
+        /// Joints of the model.
+        joints: usize,
+    },
+    /// More nodes than addresses.
+    #[error("emulator configuration: {nodes} nodes, at most 254 addresses")]
+    TooManyNodes {
+        /// Nodes given.
+        nodes: usize,
+    },
     /// The plant could not be built or diverged.
-    Plant(anat_core::Error),
+    #[error("emulated plant: {0}")]
+    Plant(#[source] anat_core::Error),
     /// The transport failed.
-    Transport(E),
+    #[error("emulator link: {0}")]
+    Transport(#[source] E),
 }
-
-impl<E: fmt::Display> fmt::Display for EmulatorError<E> {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            EmulatorError::Config(s) => write!(f, "emulator configuration: {s}"),
-            EmulatorError::Plant(e) => write!(f, "emulated plant: {e}"),
-            EmulatorError::Transport(e) => write!(f, "emulator link: {e}"),
-        }
-    }
-}
-
-impl<E: fmt::Debug + fmt::Display> std::error::Error for EmulatorError<E> {}
 
 pub(super) struct Channel {
     pub(super) node: usize,
@@ -199,13 +204,15 @@ impl<const N: usize> Emulator<N> {
     ) -> Result<Emulator<N>, EmulatorError<std::convert::Infallible>> {
         let total: usize = cfg.channels.iter().map(|&c| usize::from(c)).sum();
         if total != N || cfg.channels.iter().any(|&c| c == 0 || c > 2) {
-            return Err(EmulatorError::Config(format!(
-                "nodes with {:?} channels do not drive exactly {N} joints",
-                cfg.channels
-            )));
+            return Err(EmulatorError::ChannelLayout {
+                channels: cfg.channels.clone(),
+                joints: N,
+            });
         }
         if cfg.channels.len() > 254 {
-            return Err(EmulatorError::Config("more than 254 nodes".into()));
+            return Err(EmulatorError::TooManyNodes {
+                nodes: cfg.channels.len(),
+            });
         }
         let plant = Plant::new(model, sim, q0, drives).map_err(EmulatorError::Plant)?;
         let period_us = (plant.period() * 1e6).round().max(1.0) as u64;
@@ -217,8 +224,11 @@ impl<const N: usize> Emulator<N> {
         });
         let mut j = 0;
         for (k, &c) in cfg.channels.iter().enumerate() {
-            let addr = Address::node(k as u8 + 1)
-                .ok_or_else(|| EmulatorError::Config("node address".into()))?;
+            let addr = u8::try_from(k + 1).ok().and_then(Address::node).ok_or(
+                EmulatorError::TooManyNodes {
+                    nodes: cfg.channels.len(),
+                },
+            )?;
             nodes.push(Node::new(addr, c));
             let mut map = [None; CHANNELS];
             for (ch, slot) in map.iter_mut().enumerate().take(usize::from(c)) {

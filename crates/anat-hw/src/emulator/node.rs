@@ -43,7 +43,7 @@ pub enum EventKind {
     },
     /// A channel's |current| stayed above its limit for 1 ms.
     OverCurrent {
-        /// Channel.
+        /// Channel, counted from 1.
         channel: usize,
         /// Current at the trip, mA.
         current_ma: f64,

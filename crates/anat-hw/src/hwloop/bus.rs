@@ -1,13 +1,13 @@
 //! Exchanges on the line: requests with retries, reading and matching
 //! replies, the shared-bus polling, the read phase of a cycle.
 
+use super::error::{BusError, RequestError, TransportFailure};
 use super::report::StopReason;
 use super::run::HwLoop;
 use super::MAX_NODES;
 use crate::frame::{Address, Frame, MAX_WIRE};
 use crate::message::{Message, MsgType, NackCode, Status};
 use crate::transport::{LinkError, Transport};
-use std::string::{String, ToString};
 use std::time::{Duration, Instant};
 
 pub(super) enum Read {
@@ -21,14 +21,13 @@ pub(super) enum Read {
 /// this length that fails to decode is taken as a corrupted reply.
 pub(super) const STATE_ENCODED: u64 = MsgType::State.wire_len() as u64 - 1;
 
-/// "node N answered REQUEST with REPLY": a reply of the wrong type.
-pub(super) fn unexpected(node: Address, request: MsgType, reply: &Message) -> String {
-    format!(
-        "node {} answered {} with {}",
-        node.get(),
-        request.name(),
-        reply.msg_type().name()
-    )
+/// A reply of the wrong type to `request`.
+pub(super) fn unexpected(node: Address, request: MsgType, reply: &Message) -> RequestError {
+    RequestError::WrongReply {
+        node: node.get(),
+        request,
+        reply: reply.msg_type(),
+    }
 }
 
 impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
@@ -37,7 +36,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         self.seq
     }
 
-    pub(super) fn read(&mut self, timeout: Duration) -> Result<Read, String> {
+    pub(super) fn read(&mut self, timeout: Duration) -> Result<Read, BusError> {
         let before = *self.link.decoder().stats();
         match self.link.recv_any(timeout) {
             Ok(Some(Ok(f))) => Ok(Read::Frame(f)),
@@ -50,24 +49,24 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 Ok(Read::Bad(len))
             }
             Ok(None) => Ok(Read::Timeout),
-            Err(LinkError::Transport(e)) => Err(e.to_string()),
-            Err(e) => Err(e.to_string()),
+            Err(LinkError::Transport(e)) => Err(BusError::Transport(TransportFailure::new(e))),
+            Err(LinkError::Encode(e)) => Err(BusError::Encode(e)),
         }
     }
 
-    pub(super) fn write(&mut self, bytes: &[u8]) -> Result<(), String> {
+    pub(super) fn write(&mut self, bytes: &[u8]) -> Result<(), BusError> {
         self.link
             .transport_mut()
             .write_all(bytes)
-            .map_err(|e| e.to_string())
+            .map_err(|e| BusError::Transport(TransportFailure::new(e)))
     }
 
-    pub(super) fn send_frames(&mut self, frames: &[Frame]) -> Result<(), String> {
+    pub(super) fn send_frames(&mut self, frames: &[Frame]) -> Result<(), BusError> {
         let mut buf = [0u8; 1 + MAX_NODES * 2 * MAX_WIRE];
         let mut n = 1;
         for f in frames {
             let out = buf.get_mut(n..).unwrap_or(&mut []);
-            n += f.encode(out).map_err(|e| e.to_string())?;
+            n += f.encode(out)?;
         }
         self.write(buf.get(..n).unwrap_or(&[]))
     }
@@ -82,7 +81,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         wait: bool,
         until: Instant,
         cycle: u64,
-    ) -> Result<Option<StopReason>, String> {
+    ) -> Result<Option<StopReason>, BusError> {
         if let Some(r) = self.settle(Some(k), cycle)? {
             return Ok(Some(r));
         }
@@ -103,7 +102,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         &mut self,
         next: Option<usize>,
         cycle: u64,
-    ) -> Result<Option<StopReason>, String> {
+    ) -> Result<Option<StopReason>, BusError> {
         let Some((k, seq, quiet)) = self.pending else {
             return Ok(None);
         };
@@ -131,7 +130,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         &mut self,
         node: Address,
         msg: Message,
-    ) -> Result<Option<Message>, String> {
+    ) -> Result<Option<Message>, BusError> {
         for attempt in 0..=self.cfg.retries {
             if attempt > 0 {
                 self.stats.retries += 1;
@@ -157,31 +156,28 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         Ok(None)
     }
 
-    pub(super) fn expect_ack(&mut self, k: usize, msg: Message) -> Result<(), String> {
+    pub(super) fn expect_ack(&mut self, k: usize, msg: Message) -> Result<(), RequestError> {
         let node = self.nodes[k].address;
         let t = msg.msg_type();
         match self.request(node, msg)? {
             Some(Message::Ack { request }) if request == t => Ok(()),
-            Some(Message::Nack(n)) => Err(format!(
-                "node {} refused {}: {} (arg {})",
-                node.get(),
-                t.name(),
-                n.code.name(),
-                n.arg
-            )),
+            Some(Message::Nack(nack)) => Err(RequestError::Refused {
+                node: node.get(),
+                request: t,
+                nack,
+            }),
             Some(other) => Err(unexpected(node, t, &other)),
             None => Err(self.no_answer(node, t)),
         }
     }
 
-    pub(super) fn no_answer(&self, node: Address, t: MsgType) -> String {
-        format!(
-            "node {} does not answer {} ({} tries of {} ms)",
-            node.get(),
-            t.name(),
-            self.cfg.retries + 1,
-            self.cfg.request_timeout.as_millis()
-        )
+    pub(super) fn no_answer(&self, node: Address, request: MsgType) -> RequestError {
+        RequestError::NoAnswer {
+            node: node.get(),
+            request,
+            tries: self.cfg.retries + 1,
+            timeout_ms: u64::try_from(self.cfg.request_timeout.as_millis()).unwrap_or(u64::MAX),
+        }
     }
 
     /// Reads replies until every outstanding one is in (with `only`: node
@@ -193,7 +189,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         until: Instant,
         cycle: u64,
         only: Option<usize>,
-    ) -> Result<Option<StopReason>, String> {
+    ) -> Result<Option<StopReason>, BusError> {
         let missing = |o: &[Option<u8>]| match only {
             Some(k) => usize::from(o.get(k).is_some_and(Option::is_some)),
             None => o.iter().filter(|o| o.is_some()).count(),
@@ -257,7 +253,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         &mut self,
         deadline: Instant,
         cycle: u64,
-    ) -> Result<Option<StopReason>, String> {
+    ) -> Result<Option<StopReason>, BusError> {
         let mut grace_end = deadline + self.cfg.reply_grace;
         if let Some((k, seq, quiet)) = self.pending {
             // Shared line: the last request of the previous cycle went out
@@ -279,7 +275,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 break;
             }
             let until = (now + self.cfg.retry_timeout).min(budget_end);
-            if self.cfg.shared_line {
+            if self.cfg.shared_bus {
                 // One at a time, each reply awaited (module docs).
                 for k in 0..self.nodes.len() {
                     if self.outstanding[k].is_none() {

@@ -57,11 +57,11 @@ pub enum Pacing {
 /// Settings of the loop.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HostConfig {
-    /// Control period (1 ms).
-    pub period: Duration,
+    /// Control period `control_dt` (1 ms), the name `anat` and `anat run --control-dt` use.
+    pub control_dt: Duration,
     /// Deadlines or free run.
     pub pacing: Pacing,
-    /// Trajectory time to run, s (the run has `round(duration / period) + 1` cycles).
+    /// Trajectory time to run, s (the run has `round(duration / control_dt) + 1` cycles).
     pub duration: f64,
     /// Node watchdog timeout configured at start-up, ms.
     pub watchdog_ms: u16,
@@ -89,13 +89,13 @@ pub struct HostConfig {
     /// encoder counts read at start-up are taken as that posture (per joint
     /// offset = the start posture's count − the count read). `false`: count 0
     /// is position 0, and a robot away from the start posture is refused.
-    pub home_at_start: bool,
+    pub home_at_rest: bool,
     /// The nodes share one return line (a bus): one request in flight at a
     /// time, each reply awaited before the next node's request (module docs).
     /// `false`: every node's request in one write (one link per node, or an
     /// emulator).
-    pub shared_line: bool,
-    /// With [`HostConfig::shared_line`]: how long a reply is awaited before
+    pub shared_bus: bool,
+    /// With [`HostConfig::shared_bus`]: how long a reply is awaited before
     /// the next node's request goes out anyway.
     pub exchange_timeout: Duration,
 }
@@ -104,10 +104,10 @@ impl HostConfig {
     /// Real-time defaults: 1 kHz, watchdog 50 ms, K = 3, 3 retry rounds,
     /// 200 µs reply grace, 300 µs per round within 700 µs, 100 Hz velocity
     /// filter; no homing; requests in one write (a 2 ms exchange timeout
-    /// should [`HostConfig::shared_line`] be set).
+    /// should [`HostConfig::shared_bus`] be set).
     pub fn realtime(duration: f64) -> HostConfig {
         HostConfig {
-            period: Duration::from_millis(1),
+            control_dt: Duration::from_millis(1),
             pacing: Pacing::RealTime,
             duration,
             watchdog_ms: 50,
@@ -121,8 +121,8 @@ impl HostConfig {
             position_margin: 0.05,
             start_tolerance: 0.05,
             predict: true,
-            home_at_start: false,
-            shared_line: false,
+            home_at_rest: false,
+            shared_bus: false,
             exchange_timeout: Duration::from_millis(2),
         }
     }

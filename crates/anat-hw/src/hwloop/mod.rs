@@ -10,7 +10,7 @@
 //! posture must be within [`HostConfig::start_tolerance`] of the start
 //! posture), and enabled. Every request is retried up to
 //! [`HostConfig::retries`] times. Encoders are incremental: count 0 is
-//! position 0 unless [`HostConfig::home_at_start`] takes the counts read at
+//! position 0 unless [`HostConfig::home_at_rest`] takes the counts read at
 //! start-up as the start posture ([`RunReport::homing`] keeps the offsets).
 //!
 //! # One cycle (pipelined, protocol §7)
@@ -28,15 +28,16 @@
 //!    estimator as the simulator's `realistic` preset). The state is one
 //!    period old when the new command takes effect; with
 //!    [`HostConfig::predict`] the controller sees `q + v · period`.
+//!    Before anything is computed, a measured position outside the joint
+//!    limits by more than [`HostConfig::position_margin`] stops the run.
 //! 3. **desired sample**: trajectory at `t = k · period`, closed-loop IK.
-//! 4. **controller**, 5. **torque limits** (clamped to the model's effort
-//!    limits), 6. **torque → duty** through the motor model with the
-//!    estimated joint speed (back-EMF compensation), clamped to the duty limit.
-//! 7. **gate**: a non-finite torque or a duty outside the limits is never
-//!    sent: it stops the run; so does a measured position outside the joint
-//!    limits by more than [`HostConfig::position_margin`].
-//! 8. **send**: one write, `0x00` then one `SetDuty` per node. On a shared
-//!    return line ([`HostConfig::shared_line`]: several nodes answering on one
+//! 4. **controller**; a non-finite torque stops the run (nothing is sent).
+//! 5. **torque limits**: clamped to the model's effort limits (counted).
+//! 6. **torque → duty** through the motor model with the estimated joint
+//!    speed (back-EMF compensation), clamped to the duty limit: every duty
+//!    sent is within it, so no further check can fail.
+//! 7. **send**: one write, `0x00` then one `SetDuty` per node. On a shared
+//!    return line ([`HostConfig::shared_bus`]: several nodes answering on one
 //!    line, an RS-485 bus) the replies must not overlap (protocol §7), so the
 //!    host polls: `SetDuty` to a node, its `State` awaited (up to
 //!    [`HostConfig::exchange_timeout`]), then the next node; the last node's
@@ -57,20 +58,22 @@
 //! | code | meaning |
 //! |---|---|
 //! | 0 | completed, every node disabled |
-//! | 3 | start-up failed (port, a node not answering, wrong node, not at the start posture) |
+//! | 3 | start-up failed ([`StartupError`]: port, a node not answering, wrong node, not at the start posture) |
 //! | 4 | interrupted (Ctrl-C / SIGTERM / stop flag) |
 //! | 5 | link lost: K consecutive lost replies, a transport error, or a node that did not acknowledge the final Disable |
 //! | 6 | a node reported a fault (watchdog, e-stop, over-current, driver) or refused a set-point |
-//! | 7 | unsafe command refused (non-finite or out-of-limit) or a joint outside its limits |
+//! | 7 | a non-finite torque (never sent) or a measured joint outside its limits |
 //! | 8 | the IK or the controller failed |
 
 mod bus;
 mod config;
+mod error;
 mod report;
 mod rt;
 mod run;
 
 pub use config::{node_maps, HostConfig, NodeMap, Pacing};
+pub use error::{BusError, ConfigError, RequestError, StartupError, TransportFailure};
 pub use report::{
     status_names, CycleRecord, Histogram, Homing, LoopStats, RunReport, SentCommand,
     ShutdownReport, StopReason, EXIT_CONTROL, EXIT_INTERRUPTED, EXIT_LINK, EXIT_NODE_FAULT,

@@ -1,6 +1,7 @@
 //! Why a run ended ([`StopReason`], exit codes), its counters and timing
 //! ([`LoopStats`], [`Histogram`]), per-cycle telemetry and the [`RunReport`].
 
+use super::error::{BusError, RequestError, StartupError};
 use super::MAX_NODES;
 use crate::message::{Nack, Stats, Status, CHANNELS};
 use crate::DecoderStats;
@@ -38,7 +39,7 @@ pub enum StopReason {
         cycle: u64,
     },
     /// Start-up failed.
-    Startup(String),
+    Startup(StartupError),
     /// K consecutive lost replies from a node.
     LinkLost {
         /// The node.
@@ -53,7 +54,7 @@ pub enum StopReason {
     /// The transport failed.
     Transport {
         /// The error.
-        error: String,
+        error: BusError,
         /// Cycle at which the run stopped.
         cycle: u64,
         /// Last cycle with good replies from every node.
@@ -78,23 +79,32 @@ pub enum StopReason {
         /// Cycle.
         cycle: u64,
     },
-    /// A command that must not be sent.
-    UnsafeCommand {
-        /// Joint.
+    /// The controller asked for a torque that is not finite (never sent).
+    NonFiniteTorque {
+        /// Joint, counted from 1.
         joint: usize,
-        /// What was wrong.
-        what: &'static str,
-        /// The value.
+        /// The torque (NaN or ±∞).
         value: f64,
+        /// `N·m` (revolute) or `N` (prismatic).
+        unit: &'static str,
         /// Cycle.
         cycle: u64,
     },
-    /// A measured position outside the joint limits.
+    /// A measured position outside the joint limits by more than
+    /// [`HostConfig::position_margin`](super::HostConfig::position_margin).
     JointLimit {
-        /// Joint.
+        /// Joint, counted from 1.
         joint: usize,
         /// Position.
         position: f64,
+        /// The joint's lower limit.
+        lower: f64,
+        /// The joint's upper limit.
+        upper: f64,
+        /// The margin allowed beyond them.
+        margin: f64,
+        /// `rad` (revolute) or `m` (prismatic).
+        unit: &'static str,
         /// Cycle.
         cycle: u64,
     },
@@ -116,7 +126,7 @@ impl StopReason {
             StopReason::Interrupted { .. } => EXIT_INTERRUPTED,
             StopReason::LinkLost { .. } | StopReason::Transport { .. } => EXIT_LINK,
             StopReason::NodeFault { .. } | StopReason::NodeRefused { .. } => EXIT_NODE_FAULT,
-            StopReason::UnsafeCommand { .. } | StopReason::JointLimit { .. } => EXIT_UNSAFE,
+            StopReason::NonFiniteTorque { .. } | StopReason::JointLimit { .. } => EXIT_UNSAFE,
             StopReason::Control { .. } => EXIT_CONTROL,
         }
     }
@@ -168,24 +178,28 @@ impl fmt::Display for StopReason {
                 nack.code.name(),
                 nack.arg
             ),
-            StopReason::UnsafeCommand {
+            StopReason::NonFiniteTorque {
                 joint,
-                what,
                 value,
+                unit,
                 cycle,
             } => write!(
                 f,
-                "unsafe command refused at cycle {cycle}: joint {} {what} ({value})",
-                joint + 1
+                "unsafe command refused at cycle {cycle}: joint {joint} torque is not finite \
+                 ({value} {unit}); nothing sent"
             ),
             StopReason::JointLimit {
                 joint,
                 position,
+                lower,
+                upper,
+                margin,
+                unit,
                 cycle,
             } => write!(
                 f,
-                "joint {} outside its limits at cycle {cycle}: {position}",
-                joint + 1
+                "joint {joint} outside its limits at cycle {cycle}: {position:.4} {unit} \
+                 (limits {lower:.4} .. {upper:.4} {unit}, margin {margin} {unit})"
             ),
             StopReason::Control { error, cycle } => {
                 write!(f, "IK/controller failed at cycle {cycle}: {error}")
@@ -426,8 +440,9 @@ pub struct ShutdownReport {
     pub not_acknowledged: Vec<u8>,
     /// The nodes' counters (those that answered GetStats).
     pub node_stats: Vec<(u8, Stats)>,
-    /// A transport error met during the stop.
-    pub error: Option<String>,
+    /// An error met during the stop other than a node not answering (the
+    /// line failed, a node refused the Disable or gave a wrong reply).
+    pub error: Option<RequestError>,
 }
 
 /// The result of [`HwLoop::run`](super::HwLoop::run).
@@ -441,11 +456,11 @@ pub struct RunReport<const N: usize> {
     pub metrics: Metrics<N>,
     /// The safe stop.
     pub shutdown: ShutdownReport,
-    /// The encoder offsets set at start-up ([`HostConfig::home_at_start`](super::HostConfig::home_at_start)).
+    /// The encoder offsets set at start-up ([`HostConfig::home_at_rest`](super::HostConfig::home_at_rest)).
     pub homing: Option<Homing<N>>,
 }
 
-/// What homing by placement ([`HostConfig::home_at_start`](super::HostConfig::home_at_start)) did.
+/// What homing by placement ([`HostConfig::home_at_rest`](super::HostConfig::home_at_rest)) did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Homing<const N: usize> {
     /// Per joint: the encoder count the node reported at start-up.

@@ -2,6 +2,7 @@
 
 use super::bus::{unexpected, Read};
 use super::config::{HostConfig, NodeMap, Pacing};
+use super::error::{effort_unit, unit, ConfigError, RequestError, StartupError};
 use super::report::{
     CycleRecord, Homing, LoopStats, RunReport, SentCommand, ShutdownReport, StopReason,
 };
@@ -19,7 +20,6 @@ use anat_core::trajectory::Trajectory;
 use anat_core::{Data, Ik, Model};
 use nalgebra::SVector;
 use std::fmt;
-use std::string::String;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use std::vec::Vec;
@@ -79,26 +79,45 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         nodes: Vec<NodeMap>,
         cfg: HostConfig,
         q_start: SVector<f64, N>,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, ConfigError> {
         let mut hits = [0usize; N];
         for m in &nodes {
-            for j in m.joints.iter().flatten() {
-                match hits.get_mut(*j) {
+            for (ch, j) in m.joints.iter().enumerate() {
+                let Some(j) = *j else { continue };
+                match hits.get_mut(j) {
                     Some(h) => *h += 1,
-                    None => return Err(format!("joint index {j} out of range (model has {N})")),
+                    None => {
+                        return Err(ConfigError::NoSuchJoint {
+                            node: m.address.get(),
+                            channel: ch + 1,
+                            joint: j + 1,
+                            joints: N,
+                        })
+                    }
                 }
             }
         }
-        if hits.iter().any(|&h| h != 1) {
-            return Err(format!(
-                "every joint must be on exactly one node channel (per joint: {hits:?})"
-            ));
+        if let Some((j, &h)) = hits.iter().enumerate().find(|(_, &h)| h != 1) {
+            return Err(ConfigError::JointChannels {
+                joint: j + 1,
+                channels: h,
+            });
         }
         if nodes.len() > MAX_NODES {
-            return Err(format!("at most {MAX_NODES} nodes"));
+            return Err(ConfigError::TooManyNodes {
+                nodes: nodes.len(),
+                max: MAX_NODES,
+            });
         }
-        if !(cfg.period > Duration::ZERO && cfg.duration.is_finite() && cfg.duration >= 0.0) {
-            return Err("period must be > 0 and duration finite and >= 0".into());
+        if cfg.control_dt.is_zero() {
+            return Err(ConfigError::ControlDt {
+                control_dt_s: cfg.control_dt.as_secs_f64(),
+            });
+        }
+        if !(cfg.duration.is_finite() && cfg.duration >= 0.0) {
+            return Err(ConfigError::Duration {
+                duration_s: cfg.duration,
+            });
         }
         let n = nodes.len();
         Ok(HwLoop {
@@ -149,7 +168,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
     }
 
     /// Start-up (module docs), up to and excluding Enable.
-    fn startup(&mut self) -> Result<(), String> {
+    fn startup(&mut self) -> Result<(), StartupError> {
         self.write(&[0])?;
         // Drop whatever was waiting on the line.
         while !matches!(self.read(Duration::ZERO)?, Read::Timeout) {}
@@ -158,23 +177,22 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             match self.request(node, Message::Ping)? {
                 Some(Message::Pong(p)) => {
                     if p.protocol_version != PROTOCOL_VERSION {
-                        return Err(format!(
-                            "node {} speaks protocol {}, expected {PROTOCOL_VERSION}",
-                            node.get(),
-                            p.protocol_version
-                        ));
+                        return Err(StartupError::ProtocolVersion {
+                            node: node.get(),
+                            version: p.protocol_version,
+                            expected: PROTOCOL_VERSION,
+                        });
                     }
                     if p.channels != self.nodes[k].channels() {
-                        return Err(format!(
-                            "node {} has {} channels, expected {}",
-                            node.get(),
-                            p.channels,
-                            self.nodes[k].channels()
-                        ));
+                        return Err(StartupError::Channels {
+                            node: node.get(),
+                            channels: p.channels,
+                            expected: self.nodes[k].channels(),
+                        });
                     }
                 }
-                Some(m) => return Err(unexpected(node, MsgType::Ping, &m)),
-                None => return Err(self.no_answer(node, MsgType::Ping)),
+                Some(m) => return Err(unexpected(node, MsgType::Ping, &m).into()),
+                None => return Err(self.no_answer(node, MsgType::Ping).into()),
             }
         }
         for k in 0..self.nodes.len() {
@@ -188,11 +206,11 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 Some(Message::State(s)) => {
                     self.absorb(k, &s, true);
                 }
-                Some(m) => return Err(unexpected(node, MsgType::GetState, &m)),
-                None => return Err(self.no_answer(node, MsgType::GetState)),
+                Some(m) => return Err(unexpected(node, MsgType::GetState, &m).into()),
+                None => return Err(self.no_answer(node, MsgType::GetState).into()),
             }
         }
-        if self.cfg.home_at_start {
+        if self.cfg.home_at_rest {
             let mut h = Homing {
                 raw: self.raw,
                 offset: [0; N],
@@ -209,15 +227,14 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         for j in 0..N {
             let d = (self.q[j] - self.q_start[j]).abs();
             if d > self.cfg.start_tolerance {
-                return Err(format!(
-                    "joint {} is at {:.4}, {:.4} from the start posture {:.4} \
-                     (tolerance {}; are the encoders homed?)",
-                    j + 1,
-                    self.q[j],
-                    d,
-                    self.q_start[j],
-                    self.cfg.start_tolerance
-                ));
+                return Err(StartupError::AwayFromStart {
+                    joint: j + 1,
+                    position: self.q[j],
+                    distance: d,
+                    start: self.q_start[j],
+                    tolerance: self.cfg.start_tolerance,
+                    unit: unit(self.model.joints()[j].is_revolute()),
+                });
             }
         }
         Ok(())
@@ -253,36 +270,6 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         }
     }
 
-    fn gate(&self, j: usize, tau: f64, duty: i16, cycle: u64) -> Option<StopReason> {
-        let lim = i32::from(self.drives[j].duty_limit.min(32767));
-        if !tau.is_finite() {
-            return Some(StopReason::UnsafeCommand {
-                joint: j,
-                what: "torque is not finite",
-                value: tau,
-                cycle,
-            });
-        }
-        let effort = self.model.limits()[j].effort;
-        if tau.abs() > effort {
-            return Some(StopReason::UnsafeCommand {
-                joint: j,
-                what: "torque beyond the effort limit",
-                value: tau,
-                cycle,
-            });
-        }
-        if i32::from(duty).abs() > lim {
-            return Some(StopReason::UnsafeCommand {
-                joint: j,
-                what: "duty beyond the duty limit",
-                value: f64::from(duty),
-                cycle,
-            });
-        }
-        None
-    }
-
     /// Runs: start-up, enable, the cycles, the safe stop. `telemetry` sees
     /// every cycle after its send (keep it short: it runs inside the cycle).
     pub fn run<Tr: Trajectory + ?Sized>(
@@ -297,7 +284,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         let reason = match self.startup() {
             Err(e) => StopReason::Startup(e),
             Ok(()) => match self.enable_all() {
-                Err(e) => StopReason::Startup(e),
+                Err(e) => StopReason::Startup(e.into()),
                 Ok(()) => self.cycles(ctrl, ik, traj, stop, telemetry, &mut acc),
             },
         };
@@ -312,7 +299,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         }
     }
 
-    fn enable_all(&mut self) -> Result<(), String> {
+    fn enable_all(&mut self) -> Result<(), RequestError> {
         for k in 0..self.nodes.len() {
             self.expect_ack(k, Message::Enable)?;
         }
@@ -329,7 +316,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         telemetry: &mut dyn FnMut(&CycleRecord<N>),
         acc: &mut MetricsAcc<N>,
     ) -> StopReason {
-        let period = self.cfg.period;
+        let period = self.cfg.control_dt;
         let dt = secs(period);
         let n_cycles = (self.cfg.duration / dt).round() as u64 + 1;
         let start = Instant::now();
@@ -436,8 +423,12 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 let m = self.cfg.position_margin;
                 if !(q >= l.lower - m && q <= l.upper + m) {
                     return StopReason::JointLimit {
-                        joint: j,
+                        joint: j + 1,
                         position: q,
+                        lower: l.lower,
+                        upper: l.upper,
+                        margin: m,
+                        unit: unit(self.model.joints()[j].is_revolute()),
                         cycle: k,
                     };
                 }
@@ -459,15 +450,16 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 Ok(o) => o,
                 Err(error) => return StopReason::Control { error, cycle: k },
             };
-            // 5.–7. Torque limits, torque → duty, gate.
+            // 5.–7. A non-finite torque is never sent; torque limits, torque → duty
+            // (clamped to the duty limit, so every duty sent is within it).
             let mut tau = out.tau;
             let mut duty = [0i16; N];
             for j in 0..N {
                 if !tau[j].is_finite() {
-                    return StopReason::UnsafeCommand {
-                        joint: j,
-                        what: "torque is not finite",
+                    return StopReason::NonFiniteTorque {
+                        joint: j + 1,
                         value: tau[j],
+                        unit: effort_unit(self.model.joints()[j].is_revolute()),
                         cycle: k,
                     };
                 }
@@ -479,9 +471,6 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 let d = &self.drives[j];
                 let lim = d.duty_limit.min(32767) as i16;
                 duty[j] = d.motor.duty_for_torque(tau[j], self.v[j]).clamp(-lim, lim);
-                if let Some(r) = self.gate(j, tau[j], duty[j], k) {
-                    return r;
-                }
             }
             // 8. Send.
             let mut frames = [Frame::new(Address::BROADCAST, 0, Message::Ping); MAX_NODES];
@@ -504,7 +493,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 self.outstanding[i] = Some(seq);
             }
             let n = self.nodes.len();
-            if self.cfg.shared_line {
+            if self.cfg.shared_bus {
                 // One request in flight at a time; the last reply is read at
                 // the next deadline.
                 for (i, f) in frames.iter().enumerate().take(n) {
@@ -576,7 +565,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         let mut rep = ShutdownReport::default();
         // A reply still on a shared line would collide with the Disables' Acks.
         if let Err(e) = self.settle(None, 0) {
-            rep.error = Some(e);
+            rep.error = Some(e.into());
         }
         self.outstanding.iter_mut().for_each(|o| *o = None);
         for _ in 0..2 {
@@ -584,7 +573,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             if let Err(e) =
                 self.send_frames(&[Frame::new(Address::BROADCAST, seq, Message::Disable)])
             {
-                rep.error = Some(e);
+                rep.error = Some(e.into());
             }
         }
         if rep.error.is_some() {
@@ -597,7 +586,8 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 Ok(()) => rep.disabled.push(node),
                 Err(e) => {
                     rep.not_acknowledged.push(node);
-                    if rep.error.is_none() && !e.contains("does not answer") {
+                    // Silence is what `not_acknowledged` says; anything else is kept.
+                    if rep.error.is_none() && !matches!(e, RequestError::NoAnswer { .. }) {
                         rep.error = Some(e);
                     }
                 }
