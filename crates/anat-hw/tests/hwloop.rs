@@ -358,6 +358,42 @@ fn one_percent_corruption_is_rejected_and_survived() {
     all_disabled(&emu);
 }
 
+/// A run that completes but a node that does not acknowledge the final
+/// Disable (node 2 answers 500 set-points, and no more):
+/// the reason stays `Completed`, the stop reports node 2 as not
+/// acknowledged with no other error (silence is not an error of its own),
+/// and the exit code is 5.
+#[test]
+fn unacknowledged_final_disable_exits_5() {
+    let _one = serial();
+    let (host_port, node_port) = memory_link();
+    let emu = spawn(
+        emulator(Clock::LockStep, |c| {
+            c.mute = Some(Mute {
+                node: 2,
+                after_setpoints: 500,
+            })
+        }),
+        node_port,
+    );
+    let stop = AtomicBool::new(false);
+    // Cycles 0..=500: the 501st set-point is the first unanswered, and the
+    // run ends before its reply is due.
+    let mut cfg = HostConfig::free_run(0.5);
+    cfg.request_timeout = Duration::from_millis(20);
+    let host = run_host(host_port, cfg, &mut hierarchical(), &stop);
+    let (emu, _) = emu.finish();
+    let r = &host.report;
+    assert_eq!(r.reason, StopReason::Completed);
+    assert_eq!(host.records.len(), 501);
+    assert_eq!(r.shutdown.disabled, vec![1, 3]);
+    assert_eq!(r.shutdown.not_acknowledged, vec![2]);
+    assert_eq!(r.shutdown.error, None);
+    assert_eq!(r.exit_code(), EXIT_LINK);
+    // Node 2 still listens: the broadcast Disable reached it.
+    all_disabled(&emu);
+}
+
 /// K = 3 consecutive lost replies of one node stop the run: node 2's
 /// transmit line dies after 500 set-points; the host stops 3 cycles after
 /// its last good reply and disables every node (node 2 still listens).
