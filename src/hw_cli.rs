@@ -61,8 +61,8 @@ transport error, or a node that did not acknowledge the final Disable); 6 node
 fault (watchdog, e-stop, over-current) or refused set-point; 7 a non-finite
 torque from the controller (never sent) or a measured joint outside its limits
 (beyond 0.05 m or rad); 8 IK or controller failure; 1 the telemetry file could
-not be written. Whatever the reason, every node
-is sent Disable (PWM off) before exit.";
+not be written. Whatever the reason, every node is sent Disable (PWM off)
+before exit.";
 
 const MCU_AFTER_HELP: &str = "\
 Prints `pty: PATH` as its first line: point `anat run --port PATH` at it.

@@ -59,6 +59,20 @@ fn realtime_lock() -> std::sync::MutexGuard<'static, ()> {
 }
 const NODES: usize = 3;
 
+/// Timing-bound tests need an optimised build: unoptimised, one period of
+/// the emulated plant (RK4 at 10 kHz) takes ~15 ms, far beyond the 1 ms
+/// period and the reply waits, so replies count as lost. Prints why it skips.
+fn skip_in_debug(test: &str) -> bool {
+    if cfg!(debug_assertions) {
+        eprintln!(
+            "{test}: skipped in a debug build (the plant cannot keep up with 1 kHz \
+             unoptimised); run `cargo test --release -p anat-hw --test hwloop`"
+        );
+        return true;
+    }
+    false
+}
+
 fn sim_config() -> SimConfig {
     SimConfig {
         seed: SEED,
@@ -266,6 +280,9 @@ fn pty_tracking_matches_pure_simulation() {
 /// through the pty: completes; prints the loop timing.
 #[test]
 fn pty_realtime_run_and_timing() {
+    if skip_in_debug("pty_realtime_run_and_timing") {
+        return;
+    }
     let _rt = realtime_lock();
     let (master, slave) = serialport::TTYPort::pair().expect("pty pair");
     let path = serialport::SerialPort::name(&slave).expect("slave path");
@@ -311,6 +328,9 @@ fn pty_realtime_run_and_timing() {
 /// the machine's timing.
 #[test]
 fn one_percent_corruption_is_rejected_and_survived() {
+    if skip_in_debug("one_percent_corruption_is_rejected_and_survived") {
+        return;
+    }
     let _one = serial();
     let (mut host_port, mut node_port) = memory_link();
     host_port.set_faults(FaultConfig {
@@ -808,6 +828,9 @@ fn node_fault_stops_the_run() {
 /// disabled; exit code 4.
 #[test]
 fn stop_flag_interrupts_and_disables() {
+    if skip_in_debug("stop_flag_interrupts_and_disables") {
+        return;
+    }
     let _rt = realtime_lock();
     let (host_port, node_port) = memory_link();
     let emu = spawn(emulator(Clock::RealTime, |_| {}), node_port);
