@@ -20,6 +20,20 @@ static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 const BIN: &str = env!("CARGO_BIN_EXE_anat");
 
+/// The real-time runs need optimised binaries: an unoptimised `anat mcu-sim`
+/// integrates one 1 ms period of its plant in ~15 ms, so the host sees lost
+/// replies. Prints why it skips.
+fn skip_in_debug(test: &str) -> bool {
+    if cfg!(debug_assertions) {
+        eprintln!(
+            "{test}: skipped in a debug build (the emulated plant cannot keep up with 1 kHz \
+             unoptimised); run `cargo test --release --test hw_loop`"
+        );
+        return true;
+    }
+    false
+}
+
 /// A running `anat mcu-sim` and its stdout lines.
 struct Emu {
     child: Child,
@@ -150,6 +164,9 @@ fn number_after(s: &str, key: &str) -> Option<u64> {
 /// no further set-point, exits 5 with a clear message.
 #[test]
 fn emulator_killed_mid_run() {
+    if skip_in_debug("emulator_killed_mid_run") {
+        return;
+    }
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let mut emu = mcu_sim(&[]);
     let csv = tmp("killed_emu.csv");
@@ -189,6 +206,9 @@ fn emulator_killed_mid_run() {
 /// within the 50 ms timeout (+ 5 ms of scheduling slack) and latches the fault.
 #[test]
 fn host_killed_watchdog_turns_pwm_off() {
+    if skip_in_debug("host_killed_watchdog_turns_pwm_off") {
+        return;
+    }
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let emu = mcu_sim(&[]);
     let csv = tmp("killed_host.csv");
@@ -245,6 +265,9 @@ fn host_killed_watchdog_turns_pwm_off() {
 /// Ctrl-C (SIGINT) on the host: every node disabled, exit code 4.
 #[test]
 fn ctrl_c_disables_every_node() {
+    if skip_in_debug("ctrl_c_disables_every_node") {
+        return;
+    }
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let emu = mcu_sim(&[]);
     let csv = tmp("ctrl_c.csv");
@@ -298,6 +321,9 @@ fn missing_port() {
 /// A short run that completes: exit code 0, every node disabled.
 #[test]
 fn short_run_completes() {
+    if skip_in_debug("short_run_completes") {
+        return;
+    }
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let emu = mcu_sim(&[]);
     let csv = tmp("complete.csv");
