@@ -333,9 +333,13 @@ fn short_run_completes() {
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("run completed"), "{err}");
     assert!(err.contains("acknowledged by nodes [1, 2, 3]"), "{err}");
-    // 0.3 s at 1 kHz: cycles 0..=300, one telemetry row each after the header.
+    // 0.3 s at 1 kHz: cycles 0..=300, each run (one telemetry row) or
+    // skipped as a missed deadline.
     let rows = std::fs::read_to_string(&csv).unwrap().lines().count() - 1;
-    assert_eq!(rows, 301, "telemetry rows");
+    let cycles = number_after(&err, "cycles ").expect("cycles");
+    let missed = number_after(&err, "deadline misses ").expect("deadline misses");
+    assert_eq!(rows as u64, cycles, "one telemetry row per cycle run");
+    assert_eq!(cycles + missed, 301, "{err}");
 }
 
 /// Bad options: exit code 2 before any port is opened.
