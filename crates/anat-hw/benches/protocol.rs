@@ -10,7 +10,7 @@ use std::hint::black_box;
 
 /// Joints per node in the 5-joint, 3-node ANAT setup.
 const NODES: [u8; 3] = [2, 2, 1];
-/// The byte budget per 1 kHz cycle and direction (DESIGN.md §5).
+/// The byte budget per 1 kHz cycle and direction (1 Mbaud 8N1 = 100 B per ms; docs/protocol.md §7).
 const BUDGET: usize = 100;
 
 fn node(i: usize) -> Address {
