@@ -1,6 +1,9 @@
 //! `anat run` against `anat mcu-sim` as separate processes over a real
 //! pseudo-terminal: the emulator killed mid-run, the host killed mid-run,
-//! Ctrl-C, a node that never answers, a port that does not exist.
+//! Ctrl-C, a node that never answers, a port that does not exist, a short
+//! completed run, bad options and an unwritable telemetry file: every exit
+//! code of `anat run --help` that needs the process (0–5 and 1, 2; 6–8 are
+//! reached in `crates/anat-hw/tests/hwloop.rs` against the in-process emulator).
 //!
 //! Both processes run with `--rt` (SCHED_FIFO when permitted, else a warning):
 //! on a loaded 2-core machine a normal-priority 1 kHz loop can lose replies.
@@ -16,6 +19,20 @@ use std::time::{Duration, Instant};
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 const BIN: &str = env!("CARGO_BIN_EXE_anat");
+
+/// The real-time runs need optimised binaries: an unoptimised `anat mcu-sim`
+/// integrates one 1 ms period of its plant in ~15 ms, so the host sees lost
+/// replies. Prints why it skips.
+fn skip_in_debug(test: &str) -> bool {
+    if cfg!(debug_assertions) {
+        eprintln!(
+            "{test}: skipped in a debug build (the emulated plant cannot keep up with 1 kHz \
+             unoptimised); run `cargo test --release --test hw_loop`"
+        );
+        return true;
+    }
+    false
+}
 
 /// A running `anat mcu-sim` and its stdout lines.
 struct Emu {
@@ -147,6 +164,9 @@ fn number_after(s: &str, key: &str) -> Option<u64> {
 /// no further set-point, exits 5 with a clear message.
 #[test]
 fn emulator_killed_mid_run() {
+    if skip_in_debug("emulator_killed_mid_run") {
+        return;
+    }
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let mut emu = mcu_sim(&[]);
     let csv = tmp("killed_emu.csv");
@@ -186,6 +206,9 @@ fn emulator_killed_mid_run() {
 /// within the 50 ms timeout (+ 5 ms of scheduling slack) and latches the fault.
 #[test]
 fn host_killed_watchdog_turns_pwm_off() {
+    if skip_in_debug("host_killed_watchdog_turns_pwm_off") {
+        return;
+    }
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let emu = mcu_sim(&[]);
     let csv = tmp("killed_host.csv");
@@ -242,6 +265,9 @@ fn host_killed_watchdog_turns_pwm_off() {
 /// Ctrl-C (SIGINT) on the host: every node disabled, exit code 4.
 #[test]
 fn ctrl_c_disables_every_node() {
+    if skip_in_debug("ctrl_c_disables_every_node") {
+        return;
+    }
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let emu = mcu_sim(&[]);
     let csv = tmp("ctrl_c.csv");
@@ -290,4 +316,53 @@ fn missing_port() {
         err.contains("cannot open /dev/does-not-exist-anat"),
         "{err}"
     );
+}
+
+/// A short run that completes: exit code 0, every node disabled.
+#[test]
+fn short_run_completes() {
+    if skip_in_debug("short_run_completes") {
+        return;
+    }
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let emu = mcu_sim(&[]);
+    let csv = tmp("complete.csv");
+    let h = host(&emu.path, &["--duration", "0.3", "--max-lost", "50"], &csv);
+    let (code, err) = finish(h, Duration::from_secs(20));
+    eprintln!("{err}");
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("run completed"), "{err}");
+    assert!(err.contains("acknowledged by nodes [1, 2, 3]"), "{err}");
+    // 0.3 s at 1 kHz: cycles 0..=300, each run (one telemetry row) or
+    // skipped as a missed deadline.
+    let rows = std::fs::read_to_string(&csv).unwrap().lines().count() - 1;
+    let cycles = number_after(&err, "cycles ").expect("cycles");
+    let missed = number_after(&err, "deadline misses ").expect("deadline misses");
+    assert_eq!(rows as u64, cycles, "one telemetry row per cycle run");
+    assert_eq!(cycles + missed, 301, "{err}");
+}
+
+/// Bad options: exit code 2 before any port is opened.
+#[test]
+fn bad_options_exit_2() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let h = host(
+        "/dev/does-not-exist-anat",
+        &["--nodes", "7"],
+        &tmp("bad.csv"),
+    );
+    let (code, err) = finish(h, Duration::from_secs(10));
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--nodes 7 cannot drive 5 joints"), "{err}");
+}
+
+/// A telemetry file that cannot be created: exit code 1 before any port is opened.
+#[test]
+fn telemetry_not_writable_exit_1() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let csv = std::path::Path::new("/dev/null/anat/run.csv");
+    let h = host("/dev/does-not-exist-anat", &[], csv);
+    let (code, err) = finish(h, Duration::from_secs(10));
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("cannot create /dev/null/anat"), "{err}");
 }
