@@ -7,6 +7,7 @@ mod config;
 mod error;
 mod experiment;
 mod hw_cli;
+mod output;
 mod plot;
 mod png;
 mod report;
@@ -26,9 +27,20 @@ Output (in --out): <controller>.csv per law (t_s, q, q_d, x, x_d, τ; SI units i
 the column names), summary.csv (the tables' metrics, SI), and unless --no-plot
 <controller>_joints, <controller>_joint_errors, <controller>_workspace (paper
 Figs. 5–7) and comparison, each as .png and .svg.
+anat owns what it writes: .anat-manifest in --out lists each command's files,
+and the next run of that command removes them before writing, so --out never
+mixes two runs. Files anat did not write are left untouched (with a warning);
+a run that would overwrite one stops with exit code 2 before writing anything.
 
 Exit codes: 0 success; 2 bad input or a plan rejected before running
 (unreachable target, joint position/velocity/torque limit); 1 runtime fault.";
+
+const SWEEP_AFTER_HELP: &str = "\
+Output (in --out): sweep.csv (one row per controller and level, SI units) and
+unless --no-plot sweep.png/svg. A sweep replaces the files of the previous
+sweep in the same folder (listed in .anat-manifest) and leaves `simulate`'s and
+any other files alone; it stops with exit code 2 rather than overwrite a file
+anat did not write.";
 
 /// Hierarchical sliding-mode control of the ANAT redundant arm: simulated
 /// experiment, baselines, mismatch sweep.
@@ -58,6 +70,7 @@ enum Command {
     /// Run the experiment at several model mismatches (0–50 % by default) for
     /// every control law in parallel; prints the error table, writes
     /// sweep.csv (and sweep.png/svg).
+    #[command(after_help = SWEEP_AFTER_HELP)]
     Sweep(sweep::SweepArgs),
     /// Run the experiment on the robot: the fixed-rate loop over the motor
     /// nodes' serial port (or `anat mcu-sim`'s pty), telemetry CSV, statistics.

@@ -724,27 +724,44 @@ impl Figure for Sweep<'_> {
     }
 }
 
+/// The stems of the three per-run figures (Figs. 5, 6, 7).
+fn run_stems(controller: &str) -> [String; 3] {
+    ["joints", "joint_errors", "workspace"].map(|f| format!("{controller}_{f}"))
+}
+
+/// `stem.png` and `stem.svg`.
+fn both(stem: &str) -> [String; 2] {
+    [format!("{stem}.png"), format!("{stem}.svg")]
+}
+
+const COMPARISON: &str = "comparison";
+const SWEEP: &str = "sweep";
+
+/// Every file name [`plot_run`] may write for `controller`.
+pub fn run_file_names(controller: &str) -> Vec<String> {
+    run_stems(controller).iter().flat_map(|s| both(s)).collect()
+}
+
+/// The file names [`plot_comparison`] may write.
+pub fn comparison_file_names() -> Vec<String> {
+    both(COMPARISON).to_vec()
+}
+
+/// The file names [`plot_sweep`] may write.
+pub fn sweep_file_names() -> Vec<String> {
+    both(SWEEP).to_vec()
+}
+
 /// The three per-run figures (Figs. 5, 6, 7): `<controller>_joints`,
 /// `<controller>_joint_errors`, `<controller>_workspace`, PNG and SVG.
 pub fn plot_run(r: &RunResult, dir: &Path, context: &str) -> AppResult<Vec<PathBuf>> {
     if r.len() < 2 {
         return Ok(Vec::new());
     }
-    let mut files = save(
-        &JointTracking { r, context },
-        dir,
-        &format!("{}_joints", r.controller),
-    )?;
-    files.extend(save(
-        &JointErrors { r, context },
-        dir,
-        &format!("{}_joint_errors", r.controller),
-    )?);
-    files.extend(save(
-        &Workspace { r },
-        dir,
-        &format!("{}_workspace", r.controller),
-    )?);
+    let [joints, errors, workspace] = run_stems(r.controller);
+    let mut files = save(&JointTracking { r, context }, dir, &joints)?;
+    files.extend(save(&JointErrors { r, context }, dir, &errors)?);
+    files.extend(save(&Workspace { r }, dir, &workspace)?);
     Ok(files)
 }
 
@@ -757,7 +774,7 @@ pub fn plot_comparison(
     if results.iter().all(|r| r.len() < 2) {
         return Ok(Vec::new());
     }
-    save(&Comparison { results, context }, dir, "comparison")
+    save(&Comparison { results, context }, dir, COMPARISON)
 }
 
 /// `sweep.png/svg`: workspace RMS against mismatch.
@@ -765,7 +782,7 @@ pub fn plot_sweep(series: &[SweepSeries], dir: &Path, context: &str) -> AppResul
     if series.iter().all(|s| s.points.is_empty()) {
         return Ok(Vec::new());
     }
-    save(&Sweep { series, context }, dir, "sweep")
+    save(&Sweep { series, context }, dir, SWEEP)
 }
 
 #[cfg(test)]

@@ -205,9 +205,17 @@ pub fn run_csv_header(joints: &[JointInfo]) -> Vec<String> {
     h
 }
 
+/// File name of one run's time series.
+pub fn run_csv_name(controller: &str) -> String {
+    format!("{controller}.csv")
+}
+
+/// File name of the metrics table.
+pub const SUMMARY_CSV: &str = "summary.csv";
+
 /// Write one run's time series to `dir/<controller>.csv`.
 pub fn write_run_csv(r: &RunResult, dir: &Path) -> AppResult<PathBuf> {
-    let path = dir.join(format!("{}.csv", r.controller));
+    let path = dir.join(run_csv_name(r.controller));
     let mut w = create(&path)?;
     let err = io_err(path.clone());
     let n = r.dof();
@@ -234,7 +242,7 @@ pub fn write_run_csv(r: &RunResult, dir: &Path) -> AppResult<PathBuf> {
 
 /// Write the metrics of every run to `dir/summary.csv` (SI units).
 pub fn write_summary_csv(results: &[RunResult], dir: &Path) -> AppResult<PathBuf> {
-    let path = dir.join("summary.csv");
+    let path = dir.join(SUMMARY_CSV);
     let mut w = create(&path)?;
     let err = io_err(path.clone());
     let Some(first) = results.first() else {
@@ -308,16 +316,6 @@ pub fn write_summary_csv(results: &[RunResult], dir: &Path) -> AppResult<PathBuf
     }
     w.flush().map_err(&err)?;
     Ok(path)
-}
-
-/// Create the output folder.
-pub fn ensure_dir(dir: &Path) -> AppResult<()> {
-    std::fs::create_dir_all(dir).map_err(|e| {
-        AppError::runtime(format!(
-            "cannot create output folder `{}`: {e}",
-            dir.display()
-        ))
-    })
 }
 
 #[cfg(test)]

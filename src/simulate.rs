@@ -5,7 +5,7 @@
 use crate::config::{ExperimentArgs, Settings, DEFAULT_CONTROLLERS};
 use crate::error::{AppError, AppResult};
 use crate::experiment::{self, with_model, DofTask, Plan, RunResult};
-use crate::{plot, report};
+use crate::{output, plot, report};
 use anat_core::Model;
 use clap::Args;
 use rayon::prelude::*;
@@ -80,6 +80,19 @@ impl DofTask for Simulate<'_> {
         let plan = experiment::plan(model, s)?;
         let plan_wall = t_plan.elapsed().as_secs_f64();
         print_header(s, &plan, "simulate");
+        let out = &s.out;
+        let mut planned: Vec<String> = vec![report::SUMMARY_CSV.to_string()];
+        for c in &s.controllers {
+            planned.push(report::run_csv_name(c.name()));
+            if s.plot {
+                planned.extend(plot::run_file_names(c.name()));
+            }
+        }
+        if s.plot {
+            planned.extend(plot::comparison_file_names());
+        }
+        // Refuse before simulating, not after, if --out is not ours to write.
+        output::check(out, &planned)?;
 
         let t_sim = Instant::now();
         let runs: Vec<AppResult<RunResult>> = s
@@ -109,8 +122,7 @@ impl DofTask for Simulate<'_> {
             rayon::current_num_threads()
         );
 
-        let out = &s.out;
-        report::ensure_dir(out)?;
+        let claim = output::claim(out, "simulate", &planned)?;
         let t_csv = Instant::now();
         let mut files: Vec<PathBuf> = results
             .par_iter()
@@ -135,6 +147,7 @@ impl DofTask for Simulate<'_> {
             files.extend(plotted.into_iter().flatten());
             plot_wall = t_plot.elapsed().as_secs_f64();
         }
+        claim.finish(&files)?;
         println!("wrote {} files to {}:", files.len(), out.display());
         let names: Vec<String> = files
             .iter()

@@ -5,8 +5,9 @@
 use crate::config::{ExperimentArgs, Settings, ALL_CONTROLLERS};
 use crate::error::{AppError, AppResult};
 use crate::experiment::{self, with_model, DofTask, RunResult};
+use crate::output;
 use crate::plot::{self, SweepSeries};
-use crate::report::{self, num, Table};
+use crate::report::{num, Table};
 use crate::simulate::{context, fault_cell, print_header};
 use anat_core::Model;
 use clap::Args;
@@ -19,6 +20,9 @@ use std::time::Instant;
 
 /// Default mismatch levels [%].
 pub const DEFAULT_LEVELS: [f64; 6] = [0.0, 10.0, 20.0, 30.0, 40.0, 50.0];
+
+/// File name of the sweep's table.
+const SWEEP_CSV: &str = "sweep.csv";
 
 /// Options of `sweep`.
 #[derive(Args, Debug, Clone, Default, PartialEq)]
@@ -99,6 +103,13 @@ impl DofTask for Sweep<'_> {
         let s = self.s;
         let plan = experiment::plan(model, s)?;
         print_header(s, &plan, "sweep");
+        let out = &s.out;
+        let mut planned = vec![SWEEP_CSV.to_string()];
+        if s.plot {
+            planned.extend(plot::sweep_file_names());
+        }
+        // Refuse before the sweep, not after, if --out is not ours to write.
+        output::check(out, &planned)?;
         let jobs: Vec<(f64, crate::config::ControllerKind)> = self
             .levels
             .iter()
@@ -152,8 +163,7 @@ impl DofTask for Sweep<'_> {
             rayon::current_num_threads()
         );
 
-        let out = &s.out;
-        report::ensure_dir(out)?;
+        let claim = output::claim(out, "sweep", &planned)?;
         let mut files = vec![write_sweep_csv(&cells, &plan.joints, out)?];
         if s.plot {
             let series: Vec<SweepSeries> = s
@@ -170,6 +180,7 @@ impl DofTask for Sweep<'_> {
                 .collect();
             files.extend(plot::plot_sweep(&series, out, &context(s, None))?);
         }
+        claim.finish(&files)?;
         let names: Vec<String> = files
             .iter()
             .filter_map(|f| f.file_name().map(|n| n.to_string_lossy().into_owned()))
@@ -234,7 +245,7 @@ fn write_sweep_csv(
     joints: &[experiment::JointInfo],
     dir: &std::path::Path,
 ) -> AppResult<PathBuf> {
-    let path = dir.join("sweep.csv");
+    let path = dir.join(SWEEP_CSV);
     let mut text = String::new();
     let mut h: Vec<String> = [
         "controller",
