@@ -7,6 +7,7 @@ mod config;
 mod error;
 mod experiment;
 mod hw_cli;
+mod layout;
 mod output;
 mod plot;
 mod png;

@@ -4,10 +4,16 @@
 
 use crate::error::{AppError, AppResult};
 use crate::experiment::RunResult;
+use crate::layout::{
+    decade_labels, decade_minors, decade_range, decades, place_legend, Frame, Rect,
+};
 use crate::png::PngBackend;
 use crate::report::num;
+use ab_glyph::FontRef;
+use plotters::coord::combinators::WithKeyPoints;
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::{register_font, FontStyle, RGBColor};
 use std::path::{Path, PathBuf};
 use std::sync::Once;
@@ -101,12 +107,6 @@ fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
         (0.01 * hi.abs()).max(1e-9)
     };
     (lo - pad, hi + pad)
-}
-
-/// Like [`range`], with a quarter of the span added on top for the legend.
-fn range_legend(vals: impl Iterator<Item = f64>) -> (f64, f64) {
-    let (lo, hi) = range(vals);
-    (lo, hi + 0.3 * (hi - lo))
 }
 
 /// Tick labels with as many decimals as the span needs.
@@ -243,20 +243,221 @@ fn info_lines(r: &RunResult, context: &str) -> Vec<String> {
     v
 }
 
-/// The legend box every figure uses, at `pos`, in a `size`-point font.
-fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
-    chart: &mut ChartContext<'a, DB, CT>,
-    pos: SeriesLabelPosition,
+/// One legend row: a label and the line (and marker) it stands for.
+struct Entry {
+    label: String,
+    style: ShapeStyle,
+    marker: Option<Marker>,
+}
+
+/// A marker: one of [`Marker::SHAPES`] shapes, its radius [px].
+#[derive(Clone, Copy, Debug)]
+struct Marker {
+    shape: usize,
+    r: i32,
+}
+
+impl Marker {
+    /// Circle, square, triangle up, diamond, triangle down.
+    const SHAPES: usize = 5;
+
+    /// Vertices of the shape around (0, 0) at radius `r` (none: a circle).
+    fn outline(shape: usize, r: f64) -> Option<Vec<(f64, f64)>> {
+        let t = 0.8 * r;
+        match shape % Self::SHAPES {
+            0 => None,
+            1 => Some(vec![(-t, -t), (t, -t), (t, t), (-t, t)]),
+            2 => Some(vec![(0.0, -r), (r, t), (-r, t)]),
+            3 => Some(vec![(0.0, -r), (r, 0.0), (0.0, r), (-r, 0.0)]),
+            _ => Some(vec![(0.0, r), (r, -t), (-r, -t)]),
+        }
+    }
+
+    /// Draw at pixel `c` of `area`, on a white halo so it stands out from
+    /// the lines under it.
+    fn draw<DB: DrawingBackend>(
+        &self,
+        area: &DrawingArea<DB, Shift>,
+        c: (i32, i32),
+        color: RGBColor,
+    ) -> DrawResult<DB> {
+        for (r, style) in [
+            (self.r as f64 + 1.5, WHITE.filled()),
+            (self.r as f64, color.filled()),
+        ] {
+            match Self::outline(self.shape, r) {
+                None => area.draw(&Circle::new(c, r.round() as u32, style))?,
+                Some(v) => area.draw(&Polygon::new(
+                    v.into_iter()
+                        .map(|(x, y)| (c.0 + x.round() as i32, c.1 + y.round() as i32))
+                        .collect::<Vec<_>>(),
+                    style,
+                ))?,
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Entry {
+    fn line(label: impl Into<String>, style: ShapeStyle) -> Self {
+        Self {
+            label: label.into(),
+            style,
+            marker: None,
+        }
+    }
+}
+
+/// A legend box: rows of a line sample and a label, `size`-point text.
+struct Legend {
+    entries: Vec<Entry>,
     size: u32,
-) -> DrawResult<DB> {
-    chart
-        .configure_series_labels()
-        .position(pos)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.4))
-        .label_font(font(size))
-        .draw()?;
-    Ok(())
+}
+
+const LEG_PAD: f64 = 8.0;
+const LEG_SAMPLE: f64 = 28.0;
+
+impl Legend {
+    fn row(&self) -> f64 {
+        self.size as f64 + 8.0
+    }
+
+    /// Width and height [px], from the embedded font's advances.
+    fn dim(&self) -> (f64, f64) {
+        let text = self
+            .entries
+            .iter()
+            .map(|e| text_width(&e.label, self.size))
+            .fold(0.0, f64::max);
+        (
+            3.0 * LEG_PAD + LEG_SAMPLE + text,
+            LEG_PAD + self.row() * self.entries.len() as f64,
+        )
+    }
+
+    /// Draw at `rect` [px] of `area` (a chart's plotting area).
+    fn draw<DB: DrawingBackend>(
+        &self,
+        area: &DrawingArea<DB, Shift>,
+        rect: Rect,
+    ) -> DrawResult<DB> {
+        let (x0, y0) = (rect[0].round() as i32, rect[1].round() as i32);
+        let (x1, y1) = (rect[2].round() as i32, rect[3].round() as i32);
+        area.draw(&Rectangle::new([(x0, y0), (x1, y1)], WHITE.filled()))?;
+        area.draw(&Rectangle::new([(x0, y0), (x1, y1)], BLACK.mix(0.4)))?;
+        let style = font(self.size).pos(Pos::new(HPos::Left, VPos::Center));
+        for (k, e) in self.entries.iter().enumerate() {
+            let y = (rect[1] + 0.5 * LEG_PAD + self.row() * (k as f64 + 0.5)).round() as i32;
+            let xs = x0 + LEG_PAD as i32;
+            let xe = xs + LEG_SAMPLE as i32;
+            area.draw(&PathElement::new(vec![(xs, y), (xe, y)], e.style))?;
+            if let Some(m) = e.marker {
+                let c = e.style.color.to_rgba();
+                m.draw(area, ((xs + xe) / 2, y), RGBColor(c.0, c.1, c.2))?;
+            }
+            area.draw(&Text::new(
+                e.label.clone(),
+                (xe + LEG_PAD as i32, y),
+                style.clone(),
+            ))?;
+        }
+        Ok(())
+    }
+}
+
+/// Width [px] of `text` in the embedded font at `size` points.
+fn text_width(text: &str, size: u32) -> f64 {
+    FontRef::try_from_slice(FONT)
+        .map(|f| crate::png::text_width(&f, text, size as f32) as f64)
+        .unwrap_or(0.6 * size as f64 * text.chars().count() as f64)
+}
+
+/// Margins of a time-series panel inside its cell [px]: top, bottom, left, right.
+const PANEL_MARGIN: (i32, i32, i32, i32) = (12, 12, 12, 28);
+const X_LABELS: u32 = 50;
+const Y_LABELS: u32 = 78;
+
+/// One line of a panel.
+struct Line {
+    pts: Vec<(f64, f64)>,
+    style: ShapeStyle,
+    label: String,
+}
+
+/// A time-series panel: lines over t, the legend placed where no line runs.
+struct Panel {
+    caption: Option<(String, u32)>,
+    margin: (i32, i32, i32, i32),
+    y_desc: String,
+    lines: Vec<Line>,
+    t1: f64,
+    /// Base y range; the top (or bottom, with `grow_down`) may grow for the legend.
+    y: (f64, f64),
+    grow_down: bool,
+    zero_line: bool,
+    label_size: u32,
+    legend_size: u32,
+}
+
+impl Panel {
+    fn draw<DB: DrawingBackend>(&self, cell: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+        let (t, b, l, r) = self.margin;
+        let mut area = cell.margin(t, b, l, r);
+        if let Some((c, size)) = &self.caption {
+            area = area.titled(c, font(*size))?;
+        }
+        let (w, h) = area.dim_in_pixel();
+        let frame = Frame {
+            w: w.saturating_sub(Y_LABELS) as f64,
+            h: h.saturating_sub(X_LABELS) as f64,
+            x: (0.0, self.t1),
+            y: self.y,
+        };
+        let legend = Legend {
+            entries: self
+                .lines
+                .iter()
+                .map(|l| Entry::line(l.label.clone(), l.style))
+                .collect(),
+            size: self.legend_size,
+        };
+        let pts: Vec<&[(f64, f64)]> = self.lines.iter().map(|l| l.pts.as_slice()).collect();
+        let ink = ink(self.lines.iter().map(|l| l.style.stroke_width));
+        let place = place_legend(&frame, &pts, legend.dim(), ink, self.grow_down);
+        let (lo, hi) = place.y;
+        let mut chart = ChartBuilder::on(&area)
+            .x_label_area_size(X_LABELS)
+            .y_label_area_size(Y_LABELS)
+            .build_cartesian_2d(0.0..self.t1, lo..hi)?;
+        let yf = tick_fmt(lo, hi);
+        chart
+            .configure_mesh()
+            .light_line_style(GRID)
+            .max_light_lines(2)
+            .x_desc("t [s]")
+            .y_desc(self.y_desc.clone())
+            .label_style(font(self.label_size))
+            .axis_desc_style(font(16))
+            .y_label_formatter(&yf)
+            .draw()?;
+        if self.zero_line {
+            chart.draw_series(LineSeries::new(
+                [(0.0, 0.0), (self.t1, 0.0)],
+                BLACK.mix(0.5),
+            ))?;
+        }
+        for l in &self.lines {
+            chart.draw_series(LineSeries::new(l.pts.iter().copied(), l.style))?;
+        }
+        legend.draw(&chart.plotting_area().strip_coord_spec(), place.rect)
+    }
+}
+
+/// Clearance a legend keeps from the lines [px]: half the widest stroke or
+/// marker and a gap for rounding to pixels.
+fn ink(widths: impl Iterator<Item = u32>) -> f64 {
+    0.5 * widths.max().unwrap_or(1) as f64 + 3.0
 }
 
 /// Paper Fig. 5: q and q_d per joint.
@@ -287,46 +488,36 @@ impl Figure for JointTracking<'_> {
         let t1 = r.t.last().copied().unwrap_or(1.0);
         for (i, cell) in cells.iter().enumerate().take(n) {
             let (s, unit) = pos_scale(r, i);
-            let qd = |k: usize| r.q_d[k * n + i] * s;
-            let q = |k: usize| r.q[k * n + i] * s;
-            let (lo, hi) = range_legend(idx.iter().flat_map(|&k| [qd(k), q(k)]));
-            let mut chart = ChartBuilder::on(cell)
-                .caption(format!("joint {} ({})", i + 1, joint_kind(r, i)), font(20))
-                .margin(12)
-                .margin_right(28)
-                .x_label_area_size(50)
-                .y_label_area_size(78)
-                .build_cartesian_2d(0.0..t1, lo..hi)?;
-            let yf = tick_fmt(lo, hi);
-            chart
-                .configure_mesh()
-                .light_line_style(GRID)
-                .max_light_lines(2)
-                .x_desc("t [s]")
-                .y_desc(format!("q{} [{unit}]", i + 1))
-                .label_style(font(15))
-                .axis_desc_style(font(16))
-                .y_label_formatter(&yf)
-                .draw()?;
-            chart
-                .draw_series(LineSeries::new(
-                    idx.iter().map(|&k| (r.t[k], qd(k))),
-                    DESIRED.stroke_width(4),
-                ))?
-                .label("desired")
-                .legend(|(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 24, y)], DESIRED.stroke_width(4))
-                });
-            chart
-                .draw_series(LineSeries::new(
-                    idx.iter().map(|&k| (r.t[k], q(k))),
-                    MEASURED.stroke_width(2),
-                ))?
-                .label("measured")
-                .legend(|(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 24, y)], MEASURED.stroke_width(2))
-                });
-            draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 15)?;
+            let qd: Vec<(f64, f64)> = idx
+                .iter()
+                .map(|&k| (r.t[k], r.q_d[k * n + i] * s))
+                .collect();
+            let q: Vec<(f64, f64)> = idx.iter().map(|&k| (r.t[k], r.q[k * n + i] * s)).collect();
+            let y = range(qd.iter().chain(&q).map(|p| p.1));
+            Panel {
+                caption: Some((format!("joint {} ({})", i + 1, joint_kind(r, i)), 20)),
+                margin: PANEL_MARGIN,
+                y_desc: format!("q{} [{unit}]", i + 1),
+                lines: vec![
+                    Line {
+                        pts: qd,
+                        style: DESIRED.stroke_width(4),
+                        label: "desired".into(),
+                    },
+                    Line {
+                        pts: q,
+                        style: MEASURED.stroke_width(2),
+                        label: "measured".into(),
+                    },
+                ],
+                t1,
+                y,
+                grow_down: true,
+                zero_line: false,
+                label_size: 15,
+                legend_size: 15,
+            }
+            .draw(cell)?;
         }
         if rows * cols > n {
             draw_info(&cells[n], &info_lines(r, self.context))?;
@@ -366,41 +557,32 @@ impl Figure for JointErrors<'_> {
             let s = s0 * f;
             let e = |k: usize| (r.q_d[k * n + i] - r.q[k * n + i]) * s;
             let pts = minmax(&r.t, e, 800);
-            let (lo, hi) = range_legend(pts.iter().map(|p| p.1).chain([0.0]));
-            let mut chart = ChartBuilder::on(cell)
-                .caption(
+            let y = range(pts.iter().map(|p| p.1).chain([0.0]));
+            Panel {
+                caption: Some((
                     format!(
-                        "joint {} — RMS {:.4} {unit}, max {:.4} {unit}",
+                        "joint {} — RMS {} {unit}, max {} {unit}",
                         i + 1,
-                        r.metrics.joint_rms[i] * s,
-                        r.metrics.joint_max[i] * s
+                        num(r.metrics.joint_rms[i] * s, 3),
+                        num(r.metrics.joint_max[i] * s, 3)
                     ),
-                    font(20),
-                )
-                .margin(12)
-                .margin_right(28)
-                .x_label_area_size(50)
-                .y_label_area_size(78)
-                .build_cartesian_2d(0.0..t1, lo..hi)?;
-            let yf = tick_fmt(lo, hi);
-            chart
-                .configure_mesh()
-                .light_line_style(GRID)
-                .max_light_lines(2)
-                .x_desc("t [s]")
-                .y_desc(format!("e{} [{unit}]", i + 1))
-                .label_style(font(15))
-                .axis_desc_style(font(16))
-                .y_label_formatter(&yf)
-                .draw()?;
-            chart.draw_series(LineSeries::new([(0.0, 0.0), (t1, 0.0)], BLACK.mix(0.5)))?;
-            chart
-                .draw_series(LineSeries::new(pts, ERROR.stroke_width(1)))?
-                .label("error q_d − q")
-                .legend(|(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 24, y)], ERROR.stroke_width(2))
-                });
-            draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 15)?;
+                    20,
+                )),
+                margin: PANEL_MARGIN,
+                y_desc: format!("e{} [{unit}]", i + 1),
+                lines: vec![Line {
+                    pts,
+                    style: ERROR.stroke_width(1),
+                    label: "error q_d − q".into(),
+                }],
+                t1,
+                y,
+                grow_down: true,
+                zero_line: true,
+                label_size: 15,
+                legend_size: 15,
+            }
+            .draw(cell)?;
         }
         if rows * cols > n {
             draw_info(&cells[n], &info_lines(r, self.context))?;
@@ -458,8 +640,8 @@ impl<'a> Figure for Workspace<'a> {
             .max_light_lines(4)
             .label_style(font(14))
             .draw()?;
-        // Drawn in pieces: plotters fills a wide polyline as one polygon, and
-        // the second lap over the first would cancel it out (hollow line).
+        // Drawn in pieces: plotters' SVG backend fills nothing, but a viewer
+        // may join a long self-crossing polyline badly; pieces keep it simple.
         let idx_ref = &idx;
         let path3 = |pts: &'a [[f64; 3]], style: ShapeStyle| {
             idx_ref.chunks(100).map(move |ch| {
@@ -474,14 +656,8 @@ impl<'a> Figure for Workspace<'a> {
                 PathElement::new(v, style)
             })
         };
-        chart
-            .draw_series(path3(&r.x_d, DESIRED.stroke_width(2)))?
-            .label("desired")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], DESIRED.stroke_width(2)));
-        chart
-            .draw_series(path3(&r.x, MEASURED.stroke_width(1)))?
-            .label("measured")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], MEASURED.stroke_width(1)));
+        chart.draw_series(path3(&r.x_d, DESIRED.stroke_width(2)))?;
+        chart.draw_series(path3(&r.x, MEASURED.stroke_width(1)))?;
         let (lo0, hi0, lo1, hi1, lo2, hi2) = (
             rng(0).start,
             rng(0).end,
@@ -504,43 +680,49 @@ impl<'a> Figure for Workspace<'a> {
             ),
             Text::new("z [mm]", (lo0, hi2 + 0.12 * half, hi1), axis_font.clone()),
         ])?;
-        draw_legend(&mut chart, SeriesLabelPosition::UpperLeft, 15)?;
+        // Outside the 3-D axes: the top left of the panel, under the caption.
+        let legend = Legend {
+            entries: vec![
+                Entry::line("desired", DESIRED.stroke_width(2)),
+                Entry::line("measured", MEASURED.stroke_width(1)),
+            ],
+            size: 15,
+        };
+        let (w, h) = legend.dim();
+        legend.draw(&left, [24.0, 60.0, 24.0 + w, 60.0 + h])?;
 
         // Per axis, then the error norm.
         let rows = right.split_evenly((4, 1));
         let t1 = r.t.last().copied().unwrap_or(1.0);
+        let margin = (8, 8, 8, 28);
         for (a, name) in ["x", "y", "z"].iter().enumerate() {
-            let (lo, hi) =
-                range_legend(idx.iter().flat_map(|&k| [mm(&r.x[k], a), mm(&r.x_d[k], a)]));
-            let mut c = ChartBuilder::on(&rows[a])
-                .margin(8)
-                .margin_right(28)
-                .x_label_area_size(50)
-                .y_label_area_size(78)
-                .build_cartesian_2d(0.0..t1, lo..hi)?;
-            let yf = tick_fmt(lo, hi);
-            c.configure_mesh()
-                .light_line_style(GRID)
-                .max_light_lines(2)
-                .x_desc("t [s]")
-                .y_desc(format!("{name} [mm]"))
-                .label_style(font(14))
-                .axis_desc_style(font(16))
-                .y_label_formatter(&yf)
-                .draw()?;
-            c.draw_series(LineSeries::new(
-                idx.iter().map(|&k| (r.t[k], mm(&r.x_d[k], a))),
-                DESIRED.stroke_width(4),
-            ))?
-            .label(format!("{name} desired"))
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], DESIRED.stroke_width(4)));
-            c.draw_series(LineSeries::new(
-                idx.iter().map(|&k| (r.t[k], mm(&r.x[k], a))),
-                MEASURED.stroke_width(2),
-            ))?
-            .label(format!("{name} measured"))
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], MEASURED.stroke_width(2)));
-            draw_legend(&mut c, SeriesLabelPosition::UpperRight, 14)?;
+            let xd: Vec<(f64, f64)> = idx.iter().map(|&k| (r.t[k], mm(&r.x_d[k], a))).collect();
+            let x: Vec<(f64, f64)> = idx.iter().map(|&k| (r.t[k], mm(&r.x[k], a))).collect();
+            let y = range(xd.iter().chain(&x).map(|p| p.1));
+            Panel {
+                caption: None,
+                margin,
+                y_desc: format!("{name} [mm]"),
+                lines: vec![
+                    Line {
+                        pts: xd,
+                        style: DESIRED.stroke_width(4),
+                        label: format!("{name} desired"),
+                    },
+                    Line {
+                        pts: x,
+                        style: MEASURED.stroke_width(2),
+                        label: format!("{name} measured"),
+                    },
+                ],
+                t1,
+                y,
+                grow_down: true,
+                zero_line: false,
+                label_size: 14,
+                legend_size: 14,
+            }
+            .draw(&rows[a])?;
         }
         let (f, eu) = fine_unit(r.metrics.ws_max * 1e3, "mm");
         let err = |k: usize| {
@@ -548,33 +730,78 @@ impl<'a> Figure for Workspace<'a> {
             1e3 * f * ((p[0] - d[0]).powi(2) + (p[1] - d[1]).powi(2) + (p[2] - d[2]).powi(2)).sqrt()
         };
         let pts = minmax(&r.t, err, 600);
-        let (_, hi) = range_legend(pts.iter().map(|p| p.1).chain([0.0]));
-        let mut c = ChartBuilder::on(&rows[3])
-            .margin(8)
-            .margin_right(28)
-            .x_label_area_size(50)
-            .y_label_area_size(78)
-            .build_cartesian_2d(0.0..t1, 0.0..hi)?;
-        let yf = tick_fmt(0.0, hi);
-        c.configure_mesh()
-            .light_line_style(GRID)
-            .max_light_lines(2)
-            .x_desc("t [s]")
-            .y_desc(format!("|x − x_d| [{eu}]"))
-            .label_style(font(14))
-            .axis_desc_style(font(16))
-            .y_label_formatter(&yf)
-            .draw()?;
-        c.draw_series(LineSeries::new(pts, ERROR.stroke_width(1)))?
-            .label(format!(
-                "error: RMS {:.4} {eu}, max {:.4} {eu}",
-                r.metrics.ws_rms * 1e3 * f,
-                r.metrics.ws_max * 1e3 * f
-            ))
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], ERROR.stroke_width(2)));
-        draw_legend(&mut c, SeriesLabelPosition::UpperRight, 14)?;
+        let (_, hi) = range(pts.iter().map(|p| p.1).chain([0.0]));
+        Panel {
+            caption: None,
+            margin,
+            y_desc: format!("|x − x_d| [{eu}]"),
+            lines: vec![Line {
+                pts,
+                style: ERROR.stroke_width(1),
+                label: format!(
+                    "error: RMS {} {eu}, max {} {eu}",
+                    num(r.metrics.ws_rms * 1e3 * f, 3),
+                    num(r.metrics.ws_max * 1e3 * f, 3)
+                ),
+            }],
+            t1,
+            // A norm: the axis starts at 0 and only the top may grow.
+            y: (0.0, hi),
+            grow_down: false,
+            zero_line: false,
+            label_size: 14,
+            legend_size: 14,
+        }
+        .draw(&rows[3])?;
         Ok(())
     }
+}
+
+/// A log10 y axis over whole decades for values in `[min, max]`, grown for
+/// the legend: the key points are the decades (every one labelled), the
+/// light lines 2–9 × each decade.
+fn log_axis(lo: i32, hi: i32) -> WithKeyPoints<LogCoord<f64>> {
+    (10f64.powi(lo)..10f64.powi(hi))
+        .log_scale()
+        .with_key_points(decades(lo, hi))
+        .with_light_points(decade_minors(lo, hi))
+}
+
+/// The label of decade value `v` on an axis from 10^lo to 10^hi.
+fn decade_fmt(lo: i32, hi: i32) -> impl Fn(&f64) -> String {
+    let labels = decade_labels(lo, hi);
+    move |v: &f64| {
+        let k = v.log10().round() as i32;
+        labels.get((k - lo) as usize).cloned().unwrap_or_default()
+    }
+}
+
+/// Place a legend on a log axis: placement in log10 units, the grown end
+/// rounded out to a whole decade.
+fn place_on_log(
+    frame_px: (f64, f64),
+    x: (f64, f64),
+    decades: (i32, i32),
+    series: &[Vec<(f64, f64)>],
+    legend: &Legend,
+    ink: f64,
+) -> ((i32, i32), Rect) {
+    let logs: Vec<Vec<(f64, f64)>> = series
+        .iter()
+        .map(|s| s.iter().map(|p| (p.0, p.1.log10())).collect())
+        .collect();
+    let refs: Vec<&[(f64, f64)]> = logs.iter().map(|s| s.as_slice()).collect();
+    let frame = Frame {
+        w: frame_px.0,
+        h: frame_px.1,
+        x,
+        y: (decades.0 as f64, decades.1 as f64),
+    };
+    let p = place_legend(&frame, &refs, legend.dim(), ink, true);
+    (
+        ((p.y.0 + 1e-9).floor() as i32, (p.y.1 - 1e-9).ceil() as i32),
+        p.rect,
+    )
 }
 
 /// |x − x_d| of every controller on a log scale.
@@ -605,32 +832,74 @@ impl Figure for Comparison<'_> {
                 (r, minmax(&r.t, err, 700))
             })
             .collect();
-        let hi = series
+        let max = series
             .iter()
             .flat_map(|s| s.1.iter().map(|p| p.1))
-            .fold(1e-6f64, f64::max)
-            * 2.0;
-        let floor = (hi * 1e-5).max(1e-7);
-        let lo = 10f64.powf(
-            series
-                .iter()
-                .flat_map(|s| s.1.iter().map(|p| p.1))
-                .filter(|v| *v > 0.0)
-                .fold(hi, f64::min)
-                .max(floor)
-                .log10()
-                .floor(),
-        );
+            .fold(1e-6f64, f64::max);
+        // Five decades under the largest error are enough; zeros sit there.
+        let floor = (max * 1e-5).max(1e-7);
+        let min = series
+            .iter()
+            .flat_map(|s| s.1.iter().map(|p| p.1))
+            .filter(|v| *v > 0.0)
+            .fold(max, f64::min)
+            .max(floor);
+        let (lo, hi) = decade_range(min, max);
+        let clamp = 10f64.powi(lo);
+        let series: Vec<(&RunResult, Vec<(f64, f64)>)> = series
+            .into_iter()
+            .map(|(r, pts)| (r, pts.into_iter().map(|(t, v)| (t, v.max(clamp))).collect()))
+            .collect();
         let t1 = self
             .results
             .iter()
             .filter_map(|r| r.t.last().copied())
             .fold(1e-3, f64::max);
-        let mut chart = ChartBuilder::on(&root)
-            .margin(16)
-            .x_label_area_size(46)
-            .y_label_area_size(90)
-            .build_cartesian_2d(0.0..t1, (lo..hi).log_scale())?;
+        // Lines that coincide (Slotine-Li and the hierarchical law track alike)
+        // stay visible: the first controller is drawn last, on top, thinnest,
+        // each earlier-drawn one wider, so it shows on both sides; and each
+        // carries its own marker shape at times staggered between the lines.
+        let n = series.len();
+        let width = |k: usize| 2 + k as u32;
+        let marker = |k: usize| Marker { shape: k, r: 6 };
+        const MARKS: usize = 8;
+        let mark_times = |k: usize| {
+            (0..MARKS).map(move |j| t1 * (j as f64 + (k as f64 + 0.5) / n as f64) / MARKS as f64)
+        };
+        let legend = Legend {
+            entries: series
+                .iter()
+                .enumerate()
+                .map(|(k, (r, _))| Entry {
+                    label: format!(
+                        "{} (RMS {} mm)",
+                        r.controller,
+                        num(r.metrics.ws_rms * 1e3, 3)
+                    ),
+                    style: controller_color(r.controller, k).stroke_width(width(k)),
+                    marker: Some(marker(k)),
+                })
+                .collect(),
+            size: 16,
+        };
+        let area = root.margin(16, 16, 16, 16);
+        let (w, h) = area.dim_in_pixel();
+        let (xl, yl) = (46u32, 90u32);
+        let pts: Vec<Vec<(f64, f64)>> = series.iter().map(|s| s.1.clone()).collect();
+        let ink = ink((0..n).map(width).chain([2 * marker(0).r as u32 + 3]));
+        let ((lo, hi), rect) = place_on_log(
+            (w.saturating_sub(yl) as f64, h.saturating_sub(xl) as f64),
+            (0.0, t1),
+            (lo, hi),
+            &pts,
+            &legend,
+            ink,
+        );
+        let mut chart = ChartBuilder::on(&area)
+            .x_label_area_size(xl)
+            .y_label_area_size(yl)
+            .build_cartesian_2d(0.0..t1, log_axis(lo, hi))?;
+        let yf = decade_fmt(lo, hi);
         chart
             .configure_mesh()
             .light_line_style(GRID)
@@ -639,26 +908,30 @@ impl Figure for Comparison<'_> {
             .y_desc("|x − x_d| [mm] (log scale)")
             .label_style(font(15))
             .axis_desc_style(font(17))
-            .y_label_formatter(&|v: &f64| format!("{v:.0e}"))
+            .y_label_formatter(&yf)
             .draw()?;
-        for (k, (r, pts)) in series.into_iter().enumerate() {
+        for (k, (r, pts)) in series.iter().enumerate().rev() {
             let c = controller_color(r.controller, k);
-            chart
-                .draw_series(LineSeries::new(
-                    pts.into_iter().map(|(t, v)| (t, v.max(lo))),
-                    c.stroke_width(2),
-                ))?
-                .label(format!(
-                    "{} (RMS {:.4} mm)",
-                    r.controller,
-                    r.metrics.ws_rms * 1e3
-                ))
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3))
-                });
+            chart.draw_series(LineSeries::new(
+                pts.iter().copied(),
+                c.stroke_width(width(k)),
+            ))?;
         }
-        draw_legend(&mut chart, SeriesLabelPosition::LowerRight, 16)?;
-        Ok(())
+        let plot = chart.plotting_area().strip_coord_spec();
+        let base = chart.plotting_area().get_base_pixel();
+        for (k, (r, pts)) in series.iter().enumerate() {
+            let c = controller_color(r.controller, k);
+            for t in mark_times(k) {
+                let i = pts
+                    .partition_point(|p| p.0 < t)
+                    .min(pts.len().saturating_sub(1));
+                if let Some(&p) = pts.get(i) {
+                    let px = chart.backend_coord(&p);
+                    marker(k).draw(&plot, (px.0 - base.0, px.1 - base.1), c)?;
+                }
+            }
+        }
+        legend.draw(&plot, rect)
     }
 }
 
@@ -688,13 +961,51 @@ impl Figure for Sweep<'_> {
         let all = || self.series.iter().flat_map(|s| s.points.iter());
         let (m0, m1) = range(all().map(|p| p.0));
         let vals = || all().map(|p| p.1 * 1e3).filter(|v| *v > 0.0);
-        let hi = vals().fold(1e-6f64, f64::max) * 2.0;
-        let lo = vals().fold(hi, f64::min) * 0.5;
-        let mut chart = ChartBuilder::on(&root)
-            .margin(16)
-            .x_label_area_size(46)
-            .y_label_area_size(90)
-            .build_cartesian_2d(m0..m1, (lo..hi).log_scale())?;
+        let max = vals().fold(1e-6f64, f64::max);
+        let min = vals().fold(max, f64::min);
+        let (lo, hi) = decade_range(min, max);
+        // Earlier series wider, so lines that coincide stay visible.
+        let n = self.series.len();
+        let width = |k: usize| 2 * (n - k) as u32;
+        let pts: Vec<Vec<(f64, f64)>> = self
+            .series
+            .iter()
+            .map(|s| s.points.iter().map(|p| (p.0, p.1 * 1e3)).collect())
+            .collect();
+        let legend = Legend {
+            entries: self
+                .series
+                .iter()
+                .enumerate()
+                .map(|(k, s)| Entry {
+                    label: s.controller.to_string(),
+                    style: controller_color(s.controller, k).stroke_width(width(k)),
+                    marker: Some(Marker {
+                        shape: 0,
+                        r: 2 + width(k) as i32,
+                    }),
+                })
+                .collect(),
+            size: 16,
+        };
+        let area = root.margin(16, 16, 16, 16);
+        let (w, h) = area.dim_in_pixel();
+        let (xl, yl) = (46u32, 90u32);
+        // The widest line's marker radius is 2 + its width.
+        let ink = (2 + width(0)) as f64 + 3.0;
+        let ((lo, hi), rect) = place_on_log(
+            (w.saturating_sub(yl) as f64, h.saturating_sub(xl) as f64),
+            (m0, m1),
+            (lo, hi),
+            &pts,
+            &legend,
+            ink,
+        );
+        let mut chart = ChartBuilder::on(&area)
+            .x_label_area_size(xl)
+            .y_label_area_size(yl)
+            .build_cartesian_2d(m0..m1, log_axis(lo, hi))?;
+        let yf = decade_fmt(lo, hi);
         chart
             .configure_mesh()
             .light_line_style(GRID)
@@ -703,24 +1014,15 @@ impl Figure for Sweep<'_> {
             .y_desc("workspace RMS error [mm] (log scale)")
             .label_style(font(15))
             .axis_desc_style(font(17))
-            .y_label_formatter(&|v: &f64| format!("{v:.0e}"))
+            .y_label_formatter(&yf)
             .draw()?;
-        // Earlier series wider, so lines that coincide stay visible.
-        let n = self.series.len();
-        for (k, s) in self.series.iter().enumerate() {
+        for (k, (s, p)) in self.series.iter().zip(pts).enumerate() {
             let c = controller_color(s.controller, k);
-            let w = 2 * (n - k) as u32;
-            let pts: Vec<(f64, f64)> = s.points.iter().map(|p| (p.0, p.1 * 1e3)).collect();
-            chart
-                .draw_series(LineSeries::new(pts.clone(), c.stroke_width(w)))?
-                .label(s.controller)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(w))
-                });
-            chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 2 + w, c.filled())))?;
+            let w = width(k);
+            chart.draw_series(LineSeries::new(p.clone(), c.stroke_width(w)))?;
+            chart.draw_series(p.into_iter().map(|q| Circle::new(q, 2 + w, c.filled())))?;
         }
-        draw_legend(&mut chart, SeriesLabelPosition::LowerRight, 16)?;
-        Ok(())
+        legend.draw(&chart.plotting_area().strip_coord_spec(), rect)
     }
 }
 

@@ -1,8 +1,13 @@
-//! PNG backend with correct glyph placement. plotters 0.3.7's `ab_glyph` text
-//! path draws every glyph at its advance position but ignores the glyph's
-//! left bearing and baseline, so "10.21" renders as "1 0.21". This wraps the
-//! bitmap backend and rasterises text itself with ab_glyph (same embedded
-//! font); every other primitive is passed through.
+//! PNG backend with correct glyph placement and anti-aliased lines.
+//!
+//! plotters 0.3.7's `ab_glyph` text path draws every glyph at its advance
+//! position but ignores the glyph's left bearing and baseline, so "10.21"
+//! renders as "1 0.21"; this backend rasterises text itself with ab_glyph
+//! (same embedded font). Its bitmap backend also draws lines and circles
+//! aliased (every pixel fully on or off); this one strokes slanted lines,
+//! polylines and circles with coverage from the pixel centre's distance to the
+//! shape. Axis-aligned 1-px lines, rectangles, polygons and bitmaps are passed
+//! through.
 
 use ab_glyph::{point, Font, FontRef, PxScale, ScaleFont};
 use plotters::prelude::BitMapBackend;
@@ -16,6 +21,10 @@ use std::path::Path;
 pub struct PngBackend<'a> {
     inner: BitMapBackend<'a>,
     font: FontRef<'static>,
+    /// Coverage per pixel of the shape being stroked (reused, all zero
+    /// between shapes), and the pixels it touched.
+    cover: Vec<f32>,
+    touched: Vec<u32>,
 }
 
 impl<'a> PngBackend<'a> {
@@ -24,24 +33,115 @@ impl<'a> PngBackend<'a> {
         Some(Self {
             inner: BitMapBackend::new(path, size),
             font: FontRef::try_from_slice(font).ok()?,
+            cover: vec![0.0; size.0 as usize * size.1 as usize],
+            touched: Vec::new(),
         })
+    }
+
+    /// Raise the coverage of pixel (x, y) to `c` (the union of overlapping
+    /// pieces of one shape is their maximum, so joints are not blended twice).
+    fn cover_px(&mut self, x: i32, y: i32, c: f32) {
+        let (w, h) = self.inner.get_size();
+        if c <= 0.0 || x < 0 || y < 0 || x as u32 >= w || y as u32 >= h {
+            return;
+        }
+        let i = y as u32 * w + x as u32;
+        let slot = &mut self.cover[i as usize];
+        if *slot == 0.0 {
+            self.touched.push(i);
+        }
+        if c > *slot {
+            *slot = c.min(1.0);
+        }
+    }
+
+    /// Cover a round-capped segment of width `2 r`: a pixel's coverage is
+    /// r + ½ − d for its centre's distance d to the segment, clamped to [0, 1].
+    fn cover_segment(&mut self, a: (f32, f32), b: (f32, f32), r: f32) {
+        let m = r + 1.0;
+        let (x0, x1) = ((a.0.min(b.0) - m).floor(), (a.0.max(b.0) + m).ceil());
+        let (y0, y1) = ((a.1.min(b.1) - m).floor(), (a.1.max(b.1) + m).ceil());
+        let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+        let len2 = dx * dx + dy * dy;
+        for y in y0 as i32..=y1 as i32 {
+            for x in x0 as i32..=x1 as i32 {
+                let (px, py) = (x as f32 - a.0, y as f32 - a.1);
+                let t = if len2 > 0.0 {
+                    ((px * dx + py * dy) / len2).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                let (ex, ey) = (px - t * dx, py - t * dy);
+                let d = (ex * ex + ey * ey).sqrt();
+                self.cover_px(x, y, (r + 0.5 - d).clamp(0.0, 1.0));
+            }
+        }
+    }
+
+    /// Blend the covered pixels in `color` once and clear the coverage.
+    fn flush(&mut self, color: BackendColor) -> Result<(), Err<'a>> {
+        let w = self.inner.get_size().0;
+        let touched = std::mem::take(&mut self.touched);
+        for &i in &touched {
+            let c = std::mem::replace(&mut self.cover[i as usize], 0.0);
+            self.inner.draw_pixel(
+                ((i % w) as i32, (i / w) as i32),
+                BackendColor {
+                    alpha: color.alpha * c as f64,
+                    rgb: color.rgb,
+                },
+            )?;
+        }
+        self.touched = touched;
+        self.touched.clear();
+        Ok(())
+    }
+
+    /// Stroke a polyline anti-aliased.
+    fn stroke<S: BackendStyle>(
+        &mut self,
+        pts: impl IntoIterator<Item = BackendCoord>,
+        style: &S,
+    ) -> Result<(), Err<'a>> {
+        let color = style.color();
+        if color.alpha == 0.0 {
+            return Ok(());
+        }
+        let r = 0.5 * style.stroke_width().max(1) as f32;
+        let mut prev: Option<(f32, f32)> = None;
+        for p in pts {
+            let p = (p.0 as f32, p.1 as f32);
+            self.cover_segment(prev.unwrap_or(p), p, r);
+            prev = Some(p);
+        }
+        self.flush(color)
     }
 
     /// Width of `text` and the line height at `px`.
     fn layout(&self, text: &str, px: f32) -> (f32, f32, f32) {
         let f = self.font.as_scaled(PxScale::from(px));
-        let mut w = 0.0;
-        let mut prev = None;
-        for c in text.chars() {
-            let g = f.glyph_id(c);
-            if let Some(p) = prev {
-                w += f.kern(p, g);
-            }
-            w += f.h_advance(g);
-            prev = Some(g);
-        }
-        (w, f.ascent(), f.ascent() - f.descent())
+        (
+            text_width(&self.font, text, px),
+            f.ascent(),
+            f.ascent() - f.descent(),
+        )
     }
+}
+
+/// Width [px] of `text` in `font` at `px` pixels per em, kerning included.
+pub fn text_width(font: &FontRef<'_>, text: &str, px: f32) -> f32 {
+    let f = font.as_scaled(PxScale::from(px));
+    let mut w = 0.0;
+    let mut prev = None;
+    for c in text.chars() {
+        let g = f.glyph_id(c);
+        if let Some(p) = prev {
+            w += f.kern(p, g);
+        }
+        w += f.h_advance(g);
+        prev = Some(g);
+    }
+    w
 }
 
 type Err<'a> = DrawingErrorKind<<BitMapBackend<'a> as DrawingBackend>::ErrorType>;
@@ -67,7 +167,11 @@ impl<'a> DrawingBackend for PngBackend<'a> {
         to: BackendCoord,
         style: &S,
     ) -> Result<(), Err<'a>> {
-        self.inner.draw_line(from, to, style)
+        if (from.0 == to.0 || from.1 == to.1) && style.stroke_width() == 1 {
+            // Exact already (grid lines, ticks).
+            return self.inner.draw_line(from, to, style);
+        }
+        self.stroke([from, to], style)
     }
     fn draw_rect<S: BackendStyle>(
         &mut self,
@@ -83,7 +187,7 @@ impl<'a> DrawingBackend for PngBackend<'a> {
         path: I,
         style: &S,
     ) -> Result<(), Err<'a>> {
-        self.inner.draw_path(path, style)
+        self.stroke(path, style)
     }
     fn draw_circle<S: BackendStyle>(
         &mut self,
@@ -92,7 +196,25 @@ impl<'a> DrawingBackend for PngBackend<'a> {
         style: &S,
         fill: bool,
     ) -> Result<(), Err<'a>> {
-        self.inner.draw_circle(center, radius, style, fill)
+        let color = style.color();
+        if color.alpha == 0.0 {
+            return Ok(());
+        }
+        // Filled: r + ½ − d; outline of width w: w/2 + ½ − |d − r|.
+        let (r, half) = (radius as f32, 0.5 * style.stroke_width().max(1) as f32);
+        let m = (r + half + 1.0).ceil() as i32;
+        for y in -m..=m {
+            for x in -m..=m {
+                let d = ((x * x + y * y) as f32).sqrt();
+                let c = if fill {
+                    r + 0.5 - d
+                } else {
+                    half + 0.5 - (d - r).abs()
+                };
+                self.cover_px(center.0 + x, center.1 + y, c.clamp(0.0, 1.0));
+            }
+        }
+        self.flush(color)
     }
     fn fill_polygon<S: BackendStyle, I: IntoIterator<Item = BackendCoord>>(
         &mut self,
