@@ -195,7 +195,8 @@ pub fn place_legend(
     }
     // Fraction of the height the box and its gap take from the edge; a box
     // taller than most of the plot cannot be cleared (it then sits at 90 %).
-    let f = ((INSET + dim.1 + ink) / frame.h).min(0.9);
+    // One pixel more than the bare clearance, against rounding to pixels.
+    let f = ((INSET + dim.1 + ink + 1.0) / frame.h).min(0.9);
     let span = frame.y.1 - frame.y.0;
     let mut best: Option<(f64, Placement)> = None;
     for c in Corner::ALL {
@@ -338,7 +339,7 @@ mod tests {
                 (t, if t < 8.0 { 0.0 } else { 0.9 })
             })
             .collect();
-        let wall = [(0.0, -0.95), (0.0, 0.95), (0.5, 0.95)];
+        let wall = [(0.5, -0.95), (0.5, 0.95), (1.0, 0.95)];
         let s: [&[(f64, f64)]; 2] = [&line, &wall];
         let f = frame();
         let p = place_legend(&f, &s, (150.0, 50.0), 4.0, true);

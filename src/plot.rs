@@ -353,6 +353,11 @@ impl Legend {
             let xe = xs + LEG_SAMPLE as i32;
             area.draw(&PathElement::new(vec![(xs, y), (xe, y)], e.style))?;
             if let Some(m) = e.marker {
+                // At most the row's height, however big on the plot.
+                let m = Marker {
+                    r: m.r.min(self.size as i32 / 2),
+                    ..m
+                };
                 let c = e.style.color.to_rgba();
                 m.draw(area, ((xs + xe) / 2, y), RGBColor(c.0, c.1, c.2))?;
             }
@@ -452,6 +457,11 @@ impl Panel {
         }
         legend.draw(&chart.plotting_area().strip_coord_spec(), place.rect)
     }
+}
+
+/// "RMS 10.2 mm, max 15.7 mm": three significant digits, as in the tables.
+fn rms_max(rms: f64, max: f64, unit: &str) -> String {
+    format!("RMS {} {unit}, max {} {unit}", num(rms, 3), num(max, 3))
 }
 
 /// Clearance a legend keeps from the lines [px]: half the widest stroke or
@@ -561,10 +571,9 @@ impl Figure for JointErrors<'_> {
             Panel {
                 caption: Some((
                     format!(
-                        "joint {} — RMS {} {unit}, max {} {unit}",
+                        "joint {} — {}",
                         i + 1,
-                        num(r.metrics.joint_rms[i] * s, 3),
-                        num(r.metrics.joint_max[i] * s, 3)
+                        rms_max(r.metrics.joint_rms[i] * s, r.metrics.joint_max[i] * s, unit)
                     ),
                     20,
                 )),
@@ -739,9 +748,8 @@ impl<'a> Figure for Workspace<'a> {
                 pts,
                 style: ERROR.stroke_width(1),
                 label: format!(
-                    "error: RMS {} {eu}, max {} {eu}",
-                    num(r.metrics.ws_rms * 1e3 * f, 3),
-                    num(r.metrics.ws_max * 1e3 * f, 3)
+                    "error: {}",
+                    rms_max(r.metrics.ws_rms * 1e3 * f, r.metrics.ws_max * 1e3 * f, eu)
                 ),
             }],
             t1,
@@ -991,8 +999,8 @@ impl Figure for Sweep<'_> {
         let area = root.margin(16, 16, 16, 16);
         let (w, h) = area.dim_in_pixel();
         let (xl, yl) = (46u32, 90u32);
-        // The widest line's marker radius is 2 + its width.
-        let ink = (2 + width(0)) as f64 + 3.0;
+        // The widest line's marker: radius 2 + its width, a 1.5 px halo.
+        let ink = (2 + width(0)) as f64 + 1.5 + 4.0;
         let ((lo, hi), rect) = place_on_log(
             (w.saturating_sub(yl) as f64, h.saturating_sub(xl) as f64),
             (m0, m1),
@@ -1109,5 +1117,49 @@ mod tests {
         let (a, b) = range(std::iter::empty());
         assert!(b > a);
         assert_eq!(tick_fmt(0.0, 0.01)(&0.005), "0.005");
+    }
+
+    #[test]
+    fn titles_have_three_significant_digits() {
+        assert_eq!(
+            rms_max(10.187_24, 15.728_3, "mm"),
+            "RMS 10.2 mm, max 15.7 mm"
+        );
+        assert_eq!(
+            rms_max(0.489_3, 0.000_787_6, "mrad"),
+            "RMS 0.489 mrad, max 0.000788 mrad"
+        );
+        assert_eq!(rms_max(1.0, 123.456, "µm"), "RMS 1.00 µm, max 123 µm");
+    }
+
+    #[test]
+    fn log_axis_labels_every_decade_of_the_comparison_range() {
+        // The default run's errors span 1e-4 … 15.7 mm.
+        let (lo, hi) = decade_range(1e-4, 15.7);
+        let f = decade_fmt(lo, hi);
+        let labels: Vec<String> = decades(lo, hi).iter().map(&f).collect();
+        assert_eq!(
+            labels,
+            ["0.0001", "0.001", "0.01", "0.1", "1", "10", "100"].map(String::from)
+        );
+    }
+
+    #[test]
+    fn legend_size_grows_with_its_text() {
+        let short = Legend {
+            entries: vec![Entry::line("a", BLACK.stroke_width(1))],
+            size: 15,
+        };
+        let long = Legend {
+            entries: vec![
+                Entry::line("a much longer label", BLACK.stroke_width(1)),
+                Entry::line("b", BLACK.stroke_width(1)),
+            ],
+            size: 15,
+        };
+        let (ws, hs) = short.dim();
+        let (wl, hl) = long.dim();
+        assert!(wl > ws + 100.0, "{ws} {wl}");
+        assert_eq!(hl - hs, long.row());
     }
 }

@@ -58,11 +58,24 @@ impl<'a> PngBackend<'a> {
     /// Cover a round-capped segment of width `2 r`: a pixel's coverage is
     /// r + ½ − d for its centre's distance d to the segment, clamped to [0, 1].
     fn cover_segment(&mut self, a: (f32, f32), b: (f32, f32), r: f32) {
+        // A long slanted segment's bounding box is mostly empty: cover it in
+        // pieces of at most 8 px (the union of their capsules is the same).
+        let len = (b.0 - a.0).hypot(b.1 - a.1);
+        let pieces = (len / 8.0).ceil().max(1.0) as usize;
+        for k in 0..pieces {
+            let at = |t: f32| (a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1));
+            let (t0, t1) = (k as f32 / pieces as f32, (k + 1) as f32 / pieces as f32);
+            self.cover_piece(at(t0), at(t1), r);
+        }
+    }
+
+    fn cover_piece(&mut self, a: (f32, f32), b: (f32, f32), r: f32) {
         let m = r + 1.0;
         let (x0, x1) = ((a.0.min(b.0) - m).floor(), (a.0.max(b.0) + m).ceil());
         let (y0, y1) = ((a.1.min(b.1) - m).floor(), (a.1.max(b.1) + m).ceil());
         let (dx, dy) = (b.0 - a.0, b.1 - a.1);
         let len2 = dx * dx + dy * dy;
+        let reach2 = (r + 0.5) * (r + 0.5);
         for y in y0 as i32..=y1 as i32 {
             for x in x0 as i32..=x1 as i32 {
                 let (px, py) = (x as f32 - a.0, y as f32 - a.1);
@@ -72,8 +85,11 @@ impl<'a> PngBackend<'a> {
                     0.0
                 };
                 let (ex, ey) = (px - t * dx, py - t * dy);
-                let d = (ex * ex + ey * ey).sqrt();
-                self.cover_px(x, y, (r + 0.5 - d).clamp(0.0, 1.0));
+                let d2 = ex * ex + ey * ey;
+                // Most of the box is out of reach: no root, no store.
+                if d2 < reach2 {
+                    self.cover_px(x, y, (r + 0.5 - d2.sqrt()).min(1.0));
+                }
             }
         }
     }
@@ -299,5 +315,64 @@ impl<'a> DrawingBackend for PngBackend<'a> {
             )?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    static FONT: &[u8] = include_bytes!("assets/DejaVuSans.ttf");
+
+    fn backend(name: &str) -> (std::path::PathBuf, PngBackend<'static>) {
+        let p = std::env::temp_dir().join(format!("anat-png-{}-{name}.png", std::process::id()));
+        let path: &'static Path = Box::leak(p.clone().into_boxed_path());
+        (p, PngBackend::new(path, (40, 40), FONT).unwrap())
+    }
+
+    fn cov(b: &PngBackend, x: u32, y: u32) -> f32 {
+        b.cover[(y * 40 + x) as usize]
+    }
+
+    #[test]
+    fn a_horizontal_stroke_covers_whole_and_half_pixels() {
+        // Width 2 centred on y = 10: rows 9–11 in continuous terms, so pixel
+        // rows 10 (centre) fully, 9 and 11 half (their centres are 1 away).
+        let (p, mut b) = backend("flat");
+        b.cover_segment((10.0, 10.0), (30.0, 10.0), 1.0);
+        assert_eq!(cov(&b, 20, 10), 1.0);
+        assert_eq!(cov(&b, 20, 9), 0.5);
+        assert_eq!(cov(&b, 20, 11), 0.5);
+        assert_eq!(cov(&b, 20, 12), 0.0);
+        drop(b);
+        let _ = std::fs::remove_file(p);
+    }
+
+    #[test]
+    fn a_diagonal_stroke_is_anti_aliased_with_the_right_area() {
+        // A 45° band of width 2 covers 2·√2 pixels per column.
+        let (p, mut b) = backend("diag");
+        b.cover_segment((0.0, 0.0), (39.0, 39.0), 1.0);
+        let column: f32 = (0..40).map(|y| cov(&b, 20, y)).sum();
+        assert!((column - 2.0 * 2f32.sqrt()).abs() < 0.15, "{column}");
+        let partial = (0..40).filter(|&y| cov(&b, 20, y) > 0.0 && cov(&b, 20, y) < 1.0);
+        assert!(partial.count() >= 2, "edges are graded, not on/off");
+        drop(b);
+        let _ = std::fs::remove_file(p);
+    }
+
+    #[test]
+    fn stroking_blends_once_and_leaves_no_coverage_behind() {
+        let (p, mut b) = backend("path");
+        let style = BackendColor {
+            alpha: 1.0,
+            rgb: (0, 0, 0),
+        };
+        // A polyline folding back over itself: joints are covered twice.
+        b.draw_path([(5, 5), (30, 20), (5, 35)], &style).unwrap();
+        assert!(b.cover.iter().all(|&c| c == 0.0));
+        assert!(b.touched.is_empty());
+        drop(b);
+        let _ = std::fs::remove_file(p);
     }
 }
