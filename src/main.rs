@@ -28,13 +28,15 @@ Output (in --out): <controller>.csv per law (t_s, q, q_d, x, x_d, τ; SI units i
 the column names), summary.csv (the tables' metrics, SI), and unless --no-plot
 <controller>_joints, <controller>_joint_errors, <controller>_workspace (paper
 Figs. 5–7) and comparison, each as .png and .svg.
+
 anat owns what it writes: .anat-manifest in --out lists each command's files,
 and the next run of that command removes them before writing, so --out never
 mixes two runs. Files anat did not write are left untouched (with a warning);
 a run that would overwrite one stops with exit code 2 before writing anything.
 
-Exit codes: 0 success; 2 bad input or a plan rejected before running
-(unreachable target, joint position/velocity/torque limit); 1 runtime fault.";
+Exit codes: 0 success; 2 bad input (an --out file anat would overwrite but did
+not write, too) or a plan rejected before running (unreachable target, joint
+position/velocity/torque limit); 1 runtime fault.";
 
 const SWEEP_AFTER_HELP: &str = "\
 Output (in --out): sweep.csv (one row per controller and level, SI units) and

@@ -144,6 +144,20 @@ impl<'a> PngBackend<'a> {
     }
 }
 
+/// Whether `p` is inside the polygon `v` (even-odd rule).
+fn inside(v: &[(f32, f32)], p: (f32, f32)) -> bool {
+    let mut c = false;
+    let mut j = v.len() - 1;
+    for i in 0..v.len() {
+        let (a, b) = (v[i], v[j]);
+        if (a.1 > p.1) != (b.1 > p.1) && p.0 < a.0 + (p.1 - a.1) * (b.0 - a.0) / (b.1 - a.1) {
+            c = !c;
+        }
+        j = i;
+    }
+    c
+}
+
 /// Width [px] of `text` in `font` at `px` pixels per em, kerning included.
 pub fn text_width(font: &FontRef<'_>, text: &str, px: f32) -> f32 {
     let f = font.as_scaled(PxScale::from(px));
@@ -237,7 +251,36 @@ impl<'a> DrawingBackend for PngBackend<'a> {
         vert: I,
         style: &S,
     ) -> Result<(), Err<'a>> {
-        self.inner.fill_polygon(vert, style)
+        let v: Vec<BackendCoord> = vert.into_iter().collect();
+        let (x0, x1) = v
+            .iter()
+            .fold((i32::MAX, i32::MIN), |a, p| (a.0.min(p.0), a.1.max(p.0)));
+        let (y0, y1) = v
+            .iter()
+            .fold((i32::MAX, i32::MIN), |a, p| (a.0.min(p.1), a.1.max(p.1)));
+        // Markers: coverage from 4 × 4 samples per pixel. Large areas (the 3-D
+        // panes) are passed through; their edges lie under grid lines.
+        if v.len() < 3 || x1 - x0 > 64 || y1 - y0 > 64 {
+            return self.inner.fill_polygon(v, style);
+        }
+        let color = style.color();
+        let pts: Vec<(f32, f32)> = v.iter().map(|p| (p.0 as f32, p.1 as f32)).collect();
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let mut n = 0;
+                for sy in 0..4 {
+                    for sx in 0..4 {
+                        let p = (
+                            x as f32 - 0.375 + 0.25 * sx as f32,
+                            y as f32 - 0.375 + 0.25 * sy as f32,
+                        );
+                        n += usize::from(inside(&pts, p));
+                    }
+                }
+                self.cover_px(x, y, n as f32 / 16.0);
+            }
+        }
+        self.flush(color)
     }
     fn blit_bitmap(
         &mut self,
@@ -357,6 +400,38 @@ mod tests {
         assert!((column - 2.0 * 2f32.sqrt()).abs() < 0.15, "{column}");
         let partial = (0..40).filter(|&y| cov(&b, 20, y) > 0.0 && cov(&b, 20, y) < 1.0);
         assert!(partial.count() >= 2, "edges are graded, not on/off");
+        drop(b);
+        let _ = std::fs::remove_file(p);
+    }
+
+    #[test]
+    fn a_polygon_is_covered_by_its_area() {
+        // A right triangle with legs of 20 px covers 200 px².
+        let (p, mut b) = backend("tri");
+        let pts: Vec<(f32, f32)> = vec![(5.0, 5.0), (25.0, 5.0), (5.0, 25.0)];
+        let mut area = 0.0;
+        for y in 0..40 {
+            for x in 0..40 {
+                let mut n = 0;
+                for sy in 0..4 {
+                    for sx in 0..4 {
+                        let q = (
+                            x as f32 - 0.375 + 0.25 * sx as f32,
+                            y as f32 - 0.375 + 0.25 * sy as f32,
+                        );
+                        n += usize::from(inside(&pts, q));
+                    }
+                }
+                area += n as f32 / 16.0;
+            }
+        }
+        assert!((area - 200.0).abs() < 3.0, "{area}");
+        let style = BackendColor {
+            alpha: 1.0,
+            rgb: (0, 0, 0),
+        };
+        b.fill_polygon([(5, 5), (25, 5), (5, 25)], &style).unwrap();
+        assert!(b.touched.is_empty());
         drop(b);
         let _ = std::fs::remove_file(p);
     }

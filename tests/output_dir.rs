@@ -112,6 +112,19 @@ fn a_second_run_replaces_the_first_and_keeps_what_anat_did_not_write() {
 }
 
 #[test]
+fn help_says_who_owns_the_output_folder() {
+    for args in [&["--help"][..], &["sweep", "--help"][..]] {
+        let o = run(args);
+        assert!(o.status.success());
+        let h = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            h.contains(".anat-manifest") && h.contains("did not write"),
+            "{h}"
+        );
+    }
+}
+
+#[test]
 fn a_file_anat_did_not_write_is_not_overwritten_and_nothing_runs() {
     let dir = tmp("clash");
     std::fs::create_dir_all(&dir).unwrap();
