@@ -649,24 +649,18 @@ impl<'a> Figure for Workspace<'a> {
             .max_light_lines(4)
             .label_style(font(14))
             .draw()?;
-        // Drawn in pieces: plotters' SVG backend fills nothing, but a viewer
-        // may join a long self-crossing polyline badly; pieces keep it simple.
-        let idx_ref = &idx;
-        let path3 = |pts: &'a [[f64; 3]], style: ShapeStyle| {
-            idx_ref.chunks(100).map(move |ch| {
-                let mut v: Vec<(f64, f64, f64)> = ch
-                    .iter()
+        // One polyline per path: the PNG backend strokes by coverage (no
+        // polygon fill), so the second lap over the first cannot cancel out.
+        let path3 = |pts: &[[f64; 3]], style: ShapeStyle| {
+            PathElement::new(
+                idx.iter()
                     .map(|&k| (mm(&pts[k], 0), mm(&pts[k], 2), mm(&pts[k], 1)))
-                    .collect();
-                let after = idx_ref.partition_point(|&k| k <= ch[ch.len() - 1]);
-                if let Some(&next) = idx_ref.get(after) {
-                    v.push((mm(&pts[next], 0), mm(&pts[next], 2), mm(&pts[next], 1)));
-                }
-                PathElement::new(v, style)
-            })
+                    .collect::<Vec<_>>(),
+                style,
+            )
         };
-        chart.draw_series(path3(&r.x_d, DESIRED.stroke_width(2)))?;
-        chart.draw_series(path3(&r.x, MEASURED.stroke_width(1)))?;
+        chart.draw_series([path3(&r.x_d, DESIRED.stroke_width(2))])?;
+        chart.draw_series([path3(&r.x, MEASURED.stroke_width(1))])?;
         let (lo0, hi0, lo1, hi1, lo2, hi2) = (
             rng(0).start,
             rng(0).end,
