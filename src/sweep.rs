@@ -5,8 +5,9 @@
 use crate::config::{ExperimentArgs, Settings, ALL_CONTROLLERS};
 use crate::error::{AppError, AppResult};
 use crate::experiment::{self, with_model, DofTask, RunResult};
+use crate::output;
 use crate::plot::{self, SweepSeries};
-use crate::report::{self, num, Table};
+use crate::report::{num, Table};
 use crate::simulate::{context, fault_cell, print_header};
 use anat_core::Model;
 use clap::Args;
@@ -19,6 +20,9 @@ use std::time::Instant;
 
 /// Default mismatch levels [fraction].
 pub const DEFAULT_LEVELS: [f64; 6] = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5];
+
+/// File name of the sweep's table.
+const SWEEP_CSV: &str = "sweep.csv";
 
 /// Options of `sweep`.
 #[derive(Args, Debug, Clone, Default, PartialEq)]
@@ -100,6 +104,13 @@ impl DofTask for Sweep<'_> {
         let s = self.s;
         let plan = experiment::plan(model, s)?;
         print_header(s, &plan, "sweep");
+        let out = &s.out;
+        let mut planned = vec![SWEEP_CSV.to_string()];
+        if s.plot {
+            planned.extend(plot::sweep_file_names());
+        }
+        // Refuse before the sweep, not after, if --out is not ours to write.
+        output::check(out, &planned)?;
         let jobs: Vec<(f64, anat_core::Law)> = self
             .levels
             .iter()
@@ -153,8 +164,7 @@ impl DofTask for Sweep<'_> {
             rayon::current_num_threads()
         );
 
-        let out = &s.out;
-        report::ensure_dir(out)?;
+        let claim = output::claim(out, "sweep", &planned)?;
         let mut files = vec![write_sweep_csv(&cells, &plan.joints, out)?];
         if s.plot {
             let series: Vec<SweepSeries> = s
@@ -171,6 +181,7 @@ impl DofTask for Sweep<'_> {
                 .collect();
             files.extend(plot::plot_sweep(&series, out, &context(s, None))?);
         }
+        claim.finish(&files)?;
         let names: Vec<String> = files
             .iter()
             .filter_map(|f| f.file_name().map(|n| n.to_string_lossy().into_owned()))
@@ -202,7 +213,7 @@ fn sweep_tables(cells: &[Cell], levels: &[f64], controllers: &[anat_core::Law]) 
         ),
     ] {
         let mut h = vec!["controller".to_string()];
-        h.extend(levels.iter().map(|l| format!("{} %", report::pct(*l))));
+        h.extend(levels.iter().map(|l| format!("{} %", crate::report::pct(*l))));
         let mut t = Table::new(h);
         for c in controllers {
             let mut row = vec![c.name().to_string()];
@@ -231,7 +242,7 @@ fn write_sweep_csv(
     joints: &[experiment::JointInfo],
     dir: &std::path::Path,
 ) -> AppResult<PathBuf> {
-    let path = dir.join("sweep.csv");
+    let path = dir.join(SWEEP_CSV);
     let mut text = String::new();
     let mut h: Vec<String> = [
         "controller",
@@ -259,7 +270,7 @@ fn write_sweep_csv(
                 let m = &r.metrics;
                 let mut row = vec![
                     name.to_string(),
-                    report::pct(*level),
+                    crate::report::pct(*level),
                     "ok".into(),
                     format!("{:e}", m.ws_rms),
                     format!("{:e}", m.ws_max),
@@ -275,7 +286,7 @@ fn write_sweep_csv(
                 let _ = writeln!(text, "{}", row.join(","));
             }
             Err(e) => {
-                let mut row = vec![name.to_string(), report::pct(*level), "fault".into()];
+                let mut row = vec![name.to_string(), crate::report::pct(*level), "fault".into()];
                 row.extend(std::iter::repeat_n(String::new(), 2 + 3 * joints.len()));
                 row.push(format!("\"{}\"", e.to_string().replace('"', "'")));
                 let _ = writeln!(text, "{}", row.join(","));
