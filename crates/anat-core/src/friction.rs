@@ -9,6 +9,13 @@ pub fn viscous<const N: usize>(model: &Model<N>, v: &SVector<f64, N>) -> SVector
     model.damping.component_mul(v)
 }
 
+/// The smooth sign `tanh(q̇ / v_eps)` of [`coulomb_smooth`] (also the Coulomb
+/// column of the identification regressor, so both use the same function).
+#[inline]
+pub fn smooth_sign(v: f64, v_eps: f64) -> f64 {
+    libm::tanh(v / v_eps.max(f64::MIN_POSITIVE))
+}
+
 /// Smooth Coulomb friction `F_c tanh(q̇ / v_eps)`: continuous, so an RK4 step
 /// stays accurate; `v_eps` \[rad/s\] sets the width of the transition.
 pub fn coulomb_smooth<const N: usize>(
@@ -16,7 +23,7 @@ pub fn coulomb_smooth<const N: usize>(
     v: &SVector<f64, N>,
     v_eps: f64,
 ) -> SVector<f64, N> {
-    SVector::from_fn(|i, _| model.friction[i] * libm::tanh(v[i] / v_eps.max(f64::MIN_POSITIVE)))
+    SVector::from_fn(|i, _| model.friction[i] * smooth_sign(v[i], v_eps))
 }
 
 /// Stiction-aware Coulomb friction: while a joint is (nearly) at rest the

@@ -23,6 +23,7 @@ pub mod joint;
 pub mod kinematics;
 mod math;
 pub mod model;
+pub mod regressor;
 pub mod rnea;
 pub mod rng;
 #[cfg(feature = "std")]
@@ -48,6 +49,7 @@ pub use kinematics::{
     forward_kinematics, jacobian, jdot_qdot, position_jacobian, tip_pose, tip_position,
 };
 pub use model::{BodySpec, JointLimits, Model, TipSpec, BASE, MAX_DOF};
+pub use regressor::{regressor, Params, Regressor};
 pub use rnea::{coriolis_matrix, gravity_torque, modified_rnea, rnea};
 pub use sim::{SimConfig, Simulator};
 pub use spatial::{Force, Inertia, Motion, Se3};

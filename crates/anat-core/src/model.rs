@@ -335,7 +335,7 @@ pub fn name(s: &str) -> Name {
     Name::try_from(truncate(s)).unwrap_or_default()
 }
 
-fn validate_body(i: usize, b: &BodySpec) -> Result<()> {
+pub(crate) fn validate_body(i: usize, b: &BodySpec) -> Result<()> {
     let bad = |reason: &'static str, value: f64| Error::InvalidBody {
         body: i,
         reason,

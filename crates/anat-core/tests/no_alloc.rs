@@ -15,7 +15,8 @@ use anat_core::kinematics::jacobian_from_poses;
 use anat_core::solve::MassFactor;
 use anat_core::{
     aba, coriolis_matrix, crba, forward_kinematics, gravity_torque, jacobian, jdot_qdot,
-    modified_rnea, position_jacobian, rnea, tip_pose, tip_position, Data, Model,
+    modified_rnea, position_jacobian, regressor, rnea, tip_pose, tip_position, Data, Model,
+    Regressor,
 };
 use common::*;
 use nalgebra::SVector;
@@ -89,6 +90,8 @@ struct Ctx<const N: usize> {
     states: [[SVector<f64, N>; 5]; STATES],
     /// Factor of the mass matrix.
     factor: MassFactor<N>,
+    /// Identification regressor buffers.
+    reg: Regressor<N>,
 }
 
 impl<const N: usize> Ctx<N> {
@@ -107,6 +110,7 @@ impl<const N: usize> Ctx<N> {
             tau: SVector::zeros(),
             states,
             factor,
+            reg: Regressor::new(),
         };
         c.set_state(0);
         c
@@ -137,6 +141,7 @@ fn cases<const N: usize>() -> Vec<Case<N>> {
         ("aba", |c| { black_box(aba(&c.m, &mut c.d, &c.q, &c.v, &c.tau)); }),
         ("MassFactor::new", |c| c.factor = MassFactor::new(crba(&c.m, &mut c.d, &c.q)).unwrap()),
         ("MassFactor::solve", |c| { black_box(c.factor.solve(&c.tau)); }),
+        ("regressor", |c| { black_box(regressor(&c.m, &mut c.d, &mut c.reg, &c.q, &c.v, &c.a, 1e-3)); }),
     ]
 }
 
