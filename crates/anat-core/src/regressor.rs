@@ -17,7 +17,7 @@ use crate::data::Data;
 use crate::error::{Error, Result};
 use crate::friction::smooth_sign;
 use crate::model::{Model, BASE};
-use crate::spatial::{Inertia, Motion};
+use crate::spatial::{skew, Inertia, Motion};
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 /// Inertial parameters per body.
@@ -296,17 +296,14 @@ impl<const N: usize> Regressor<N> {
     }
 }
 
-/// `uᵀ L(x)` where `L(x) ι = I x` for `ι = (I_xx, I_xy, I_yy, I_xz, I_yz, I_zz)`.
+/// `L(x)` with `L(x) ι = I x` for `ι = (I_xx, I_xy, I_yy, I_xz, I_yz, I_zz)`.
 #[inline(always)]
-fn inertia_row(u: &Vector3<f64>, x: &Vector3<f64>) -> [f64; 6] {
-    [
-        u.x * x.x,
-        u.x * x.y + u.y * x.x,
-        u.y * x.y,
-        u.x * x.z + u.z * x.x,
-        u.y * x.z + u.z * x.y,
-        u.z * x.z,
-    ]
+fn inertia_map(x: &Vector3<f64>) -> SMatrix<f64, 3, 6> {
+    SMatrix::<f64, 3, 6>::from_row_slice(&[
+        x.x, x.y, 0.0, x.z, 0.0, 0.0, //
+        0.0, x.x, x.y, 0.0, x.z, 0.0, //
+        0.0, 0.0, 0.0, x.x, x.y, x.z,
+    ])
 }
 
 /// Fill `reg` with `Y(q, q̇, q̈)` (gravity included; `v_eps` the width of the
@@ -348,22 +345,26 @@ pub fn regressor<'a, const N: usize>(
             j = model.parents[j];
         }
 
-        let (w, vl, aw, al) = (&vi.ang, &vi.lin, &ai.ang, &ai.lin);
-        let beta = al + w.cross(vl);
+        // The body regressor `f = Y_b π_i`: linear rows `[β, A, 0]`, angular
+        // rows `[0, −[β]×, B]` with β = a_l + ω × v_l, A = [α]× + [ω]×², B ι =
+        // I α + ω × (I ω). Row j of Y is `S_jᵀ Y_b`.
+        let (w, aw) = (&vi.ang, &ai.ang);
+        let beta = ai.lin + w.cross(&vi.lin);
+        let at = (skew(aw) + skew(w) * skew(w)).transpose();
+        let bm = inertia_map(aw) + skew(w) * inertia_map(w);
         let block = &mut reg.inertial[i];
         block.fill(0.0);
         let mut j = i;
         loop {
             let s = &reg.axes[i][j];
-            let h = s.lin.cross(aw) + w.cross(&w.cross(&s.lin)) + beta.cross(&s.ang);
-            let r1 = inertia_row(&s.ang, aw);
-            let r2 = inertia_row(&s.ang.cross(w), w);
+            let h = at * s.lin + beta.cross(&s.ang);
+            let r = bm.tr_mul(&s.ang);
             block[(j, 0)] = s.lin.dot(&beta);
             block[(j, 1)] = h.x;
             block[(j, 2)] = h.y;
             block[(j, 3)] = h.z;
             for k in 0..6 {
-                block[(j, 4 + k)] = r1[k] + r2[k];
+                block[(j, 4 + k)] = r[k];
             }
             j = model.parents[j];
             if j == BASE {
