@@ -1,0 +1,97 @@
+#![doc = include_str!("../README.md")]
+#![deny(missing_docs)]
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+)]
+#![allow(clippy::needless_range_loop)]
+
+pub mod base;
+pub mod error;
+pub mod estimate;
+pub mod excitation;
+mod linalg;
+pub mod names;
+pub mod physical;
+pub mod process;
+pub mod validate;
+
+pub use base::{BaseConfig, BaseParams};
+pub use error::{IdentError, Result};
+pub use estimate::{estimate, stack, Estimate, DEFAULT_CONDITION_LIMIT};
+pub use excitation::{optimise_excitation, Excitation, ExcitationConfig, Fourier};
+pub use names::{param_name, param_names};
+pub use physical::{is_consistent, physical_fit, PhysicalConfig, PhysicalFit};
+pub use process::{process, Butterworth, Log, ProcessConfig, Processed};
+pub use validate::{validate, Validation};
+
+use anat_core::Model;
+
+/// Settings of [`identify`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct IdentConfig {
+    /// Base-parameter search (also sets the Coulomb width `v_eps`).
+    pub base: BaseConfig,
+    /// Filtering, differentiation, decimation, averaging.
+    pub process: ProcessConfig,
+    /// Largest accepted condition number of the column-normalised base
+    /// regressor ([`DEFAULT_CONDITION_LIMIT`]).
+    pub condition_limit: f64,
+    /// Weighted least squares (per-joint noise) instead of ordinary.
+    pub weighted: bool,
+    /// Physically consistent fit.
+    pub physical: PhysicalConfig,
+}
+
+impl Default for IdentConfig {
+    fn default() -> Self {
+        Self {
+            base: BaseConfig::default(),
+            process: ProcessConfig::default(),
+            condition_limit: DEFAULT_CONDITION_LIMIT,
+            weighted: true,
+            physical: PhysicalConfig::default(),
+        }
+    }
+}
+
+/// Everything [`identify`] found.
+#[derive(Clone, Debug)]
+pub struct Identification<const N: usize> {
+    /// The regrouping.
+    pub base: BaseParams,
+    /// Base-parameter estimate with standard deviations.
+    pub estimate: Estimate,
+    /// Physically consistent full parameters and the identified model.
+    pub physical: PhysicalFit<N>,
+    /// The identified model's torque prediction on the identification data.
+    pub fit: Validation,
+    /// Processed samples used.
+    pub samples: usize,
+}
+
+/// Identify `nominal`'s parameters from a logged run: process the log, stack
+/// the base regressor, check the excitation, estimate (OLS or WLS), fit a
+/// physically consistent parameter set (nominal as prior), and report the fit.
+/// The kinematics, limits and tip stay the nominal model's.
+pub fn identify<const N: usize>(
+    nominal: &Model<N>,
+    log: &Log,
+    cfg: &IdentConfig,
+) -> Result<Identification<N>> {
+    log.validate(N)?;
+    let base = BaseParams::find(nominal, &cfg.base)?;
+    let samples = process(log, &cfg.process)?;
+    let (w, y) = stack(nominal, &samples, cfg.base.v_eps)?;
+    let wb = base.base_columns(&w);
+    let est = estimate(&wb, &y, &base, cfg.condition_limit, cfg.weighted)?;
+    let physical = physical_fit(nominal, &base, &est, &cfg.physical)?;
+    let fit = validate(&physical.model, &samples, cfg.base.v_eps)?;
+    Ok(Identification {
+        base,
+        estimate: est,
+        physical,
+        fit,
+        samples: samples.len(),
+    })
+}
