@@ -1,0 +1,99 @@
+//! Round trip in simulation: a perturbed ANAT is the plant; excite, log,
+//! process, estimate, and check the identified model against the plant.
+mod common;
+use anat_core::regressor::Params;
+use anat_core::{Model, SimConfig};
+use anat_ident::*;
+use common::*;
+use nalgebra::DVector;
+
+#[test]
+fn identified_model_predicts_held_out_torques_and_matches_the_plant() {
+    if !heavy_ok("ANAT identification round trip") {
+        return;
+    }
+    let nominal = Model::<5>::anat();
+    let plant = perturbed_anat(2026);
+    let base = BaseParams::find(&nominal, &BaseConfig::default()).unwrap();
+    for k in 0..base.len() {
+        println!("base {:>8}: {}", base.names[k], base.describe(k));
+    }
+    let mut xcfg = ExcitationConfig::new(5);
+    xcfg.period = 8.0;
+    let exc = optimise_excitation(&nominal, &base, &xcfg).unwrap();
+    println!(
+        "excitation: cond {:.1}, peaks {:?}",
+        exc.condition, exc.peak_ratio
+    );
+    // Ideal sensing, with the plant's Coulomb friction on.
+    let sim = SimConfig {
+        coulomb: true,
+        ..SimConfig::ideal()
+    };
+    let log = run_excitation(&nominal, &plant, sim, &exc.trajectory, 4);
+    let mut cfg = IdentConfig::default();
+    cfg.process.period = Some(xcfg.period);
+    cfg.process.skip_periods = 1;
+    cfg.process.decimate = 5;
+    cfg.process.cutoff_hz = 30.0;
+    let id = identify(&nominal, &log, &cfg).unwrap();
+    let mut pi = vec![0.0; Params::<5>::LEN];
+    Params::from_model(&plant).write_to(&mut pi).unwrap();
+    let beta_plant = id.base.project(&DVector::from_vec(pi));
+    let est = &id.estimate;
+    println!("condition {:.1}, {} samples", est.condition, id.samples);
+    for k in 0..id.base.len() {
+        println!(
+            "{:>8}: est {:+.6e} plant {:+.6e} err {:+.3}% rel std {:.4}%",
+            est.names[k],
+            est.beta[k],
+            beta_plant[k],
+            100.0 * (est.beta[k] - beta_plant[k]) / beta_plant[k].abs(),
+            est.rel_std_percent[k]
+        );
+    }
+    println!(
+        "physical fit: misfit {:.2e} sigma, {:.2e} rel, {} iterations",
+        id.physical.max_base_misfit_sigma, id.physical.max_base_misfit_rel, id.physical.iterations
+    );
+    println!(
+        "fit: {:?} % (total {:.3} %)",
+        id.fit.percent, id.fit.total_percent
+    );
+    // Held out: another excitation.
+    let mut hcfg = xcfg.clone();
+    hcfg.seed = 99;
+    hcfg.iterations = 0;
+    let held = optimise_excitation(&nominal, &base, &hcfg).unwrap();
+    let hlog = run_excitation(&nominal, &plant, sim, &held.trajectory, 3);
+    let hs = process(&hlog, &cfg.process).unwrap();
+    let v = validate(&id.physical.model, &hs, cfg.base.v_eps).unwrap();
+    let vn = validate(&nominal, &hs, cfg.base.v_eps).unwrap();
+    println!(
+        "held out: identified {:?} % (total {:.3} %)",
+        v.percent, v.total_percent
+    );
+    println!(
+        "held out: nominal    {:?} % (total {:.3} %)",
+        vn.percent, vn.total_percent
+    );
+    assert!(is_consistent(&id.physical.params));
+    for (j, p) in v.percent.iter().enumerate() {
+        assert!(
+            *p <= 1.0,
+            "joint {}: held-out torque error {p:.3} % of RMS",
+            j + 1
+        );
+    }
+    for k in 0..id.base.len() {
+        if est.rel_std_percent[k] <= 1.0 {
+            let e = (est.beta[k] - beta_plant[k]).abs() / beta_plant[k].abs();
+            assert!(
+                e <= 0.02,
+                "{}: {:.3} % off the plant",
+                est.names[k],
+                100.0 * e
+            );
+        }
+    }
+}
