@@ -57,7 +57,7 @@ pub struct BaseParams {
     pub rank: usize,
 }
 
-/// Coefficients below this (relative to 1) are reported as exactly zero.
+/// Coefficients within this of a whole number (0 included) are snapped to it.
 const COEFF_TOL: f64 = 1e-9;
 
 impl BaseParams {
@@ -153,7 +153,14 @@ impl BaseParams {
             for (d, &c) in regrouped.iter().enumerate() {
                 for r in 0..base.len() {
                     let x = k[(r, d)];
-                    combination[(r, c)] = if x.abs() < COEFF_TOL { 0.0 } else { x };
+                    // Round-off around exact regroupings (0, ±1, whole
+                    // numbers) is snapped so the table reads as derived.
+                    let snapped = x.round();
+                    combination[(r, c)] = if (x - snapped).abs() < COEFF_TOL {
+                        snapped
+                    } else {
+                        x
+                    };
                 }
             }
         }

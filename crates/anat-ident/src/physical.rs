@@ -62,19 +62,19 @@ fn theta_to_pi(n: usize, theta: &DVector<f64>) -> DVector<f64> {
     let mut pi = DVector::zeros(param_count(n));
     for i in 0..n {
         let t = &theta.as_slice()[THETA_BODY * i..THETA_BODY * (i + 1)];
-        let e = t[0].exp();
+        let e = exp_body(t[0]);
         let u = Matrix4::new(
-            t[1].exp(),
+            exp_body(t[1]),
             t[4],
             t[6],
             t[7],
             0.0,
-            t[2].exp(),
+            exp_body(t[2]),
             t[5],
             t[8],
             0.0,
             0.0,
-            t[3].exp(),
+            exp_body(t[3]),
             t[9],
             0.0,
             0.0,
@@ -102,10 +102,26 @@ fn theta_to_pi(n: usize, theta: &DVector<f64>) -> DVector<f64> {
         }
     }
     for c in BODY_PARAMS * n..param_count(n) {
-        pi[c] = theta[c].exp();
+        pi[c] = exp_clamped(theta[c]);
     }
     pi
 }
+
+/// `exp` of a drive log-parameter, kept finite.
+fn exp_clamped(x: f64) -> f64 {
+    x.clamp(-LOG_BOUND, LOG_BOUND).exp()
+}
+
+/// `exp` of a body's log-Cholesky diagonal, within ±`BODY_LOG_BOUND`: a fit
+/// pulled towards an infeasible target (a negative moment) stops at a body
+/// e⁻¹² m ≈ 6 µm thin, whose pseudo-inertia is still numerically definite,
+/// instead of running to a singular one.
+fn exp_body(x: f64) -> f64 {
+    x.clamp(-BODY_LOG_BOUND, BODY_LOG_BOUND).exp()
+}
+
+const LOG_BOUND: f64 = 30.0;
+const BODY_LOG_BOUND: f64 = 12.0;
 
 /// π of a valid model → θ (bodies with a singular pseudo-inertia are nudged
 /// to a definite one).
