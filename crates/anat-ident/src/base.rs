@@ -27,7 +27,7 @@ pub struct BaseConfig {
 impl Default for BaseConfig {
     fn default() -> Self {
         Self {
-            states: 200,
+            states: 100,
             rank_tol: 1e-8,
             v_eps: 1e-3,
             seed: 7,
@@ -143,16 +143,26 @@ impl BaseParams {
             combination[(k, b)] = 1.0;
         }
         if !regrouped.is_empty() {
+            // Normal equations of the column-normalised base block: its
+            // condition is small (columns independent by construction).
             let wd = select_columns(w, &regrouped);
-            let svd = wb.clone().svd(true, true);
-            let k = svd
-                .solve(&wd, 1e-12)
-                .map_err(|reason| IdentError::Physical {
-                    reason: reason.to_string(),
+            let mut wbn = wb.clone();
+            for (k, &b) in base.iter().enumerate() {
+                wbn.column_mut(k).scale_mut(1.0 / norms[b]);
+            }
+            let g = wbn.transpose() * &wbn;
+            let rhs = wbn.transpose() * &wd;
+            let k = g
+                .cholesky()
+                .map(|c| c.solve(&rhs))
+                .ok_or(IdentError::PoorExcitation {
+                    condition: f64::INFINITY,
+                    threshold: 1.0 / rank_tol,
+                    unidentifiable: base.iter().map(|&c| param_name(dof, c)).collect(),
                 })?;
             for (d, &c) in regrouped.iter().enumerate() {
-                for r in 0..base.len() {
-                    let x = k[(r, d)];
+                for (r, &b) in base.iter().enumerate() {
+                    let x = k[(r, d)] / norms[b];
                     // Round-off around exact regroupings (0, ±1, whole
                     // numbers) is snapped so the table reads as derived.
                     let snapped = x.round();

@@ -178,7 +178,7 @@ pub fn optimise_excitation<const N: usize>(
         };
         match ev.evaluate(f) {
             Ok((f, c, r)) => {
-                if best.as_ref().is_none_or(|b| c < b.1) {
+                if best.as_ref().map_or(true, |b| c < b.1) {
                     best = Some((f, c, r));
                 }
             }

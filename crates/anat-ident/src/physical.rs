@@ -233,7 +233,7 @@ pub fn physical_fit<const N: usize>(
                 r = rc;
                 cost = cc;
                 mu = (mu / 3.0).max(1e-12);
-                improved = rel > 1e-14;
+                improved = rel > 1e-10;
                 break;
             }
             mu *= 10.0;

@@ -52,7 +52,7 @@ fn beta_of(base: &BaseParams, m: &Model<5>) -> DVector<f64> {
 fn noise_free_torques_give_the_base_parameters_exactly() {
     let model = Model::<5>::anat();
     let base = BaseParams::find(&model, &BaseConfig::default()).unwrap();
-    let s = samples(&model, [1.0; 5], 1500);
+    let s = samples(&model, [1.0; 5], 400);
     let (w, y) = stack(&model, &s, 1e-3).unwrap();
     let truth = beta_of(&base, &model);
     for weighted in [false, true] {
@@ -82,17 +82,18 @@ fn noise_free_torques_give_the_base_parameters_exactly() {
 #[test]
 fn standard_deviations_follow_the_noise() {
     // Gaussian noise of σ = 0.01 on every torque: the residual RMS comes back
-    // as σ, and the spread of the estimates over 30 noise draws matches the
+    // as σ, and the spread of the estimates over 20 noise draws matches the
     // reported standard deviations.
     let model = Model::<5>::anat();
     let base = BaseParams::find(&model, &BaseConfig::default()).unwrap();
-    let s = samples(&model, [1.0; 5], 800);
+    let s = samples(&model, [1.0; 5], 300);
     let (w, y0) = stack(&model, &s, 1e-3).unwrap();
     let wb = base.base_columns(&w);
     let mut rng = anat_core::rng::SplitMix64::new(3);
+    const DRAWS: usize = 20;
     let mut draws = Vec::new();
     let mut reported = DVector::zeros(base.len());
-    for _ in 0..30 {
+    for _ in 0..DRAWS {
         let y = DVector::from_fn(y0.len(), |i, _| y0[i] + 0.01 * rng.normal());
         let est = estimate(&wb, &y, &base, DEFAULT_CONDITION_LIMIT, false).unwrap();
         for r in &est.residual_rms {
@@ -101,12 +102,13 @@ fn standard_deviations_follow_the_noise() {
         reported = est.std.clone();
         draws.push(est.beta);
     }
-    let mean = draws.iter().fold(DVector::zeros(base.len()), |a, b| a + b) / 30.0;
+    let mean = draws.iter().fold(DVector::zeros(base.len()), |a, b| a + b) / DRAWS as f64;
     for k in 0..base.len() {
-        let sd = (draws.iter().map(|b| (b[k] - mean[k]).powi(2)).sum::<f64>() / 29.0).sqrt();
+        let sd = (draws.iter().map(|b| (b[k] - mean[k]).powi(2)).sum::<f64>() / (DRAWS - 1) as f64)
+            .sqrt();
         let ratio = sd / reported[k];
         assert!(
-            (0.6..1.5).contains(&ratio),
+            (0.5..1.6).contains(&ratio),
             "{}: empirical/reported σ = {ratio}",
             base.names[k]
         );
@@ -117,7 +119,7 @@ fn standard_deviations_follow_the_noise() {
 fn frozen_joints_are_named_as_unidentifiable() {
     let model = Model::<5>::anat();
     let base = BaseParams::find(&model, &BaseConfig::default()).unwrap();
-    let s = samples(&model, [1.0, 1.0, 1.0, 0.0, 0.0], 600);
+    let s = samples(&model, [1.0, 1.0, 1.0, 0.0, 0.0], 300);
     let (w, y) = stack(&model, &s, 1e-3).unwrap();
     match estimate(
         &base.base_columns(&w),

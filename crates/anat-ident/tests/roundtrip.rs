@@ -7,11 +7,14 @@ use anat_ident::*;
 use common::*;
 use nalgebra::DVector;
 
-#[test]
-fn identified_model_predicts_held_out_torques_and_matches_the_plant() {
-    if !heavy_ok("ANAT identification round trip") {
-        return;
-    }
+struct Outcome {
+    est: Estimate,
+    beta_plant: DVector<f64>,
+    held_out: Validation,
+    consistent: bool,
+}
+
+fn round_trip(sim: SimConfig, cutoff_hz: f64) -> Outcome {
     let nominal = Model::<5>::anat();
     let plant = perturbed_anat(2026);
     let base = BaseParams::find(&nominal, &BaseConfig::default()).unwrap();
@@ -25,17 +28,12 @@ fn identified_model_predicts_held_out_torques_and_matches_the_plant() {
         "excitation: cond {:.1}, peaks {:?}",
         exc.condition, exc.peak_ratio
     );
-    // Ideal sensing, with the plant's Coulomb friction on.
-    let sim = SimConfig {
-        coulomb: true,
-        ..SimConfig::ideal()
-    };
     let log = run_excitation(&nominal, &plant, sim, &exc.trajectory, 4);
     let mut cfg = IdentConfig::default();
     cfg.process.period = Some(xcfg.period);
     cfg.process.skip_periods = 1;
     cfg.process.decimate = 5;
-    cfg.process.cutoff_hz = 30.0;
+    cfg.process.cutoff_hz = cutoff_hz;
     let id = identify(&nominal, &log, &cfg).unwrap();
     let mut pi = vec![0.0; Params::<5>::LEN];
     Params::from_model(&plant).write_to(&mut pi).unwrap();
@@ -77,7 +75,29 @@ fn identified_model_predicts_held_out_torques_and_matches_the_plant() {
         "held out: nominal    {:?} % (total {:.3} %)",
         vn.percent, vn.total_percent
     );
-    assert!(is_consistent(&id.physical.params));
+    Outcome {
+        est: id.estimate.clone(),
+        beta_plant,
+        held_out: v,
+        consistent: is_consistent(&id.physical.params),
+    }
+}
+
+#[test]
+fn ideal_sensing_identified_model_predicts_held_out_torques_and_matches_the_plant() {
+    if !heavy_ok("ANAT identification round trip, ideal sensing") {
+        return;
+    }
+    // Ideal sensing, with the plant's Coulomb friction on.
+    let o = round_trip(
+        SimConfig {
+            coulomb: true,
+            ..SimConfig::ideal()
+        },
+        30.0,
+    );
+    let (v, est, beta_plant) = (&o.held_out, &o.est, &o.beta_plant);
+    assert!(o.consistent);
     for (j, p) in v.percent.iter().enumerate() {
         assert!(
             *p <= 1.0,
@@ -85,7 +105,7 @@ fn identified_model_predicts_held_out_torques_and_matches_the_plant() {
             j + 1
         );
     }
-    for k in 0..id.base.len() {
+    for k in 0..est.beta.len() {
         if est.rel_std_percent[k] <= 1.0 {
             let e = (est.beta[k] - beta_plant[k]).abs() / beta_plant[k].abs();
             assert!(
@@ -95,5 +115,26 @@ fn identified_model_predicts_held_out_torques_and_matches_the_plant() {
                 100.0 * e
             );
         }
+    }
+}
+
+#[test]
+fn realistic_sensing_identified_model_predicts_held_out_torques_within_5_percent() {
+    if !heavy_ok("ANAT identification round trip, realistic sensing") {
+        return;
+    }
+    // Quantised encoders, Coulomb friction, saturation and torque noise that
+    // the log does not see.
+    // The excitation tops out at 5 / 8 s = 0.625 Hz; above a few hertz the
+    // log holds the feedback's reaction to encoder noise, which the
+    // quantised positions cannot resolve, so the cut-off is lower.
+    let o = round_trip(SimConfig::realistic(), 4.0);
+    assert!(o.consistent);
+    for (j, p) in o.held_out.percent.iter().enumerate() {
+        assert!(
+            *p <= 5.0,
+            "joint {}: held-out torque error {p:.3} % of RMS",
+            j + 1
+        );
     }
 }
