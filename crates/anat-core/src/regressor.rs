@@ -211,9 +211,10 @@ impl<const N: usize> Model<N> {
 /// once with [`Regressor::new`]).
 #[derive(Clone, Debug)]
 pub struct Regressor<const N: usize> {
-    /// `inertial[i]`: the N × 10 block of body `i` (row = joint). Rows of joints
-    /// that do not support body `i` are zero.
-    pub inertial: [SMatrix<f64, N, BODY_PARAMS>; N],
+    /// `inertial[i]`: the block of body `i`, transposed (10 × N: column `j` is
+    /// joint `j`'s row of `Y`, contiguous). Columns of joints that do not
+    /// support body `i` are zero.
+    pub inertial: [SMatrix<f64, BODY_PARAMS, N>; N],
     /// Viscous columns (diagonal): `q̇_j`.
     pub viscous: SVector<f64, N>,
     /// Coulomb columns (diagonal): `smooth_sign(q̇_j, v_eps)`.
@@ -223,6 +224,10 @@ pub struct Regressor<const N: usize> {
     /// `axes[i][j]`: the motion axis of joint `j` (an ancestor of `i`, or `i`)
     /// expressed in body `i`'s frame.
     axes: [[Motion; N]; N],
+    /// Parent array of the model the zero pattern was laid out for: columns
+    /// off the support are never written, so they are cleared only when the
+    /// topology changes.
+    topology: Option<[usize; N]>,
 }
 
 impl<const N: usize> Default for Regressor<N> {
@@ -243,6 +248,7 @@ impl<const N: usize> Regressor<N> {
             coulomb: SVector::zeros(),
             armature: SVector::zeros(),
             axes: [[Motion::ZERO; N]; N],
+            topology: None,
         }
     }
 
@@ -252,7 +258,7 @@ impl<const N: usize> Regressor<N> {
             return 0.0;
         }
         if col < BODY_PARAMS * N {
-            return self.inertial[col / BODY_PARAMS][(row, col % BODY_PARAMS)];
+            return self.inertial[col / BODY_PARAMS][(col % BODY_PARAMS, row)];
         }
         if col >= Self::COLS {
             return 0.0;
@@ -290,7 +296,7 @@ impl<const N: usize> Regressor<N> {
             + self.coulomb.component_mul(&p.coulomb)
             + self.armature.component_mul(&p.armature);
         for i in 0..N {
-            tau += self.inertial[i] * p.inertial[i];
+            tau += self.inertial[i].tr_mul(&p.inertial[i]);
         }
         tau
     }
@@ -303,6 +309,34 @@ fn inertia_map(x: &Vector3<f64>) -> SMatrix<f64, 3, 6> {
         x.x, x.y, 0.0, x.z, 0.0, 0.0, //
         0.0, x.x, x.y, 0.0, x.z, 0.0, //
         0.0, 0.0, 0.0, x.x, x.y, x.z,
+    ])
+}
+
+/// `[ω]× L(ω)`, column by column: `ω × (∂(I ω)/∂ι_c)`.
+#[inline(always)]
+fn omega_cross_inertia_map(w: &Vector3<f64>) -> SMatrix<f64, 3, 6> {
+    let (x, y, z) = (w.x, w.y, w.z);
+    // Columns of L(ω): xx (x,0,0), xy (y,x,0), yy (0,y,0), xz (z,0,x),
+    // yz (0,z,y), zz (0,0,z); each crossed with ω.
+    SMatrix::<f64, 3, 6>::from_row_slice(&[
+        0.0,
+        -z * x,
+        -z * y,
+        y * x,
+        y * y - z * z,
+        y * z, //
+        z * x,
+        z * y,
+        0.0,
+        z * z - x * x,
+        -x * y,
+        -x * z, //
+        -y * x,
+        x * x - y * y,
+        x * y,
+        -y * z,
+        x * z,
+        0.0,
     ])
 }
 
@@ -322,6 +356,10 @@ pub fn regressor<'a, const N: usize>(
     a: &SVector<f64, N>,
     v_eps: f64,
 ) -> &'a Regressor<N> {
+    if reg.topology != Some(model.parents) {
+        reg.inertial = [SMatrix::zeros(); N];
+        reg.topology = Some(model.parents);
+    }
     let a0 = Motion::new(-model.gravity, Vector3::zeros());
     for i in 0..N {
         let jk = &model.joints[i];
@@ -350,22 +388,30 @@ pub fn regressor<'a, const N: usize>(
         // I α + ω × (I ω). Row j of Y is `S_jᵀ Y_b`.
         let (w, aw) = (&vi.ang, &ai.ang);
         let beta = ai.lin + w.cross(&vi.lin);
-        let at = (skew(aw) + skew(w) * skew(w)).transpose();
-        let bm = inertia_map(aw) + skew(w) * inertia_map(w);
+        // Aᵀ = −[α]× + w wᵀ − |w|² 𝟙.
+        let at = -skew(aw) + w * w.transpose() - Matrix3::identity() * w.norm_squared();
+        let bm = inertia_map(aw) + omega_cross_inertia_map(w);
         let block = &mut reg.inertial[i];
-        block.fill(0.0);
         let mut j = i;
         loop {
             let s = &reg.axes[i][j];
             let h = at * s.lin + beta.cross(&s.ang);
             let r = bm.tr_mul(&s.ang);
-            block[(j, 0)] = s.lin.dot(&beta);
-            block[(j, 1)] = h.x;
-            block[(j, 2)] = h.y;
-            block[(j, 3)] = h.z;
-            for k in 0..6 {
-                block[(j, 4 + k)] = r[k];
-            }
+            block.set_column(
+                j,
+                &SVector::<f64, BODY_PARAMS>::from([
+                    s.lin.dot(&beta),
+                    h.x,
+                    h.y,
+                    h.z,
+                    r[0],
+                    r[1],
+                    r[2],
+                    r[3],
+                    r[4],
+                    r[5],
+                ]),
+            );
             j = model.parents[j];
             if j == BASE {
                 break;

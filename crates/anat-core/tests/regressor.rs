@@ -129,7 +129,7 @@ fn rows_of_joints_off_the_support_are_zero() {
             j = model.parents()[j];
         }
         for (j, s) in support.iter().enumerate() {
-            let row = reg.inertial[i].row(j).norm();
+            let row = reg.inertial[i].column(j).norm();
             assert_eq!(row == 0.0, !s, "body {i}, joint {j}: |row| = {row}");
         }
     }
@@ -212,4 +212,24 @@ fn with_params_rejects_unphysical_bodies() {
         model.with_params(&p),
         Err(anat_core::Error::InvalidBody { body: 3, .. })
     ));
+}
+
+#[test]
+fn a_regressor_reused_on_another_tree_is_cleared() {
+    // The zero pattern off each body's support is kept between calls; a model
+    // with another parent array must not see the previous one's entries.
+    let tree = random_model::<6>(21, false);
+    let chain = random_model::<6>(22, true);
+    let mut r = rng(23);
+    let (q, v, a) = (randn::<6>(&mut r), randn::<6>(&mut r), randn::<6>(&mut r));
+    let mut reused = Regressor::<6>::new();
+    let mut d = Data::new(&chain);
+    regressor(&chain, &mut d, &mut reused, &q, &v, &a, 1e-3);
+    regressor(&tree, &mut d, &mut reused, &q, &v, &a, 1e-3);
+    let mut fresh = Regressor::<6>::new();
+    regressor(&tree, &mut d, &mut fresh, &q, &v, &a, 1e-3);
+    assert_ne!(tree.parents(), chain.parents());
+    for i in 0..6 {
+        assert_eq!(reused.inertial[i], fresh.inertial[i], "body {i}");
+    }
 }
