@@ -4,6 +4,11 @@
 //! locked), cycling through the states of the Pinocchio fixtures
 //! `tests/data/reference/regressor_<robot>.json`.
 //!
+//! `identify/anat_60s`: the whole identification (base parameters, processing,
+//! WLS, physically consistent fit, fit report) of a 60 s log at 1 kHz: six
+//! 10 s periods of an optimised excitation on a simulated ANAT whose bodies
+//! are 20 % heavier than the model, realistic sensing.
+//!
 //! `taskset -c 1 cargo bench --bench identify -- --noplot`
 
 use anat_core::{regressor, rnea, Data, Model, Regressor, UrdfModel, UrdfOptions};
@@ -68,9 +73,41 @@ fn bench_robot<const N: usize>(c: &mut Criterion, robot: &str) {
     });
 }
 
+fn bench_identify(c: &mut Criterion) {
+    use anat_ident::*;
+    let nominal = Model::<5>::anat();
+    let plant = nominal
+        .with_scaled_inertia(&SVector::repeat(0.2))
+        .expect("plant");
+    let base = BaseParams::find(&nominal, &BaseConfig::default()).expect("base");
+    let xcfg = ExcitationConfig::new(5);
+    let exc = optimise_excitation(&nominal, &base, &xcfg).expect("excitation");
+    let log = log_excitation(
+        &nominal,
+        &plant,
+        anat_core::SimConfig::realistic(),
+        &exc.trajectory,
+        6,
+        30.0,
+    )
+    .expect("simulated log");
+    assert_eq!(log.q.nrows(), 60_000);
+    let mut cfg = IdentConfig::default();
+    cfg.process.period = Some(xcfg.period);
+    cfg.process.skip_periods = 1;
+    cfg.process.cutoff_hz = 4.0;
+    let mut g = c.benchmark_group("identify");
+    g.sample_size(10);
+    g.bench_function("anat_60s", |b| {
+        b.iter(|| black_box(identify(&nominal, black_box(&log), &cfg).expect("identify")))
+    });
+    g.finish();
+}
+
 fn benches(c: &mut Criterion) {
     bench_robot::<5>(c, "anat");
     bench_robot::<7>(c, "panda");
+    bench_identify(c);
 }
 
 criterion_group! {

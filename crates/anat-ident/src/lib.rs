@@ -14,6 +14,7 @@ mod linalg;
 pub mod names;
 pub mod physical;
 pub mod process;
+pub mod simulate;
 pub mod validate;
 
 pub use base::{BaseConfig, BaseParams};
@@ -23,6 +24,7 @@ pub use excitation::{optimise_excitation, Excitation, ExcitationConfig, Fourier}
 pub use names::{param_name, param_names};
 pub use physical::{is_consistent, physical_fit, PhysicalConfig, PhysicalFit};
 pub use process::{process, Butterworth, Log, ProcessConfig, Processed};
+pub use simulate::log_excitation;
 pub use validate::{validate, Validation};
 
 use anat_core::Model;

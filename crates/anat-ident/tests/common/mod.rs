@@ -3,9 +3,9 @@
 
 use anat_core::model::{BodySpec, TipSpec};
 use anat_core::rng::SplitMix64;
-use anat_core::{ComputedTorque, Controller, Inertia, Model, Se3, SimConfig, Simulator};
+use anat_core::{Inertia, Model, Se3, SimConfig};
 use anat_ident::{Fourier, Log};
-use nalgebra::{DMatrix, Matrix3, SVector, Vector3};
+use nalgebra::{Matrix3, SVector, Vector3};
 
 /// True in an optimised build; heavy simulations run only there.
 pub fn heavy_ok(what: &str) -> bool {
@@ -77,8 +77,7 @@ pub fn perturbed_anat(seed: u64) -> Model<5> {
 }
 
 /// Run `periods` periods of `traj` on `plant` (computed torque on `model`,
-/// natural frequency 30 rad/s) from rest at its start; log measured positions
-/// and commanded torques at the control rate.
+/// natural frequency 30 rad/s) from rest at its start.
 pub fn run_excitation(
     model: &Model<5>,
     plant: &Model<5>,
@@ -86,20 +85,5 @@ pub fn run_excitation(
     traj: &Fourier,
     periods: usize,
 ) -> Log {
-    let [q0, _, _] = traj.sample::<5>(0.0);
-    let mut sim = Simulator::with_plant(plant.clone(), cfg, q0).unwrap();
-    let mut ctl = ComputedTorque::critically_damped(model, 30.0).unwrap();
-    let dt = cfg.control_dt;
-    let steps = (periods as f64 * traj.period / dt).round() as usize;
-    let mut q = DMatrix::zeros(steps, 5);
-    let mut tau = DMatrix::zeros(steps, 5);
-    for k in 0..steps {
-        let [qd, vd, ad] = traj.sample::<5>(k as f64 * dt);
-        let m = sim.measure();
-        let out = ctl.update(&m.q, &m.v, &qd, &vd, &ad).unwrap();
-        q.set_row(k, &m.q.transpose());
-        tau.set_row(k, &out.tau.transpose());
-        sim.step(&out.tau).unwrap();
-    }
-    Log { dt, q, tau }
+    anat_ident::log_excitation(model, plant, cfg, traj, periods, 30.0).unwrap()
 }
