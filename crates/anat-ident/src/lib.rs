@@ -72,6 +72,44 @@ pub struct Identification<const N: usize> {
     pub samples: usize,
 }
 
+/// One line of the base-parameter table.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BaseRow {
+    /// Name of the base parameter (its leading full parameter), e.g. `m_1`.
+    pub name: String,
+    /// The linear combination of full parameters it stands for.
+    pub combination: String,
+    /// Estimated value (SI units of the leading parameter).
+    pub value: f64,
+    /// Standard deviation.
+    pub std: f64,
+    /// Relative standard deviation \[%\].
+    pub rel_std_percent: f64,
+    /// Value of the identified (physically consistent) model.
+    pub consistent_value: f64,
+}
+
+impl<const N: usize> Identification<N> {
+    /// The base-parameter table: estimate, standard deviation and the value the
+    /// consistent model gives, per base parameter.
+    pub fn table(&self) -> Vec<BaseRow> {
+        let mut pi = vec![0.0; anat_core::regressor::param_count(N)];
+        // `pi` has the length `write_to` expects, so this cannot fail.
+        let _ = self.physical.params.write_to(&mut pi);
+        let consistent = self.base.project(&nalgebra::DVector::from_vec(pi));
+        (0..self.base.len())
+            .map(|k| BaseRow {
+                name: self.base.names[k].clone(),
+                combination: self.base.describe(k),
+                value: self.estimate.beta[k],
+                std: self.estimate.std[k],
+                rel_std_percent: self.estimate.rel_std_percent[k],
+                consistent_value: consistent[k],
+            })
+            .collect()
+    }
+}
+
 /// Identify `nominal`'s parameters from a logged run: process the log, stack
 /// the base regressor, check the excitation, estimate (OLS or WLS), fit a
 /// physically consistent parameter set (nominal as prior), and report the fit.

@@ -75,6 +75,13 @@ fn round_trip(sim: SimConfig, cutoff_hz: f64) -> Outcome {
         "held out: nominal    {:?} % (total {:.3} %)",
         vn.percent, vn.total_percent
     );
+    let table = id.table();
+    assert_eq!(table.len(), id.base.len());
+    for (row, k) in table.iter().zip(0..) {
+        assert_eq!(row.name, est.names[k]);
+        // The consistent model reproduces the estimate it was fitted to.
+        assert!((row.consistent_value - row.value).abs() <= 1e-3 * row.value.abs().max(1e-3));
+    }
     Outcome {
         est: id.estimate.clone(),
         beta_plant,
