@@ -71,6 +71,73 @@ pub fn stack<const N: usize>(
     Ok((w, y))
 }
 
+/// Parallel filtering (Gautier): the stacked regressor and torques of
+/// full-rate `samples`, every column of `W` and `y` low-passed forward-backward
+/// by `filter` (periodically when the samples are one averaged period), then
+/// every `decimate`-th sample kept. Filtering `Y` and `τ` alike keeps
+/// `y = W π` exact whatever the filter does to the non-linear terms — the
+/// Coulomb sign above all. Without `periodic`, the filter's settling length is
+/// dropped at both ends.
+pub fn stack_filtered<const N: usize>(
+    model: &Model<N>,
+    samples: &Processed,
+    v_eps: f64,
+    filter: &crate::process::Butterworth,
+    settle: usize,
+    periodic: bool,
+    decimate: usize,
+) -> Result<(DMatrix<f64>, DVector<f64>)> {
+    if decimate == 0 {
+        return Err(IdentError::Config {
+            what: "decimate",
+            value: 0.0,
+            expected: ">= 1",
+        });
+    }
+    let (w, y) = stack(model, samples, v_eps)?;
+    let rows = samples.len();
+    let (start, end) = if periodic {
+        (0, rows)
+    } else {
+        (settle.min(rows), rows.saturating_sub(settle))
+    };
+    if end <= start {
+        return Err(IdentError::Shape {
+            what: "samples",
+            got: rows,
+            expected: 2 * settle + 1,
+            unit: "rows (more than twice the parallel filter's settling length)",
+        });
+    }
+    let keep: Vec<usize> = (start..end).step_by(decimate).collect();
+    let mut wf = DMatrix::zeros(keep.len() * N, w.ncols());
+    let mut yf = DVector::zeros(keep.len() * N);
+    let run = |x: Vec<f64>| {
+        if periodic {
+            filter.filtfilt_periodic(&x)
+        } else {
+            filter.filtfilt(&x, settle)
+        }
+    };
+    for j in 0..N {
+        for c in 0..w.ncols() {
+            let x: Vec<f64> = (0..rows).map(|r| w[(r * N + j, c)]).collect();
+            if x.iter().all(|v| *v == 0.0) {
+                continue;
+            }
+            let f = run(x);
+            for (k, &r) in keep.iter().enumerate() {
+                wf[(k * N + j, c)] = f[r];
+            }
+        }
+        let f = run((0..rows).map(|r| y[r * N + j]).collect());
+        for (k, &r) in keep.iter().enumerate() {
+            yf[k * N + j] = f[r];
+        }
+    }
+    Ok((wf, yf))
+}
+
 /// Condition number of `w` with its columns scaled to unit norm (the
 /// parameters' units do not matter), and the right singular vectors.
 pub fn scaled_condition(w: &DMatrix<f64>) -> (f64, DMatrix<f64>, DVector<f64>) {

@@ -36,6 +36,11 @@ pub struct IdentConfig {
     pub base: BaseConfig,
     /// Filtering, differentiation, decimation, averaging.
     pub process: ProcessConfig,
+    /// Parallel filtering: when set, the regressor is built at the full rate
+    /// from the processed states and its columns and the torques are
+    /// low-passed again at this cut-off \[Hz\] before `process.decimate` is
+    /// applied ([`estimate::stack_filtered`]).
+    pub parallel_cutoff_hz: Option<f64>,
     /// Largest accepted condition number of the column-normalised base
     /// regressor ([`DEFAULT_CONDITION_LIMIT`]).
     pub condition_limit: f64,
@@ -50,6 +55,7 @@ impl Default for IdentConfig {
         Self {
             base: BaseConfig::default(),
             process: ProcessConfig::default(),
+            parallel_cutoff_hz: None,
             condition_limit: DEFAULT_CONDITION_LIMIT,
             weighted: true,
             physical: PhysicalConfig::default(),
@@ -121,8 +127,32 @@ pub fn identify<const N: usize>(
 ) -> Result<Identification<N>> {
     log.validate(N)?;
     let base = BaseParams::find(nominal, &cfg.base)?;
-    let samples = process(log, &cfg.process)?;
-    let (w, y) = stack(nominal, &samples, cfg.base.v_eps)?;
+    let (samples, (w, y)) = match cfg.parallel_cutoff_hz {
+        None => {
+            let s = process(log, &cfg.process)?;
+            let wy = stack(nominal, &s, cfg.base.v_eps)?;
+            (s, wy)
+        }
+        Some(fc) => {
+            let full = ProcessConfig {
+                decimate: 1,
+                ..cfg.process.clone()
+            };
+            let s = process(log, &full)?;
+            let filter = Butterworth::lowpass(cfg.process.order, fc, 1.0 / log.dt)?;
+            let settle = (3.0 / (fc * log.dt)).ceil() as usize;
+            let wy = estimate::stack_filtered(
+                nominal,
+                &s,
+                cfg.base.v_eps,
+                &filter,
+                settle,
+                cfg.process.period.is_some(),
+                cfg.process.decimate,
+            )?;
+            (s, wy)
+        }
+    };
     let wb = base.base_columns(&w);
     let est = estimate(&wb, &y, &base, cfg.condition_limit, cfg.weighted)?;
     let physical = physical_fit(nominal, &base, &est, &cfg.physical)?;

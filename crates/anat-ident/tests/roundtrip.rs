@@ -14,7 +14,7 @@ struct Outcome {
     consistent: bool,
 }
 
-fn round_trip(sim: SimConfig, cutoff_hz: f64) -> Outcome {
+fn round_trip(sim: SimConfig, cutoff_hz: f64, parallel: Option<f64>) -> Outcome {
     let nominal = Model::<5>::anat();
     let plant = perturbed_anat(2026);
     let base = BaseParams::find(&nominal, &BaseConfig::default()).unwrap();
@@ -34,6 +34,7 @@ fn round_trip(sim: SimConfig, cutoff_hz: f64) -> Outcome {
     cfg.process.skip_periods = 1;
     cfg.process.decimate = 5;
     cfg.process.cutoff_hz = cutoff_hz;
+    cfg.parallel_cutoff_hz = parallel;
     let id = identify(&nominal, &log, &cfg).unwrap();
     let mut pi = vec![0.0; Params::<5>::LEN];
     Params::from_model(&plant).write_to(&mut pi).unwrap();
@@ -64,7 +65,12 @@ fn round_trip(sim: SimConfig, cutoff_hz: f64) -> Outcome {
     hcfg.iterations = 0;
     let held = optimise_excitation(&nominal, &base, &hcfg).unwrap();
     let hlog = run_excitation(&nominal, &plant, sim, &held.trajectory, 3);
-    let hs = process(&hlog, &cfg.process).unwrap();
+    // Validation compares torques in the band the fit used.
+    let vcfg = ProcessConfig {
+        cutoff_hz: parallel.unwrap_or(cutoff_hz),
+        ..cfg.process.clone()
+    };
+    let hs = process(&hlog, &vcfg).unwrap();
     let v = validate(&id.physical.model, &hs, cfg.base.v_eps).unwrap();
     let vn = validate(&nominal, &hs, cfg.base.v_eps).unwrap();
     println!(
@@ -102,6 +108,7 @@ fn ideal_sensing_identified_model_predicts_held_out_torques_and_matches_the_plan
             ..SimConfig::ideal()
         },
         30.0,
+        None,
     );
     let (v, est, beta_plant) = (&o.held_out, &o.est, &o.beta_plant);
     assert!(o.consistent);
@@ -135,7 +142,24 @@ fn realistic_sensing_identified_model_predicts_held_out_torques_within_5_percent
     // The excitation tops out at 5 / 8 s = 0.625 Hz; above a few hertz the
     // log holds the feedback's reaction to encoder noise, which the
     // quantised positions cannot resolve, so the cut-off is lower.
-    let o = round_trip(SimConfig::realistic(), 4.0);
+    let o = round_trip(SimConfig::realistic(), 4.0, None);
+    assert!(o.consistent);
+    for (j, p) in o.held_out.percent.iter().enumerate() {
+        assert!(
+            *p <= 5.0,
+            "joint {}: held-out torque error {p:.3} % of RMS",
+            j + 1
+        );
+    }
+}
+
+#[test]
+fn realistic_sensing_with_parallel_filtering() {
+    if !heavy_ok("ANAT identification round trip, realistic sensing, parallel filtering") {
+        return;
+    }
+    // States filtered at 20 Hz; regressor and torque filtered alike at 4 Hz.
+    let o = round_trip(SimConfig::realistic(), 20.0, Some(4.0));
     assert!(o.consistent);
     for (j, p) in o.held_out.percent.iter().enumerate() {
         assert!(
