@@ -211,10 +211,9 @@ impl<const N: usize> Model<N> {
 /// once with [`Regressor::new`]).
 #[derive(Clone, Debug)]
 pub struct Regressor<const N: usize> {
-    /// `inertial[i]`: the block of body `i`, transposed (10 × N: column `j` is
-    /// joint `j`'s row of `Y`, contiguous). Columns of joints that do not
-    /// support body `i` are zero.
-    pub inertial: [SMatrix<f64, BODY_PARAMS, N>; N],
+    /// Per body, its block of `Y` transposed; see [`Regressor::inertial`].
+    /// Private: the zero pattern is kept between calls.
+    inertial: [SMatrix<f64, BODY_PARAMS, N>; N],
     /// Viscous columns (diagonal): `q̇_j`.
     pub viscous: SVector<f64, N>,
     /// Coulomb columns (diagonal): `smooth_sign(q̇_j, v_eps)`.
@@ -250,6 +249,13 @@ impl<const N: usize> Regressor<N> {
             axes: [[Motion::ZERO; N]; N],
             topology: None,
         }
+    }
+
+    /// The block of body `i`, transposed (10 × N: column `j` is joint `j`'s
+    /// row of `Y` over the body's ten parameters). Columns of joints that do
+    /// not support body `i` are zero. `None` past the last body.
+    pub fn inertial(&self, i: usize) -> Option<&SMatrix<f64, BODY_PARAMS, N>> {
+        self.inertial.get(i)
     }
 
     /// Entry `(row, col)` of `Y` (0 outside).

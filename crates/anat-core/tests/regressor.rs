@@ -129,7 +129,7 @@ fn rows_of_joints_off_the_support_are_zero() {
             j = model.parents()[j];
         }
         for (j, s) in support.iter().enumerate() {
-            let row = reg.inertial[i].column(j).norm();
+            let row = reg.inertial(i).unwrap().column(j).norm();
             assert_eq!(row == 0.0, !s, "body {i}, joint {j}: |row| = {row}");
         }
     }
@@ -230,6 +230,7 @@ fn a_regressor_reused_on_another_tree_is_cleared() {
     regressor(&tree, &mut d, &mut fresh, &q, &v, &a, 1e-3);
     assert_ne!(tree.parents(), chain.parents());
     for i in 0..6 {
-        assert_eq!(reused.inertial[i], fresh.inertial[i], "body {i}");
+        assert_eq!(reused.inertial(i), fresh.inertial(i), "body {i}");
     }
+    assert!(fresh.inertial(6).is_none());
 }
