@@ -80,6 +80,10 @@ fn noise_free_torques_give_the_base_parameters_exactly() {
 }
 
 #[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "20 least-squares fits of 1500 rows; slow unoptimised: run `cargo test --release`"
+)]
 fn standard_deviations_follow_the_noise() {
     // Gaussian noise of σ = 0.01 on every torque: the residual RMS comes back
     // as σ, and the spread of the estimates over 20 noise draws matches the
@@ -174,6 +178,10 @@ fn estimate_with_std(base: &BaseParams, beta: DVector<f64>, rel: f64) -> Estimat
 }
 
 #[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "two Levenberg-Marquardt fits of 65 parameters; slow unoptimised: run `cargo test --release`"
+)]
 fn physical_fit_reproduces_feasible_base_parameters() {
     let nominal = Model::<5>::anat();
     let base = BaseParams::find(&nominal, &BaseConfig::default()).unwrap();

@@ -97,10 +97,11 @@ fn round_trip(sim: SimConfig, cutoff_hz: f64, parallel: Option<f64>) -> Outcome 
 }
 
 #[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "simulates 56 s of the plant at 10 kHz; unoptimised builds take minutes: run `cargo test --release`"
+)]
 fn ideal_sensing_identified_model_predicts_held_out_torques_and_matches_the_plant() {
-    if !heavy_ok("ANAT identification round trip, ideal sensing") {
-        return;
-    }
     // Ideal sensing, with the plant's Coulomb friction on.
     let o = round_trip(
         SimConfig {
@@ -133,10 +134,11 @@ fn ideal_sensing_identified_model_predicts_held_out_torques_and_matches_the_plan
 }
 
 #[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "simulates 56 s of the plant at 10 kHz; unoptimised builds take minutes: run `cargo test --release`"
+)]
 fn realistic_sensing_identified_model_predicts_held_out_torques_within_5_percent() {
-    if !heavy_ok("ANAT identification round trip, realistic sensing") {
-        return;
-    }
     // Quantised encoders, Coulomb friction, saturation and torque noise that
     // the log does not see.
     // The excitation tops out at 5 / 8 s = 0.625 Hz; above a few hertz the
@@ -154,10 +156,11 @@ fn realistic_sensing_identified_model_predicts_held_out_torques_within_5_percent
 }
 
 #[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "simulates 56 s of the plant at 10 kHz; unoptimised builds take minutes: run `cargo test --release`"
+)]
 fn realistic_sensing_with_parallel_filtering() {
-    if !heavy_ok("ANAT identification round trip, realistic sensing, parallel filtering") {
-        return;
-    }
     // States filtered at 20 Hz; regressor and torque filtered alike at 4 Hz.
     let o = round_trip(SimConfig::realistic(), 20.0, Some(4.0));
     assert!(o.consistent);

@@ -7,16 +7,6 @@ use anat_core::{Inertia, Model, Se3, SimConfig};
 use anat_ident::{Fourier, Log};
 use nalgebra::{Matrix3, SVector, Vector3};
 
-/// True in an optimised build; heavy simulations run only there.
-pub fn heavy_ok(what: &str) -> bool {
-    if cfg!(debug_assertions) {
-        eprintln!("skipped in a debug build (minutes unoptimised): {what}; run with --release");
-        false
-    } else {
-        true
-    }
-}
-
 fn uniform(r: &mut SplitMix64, lo: f64, hi: f64) -> f64 {
     lo + (hi - lo) * r.uniform()
 }
