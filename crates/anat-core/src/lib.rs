@@ -23,6 +23,7 @@ pub mod joint;
 pub mod kinematics;
 mod math;
 pub mod model;
+pub mod plan;
 pub mod regressor;
 pub mod rnea;
 pub mod rng;
@@ -37,7 +38,8 @@ pub mod urdf;
 
 pub use aba::aba;
 pub use control::{
-    ComputedTorque, ControlOutput, Controller, Gains, Hierarchical, PdGravity, Robust, SlotineLi,
+    AnyController, ComputedTorque, ControlOutput, Controller, Gains, Hierarchical, Law, LawParams,
+    PdGravity, Robust, SlotineLi,
 };
 pub use crba::crba;
 pub use data::Data;
@@ -49,6 +51,7 @@ pub use kinematics::{
     forward_kinematics, jacobian, jdot_qdot, position_jacobian, tip_pose, tip_position,
 };
 pub use model::{BodySpec, JointLimits, Model, TipSpec, BASE, MAX_DOF};
+pub use plan::{Plan, PlanSpec, Shape};
 pub use regressor::{regressor, Params, Regressor};
 pub use rnea::{coriolis_matrix, gravity_torque, modified_rnea, rnea};
 pub use sim::{SimConfig, Simulator};

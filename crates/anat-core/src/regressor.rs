@@ -122,7 +122,7 @@ impl<const N: usize> Params<N> {
         Self {
             inertial: core::array::from_fn(|i| inertia_to_params(&model.inertias[i])),
             viscous: model.damping,
-            coulomb: model.friction,
+            coulomb: model.coulomb,
             armature: model.armature,
         }
     }
@@ -192,7 +192,7 @@ impl<const N: usize> Model<N> {
                 inertia: y,
                 limits: self.limits[i],
                 damping: p.viscous[i],
-                friction: p.coulomb[i],
+                coulomb: p.coulomb[i],
             };
             crate::model::validate_body(i, &spec)?;
             m.inertias[i] = y;
@@ -202,7 +202,7 @@ impl<const N: usize> Model<N> {
             r[(0, 1)] == 0.0 && r[(0, 2)] == 0.0 && r[(1, 2)] == 0.0
         });
         m.damping = p.viscous;
-        m.friction = p.coulomb;
+        m.coulomb = p.coulomb;
         m.with_armature(p.armature)
     }
 }

@@ -226,7 +226,7 @@ pub fn estimate(
     weighted: bool,
 ) -> Result<Estimate> {
     let dof = base.dof;
-    if wb.nrows() != y.len() || wb.ncols() != base.len() || y.len() % dof != 0 {
+    if wb.nrows() != y.len() || wb.ncols() != base.len() || !y.len().is_multiple_of(dof) {
         return Err(IdentError::Shape {
             what: "base regressor",
             got: wb.ncols(),

@@ -168,7 +168,7 @@ impl Butterworth {
     /// Low-pass of `order` (even, ≥ 2) with cut-off `fc` \[Hz\] at sample rate
     /// `fs` \[Hz\] (`fc < fs / 2`).
     pub fn lowpass(order: usize, fc: f64, fs: f64) -> Result<Self> {
-        if order < 2 || order % 2 != 0 {
+        if order < 2 || !order.is_multiple_of(2) {
             return Err(IdentError::Config {
                 what: "filter order",
                 value: order as f64,

@@ -20,7 +20,7 @@ fn planar_2r(l1: f64) -> Model<2> {
         ),
         limits: JointLimits::default(),
         damping: 0.1,
-        friction: 0.05,
+        coulomb: 0.05,
     };
     let tip = TipSpec {
         name: name("tip"),

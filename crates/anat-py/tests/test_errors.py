@@ -30,7 +30,7 @@ def m() -> anat.Model:
 def test_wrong_length_and_nonfinite(m: anat.Model, method: str, nargs: int) -> None:
     f = getattr(m, method)
     names = {"rnea": "qva", "coriolis_matrix": "qv", "forward_dynamics": ["q", "v", "tau"],
-             "modified_rnea": ["q", "qd", "w", "a"]}.get(method, "q")
+             "modified_rnea": ["q", "v", "w", "a"]}.get(method, "q")
     for k in range(nargs):
         args = [Z5] * nargs
         args[k] = [0.0] * 4
@@ -71,7 +71,7 @@ def test_urdf_errors(tmp_path: Path) -> None:
     with pytest.raises(anat.UrdfError, match="tip link 'nope' does not exist"):
         anat.Model.from_urdf_string(anat.anat_urdf(), tip="nope")
     with pytest.raises(anat.UrdfError, match="cannot lock joint 'nope'"):
-        anat.Model.from_urdf_string(anat.anat_urdf(), tip="tool", locked={"nope": 0.0})
+        anat.Model.from_urdf_string(anat.anat_urdf(), tip="tool", lock={"nope": 0.0})
     # The Panda has two leaves (the fingers) and a mimic joint.
     with pytest.raises(anat.UrdfError, match="several leaf links|mimic"):
         anat.Model.from_urdf(URDF_DIR / "panda.urdf")
@@ -84,14 +84,14 @@ def test_urdf_errors(tmp_path: Path) -> None:
 def test_bad_options() -> None:
     with pytest.raises(ValueError, match="`gravity` has length 2"):
         anat.Model.from_urdf_string(anat.anat_urdf(), tip="tool", gravity=[0.0, 1.0])
-    with pytest.raises(ValueError, match=r"`locked`\['joint6'\] is not finite"):
-        anat.Model.from_urdf_string(anat.anat_urdf(), tip="tool", locked={"joint6": math.nan})
+    with pytest.raises(ValueError, match=r"`lock`\['joint6'\] is not finite"):
+        anat.Model.from_urdf_string(anat.anat_urdf(), tip="tool", lock={"joint6": math.nan})
     with pytest.raises(ValueError, match="`q6`"):
         anat.Model.anat(q6=math.inf)
     with pytest.raises(ValueError, match="`gravity`"):
         anat.Model.anat().with_gravity([0, 0, math.nan])
     with pytest.raises(TypeError):
-        anat.Model.from_urdf_string(anat.anat_urdf(), tip="tool", locked={"joint6": "a"})
+        anat.Model.from_urdf_string(anat.anat_urdf(), tip="tool", lock={"joint6": "a"})
 
 
 @pytest.mark.parametrize("cls", [anat.HierarchicalController, anat.PdGravityController,
@@ -131,7 +131,7 @@ def test_robust_errors(m: anat.Model) -> None:
 
 
 def test_simulate_errors(m: anat.Model) -> None:
-    with pytest.raises(ValueError, match="unknown controller 'nope'"):
+    with pytest.raises(ValueError, match="unknown control law `nope`"):
         anat.simulate(controller="nope")
     with pytest.raises(ValueError, match="unknown preset 'nope'"):
         anat.simulate(preset="nope")
@@ -154,12 +154,12 @@ def test_simulate_errors(m: anat.Model) -> None:
     with pytest.raises(ValueError, match="`counts_per_rev`"):
         anat.simulate(counts_per_rev=-5.0)
     with pytest.raises(ValueError, match="unreachable|exceeds its limit"):
-        anat.simulate(trajectory=[[0.5, 0.2, 0.2], [5.0, 0.0, 0.2]], segment_time=20.0, preset="ideal")
+        anat.simulate(trajectory=[[0.5, 0.2, 0.2], [5.0, 0.0, 0.2]], edge_time=20.0, preset="ideal")
     with pytest.raises(ValueError, match=r"`trajectory\[1\]` has length 2"):
         anat.simulate(trajectory=[[0.5, 0.2, 0.2], [0.5, 0.0]])
     ur5 = anat.Model.from_urdf(URDF_DIR / "ur5.urdf", tip="tool0")
-    with pytest.raises(ValueError, match="rectangle"):
-        anat.simulate(model=ur5, kp=[1.0] * 6, kd=[1.0] * 6)
+    with pytest.raises(ValueError, match="`kp` has length 5, expected 6"):
+        anat.simulate(model=ur5, kp=[1.0] * 5, kd=[1.0] * 5)
     with pytest.raises(ValueError, match="`kp` and `kd` are required"):
         anat.simulate(model=ur5, trajectory=[[0.4, 0.1, 0.4], [0.4, 0.0, 0.4]])
     ctl6 = anat.PdGravityController(ur5, [1.0] * 6, [1.0] * 6)

@@ -1,4 +1,4 @@
-//! The paper's hierarchical sliding-mode law, eq. (24) as DESIGN.md §3 states it.
+//! The paper's hierarchical sliding-mode law, eq. (24) as docs/control-law.md states it.
 
 use super::{check_inputs, ControlOutput, Controller, Gains};
 use crate::data::Data;
@@ -75,6 +75,11 @@ impl<const N: usize> Hierarchical<N> {
     /// The gains.
     pub fn gains(&self) -> &Gains<N> {
         &self.gains
+    }
+
+    /// The robust term, if any.
+    pub fn robust(&self) -> Option<&Robust<N>> {
+        self.robust.as_ref()
     }
 
     /// The controller's model.

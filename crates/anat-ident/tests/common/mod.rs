@@ -54,7 +54,7 @@ pub fn perturbed_anat(seed: u64) -> Model<5> {
                 inertia: Inertia::new(mass, com, ic),
                 limits: nom.limits()[i],
                 damping: nom.damping()[i] * f(&mut r),
-                friction: nom.coulomb()[i] * f(&mut r),
+                coulomb: nom.coulomb()[i] * f(&mut r),
             }
         })
         .collect();
