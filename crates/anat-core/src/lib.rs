@@ -24,6 +24,7 @@ pub mod kinematics;
 mod math;
 pub mod model;
 pub mod plan;
+pub mod regressor;
 pub mod rnea;
 pub mod rng;
 #[cfg(feature = "std")]
@@ -51,6 +52,7 @@ pub use kinematics::{
 };
 pub use model::{BodySpec, JointLimits, Model, TipSpec, BASE, MAX_DOF};
 pub use plan::{Plan, PlanSpec, Shape};
+pub use regressor::{regressor, Params, Regressor};
 pub use rnea::{coriolis_matrix, gravity_torque, modified_rnea, rnea};
 pub use sim::{SimConfig, Simulator};
 pub use spatial::{Force, Inertia, Motion, Se3};
