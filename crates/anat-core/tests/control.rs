@@ -2,7 +2,7 @@
 //! independently, the paper's stability claims, IK accuracy and repeatability.
 mod common;
 use anat_core::control::{
-    ComputedTorque, Controller, Gains, Hierarchical, PdGravity, Robust, SlotineLi,
+    ComputedTorque, Controller, Evaluation, Gains, Hierarchical, PdGravity, Robust, SlotineLi,
 };
 use anat_core::experiment::{anat_rectangle, anat_rest, validate_plan, Runner};
 use anat_core::ik::{pseudo_inverse, velocity_ik, Ik, IkConfig};
@@ -79,6 +79,67 @@ fn hierarchical_torque_equals_eq24_from_explicit_b_c_g() {
     check_eq24(&Model::<5>::anat(), 1);
     check_eq24(&random_model::<7>(2, true), 3);
     check_eq24(&random_model::<8>(4, false), 5); // a tree: subtrees, not suffixes
+}
+
+/// The O(N) evaluation against the shared-prefix one (each joint's subtree
+/// re-run by modified Newton-Euler), with and without the robust term.
+fn check_linear_equals_shared_prefix<const N: usize>(model: &Model<N>, seed: u64) {
+    let mut r = rng(seed);
+    let gains = Gains::new(
+        SVector::from_fn(|i, _| 5.0 + 3.0 * i as f64),
+        SVector::from_fn(|i, _| 0.5 + 0.25 * i as f64),
+    )
+    .unwrap();
+    let robust = Robust {
+        k: SVector::from_fn(|i, _| 0.1 * (i + 1) as f64),
+        phi: SVector::repeat(0.05),
+    };
+    for with_robust in [false, true] {
+        let make = |e: Evaluation| {
+            let h = Hierarchical::new(model, gains).with_evaluation(e);
+            if with_robust {
+                h.with_robust(robust).unwrap()
+            } else {
+                h
+            }
+        };
+        let mut fast = make(Evaluation::Linear);
+        let mut reference = make(Evaluation::SharedPrefix);
+        assert_eq!(fast.evaluation(), Evaluation::Linear);
+        for k in 0..20 {
+            // Half the states far from the desired one, half close to it.
+            let spread = if k % 2 == 0 { 1.0 } else { 1e-3 };
+            let qd = randn::<N>(&mut r);
+            let vd = randn::<N>(&mut r);
+            let q = qd + randn::<N>(&mut r) * spread;
+            let v = vd + randn::<N>(&mut r) * spread;
+            let ad = randn::<N>(&mut r);
+            let a = fast.update(&q, &v, &qd, &vd, &ad).unwrap();
+            let b = reference.update(&q, &v, &qd, &vd, &ad).unwrap();
+            let err = (a.tau - b.tau).norm() / b.tau.norm();
+            assert!(
+                err < 1e-12,
+                "N = {N}, robust {with_robust}: O(N) and shared-prefix differ by {err:e}"
+            );
+            let err = (a.equivalent - b.equivalent).norm() / b.equivalent.norm();
+            assert!(err < 1e-12, "N = {N}: equivalent parts differ by {err:e}");
+            assert_eq!(a.switching, b.switching);
+        }
+    }
+}
+
+#[test]
+fn linear_evaluation_equals_shared_prefix_on_anat_chains_and_trees() {
+    check_linear_equals_shared_prefix(&Model::<5>::anat(), 11);
+    check_linear_equals_shared_prefix(&random_model::<1>(12, true), 13);
+    check_linear_equals_shared_prefix(&random_model::<3>(14, true), 15);
+    check_linear_equals_shared_prefix(&random_model::<7>(16, true), 17);
+    check_linear_equals_shared_prefix(&random_model::<12>(18, true), 19);
+    check_linear_equals_shared_prefix(&random_model::<30>(20, true), 21);
+    check_linear_equals_shared_prefix(&random_model::<8>(22, false), 23);
+    check_linear_equals_shared_prefix(&random_model::<16>(24, false), 25);
+    check_linear_equals_shared_prefix(&random_model::<30>(26, false), 27);
+    check_linear_equals_shared_prefix(&random_model_with::<30>(28, false, true), 29);
 }
 
 #[test]

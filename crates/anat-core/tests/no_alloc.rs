@@ -11,6 +11,7 @@
 //! factor. A case that needs more state (a controller, an IK solver, a simulator)
 //! adds a field to `Ctx`, built in [`Ctx::new`], outside the measured region.
 mod common;
+use anat_core::control::{Controller, Gains, Hierarchical, Robust};
 use anat_core::kinematics::jacobian_from_poses;
 use anat_core::solve::MassFactor;
 use anat_core::{
@@ -89,6 +90,8 @@ struct Ctx<const N: usize> {
     states: [[SVector<f64, N>; 5]; STATES],
     /// Factor of the mass matrix.
     factor: MassFactor<N>,
+    /// The hierarchical law (default O(N) evaluation, robust term on).
+    hier: Hierarchical<N>,
 }
 
 impl<const N: usize> Ctx<N> {
@@ -97,6 +100,12 @@ impl<const N: usize> Ctx<N> {
         let states = std::array::from_fn(|_| std::array::from_fn(|_| randn(&mut r)));
         let mut d = Data::new(&m);
         let factor = MassFactor::new(crba(&m, &mut d, &SVector::zeros())).unwrap();
+        let gains = Gains::new(SVector::repeat(10.0), SVector::repeat(2.0)).unwrap();
+        let robust = Robust {
+            k: SVector::repeat(0.5),
+            phi: SVector::repeat(0.05),
+        };
+        let hier = Hierarchical::new(&m, gains).with_robust(robust).unwrap();
         let mut c = Self {
             m,
             d,
@@ -107,6 +116,7 @@ impl<const N: usize> Ctx<N> {
             tau: SVector::zeros(),
             states,
             factor,
+            hier,
         };
         c.set_state(0);
         c
@@ -137,6 +147,7 @@ fn cases<const N: usize>() -> Vec<Case<N>> {
         ("aba", |c| { black_box(aba(&c.m, &mut c.d, &c.q, &c.v, &c.tau)); }),
         ("MassFactor::new", |c| c.factor = MassFactor::new(crba(&c.m, &mut c.d, &c.q)).unwrap()),
         ("MassFactor::solve", |c| { black_box(c.factor.solve(&c.tau)); }),
+        ("Hierarchical::update", |c| { black_box(c.hier.update(&c.q, &c.v, &c.a, &c.w, &c.tau).unwrap()); }),
     ]
 }
 
@@ -255,9 +266,7 @@ fn other_threads_do_not_count() {
 /// Coulomb, saturation) and a whole runner period allocate nothing.
 #[test]
 fn control_ik_and_simulation_steps_allocate_nothing() {
-    use anat_core::control::{
-        ComputedTorque, Controller, Gains, Hierarchical, PdGravity, Robust, SlotineLi,
-    };
+    use anat_core::control::{ComputedTorque, PdGravity, SlotineLi};
     use anat_core::experiment::{anat_rectangle, anat_rest, Runner};
     use anat_core::{Ik, IkConfig, SimConfig, Simulator, Trajectory};
     let m = Model::<5>::anat();

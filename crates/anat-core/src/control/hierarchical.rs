@@ -4,11 +4,12 @@ use super::{check_inputs, ControlOutput, Controller, Gains};
 use crate::data::Data;
 use crate::error::{check_finite, Error, Result};
 use crate::model::Model;
+use crate::model::BASE;
 use crate::rnea::{
     backward, forward_body_kinematics, modified_forward_body, modified_forward_body_at,
 };
-use crate::spatial::{Motion, Se3};
-use nalgebra::SVector;
+use crate::spatial::{Force, Inertia, Motion, Se3};
+use nalgebra::{SVector, Vector3};
 
 /// Optional robust reaching term `k_i sat(S_i / φ_i)` (boundary layer φ).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -23,10 +24,27 @@ pub struct Robust<const N: usize> {
 ///
 /// `τ_i = [B(q̄_i) a*_i + C(q̄_i, q̄̇_i) v*_i + G(q̄_i)]_i + F_i q̇_i + Kd_i S_i`
 ///
-/// Each bracket is one modified Newton-Euler pass; since `q̄_i` equals `q_d` on
-/// every body before i, one shared forward pass at the desired state serves all
-/// joints and each joint only re-runs its own subtree — N(N+1)/2 body steps for
-/// a chain instead of N².
+/// Each bracket is one modified Newton-Euler pass on the model at `q̄_i`, which
+/// differs from `q_d` only in joint i. By default ([`Evaluation::Linear`]) all N
+/// brackets come from one forward and one backward pass at the desired state
+/// plus one body step per joint: O(N). [`Evaluation::SharedPrefix`] re-runs each
+/// joint's subtree instead (N(N+1)/2 body steps for a chain).
+///
+/// ```
+/// use anat_core::control::{Controller, Evaluation, Gains, Hierarchical};
+/// use anat_core::Model;
+/// use nalgebra::SVector;
+/// let m = Model::<5>::anat();
+/// let (q, v) = (SVector::from([0.01, 0.4, 0.5, 0.5, 0.4]), SVector::repeat(0.1));
+/// let qd = SVector::from([0.0, 0.4, 0.5, 0.5, 0.4]);
+/// let z = SVector::zeros();
+/// let fast = Hierarchical::new(&m, Gains::paper()).update(&q, &v, &qd, &z, &z).unwrap();
+/// let reference = Hierarchical::new(&m, Gains::paper())
+///     .with_evaluation(Evaluation::SharedPrefix)
+///     .update(&q, &v, &qd, &z, &z)
+///     .unwrap();
+/// assert!((fast.tau - reference.tau).norm() < 1e-12 * reference.tau.norm());
+/// ```
 #[derive(Clone, Debug)]
 pub struct Hierarchical<const N: usize> {
     model: Model<N>,
@@ -34,7 +52,12 @@ pub struct Hierarchical<const N: usize> {
     gains: Gains<N>,
     gamma: SVector<f64, N>,
     robust: Option<Robust<N>>,
+    evaluation: Evaluation,
     li_d: [Se3; N],
+    /// Body inertias as [`SymInertia`] (constant).
+    y_body: [SymInertia; N],
+    /// Subtree laws of the current step.
+    law: [SubtreeLaw; N],
 }
 
 impl<const N: usize> Hierarchical<N> {
@@ -46,8 +69,22 @@ impl<const N: usize> Hierarchical<N> {
             gamma: gains.gamma(),
             gains,
             robust: None,
+            evaluation: Evaluation::default(),
             li_d: [Se3::IDENTITY; N],
+            y_body: core::array::from_fn(|i| SymInertia::from_inertia(&model.inertias[i])),
+            law: [SubtreeLaw::ZERO; N],
         }
+    }
+
+    /// Choose how eq. (24) is evaluated (same torque, different cost).
+    pub fn with_evaluation(mut self, evaluation: Evaluation) -> Self {
+        self.evaluation = evaluation;
+        self
+    }
+
+    /// The evaluation in use.
+    pub fn evaluation(&self) -> Evaluation {
+        self.evaluation
     }
 
     /// Add the robust switching term `k_i sat(S_i/φ_i)`.
@@ -101,10 +138,96 @@ impl<const N: usize> Controller<N> for Hierarchical<N> {
         a_d: &SVector<f64, N>,
     ) -> Result<ControlOutput<N>> {
         check_inputs(q, v, q_d, v_d, a_d)?;
-        let (m, d) = (&self.model, &mut self.data);
         let e = q_d - q;
         let ed = v_d - v;
         let s = ed + self.gamma.component_mul(&e);
+        let eq = match self.evaluation {
+            Evaluation::Linear => self.equivalent_linear(q, v, q_d, v_d, a_d, &e, &ed),
+            Evaluation::SharedPrefix => self.equivalent_shared_prefix(q, v, q_d, v_d, a_d, &e, &ed),
+        };
+        let mut sw = self.gains.kd.component_mul(&s);
+        if let Some(r) = &self.robust {
+            for i in 0..N {
+                sw[i] += r.k[i] * (s[i] / r.phi[i]).clamp(-1.0, 1.0);
+            }
+        }
+        Ok(ControlOutput {
+            tau: eq + sw,
+            equivalent: eq,
+            switching: sw,
+            sliding: s,
+        })
+    }
+}
+
+impl<const N: usize> Hierarchical<N> {
+    /// The equivalent torque (eq. 24 without `Kd S`), joint by joint from the
+    /// subtree laws of one backward pass ([`Evaluation::Linear`]).
+    #[allow(clippy::too_many_arguments)]
+    fn equivalent_linear(
+        &mut self,
+        q: &SVector<f64, N>,
+        v: &SVector<f64, N>,
+        q_d: &SVector<f64, N>,
+        v_d: &SVector<f64, N>,
+        a_d: &SVector<f64, N>,
+        e: &SVector<f64, N>,
+        ed: &SVector<f64, N>,
+    ) -> SVector<f64, N> {
+        let (m, d) = (&self.model, &mut self.data);
+        let a0 = Motion::new(-m.gravity, nalgebra::Vector3::zeros());
+        // Desired-state kinematics: every ancestor of joint i is there in q̄_i.
+        for i in 0..N {
+            forward_body_kinematics(m, d, i, q_d[i], v_d[i], a_d[i], &a0);
+            self.law[i] = SubtreeLaw::body(self.y_body[i]);
+        }
+        let mut eq = SVector::<f64, N>::zeros();
+        // Descending i: when body i is reached every child has added its law.
+        for i in (0..N).rev() {
+            let jk = &m.joints[i];
+            let g = self.gamma[i];
+            let (wr, ar) = (v_d[i] + g * e[i], a_d[i] + g * ed[i]);
+            // Body i's own motion at the measured q_i, q̇_i (its parent at the
+            // desired state, where reference and actual twists coincide).
+            let li = jk.placement_at(&m.placements[i], q[i]);
+            let p = m.parents[i];
+            let (vi, wi, ai) = if p == BASE {
+                (
+                    jk.motion(v[i]),
+                    jk.motion(wr),
+                    li.act_inv_motion(&a0) + jk.motion(ar),
+                )
+            } else {
+                let v0 = li.act_inv_motion(&d.v[p]);
+                let wi = v0 + jk.motion(wr);
+                let ai = li.act_inv_motion(&d.a[p]) + jk.motion(ar) + jk.cross_motion(&wi, v[i]);
+                (v0 + jk.motion(v[i]), wi, ai)
+            };
+            let f = self.law[i].wrench(&vi, &wi, &ai);
+            eq[i] = jk.project(&f) + m.armature[i] * ar + m.damping[i] * v[i];
+            if p != BASE {
+                let up =
+                    self.law[i].to_parent(&jk.motion(v_d[i]), &jk.motion(a_d[i]), &d.li_m_i[i]);
+                self.law[p].add(&up);
+            }
+        }
+        eq
+    }
+
+    /// The equivalent torque by one modified Newton-Euler pass per joint over
+    /// its subtree, sharing the desired-state prefix ([`Evaluation::SharedPrefix`]).
+    #[allow(clippy::too_many_arguments)]
+    fn equivalent_shared_prefix(
+        &mut self,
+        q: &SVector<f64, N>,
+        v: &SVector<f64, N>,
+        q_d: &SVector<f64, N>,
+        v_d: &SVector<f64, N>,
+        a_d: &SVector<f64, N>,
+        e: &SVector<f64, N>,
+        ed: &SVector<f64, N>,
+    ) -> SVector<f64, N> {
+        let (m, d) = (&self.model, &mut self.data);
         let a0 = Motion::new(-m.gravity, nalgebra::Vector3::zeros());
         // Shared pass: every body at the desired state. Its wrenches are never
         // used (each joint's pass recomputes its own subtree), so skip them.
@@ -135,17 +258,241 @@ impl<const N: usize> Controller<N> for Hierarchical<N> {
             // Row i of diag(armature)·a*_i: only joint i's own reference acceleration.
             eq[i] = d.tau[i] + m.armature[i] * (a_d[i] + g * ed[i]) + m.damping[i] * v[i];
         }
-        let mut sw = self.gains.kd.component_mul(&s);
-        if let Some(r) = &self.robust {
-            for i in 0..N {
-                sw[i] += r.k[i] * (s[i] / r.phi[i]).clamp(-1.0, 1.0);
-            }
+        eq
+    }
+}
+
+/// How [`Hierarchical::update`] evaluates eq. (24). Both give the same torque
+/// (to rounding); they differ only in cost.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Evaluation {
+    /// One forward pass at the desired state, one backward pass building each
+    /// subtree's affine-plus-bilinear wrench law, one evaluation per joint:
+    /// O(N) body steps (the derivation is in `docs/hierarchical-on.md`).
+    #[default]
+    Linear,
+    /// One shared forward pass, then each joint re-runs its own subtree:
+    /// N(N+1)/2 body steps for a chain. Kept as the reference.
+    SharedPrefix,
+}
+
+/// A symmetric spatial-inertia-like operator in body coordinates, about the
+/// frame origin: `Y u = (m u_lin − c × u_ang, J u_ang + c × u_lin)`. Rigid-body
+/// inertias (`m`, first moment `c = m·com`, `J` about the origin) and their time
+/// derivatives under a rigid motion (`m = 0`) both have this form, and both
+/// transform the same way between frames.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct SymInertia {
+    m: f64,
+    c: Vector3<f64>,
+    /// xx, yy, zz, xy, xz, yz.
+    j: [f64; 6],
+}
+
+impl SymInertia {
+    const ZERO: Self = Self {
+        m: 0.0,
+        c: Vector3::new(0.0, 0.0, 0.0),
+        j: [0.0; 6],
+    };
+
+    fn from_inertia(y: &Inertia) -> Self {
+        let (m, p) = (y.mass, y.com);
+        let i = &y.rot_inertia;
+        let c = p * m;
+        // Parallel axis: J = I_com + m(|p|² 1 − p pᵀ).
+        Self {
+            m,
+            c,
+            j: [
+                i[(0, 0)] + c.y * p.y + c.z * p.z,
+                i[(1, 1)] + c.x * p.x + c.z * p.z,
+                i[(2, 2)] + c.x * p.x + c.y * p.y,
+                i[(0, 1)] - c.x * p.y,
+                i[(0, 2)] - c.x * p.z,
+                i[(1, 2)] - c.y * p.z,
+            ],
         }
-        Ok(ControlOutput {
-            tau: eq + sw,
-            equivalent: eq,
-            switching: sw,
-            sliding: s,
-        })
+    }
+
+    #[inline(always)]
+    fn j_mul(&self, w: &Vector3<f64>) -> Vector3<f64> {
+        let [xx, yy, zz, xy, xz, yz] = self.j;
+        Vector3::new(
+            xx * w.x + xy * w.y + xz * w.z,
+            xy * w.x + yy * w.y + yz * w.z,
+            xz * w.x + yz * w.y + zz * w.z,
+        )
+    }
+
+    /// `Y u` (a wrench).
+    #[inline(always)]
+    fn mul_motion(&self, u: &Motion) -> Force {
+        Force {
+            lin: u.lin * self.m - self.c.cross(&u.ang),
+            ang: self.j_mul(&u.ang) + self.c.cross(&u.lin),
+        }
+    }
+
+    #[inline(always)]
+    fn add(&mut self, o: &Self) {
+        self.m += o.m;
+        self.c += o.c;
+        for k in 0..6 {
+            self.j[k] += o.j[k];
+        }
+    }
+
+    /// `d/dt Y` for the body set moving with twist `s` (this frame's
+    /// coordinates): `s ×* Y − Y (s ×)`, in parameters
+    /// `ṁ = 0, ċ = m v + ω × c, J̇ = ω̂J − Jω̂ − (c vᵀ + v cᵀ − 2 (c·v) 1)`.
+    #[inline(always)]
+    fn rate(&self, s: &Motion) -> Self {
+        let (v, w) = (&s.lin, &s.ang);
+        let c = &self.c;
+        let [xx, yy, zz, xy, xz, yz] = self.j;
+        // K = ω̂J; ω̂J − Jω̂ = K + Kᵀ (J symmetric, ω̂ skew).
+        let (wx, wy, wz) = (w.x, w.y, w.z);
+        let k = |r: usize, col: usize| -> f64 {
+            // Row r of ω̂ times column col of J.
+            let jc = match col {
+                0 => [xx, xy, xz],
+                1 => [xy, yy, yz],
+                _ => [xz, yz, zz],
+            };
+            match r {
+                0 => -wz * jc[1] + wy * jc[2],
+                1 => wz * jc[0] - wx * jc[2],
+                _ => -wy * jc[0] + wx * jc[1],
+            }
+        };
+        let cv = 2.0 * c.dot(v);
+        Self {
+            m: 0.0,
+            c: v * self.m + w.cross(c),
+            j: [
+                2.0 * k(0, 0) - 2.0 * c.x * v.x + cv,
+                2.0 * k(1, 1) - 2.0 * c.y * v.y + cv,
+                2.0 * k(2, 2) - 2.0 * c.z * v.z + cv,
+                k(0, 1) + k(1, 0) - (c.x * v.y + v.x * c.y),
+                k(0, 2) + k(2, 0) - (c.x * v.z + v.x * c.z),
+                k(1, 2) + k(2, 1) - (c.y * v.z + v.y * c.z),
+            ],
+        }
+    }
+
+    /// The same operator in the parent frame, for `x = parent_M_self`:
+    /// `c' = R c + m p`, `J' = R J Rᵀ − (p c_Rᵀ + c_R pᵀ − 2 (p·c_R) 1) − m (p pᵀ − |p|² 1)`.
+    #[inline(always)]
+    fn act(&self, x: &Se3) -> Self {
+        let r = &x.rot;
+        let p = &x.trans;
+        let [xx, yy, zz, xy, xz, yz] = self.j;
+        let (r00, r01, r02) = (r[(0, 0)], r[(0, 1)], r[(0, 2)]);
+        let (r10, r11, r12) = (r[(1, 0)], r[(1, 1)], r[(1, 2)]);
+        let (r20, r21, r22) = (r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+        let t = |a0: f64, a1: f64, a2: f64| {
+            (
+                a0 * xx + a1 * xy + a2 * xz,
+                a0 * xy + a1 * yy + a2 * yz,
+                a0 * xz + a1 * yz + a2 * zz,
+            )
+        };
+        let (t00, t01, t02) = t(r00, r01, r02);
+        let (t10, t11, t12) = t(r10, r11, r12);
+        let (t20, t21, t22) = t(r20, r21, r22);
+        let cr = r * self.c;
+        let m = self.m;
+        // Diagonal: −2 p_a cr_a + 2 p·cr − m p_a² + m|p|² = 2(p·cr − p_a cr_a) + m(|p|² − p_a²).
+        let pc = p.dot(&cr);
+        let pp = p.norm_squared();
+        Self {
+            m,
+            c: cr + p * m,
+            j: [
+                t00 * r00 + t01 * r01 + t02 * r02 + 2.0 * (pc - p.x * cr.x) + m * (pp - p.x * p.x),
+                t10 * r10 + t11 * r11 + t12 * r12 + 2.0 * (pc - p.y * cr.y) + m * (pp - p.y * p.y),
+                t20 * r20 + t21 * r21 + t22 * r22 + 2.0 * (pc - p.z * cr.z) + m * (pp - p.z * p.z),
+                t00 * r10 + t01 * r11 + t02 * r12 - (p.x * cr.y + cr.x * p.y) - m * p.x * p.y,
+                t00 * r20 + t01 * r21 + t02 * r22 - (p.x * cr.z + cr.x * p.z) - m * p.x * p.z,
+                t10 * r20 + t11 * r21 + t12 * r22 - (p.y * cr.z + cr.y * p.z) - m * p.y * p.z,
+            ],
+        }
+    }
+}
+
+/// Per subtree, in its root body's frame at the desired state: the wrench the
+/// subtree of body `i` exerts through joint i, as a function of body i's own
+/// motion `(V, W, A)` (twist, reference twist, reference acceleration), is
+///
+/// `F = Y (A + ½ V×W) + ½ (V ×* Y W + W ×* Y V) + ½ (Ẏ U + U ×* h) + F₀`, `U = V + W`,
+///
+/// `Y` the composite inertia, `Ẏ` its rate and `h` the momentum of the
+/// subtree's motion relative to body i, `F₀` the wrench of that relative
+/// motion alone.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct SubtreeLaw {
+    y: SymInertia,
+    y_dot: SymInertia,
+    h: Force,
+    f0: Force,
+}
+
+impl SubtreeLaw {
+    const ZERO: Self = Self {
+        y: SymInertia::ZERO,
+        y_dot: SymInertia::ZERO,
+        h: Force::ZERO,
+        f0: Force::ZERO,
+    };
+
+    /// A leaf: the body alone (nothing moves relative to it).
+    #[inline(always)]
+    fn body(y: SymInertia) -> Self {
+        Self { y, ..Self::ZERO }
+    }
+
+    #[inline(always)]
+    fn wrench(&self, v: &Motion, w: &Motion, a: &Motion) -> Force {
+        let yv = self.y.mul_motion(v);
+        let yw = self.y.mul_motion(w);
+        let u = *v + *w;
+        let acc = *a + v.cross(w) * 0.5;
+        self.y.mul_motion(&acc)
+            + (v.cross_force(&yw)
+                + w.cross_force(&yv)
+                + self.y_dot.mul_motion(&u)
+                + u.cross_force(&self.h))
+                * 0.5
+            + self.f0
+    }
+
+    /// This subtree's law seen from its parent body, whose joint moves it
+    /// with the desired rate `s = S q̇_d` and acceleration `a = S q̈_d`
+    /// (own frame), at placement `x = parent_M_self`.
+    #[inline(always)]
+    fn to_parent(&self, s: &Motion, a: &Motion, x: &Se3) -> SubtreeLaw {
+        let ys = self.y.mul_motion(s);
+        let f0 = self.f0
+            + self.y.mul_motion(a)
+            + s.cross_force(&ys)
+            + self.y_dot.mul_motion(s)
+            + s.cross_force(&self.h);
+        let mut y_dot = self.y_dot;
+        y_dot.add(&self.y.rate(s));
+        SubtreeLaw {
+            y: self.y.act(x),
+            y_dot: y_dot.act(x),
+            h: x.act_force(&(self.h + ys)),
+            f0: x.act_force(&f0),
+        }
+    }
+
+    #[inline(always)]
+    fn add(&mut self, o: &SubtreeLaw) {
+        self.y.add(&o.y);
+        self.y_dot.add(&o.y_dot);
+        self.h += o.h;
+        self.f0 += o.f0;
     }
 }

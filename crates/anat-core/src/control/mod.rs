@@ -7,7 +7,7 @@ mod pd_gravity;
 mod slotine_li;
 
 pub use computed_torque::ComputedTorque;
-pub use hierarchical::{Hierarchical, Robust};
+pub use hierarchical::{Evaluation, Hierarchical, Robust};
 pub use pd_gravity::PdGravity;
 pub use slotine_li::SlotineLi;
 
