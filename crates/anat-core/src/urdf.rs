@@ -252,8 +252,24 @@ impl UrdfModel {
 
     /// Parse URDF text; `file` labels the errors.
     pub fn from_str_labeled(text: &str, file: &str, opts: &UrdfOptions) -> Result<Self, UrdfError> {
+        Self::from_str_capped(text, file, opts, MAX_DOF)
+    }
+
+    /// [`UrdfModel::from_str_labeled`] accepting up to `max_dof` active joints:
+    /// the crate's own generated models are not bound by the dispatch limit.
+    pub(crate) fn from_str_capped(
+        text: &str,
+        file: &str,
+        opts: &UrdfOptions,
+        max_dof: usize,
+    ) -> Result<Self, UrdfError> {
         let robot = parse_robot(text, file)?;
-        Loader { file, opts }.load(&robot)
+        Loader {
+            file,
+            opts,
+            max_dof,
+        }
+        .load(&robot)
     }
 
     /// Number of active joints.
@@ -421,6 +437,7 @@ fn check_numbers(text: &str, file: &str) -> Result<(), UrdfError> {
 struct Loader<'a> {
     file: &'a str,
     opts: &'a UrdfOptions,
+    max_dof: usize,
 }
 
 enum Kind {
@@ -675,11 +692,11 @@ impl Loader<'_> {
                 link: robot.links[l].name.clone(),
             });
         }
-        if bodies.is_empty() || bodies.len() > MAX_DOF {
+        if bodies.is_empty() || bodies.len() > self.max_dof {
             return Err(UrdfError::Dof {
                 file: file.into(),
                 dof: bodies.len(),
-                max: MAX_DOF,
+                max: self.max_dof,
             });
         }
         // Inertias, merged into the carrying body.
