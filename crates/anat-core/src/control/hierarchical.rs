@@ -3,6 +3,7 @@
 use super::{check_inputs, ControlOutput, Controller, Gains};
 use crate::data::Data;
 use crate::error::{check_finite, Error, Result};
+use crate::joint::JointKind;
 use crate::model::Model;
 use crate::model::BASE;
 use crate::rnea::{
@@ -203,11 +204,11 @@ impl<const N: usize> Hierarchical<N> {
                 let ai = li.act_inv_motion(&d.a[p]) + jk.motion(ar) + jk.cross_motion(&wi, v[i]);
                 (v0 + jk.motion(v[i]), wi, ai)
             };
-            let f = self.law[i].wrench(&vi, &wi, &ai);
-            eq[i] = jk.project(&f) + m.armature[i] * ar + m.damping[i] * v[i];
+            let law = &self.law[i];
+            let t = law.axis_terms(jk);
+            eq[i] = law.torque(&t, jk, &vi, &wi, &ai) + m.armature[i] * ar + m.damping[i] * v[i];
             if p != BASE {
-                let up =
-                    self.law[i].to_parent(&jk.motion(v_d[i]), &jk.motion(a_d[i]), &d.li_m_i[i]);
+                let up = law.to_parent(&t, jk, v_d[i], a_d[i], &d.li_m_i[i]);
                 self.law[p].add(&up);
             }
         }
@@ -334,6 +335,37 @@ impl SymInertia {
         }
     }
 
+    /// `Y S` for the unit motion `S` of `jk`: a column of `Y`, read off for
+    /// the axis-aligned kinds.
+    #[inline(always)]
+    fn mul_axis(&self, jk: &JointKind) -> Force {
+        let (c, [xx, yy, zz, xy, xz, yz]) = (&self.c, self.j);
+        match jk {
+            JointKind::RevoluteX => {
+                Force::new(Vector3::new(0.0, -c.z, c.y), Vector3::new(xx, xy, xz))
+            }
+            JointKind::RevoluteY => {
+                Force::new(Vector3::new(c.z, 0.0, -c.x), Vector3::new(xy, yy, yz))
+            }
+            JointKind::RevoluteZ => {
+                Force::new(Vector3::new(-c.y, c.x, 0.0), Vector3::new(xz, yz, zz))
+            }
+            JointKind::PrismaticZ => {
+                Force::new(Vector3::new(0.0, 0.0, self.m), Vector3::new(c.y, -c.x, 0.0))
+            }
+            _ => self.mul_motion(&jk.motion(1.0)),
+        }
+    }
+
+    #[inline(always)]
+    fn add_scaled(&mut self, o: &Self, k: f64) {
+        self.m += o.m * k;
+        self.c += o.c * k;
+        for i in 0..6 {
+            self.j[i] += o.j[i] * k;
+        }
+    }
+
     #[inline(always)]
     fn add(&mut self, o: &Self) {
         self.m += o.m;
@@ -421,6 +453,14 @@ impl SymInertia {
     }
 }
 
+/// [`SubtreeLaw::axis_terms`].
+#[derive(Clone, Copy, Debug)]
+struct AxisTerms {
+    ys: Force,
+    ds: Force,
+    sh: Force,
+}
+
 /// Per subtree, in its root body's frame at the desired state: the wrench the
 /// subtree of body `i` exerts through joint i, as a function of body i's own
 /// motion `(V, W, A)` (twist, reference twist, reference acceleration), is
@@ -452,38 +492,46 @@ impl SubtreeLaw {
         Self { y, ..Self::ZERO }
     }
 
+    /// `Y S`, `Ẏ S` and `S ×* h` for the unit motion `S` of the subtree's
+    /// own joint: shared by that joint's torque and the law its parent gets.
     #[inline(always)]
-    fn wrench(&self, v: &Motion, w: &Motion, a: &Motion) -> Force {
+    fn axis_terms(&self, jk: &JointKind) -> AxisTerms {
+        AxisTerms {
+            ys: self.y.mul_axis(jk),
+            ds: self.y_dot.mul_axis(jk),
+            sh: jk.motion(1.0).cross_force(&self.h),
+        }
+    }
+
+    /// `Sᵀ F(V, W, A)`, the joint's torque, without forming `F`: by the
+    /// symmetry of `Y` and `Ẏ` and `⟨m ×* f, n⟩ = −⟨f, m × n⟩`,
+    /// `Sᵀ F = ⟨Y S, A + ½ V×W⟩ − ½ (⟨Y W, V×S⟩ + ⟨Y V, W×S⟩) + ½ ⟨Ẏ S − S ×* h, V + W⟩ + Sᵀ F₀`.
+    #[inline(always)]
+    fn torque(&self, t: &AxisTerms, jk: &JointKind, v: &Motion, w: &Motion, a: &Motion) -> f64 {
         let yv = self.y.mul_motion(v);
         let yw = self.y.mul_motion(w);
         let u = *v + *w;
-        let acc = *a + v.cross(w) * 0.5;
-        self.y.mul_motion(&acc)
-            + (v.cross_force(&yw)
-                + w.cross_force(&yv)
-                + self.y_dot.mul_motion(&u)
-                + u.cross_force(&self.h))
-                * 0.5
-            + self.f0
+        t.ys.dot(&(*a + v.cross(w) * 0.5))
+            - 0.5 * (yw.dot(&jk.cross_motion(v, 1.0)) + yv.dot(&jk.cross_motion(w, 1.0)))
+            + 0.5 * (t.ds - t.sh).dot(&u)
+            + jk.project(&self.f0)
     }
 
-    /// This subtree's law seen from its parent body, whose joint moves it
-    /// with the desired rate `s = S q̇_d` and acceleration `a = S q̈_d`
-    /// (own frame), at placement `x = parent_M_self`.
+    /// This subtree's law seen from its parent body, whose joint `jk` moves it
+    /// with the desired rate `q̇_d` and acceleration `q̈_d` (`s = S q̇_d`,
+    /// `a = S q̈_d`), at placement `x = parent_M_self`:
+    /// `Y += Y'`, `Ẏ += Ẏ' + d/dt_s Y'`, `h += h' + Y' s`,
+    /// `F₀ += F₀' + Y' a + s ×* (Y' s) + Ẏ' s + s ×* h'` (primes: child terms).
     #[inline(always)]
-    fn to_parent(&self, s: &Motion, a: &Motion, x: &Se3) -> SubtreeLaw {
-        let ys = self.y.mul_motion(s);
-        let f0 = self.f0
-            + self.y.mul_motion(a)
-            + s.cross_force(&ys)
-            + self.y_dot.mul_motion(s)
-            + s.cross_force(&self.h);
+    fn to_parent(&self, t: &AxisTerms, jk: &JointKind, qd: f64, qdd: f64, x: &Se3) -> SubtreeLaw {
+        let s1 = jk.motion(1.0);
+        let f0 = self.f0 + t.ys * qdd + s1.cross_force(&t.ys) * (qd * qd) + (t.ds + t.sh) * qd;
         let mut y_dot = self.y_dot;
-        y_dot.add(&self.y.rate(s));
+        y_dot.add_scaled(&self.y.rate(&s1), qd);
         SubtreeLaw {
             y: self.y.act(x),
             y_dot: y_dot.act(x),
-            h: x.act_force(&(self.h + ys)),
+            h: x.act_force(&(self.h + t.ys * qd)),
             f0: x.act_force(&f0),
         }
     }
