@@ -1,4 +1,5 @@
-//! The paper's hierarchical sliding-mode law, eq. (24) as DESIGN.md §3 states it.
+//! The paper's hierarchical sliding-mode law, eq. (24), evaluated in O(N) (derivation in
+//! docs/hierarchical-on.md).
 
 use super::{check_inputs, ControlOutput, Controller, Gains};
 use crate::data::Data;
@@ -208,7 +209,7 @@ impl<const N: usize> Hierarchical<N> {
             let t = law.axis_terms(jk);
             eq[i] = law.torque(&t, jk, &vi, &wi, &ai) + m.armature[i] * ar + m.damping[i] * v[i];
             if p != BASE {
-                let up = law.to_parent(&t, jk, v_d[i], a_d[i], &d.li_m_i[i]);
+                let up = law.seen_from_parent(&t, jk, v_d[i], a_d[i], &d.li_m_i[i]);
                 self.law[p].add(&up);
             }
         }
@@ -523,7 +524,14 @@ impl SubtreeLaw {
     /// `Y += Y'`, `Ẏ += Ẏ' + d/dt_s Y'`, `h += h' + Y' s`,
     /// `F₀ += F₀' + Y' a + s ×* (Y' s) + Ẏ' s + s ×* h'` (primes: child terms).
     #[inline(always)]
-    fn to_parent(&self, t: &AxisTerms, jk: &JointKind, qd: f64, qdd: f64, x: &Se3) -> SubtreeLaw {
+    fn seen_from_parent(
+        &self,
+        t: &AxisTerms,
+        jk: &JointKind,
+        qd: f64,
+        qdd: f64,
+        x: &Se3,
+    ) -> SubtreeLaw {
         let s1 = jk.motion(1.0);
         let f0 = self.f0 + t.ys * qdd + s1.cross_force(&t.ys) * (qd * qd) + (t.ds + t.sh) * qd;
         let mut y_dot = self.y_dot;
