@@ -358,6 +358,34 @@ impl SymInertia {
         }
     }
 
+    /// [`SymInertia::rate`] for the unit motion `S` of `jk`, written out for
+    /// the axis-aligned kinds (`ω = e_a`: `J̇ = ê_a J − J ê_a`, `ċ = e_a × c`;
+    /// `v = e_z`: `ċ = m e_z`, `J̇ = 2 c_z 1 − c e_zᵀ − e_z cᵀ`).
+    #[inline(always)]
+    fn rate_axis(&self, jk: &JointKind) -> Self {
+        let (c, m, [xx, yy, zz, xy, xz, yz]) = (&self.c, self.m, self.j);
+        let (cv, j) = match jk {
+            JointKind::RevoluteX => (
+                Vector3::new(0.0, -c.z, c.y),
+                [0.0, -2.0 * yz, 2.0 * yz, -xz, xy, yy - zz],
+            ),
+            JointKind::RevoluteY => (
+                Vector3::new(c.z, 0.0, -c.x),
+                [2.0 * xz, 0.0, -2.0 * xz, yz, zz - xx, -xy],
+            ),
+            JointKind::RevoluteZ => (
+                Vector3::new(-c.y, c.x, 0.0),
+                [-2.0 * xy, 2.0 * xy, 0.0, xx - yy, -yz, xz],
+            ),
+            JointKind::PrismaticZ => (
+                Vector3::new(0.0, 0.0, m),
+                [2.0 * c.z, 2.0 * c.z, 0.0, 0.0, -c.x, -c.y],
+            ),
+            _ => return self.rate(&jk.motion(1.0)),
+        };
+        Self { m: 0.0, c: cv, j }
+    }
+
     #[inline(always)]
     fn add_scaled(&mut self, o: &Self, k: f64) {
         self.m += o.m * k;
@@ -535,7 +563,7 @@ impl SubtreeLaw {
         let s1 = jk.motion(1.0);
         let f0 = self.f0 + t.ys * qdd + s1.cross_force(&t.ys) * (qd * qd) + (t.ds + t.sh) * qd;
         let mut y_dot = self.y_dot;
-        y_dot.add_scaled(&self.y.rate(&s1), qd);
+        y_dot.add_scaled(&self.y.rate_axis(jk), qd);
         SubtreeLaw {
             y: self.y.act(x),
             y_dot: y_dot.act(x),
