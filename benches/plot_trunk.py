@@ -1,8 +1,10 @@
 """Time of one hierarchical control step and of one RNEA against trunk DOF.
 
-Reads criterion's results of `cargo bench --bench trunk` (median of each
-benchmark, target/criterion/<group>/<function>/new/estimates.json) and writes
-docs/figures/trunk_cost.png. Run from the repository root:
+Reads criterion's raw samples of `cargo bench --bench trunk`
+(target/criterion/<group>/<function>/new/sample.json) and plots, per benchmark,
+the fastest sample's time per iteration: on a machine shared with other work
+that is the sample least disturbed, where the mean and the median move with
+the load. Writes docs/figures/trunk_cost.png. Run from the repository root:
 
     taskset -c 1 cargo bench --bench trunk -- --measurement-time 2 --warm-up-time 1
     /work/main/.venv/bin/python benches/plot_trunk.py   # any Python with matplotlib
@@ -27,16 +29,17 @@ SERIES = [
 ]
 
 
-def median_ns(rel: str) -> float:
-    path = CRITERION / rel / "new" / "estimates.json"
+def fastest_ns(rel: str) -> float:
+    path = CRITERION / rel / "new" / "sample.json"
     try:
-        return json.loads(path.read_text())["median"]["point_estimate"]
+        s = json.loads(path.read_text())
     except FileNotFoundError:
         sys.exit(f"{path}: missing; run `cargo bench --bench trunk` first")
+    return min(t / n for t, n in zip(s["times"], s["iters"]))
 
 
 def main() -> None:
-    data = {label: [median_ns(rel.format(k=k)) for k in KS] for rel, label, _, _ in SERIES}
+    data = {label: [fastest_ns(rel.format(k=k)) for k in KS] for rel, label, _, _ in SERIES}
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(10, 4))
     for rel, label, color, style in SERIES:
         ax.plot(KS, [t / 1e3 for t in data[label]], style, color=color, label=label)
@@ -52,14 +55,14 @@ def main() -> None:
     ax2.plot(KS, [t / k for t, k in zip(rnea, KS)], "^-", color="C2", label="RNEA per DOF [ns]")
     ax2.set_xlabel("trunk DOF k")
     ax2.set_ylabel("time per DOF [ns]")
-    ax2.set_ylim(bottom=0)
+    ax2.set_ylim(0, 1.15 * max(t / k for t, k in zip(lin, KS)))
     ax2.set_xticks(KS)
     ax2.grid(True, alpha=0.3)
     for k, a, b in zip(KS, lin, rnea):
         ax2.annotate(f"{a / b:.1f}×", (k, a / k), textcoords="offset points", xytext=(0, 6), ha="center", fontsize=8)
     ax2.legend(loc="lower right")
     ax2.set_title("per DOF (labels: hierarchical / RNEA)")
-    fig.suptitle("ANAT trunks: criterion medians, one core")
+    fig.suptitle("ANAT trunks: fastest criterion sample, one core")
     fig.tight_layout()
     out = ROOT / "docs" / "figures" / "trunk_cost.png"
     fig.savefig(out, dpi=120)

@@ -8,7 +8,7 @@ use crate::urdf::{UrdfModel, UrdfOptions};
 /// The ANAT URDF, all 7 joints (geometry of eq. 5; inertial data assumed).
 pub const ANAT_URDF: &str = include_str!("../models/anat.urdf");
 
-/// Assumed lengths of DESIGN.md §2 \[m\]: `(L1, L2, L, L3, L4)`.
+/// Assumed lengths of eq. (5) \[m\]: `(L1, L2, L, L3, L4)`.
 pub const ANAT_LENGTHS: (f64, f64, f64, f64, f64) = (0.10, 0.30, 0.20, 0.12, 0.10);
 
 /// Tool position of the ANAT from the paper's eq. (5): `q` = (q1 … q5), `q6` the
