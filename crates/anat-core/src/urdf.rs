@@ -252,12 +252,24 @@ impl UrdfModel {
 
     /// Parse URDF text; `file` labels the errors.
     pub fn from_str_labeled(text: &str, file: &str, opts: &UrdfOptions) -> Result<Self, UrdfError> {
+        Self::from_str_capped(text, file, opts, MAX_DOF)
+    }
+
+    /// [`UrdfModel::from_str_labeled`] accepting up to `max_dof` active joints:
+    /// the crate's own generated models are not bound by the dispatch limit.
+    pub(crate) fn from_str_capped(
+        text: &str,
+        file: &str,
+        opts: &UrdfOptions,
+        max_dof: usize,
+    ) -> Result<Self, UrdfError> {
         let robot = parse_robot(text, file)?;
         let drives = transmissions(text, file)?;
         Loader {
             file,
             opts,
             drives: &drives,
+            max_dof,
         }
         .load(&robot)
     }
@@ -433,6 +445,7 @@ struct Loader<'a> {
     opts: &'a UrdfOptions,
     /// Armature declared in the file's `<transmission>`s: (joint, N² J).
     drives: &'a [(String, f64)],
+    max_dof: usize,
 }
 
 /// The drives' armature a URDF declares, as Drake writes it: a
@@ -778,11 +791,11 @@ impl Loader<'_> {
                 link: robot.links[l].name.clone(),
             });
         }
-        if bodies.is_empty() || bodies.len() > MAX_DOF {
+        if bodies.is_empty() || bodies.len() > self.max_dof {
             return Err(UrdfError::Dof {
                 file: file.into(),
                 dof: bodies.len(),
-                max: MAX_DOF,
+                max: self.max_dof,
             });
         }
         // Inertias, merged into the carrying body.

@@ -8,7 +8,7 @@ pub mod registry;
 mod slotine_li;
 
 pub use computed_torque::ComputedTorque;
-pub use hierarchical::{Hierarchical, Robust};
+pub use hierarchical::{Evaluation, Hierarchical, Robust};
 pub use pd_gravity::PdGravity;
 pub use registry::{build, AnyController, Law, LawParams};
 pub use slotine_li::SlotineLi;
