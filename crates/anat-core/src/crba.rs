@@ -17,17 +17,17 @@ use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 /// type cost more shuffles than arithmetic here.
 #[derive(Clone, Copy, Debug, Default)]
 pub(crate) struct OriginInertia {
-    m: f64,
-    h: [f64; 3],
+    pub(crate) m: f64,
+    pub(crate) h: [f64; 3],
     /// xx, yy, zz, xy, xz, yz.
-    io: [f64; 6],
+    pub(crate) io: [f64; 6],
 }
 
 impl OriginInertia {
     /// Body inertia `y` (body frame, about its com) in the base frame, for the
     /// body at pose `o`.
     #[inline(always)]
-    fn new<const PRINCIPAL: bool>(o: &Se3, y: &Inertia) -> Self {
+    pub(crate) fn new<const PRINCIPAL: bool>(o: &Se3, y: &Inertia) -> Self {
         let r = &o.rot;
         let (r00, r01, r02) = (r[(0, 0)], r[(0, 1)], r[(0, 2)]);
         let (r10, r11, r12) = (r[(1, 0)], r[(1, 1)], r[(1, 2)]);
@@ -73,7 +73,7 @@ impl OriginInertia {
     }
 
     #[inline(always)]
-    fn add(&mut self, o: &OriginInertia) {
+    pub(crate) fn add(&mut self, o: &OriginInertia) {
         self.m += o.m;
         for k in 0..3 {
             self.h[k] += o.h[k];
@@ -85,7 +85,7 @@ impl OriginInertia {
 
     /// `Y s` as a force `[lin; ang]`: `(m v − h × ω, I ω + h × v)`.
     #[inline(always)]
-    fn mul_motion(&self, s: &[f64; 6]) -> [f64; 6] {
+    pub(crate) fn mul_motion(&self, s: &[f64; 6]) -> [f64; 6] {
         let [vx, vy, vz, wx, wy, wz] = *s;
         let [hx, hy, hz] = self.h;
         let [xx, yy, zz, xy, xz, yz] = self.io;
@@ -108,7 +108,7 @@ fn dot6(a: &[f64; 6], b: &[f64; 6]) -> f64 {
 
 /// A joint axis in base coordinates: a column of `R` for axis-aligned joints.
 #[inline(always)]
-fn world_axis(j: &crate::joint::JointKind, r: &Matrix3<f64>) -> Vector3<f64> {
+pub(crate) fn world_axis(j: &crate::joint::JointKind, r: &Matrix3<f64>) -> Vector3<f64> {
     use crate::joint::JointKind as K;
     match j {
         K::RevoluteX | K::PrismaticX => r.column(0).into_owned(),

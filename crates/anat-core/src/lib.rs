@@ -15,6 +15,7 @@ pub mod aba;
 pub mod control;
 pub mod crba;
 pub mod data;
+pub mod derivatives;
 pub mod error;
 pub mod experiment;
 pub mod friction;
@@ -40,6 +41,7 @@ pub use control::{
 };
 pub use crba::crba;
 pub use data::Data;
+pub use derivatives::{aba_derivatives, rnea_derivatives, DerivativesData, Friction};
 pub use error::{Error, Result};
 pub use experiment::{Metrics, Record, Runner};
 pub use ik::{Ik, IkConfig, JointSample};
