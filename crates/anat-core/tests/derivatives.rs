@@ -198,3 +198,68 @@ fn singular_mass_matrix_is_an_error() {
         "{err:?}"
     );
 }
+
+/// Pinocchio's `computeRNEADerivatives` / `computeABADerivatives` on the
+/// fixture robots, with the fixture's armature (no friction: Pinocchio has none).
+fn check_pinocchio<const N: usize>(robot: &str) {
+    let fx = fixture(&format!("derivatives_{robot}"));
+    let model: Model<N> = fx.urdf.build().unwrap();
+    let model = model.with_armature(sv(&fx.json["armature"])).unwrap();
+    let mut d = Data::new(&model);
+    let mut dd = DerivativesData::new(&model);
+    let samples = fx.json["samples"].as_array().unwrap();
+    assert!(samples.len() >= 20);
+    let mut worst = 0.0f64;
+    for (k, s) in samples.iter().enumerate() {
+        let (q, v) = (sv::<N>(&s["q"]), sv::<N>(&s["v"]));
+        rnea_derivatives(
+            &model,
+            &mut d,
+            &mut dd,
+            &q,
+            &v,
+            &sv(&s["a"]),
+            Friction::None,
+        );
+        let mut errs = vec![
+            ("dtau_dq", rel_err(&dd.dtau_dq, &mat(&s["dtau_dq"]))),
+            ("dtau_dv", rel_err(&dd.dtau_dv, &mat(&s["dtau_dv"]))),
+        ];
+        aba_derivatives(
+            &model,
+            &mut d,
+            &mut dd,
+            &q,
+            &v,
+            &sv(&s["tau"]),
+            Friction::None,
+        )
+        .unwrap();
+        errs.extend([
+            ("ddq", rel_err(&dd.ddq, &sv(&s["ddq"]))),
+            ("ddq_dq", rel_err(&dd.ddq_dq, &mat(&s["ddq_dq"]))),
+            ("ddq_dv", rel_err(&dd.ddq_dv, &mat(&s["ddq_dv"]))),
+            ("minv", rel_err(&dd.minv, &mat(&s["minv"]))),
+        ]);
+        for (what, e) in errs {
+            assert!(e < 1e-9, "{robot} sample {k}: {what} relative error {e:e}");
+            worst = worst.max(e);
+        }
+    }
+    println!("{robot}: worst relative error vs Pinocchio {worst:.1e}");
+}
+
+#[test]
+fn panda_derivatives_match_pinocchio() {
+    check_pinocchio::<7>("panda");
+}
+
+#[test]
+fn ur5_derivatives_match_pinocchio() {
+    check_pinocchio::<6>("ur5");
+}
+
+#[test]
+fn anat_derivatives_match_pinocchio() {
+    check_pinocchio::<5>("anat");
+}

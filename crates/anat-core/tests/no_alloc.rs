@@ -11,6 +11,7 @@
 //! factor. A case that needs more state (a controller, an IK solver, a simulator)
 //! adds a field to `Ctx`, built in [`Ctx::new`], outside the measured region.
 mod common;
+use anat_core::derivatives::{aba_derivatives, rnea_derivatives, DerivativesData, Friction};
 use anat_core::kinematics::jacobian_from_poses;
 use anat_core::solve::MassFactor;
 use anat_core::{
@@ -89,6 +90,8 @@ struct Ctx<const N: usize> {
     states: [[SVector<f64, N>; 5]; STATES],
     /// Factor of the mass matrix.
     factor: MassFactor<N>,
+    /// Buffers of the dynamics derivatives.
+    dd: DerivativesData<N>,
 }
 
 impl<const N: usize> Ctx<N> {
@@ -97,6 +100,7 @@ impl<const N: usize> Ctx<N> {
         let states = std::array::from_fn(|_| std::array::from_fn(|_| randn(&mut r)));
         let mut d = Data::new(&m);
         let factor = MassFactor::new(crba(&m, &mut d, &SVector::zeros())).unwrap();
+        let dd = DerivativesData::new(&m);
         let mut c = Self {
             m,
             d,
@@ -107,6 +111,7 @@ impl<const N: usize> Ctx<N> {
             tau: SVector::zeros(),
             states,
             factor,
+            dd,
         };
         c.set_state(0);
         c
@@ -137,6 +142,8 @@ fn cases<const N: usize>() -> Vec<Case<N>> {
         ("aba", |c| { black_box(aba(&c.m, &mut c.d, &c.q, &c.v, &c.tau)); }),
         ("MassFactor::new", |c| c.factor = MassFactor::new(crba(&c.m, &mut c.d, &c.q)).unwrap()),
         ("MassFactor::solve", |c| { black_box(c.factor.solve(&c.tau)); }),
+        ("rnea_derivatives", |c| rnea_derivatives(&c.m, &mut c.d, &mut c.dd, &c.q, &c.v, &c.a, Friction::ViscousCoulomb { v_eps: 1e-3 })),
+        ("aba_derivatives", |c| aba_derivatives(&c.m, &mut c.d, &mut c.dd, &c.q, &c.v, &c.tau, Friction::ViscousCoulomb { v_eps: 1e-3 }).unwrap()),
     ]
 }
 
