@@ -1,4 +1,5 @@
-//! Dynamics benchmarks: RNEA, CRBA, ABA, tip Jacobian and Coriolis matrix of
+//! Dynamics benchmarks: RNEA, CRBA, ABA, tip Jacobian, Coriolis matrix and the
+//! derivatives of RNEA and ABA (no friction, no armature: Pinocchio's) of
 //! anat-core on the Panda (fingers locked, tip `panda_hand_tcp`), the UR5 (tip
 //! `tool0`) and the ANAT (joints 6, 7 locked, tip `tool`), cycling through the
 //! first 100 states of the Pinocchio fixtures `tests/data/reference/<robot>.json`.
@@ -12,6 +13,7 @@
 //! `taskset -c 1 cargo bench --bench dynamics -- --noplot`; side by side with
 //! C++ Pinocchio: `python3 benches/peers/compare.py`.
 
+use anat_core::derivatives::{aba_derivatives, rnea_derivatives, DerivativesData, Friction};
 use anat_core::{aba, coriolis_matrix, crba, jacobian, rnea, Data, Model, UrdfModel, UrdfOptions};
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{SMatrix, SVector};
@@ -135,6 +137,40 @@ fn bench_anat<const N: usize>(c: &mut Criterion, robot: &str, fx: &Fixture<N>) {
             black_box(coriolis_matrix(m, &mut d, black_box(&s.q), &s.v));
         })
     });
+    let mut dd = DerivativesData::new(m);
+    c.benchmark_group("rnea_derivatives")
+        .bench_function(robot, |b| {
+            b.iter(|| {
+                let s = next(st, &mut k);
+                rnea_derivatives(
+                    m,
+                    &mut d,
+                    &mut dd,
+                    black_box(&s.q),
+                    &s.v,
+                    &s.a,
+                    Friction::None,
+                );
+                black_box(&dd.dtau_dq);
+            })
+        });
+    c.benchmark_group("aba_derivatives")
+        .bench_function(robot, |b| {
+            b.iter(|| {
+                let s = next(st, &mut k);
+                let r = aba_derivatives(
+                    m,
+                    &mut d,
+                    &mut dd,
+                    black_box(&s.q),
+                    &s.v,
+                    &s.tau,
+                    Friction::None,
+                );
+                black_box(r).expect("mass matrix positive definite");
+                black_box(&dd.ddq_dq);
+            })
+        });
 }
 
 /// The URDF text with the given joints made fixed (their `<mimic>` removed): the

@@ -2,6 +2,7 @@
 """Side-by-side of our Rust dynamics benches and C++ Pinocchio.
 
     python3 benches/peers/compare.py [--no-cargo] [--no-cpp] [--batches N] [--cpu C] [--repeat K]
+                                     [--only ALGO[,ALGO...]] [robot ...]
 
 (a) runs benches/peers/build/pinocchio_bench (building it with build.sh first if it
     is missing or older than its source; the model archives are rewritten from the
@@ -13,6 +14,10 @@
     are ours, ids `dynibo/...` naming an algorithm and a robot go into a dynibo column;
 (c) prints `algorithm robot anat_ns pinocchio_ns ratio [dynibo_ns]`
     (ratio = anat_ns / pinocchio_ns; < 1 means we are faster).
+
+--only rnea_derivatives,aba_derivatives runs and prints only those algorithms on
+both sides (criterion filter `^(A|B)/`, the C++ program's --only): a partial run
+while working on one kernel, without the whole suite on a shared machine.
 
 --repeat K runs (a) and (b) alternately K times and keeps each row's smallest
 time on each side: on a shared VM a neighbour's burst can slow one whole run by
@@ -38,7 +43,7 @@ ROOT = os.path.normpath(os.path.join(HERE, "..", ".."))
 BIN = os.path.join(HERE, "build", "pinocchio_bench")
 DATA = os.path.join(HERE, "build", "data")
 
-ALGOS = ["rnea", "crba", "aba", "jacobian", "coriolis"]
+ALGOS = ["rnea", "crba", "aba", "jacobian", "coriolis", "rnea_derivatives", "aba_derivatives"]
 ROBOTS = ["panda", "ur5", "anat"]
 
 
@@ -49,7 +54,7 @@ def pin_cmd(cpu: str) -> list[str]:
     return []
 
 
-def run_cpp(cpu: str, batches: int, rounds: int, robots: list[str]) -> dict:
+def run_cpp(cpu: str, batches: int, rounds: int, robots: list[str], only: list[str] | None) -> dict:
     src = os.path.join(HERE, "pinocchio_bench.cpp")
     if not os.path.exists(BIN) or os.path.getmtime(src) > os.path.getmtime(BIN):
         print("== building the C++ Pinocchio benchmark (benches/peers/build.sh)", file=sys.stderr)
@@ -60,7 +65,10 @@ def run_cpp(cpu: str, batches: int, rounds: int, robots: list[str]) -> dict:
         [py, os.path.join(ROOT, "scripts", "gen_reference.py"), "--peer-dir", DATA, "--peer-only"]
         + robots, cwd=ROOT, check=True, stdout=subprocess.DEVNULL,
     )
-    cmd = pin_cmd(cpu) + [BIN, "--data", DATA, "--batches", str(batches), "--rounds", str(rounds)] + robots
+    cmd = pin_cmd(cpu) + [BIN, "--data", DATA, "--batches", str(batches), "--rounds", str(rounds)]
+    if only:
+        cmd += ["--only", ",".join(only)]
+    cmd += robots
     print("== " + " ".join(cmd), file=sys.stderr)
     out = subprocess.run(cmd, check=True, capture_output=True, text=True)
     sys.stderr.write(out.stderr)
@@ -86,7 +94,7 @@ def target_dir() -> str:
         return os.path.join(ROOT, "target")
 
 
-def run_cargo(cpu: str) -> bool:
+def run_cargo(cpu: str, only: list[str] | None) -> bool:
     """Build then run our criterion bench pinned. False (with a message) if unavailable."""
     if not shutil.which("cargo"):
         print("note: cargo not found; skipping our Rust bench", file=sys.stderr)
@@ -104,6 +112,8 @@ def run_cargo(cpu: str) -> bool:
                   "only. Last lines:\n  " + "\n  ".join(err[-15:]), file=sys.stderr)
         return False
     cmd = pin_cmd(cpu) + ["cargo", "bench", "--bench", "dynamics", "--", "--noplot"]
+    if only:
+        cmd.append("^(" + "|".join(re.escape(a) for a in only) + ")/")
     print("== " + " ".join(cmd), file=sys.stderr)
     r = subprocess.run(cmd, cwd=ROOT)
     if r.returncode != 0:
@@ -165,8 +175,15 @@ def main() -> int:
                     help="alternate both sides K times, keep each row's minimum (default 1)")
     ap.add_argument("--no-cargo", action="store_true", help="do not run cargo bench; read existing results")
     ap.add_argument("--no-cpp", action="store_true", help="do not run the C++ Pinocchio bench")
+    ap.add_argument("--only", default=None,
+                    help="comma-separated algorithms to run and print (default: all of " + ",".join(ALGOS) + ")")
     ap.add_argument("robots", nargs="*", default=ROBOTS)
     args = ap.parse_args()
+    only = [a for a in args.only.split(",") if a] if args.only else None
+    if only:
+        bad = [a for a in only if a not in ALGOS]
+        if bad:
+            ap.error(f"--only: unknown algorithm(s) {', '.join(bad)}; known: {', '.join(ALGOS)}")
 
     def keep_min(acc: dict, new: dict) -> None:
         for k, v in new.items():
@@ -177,14 +194,14 @@ def main() -> int:
         if args.repeat > 1:
             print(f"== repeat {rep + 1} of {args.repeat}", file=sys.stderr)
         if not args.no_cpp:
-            keep_min(pin_ns, run_cpp(args.cpu, args.batches, args.rounds, args.robots))
-        ran = False if args.no_cargo else run_cargo(args.cpu)
+            keep_min(pin_ns, run_cpp(args.cpu, args.batches, args.rounds, args.robots, only))
+        ran = False if args.no_cargo else run_cargo(args.cpu, only)
         if ran or args.no_cargo:
             o, d = read_criterion(target_dir())
             keep_min(ours, o)
             keep_min(dynibo, d)
             if not o and not d:
-                print("note: no criterion results for rnea/crba/aba/jacobian/coriolis found under "
+                print(f"note: no criterion results for {'/'.join(only or ALGOS)} found under "
                       f"{os.path.join(target_dir(), 'criterion')}", file=sys.stderr)
         if args.no_cargo and args.no_cpp:
             break
@@ -195,7 +212,7 @@ def main() -> int:
             robots.append(r)
     cols = ["algorithm", "robot", "anat_ns", "pinocchio_ns", "ratio"] + (["dynibo_ns"] if dynibo else [])
     rows = []
-    for algo in ALGOS:
+    for algo in only or ALGOS:
         for r in robots:
             a, p, d = ours.get((algo, r)), pin_ns.get((algo, r)), dynibo.get((algo, r))
             if a is None and p is None and d is None:

@@ -1,16 +1,17 @@
 // C++ Pinocchio peer benchmark, for a side-by-side with our Rust criterion benches
 // (benches/dynamics.rs, ids rnea/<robot>, crba/<robot>, aba/<robot>,
-// jacobian/<robot>, coriolis/<robot>).
+// jacobian/<robot>, coriolis/<robot>, rnea_derivatives/<robot>,
+// aba_derivatives/<robot>).
 //
 // Build with benches/peers/build.sh; run as
-//   build/pinocchio_bench [--data DIR] [--batches N] [--rounds R] [robot ...]
+//   build/pinocchio_bench [--data DIR] [--batches N] [--rounds R] [--only A,B,...] [robot ...]
 // Default robots: panda ur5 anat.  For each robot it loads
 //   DIR/<robot>.model.txt   Pinocchio text archive of the (reduced) model, written
 //                            by scripts/gen_reference.py --peer-dir (model.saveToText)
 //   DIR/<robot>.states.txt  "nq nv nstates tip_frame_id", then per state
 //                            q v a tau rnea_ref aba_ref (whitespace separated)
 // checks rnea/aba against the reference values, then prints one line per
-// algorithm and robot:
+// algorithm and robot (only the algorithms named by --only, if given):
 //   <algorithm> <robot> <ns per call>
 // where ns per call is the median over N batches (default 1000); a batch calls the
 // algorithm once on each state in turn (cycling through the states) and is timed as
@@ -24,10 +25,12 @@
 #include <pinocchio/multibody.hpp>
 #include <pinocchio/serialization.hpp>
 #include <pinocchio/algorithm/aba.hpp>
+#include <pinocchio/algorithm/aba-derivatives.hpp>
 #include <pinocchio/algorithm/crba.hpp>
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
+#include <pinocchio/algorithm/rnea-derivatives.hpp>
 
 #include <algorithm>
 #include <chrono>
@@ -115,6 +118,7 @@ int main(int argc, char ** argv)
   int batches = 1000;
   int rounds = 3;
   std::vector<std::string> robots;
+  std::string only; // comma-separated algorithm names; empty = all
   for (int i = 1; i < argc; ++i)
   {
     std::string arg = argv[i];
@@ -124,9 +128,13 @@ int main(int argc, char ** argv)
       batches = std::max(1, std::atoi(argv[++i]));
     else if (arg == "--rounds" && i + 1 < argc)
       rounds = std::max(1, std::atoi(argv[++i]));
+    else if (arg == "--only" && i + 1 < argc)
+      only = "," + std::string(argv[++i]) + ",";
     else if (arg == "-h" || arg == "--help")
     {
-      std::printf("usage: %s [--data DIR] [--batches N] [--rounds R] [robot ...]\n", argv[0]);
+      std::printf(
+        "usage: %s [--data DIR] [--batches N] [--rounds R] [--only A,B,...] [robot ...]\n",
+        argv[0]);
       return 0;
     }
     else
@@ -134,6 +142,9 @@ int main(int argc, char ** argv)
   }
   if (robots.empty())
     robots = {"panda", "ur5", "anat"};
+  auto want = [&](const char * algo) {
+    return only.empty() || only.find("," + std::string(algo) + ",") != std::string::npos;
+  };
 
   for (const auto & robot : robots)
   {
@@ -170,38 +181,71 @@ int main(int argc, char ** argv)
     pin::Data::Matrix6x J(6, model.nv);
     const int n = s.n;
 
-    double t;
-    t = bench(n, batches, rounds, [&](int k) {
-      pin::rnea(model, data, s.q[k], s.v[k], s.a[k]);
-      g_sink = g_sink + data.tau[0];
-    });
-    std::printf("rnea %s %.1f\n", robot.c_str(), t);
+    double t = 0.0;
+    if (want("rnea"))
+    {
+      t = bench(n, batches, rounds, [&](int k) {
+        pin::rnea(model, data, s.q[k], s.v[k], s.a[k]);
+        g_sink = g_sink + data.tau[0];
+      });
+      std::printf("rnea %s %.1f\n", robot.c_str(), t);
+    }
 
-    t = bench(n, batches, rounds, [&](int k) {
-      pin::crba(model, data, s.q[k]);
-      g_sink = g_sink + data.M(0, 0);
-    });
-    std::printf("crba %s %.1f\n", robot.c_str(), t);
+    if (want("crba"))
+    {
+      t = bench(n, batches, rounds, [&](int k) {
+        pin::crba(model, data, s.q[k]);
+        g_sink = g_sink + data.M(0, 0);
+      });
+      std::printf("crba %s %.1f\n", robot.c_str(), t);
+    }
 
-    t = bench(n, batches, rounds, [&](int k) {
-      pin::aba(model, data, s.q[k], s.v[k], s.tau[k]);
-      g_sink = g_sink + data.ddq[0];
-    });
-    std::printf("aba %s %.1f\n", robot.c_str(), t);
+    if (want("aba"))
+    {
+      t = bench(n, batches, rounds, [&](int k) {
+        pin::aba(model, data, s.q[k], s.v[k], s.tau[k]);
+        g_sink = g_sink + data.ddq[0];
+      });
+      std::printf("aba %s %.1f\n", robot.c_str(), t);
+    }
 
-    t = bench(n, batches, rounds, [&](int k) {
-      pin::computeJointJacobians(model, data, s.q[k]);
-      J.setZero();
-      pin::getFrameJacobian(model, data, s.tip, pin::LOCAL_WORLD_ALIGNED, J);
-      g_sink = g_sink + J(0, 0);
-    });
-    std::printf("jacobian %s %.1f\n", robot.c_str(), t);
+    if (want("jacobian"))
+    {
+      t = bench(n, batches, rounds, [&](int k) {
+        pin::computeJointJacobians(model, data, s.q[k]);
+        J.setZero();
+        pin::getFrameJacobian(model, data, s.tip, pin::LOCAL_WORLD_ALIGNED, J);
+        g_sink = g_sink + J(0, 0);
+      });
+      std::printf("jacobian %s %.1f\n", robot.c_str(), t);
+    }
 
-    t = bench(n, batches, rounds, [&](int k) {
-      pin::computeCoriolisMatrix(model, data, s.q[k], s.v[k]);
-      g_sink = g_sink + data.C(0, 0);
-    });
-    std::printf("coriolis %s %.1f\n", robot.c_str(), t);
+    if (want("coriolis"))
+    {
+      t = bench(n, batches, rounds, [&](int k) {
+        pin::computeCoriolisMatrix(model, data, s.q[k], s.v[k]);
+        g_sink = g_sink + data.C(0, 0);
+      });
+      std::printf("coriolis %s %.1f\n", robot.c_str(), t);
+    }
+
+    if (want("rnea_derivatives"))
+    {
+      t = bench(n, batches, rounds, [&](int k) {
+        pin::computeRNEADerivatives(model, data, s.q[k], s.v[k], s.a[k]);
+        g_sink = g_sink + data.dtau_dq(0, 0);
+      });
+      std::printf("rnea_derivatives %s %.1f\n", robot.c_str(), t);
+    }
+
+    if (want("aba_derivatives"))
+    {
+      t = bench(n, batches, rounds, [&](int k) {
+        pin::computeABADerivatives(model, data, s.q[k], s.v[k], s.tau[k]);
+        g_sink = g_sink + data.ddq_dq(0, 0);
+      });
+      std::printf("aba_derivatives %s %.1f\n", robot.c_str(), t);
+    }
     std::fflush(stdout);
   }
   return 0;

@@ -20,16 +20,14 @@
 //! about 80 numbers per joint and six N×N matrices, which every control loop
 //! holding a `Data` would otherwise carry and clone for nothing.
 
-use crate::aba::aba;
 use crate::crba::{world_axis, OriginInertia};
 use crate::data::Data;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::friction;
 use crate::model::{Model, BASE};
 use crate::sim::SimConfig;
-use crate::solve::MassFactor;
 use crate::spatial::{Force, Motion};
-use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use nalgebra::{SMatrix, SVector, Vector3};
 
 /// Which joint friction the derivatives include, on top of the rigid-body
 /// dynamics and the armature.
@@ -97,12 +95,14 @@ pub struct DerivativesData<const N: usize> {
     dv: [Motion; N],
     /// `dA_i = a_λ(i) × S_i + v_λ(i) × dV_i`: same for the accelerations.
     da: [Motion; N],
+    /// Body inertias (base frame, about the base origin).
+    yb: [OriginInertia; N],
     /// Composite inertias (base frame, about the base origin).
     yc: [OriginInertia; N],
     /// Composite momenta `Σ I_k v_k`.
     hc: [Force; N],
     /// Symmetric part of the composite `B = ∂f/∂v` term (see [`body_k`]).
-    kc: [Matrix3<f64>; N],
+    kc: [[f64; 6]; N],
     /// Composite wrenches `Σ (I_k a_k + v_k ×* I_k v_k)`.
     fc: [Force; N],
     /// `Yc_i S_i`.
@@ -140,9 +140,10 @@ impl<const N: usize> DerivativesData<N> {
             oa: [Motion::ZERO; N],
             dv: [Motion::ZERO; N],
             da: [Motion::ZERO; N],
+            yb: [OriginInertia::default(); N],
             yc: [OriginInertia::default(); N],
             hc: [Force::ZERO; N],
-            kc: [Matrix3::zeros(); N],
+            kc: [[0.0; 6]; N],
             fc: [Force::ZERO; N],
             ys: [Force::ZERO; N],
             bts: [Vector3::zeros(); N],
@@ -183,22 +184,53 @@ fn mul(y: &OriginInertia, m: &Motion) -> Force {
 /// sees the angular part `m_ω`: `B m = (−2 h_lin × m_ω, K m_ω − h_ang × m_ω)`
 /// with `h = I v` and `K = [ω]I_o − I_o[ω] − ([v][c] + [c][v])`, `c` the first
 /// moment `m·com`, `I_o` the rotational inertia about the origin. `K` is
-/// symmetric and everything is additive, so composites are sums.
+/// symmetric (unique entries xx, yy, zz, xy, xz, yz) and everything is
+/// additive, so composites are sums.
 #[inline(always)]
-fn body_k(y: &OriginInertia, v: &Motion) -> Matrix3<f64> {
+fn body_k(y: &OriginInertia, v: &Motion) -> [f64; 6] {
     let [xx, yy, zz, xy, xz, yz] = y.io;
-    let io = Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
-    let w = crate::spatial::skew(&v.ang);
-    let comm = w * io - io * w;
-    let c = Vector3::new(y.h[0], y.h[1], y.h[2]);
-    let vc = v.lin * c.transpose();
-    comm - vc - vc.transpose() + Matrix3::from_diagonal_element(2.0 * v.lin.dot(&c))
+    let (wx, wy, wz) = (v.ang.x, v.ang.y, v.ang.z);
+    let (vx, vy, vz) = (v.lin.x, v.lin.y, v.lin.z);
+    let [cx, cy, cz] = y.h;
+    // P = [ω] I_o; K = P + Pᵀ − (v cᵀ + c vᵀ) + 2 (v·c) 1.
+    let p00 = wy * xz - wz * xy;
+    let p11 = wz * xy - wx * yz;
+    let p22 = wx * yz - wy * xz;
+    let p01 = wy * yz - wz * yy;
+    let p10 = wz * xx - wx * xz;
+    let p02 = wy * zz - wz * yz;
+    let p20 = wx * xy - wy * xx;
+    let p12 = wz * xz - wx * zz;
+    let p21 = wx * yy - wy * xy;
+    let (ax, ay, az) = (vx * cx, vy * cy, vz * cz);
+    [
+        2.0 * (p00 + ay + az),
+        2.0 * (p11 + ax + az),
+        2.0 * (p22 + ax + ay),
+        p01 + p10 - vx * cy - vy * cx,
+        p02 + p20 - vx * cz - vz * cx,
+        p12 + p21 - vy * cz - vz * cy,
+    ]
+}
+
+/// `K x` for symmetric `K` given by its unique entries.
+#[inline(always)]
+fn sym_mul(k: &[f64; 6], x: &Vector3<f64>) -> Vector3<f64> {
+    let [xx, yy, zz, xy, xz, yz] = *k;
+    Vector3::new(
+        xx * x.x + xy * x.y + xz * x.z,
+        xy * x.x + yy * x.y + yz * x.z,
+        xz * x.x + yz * x.y + zz * x.z,
+    )
 }
 
 /// `Bc m` for a composite with momentum `h` and symmetric part `k`.
 #[inline(always)]
-fn b_mul(h: &Force, k: &Matrix3<f64>, m: &Motion) -> Force {
-    Force::new(h.lin.cross(&m.ang) * -2.0, k * m.ang - h.ang.cross(&m.ang))
+fn b_mul(h: &Force, k: &[f64; 6], m: &Motion) -> Force {
+    Force::new(
+        h.lin.cross(&m.ang) * -2.0,
+        sym_mul(k, &m.ang) - h.ang.cross(&m.ang),
+    )
 }
 
 /// Derivatives of inverse dynamics at `(q, q̇, q̈)`: fills `dd.tau`,
@@ -291,6 +323,7 @@ fn forward<const N: usize, const PRINCIPAL: bool>(
         dd.fc[i] = mul(&y, &ai) + vi.cross_force(&h);
         dd.kc[i] = body_k(&y, &vi);
         dd.hc[i] = h;
+        dd.yb[i] = y;
         dd.yc[i] = y;
         dd.s[i] = s;
         dd.ov[i] = vi;
@@ -316,7 +349,7 @@ fn backward<const N: usize>(model: &Model<N>, dd: &mut DerivativesData<N>) {
         let (yc, hc, kc, fc) = (dd.yc[i], dd.hc[i], dd.kc[i], dd.fc[i]);
         dd.tau[i] = fc.dot(&s);
         let ys = mul(&yc, &s);
-        let bts = hc.lin.cross(&s.lin) * 2.0 + kc * s.ang + hc.ang.cross(&s.ang);
+        let bts = hc.lin.cross(&s.lin) * 2.0 + sym_mul(&kc, &s.ang) + hc.ang.cross(&s.ang);
         let dfdq = mul(&yc, &da) + b_mul(&hc, &kc, &dv);
         let dfdv = b_mul(&hc, &kc, &s) + mul(&yc, &dv) * 2.0;
         dd.mass_matrix[(i, i)] = ys.dot(&s);
@@ -341,22 +374,30 @@ fn backward<const N: usize>(model: &Model<N>, dd: &mut DerivativesData<N>) {
         if p != BASE {
             dd.yc[p].add(&yc);
             dd.hc[p] += hc;
-            dd.kc[p] += kc;
+            for (a, b) in dd.kc[p].iter_mut().zip(kc) {
+                *a += b;
+            }
             dd.fc[p] += fc;
         }
     }
 }
 
-/// Derivatives of forward dynamics at `(q, q̇, τ)`: `q̈` from ABA with the
-/// chosen `friction` subtracted from `τ` (the simulator's plant with
-/// [`Friction::of_sim`]), then [`rnea_derivatives`] at `(q, q̇, q̈)` and
-/// `∂q̈/∂x = −M⁻¹ ∂τ/∂x`, `∂q̈/∂τ = M⁻¹` (Pinocchio's
-/// `computeABADerivatives`). Fills every result field of `dd`; uses `data`
-/// as ABA's scratch.
+/// Derivatives of forward dynamics at `(q, q̇, τ)`: `q̈` solves
+/// `rnea(q, q̇, q̈) + friction(q̇) = τ` (the simulator's plant with
+/// [`Friction::of_sim`]; [`crate::aba`] with the friction subtracted), and
+/// `∂q̈/∂x = −M⁻¹ ∂τ/∂x` at `(q, q̇, q̈)`, `∂q̈/∂τ = M⁻¹` (Pinocchio's
+/// `computeABADerivatives`). Fills every result field of `dd` (`dd.tau` is
+/// the inverse dynamics at `q̈`, i.e. `τ` up to rounding) and the poses of
+/// `data`.
+///
+/// No ABA: the passes of [`rnea_derivatives`] at `q̈ = 0` give `M`, the bias
+/// `b(q, q̇)` and every term but the acceleration's, `q̈ = M⁻¹ (τ − f − b)`, and
+/// one more O(N · depth) pass adds `∂(M(q) q̈)/∂q`. `∂τ/∂q̇` does not depend
+/// on `q̈` at all.
 ///
 /// # Errors
 /// [`crate::Error::Singular`] when the mass matrix is not positive definite
-/// (massless bodies without armature).
+/// (massless bodies without armature), with the offending pivot.
 pub fn aba_derivatives<const N: usize>(
     model: &Model<N>,
     data: &mut Data<N>,
@@ -366,12 +407,116 @@ pub fn aba_derivatives<const N: usize>(
     tau: &SVector<f64, N>,
     friction: Friction,
 ) -> Result<()> {
-    let (f, _) = friction.torque(model, v);
-    let ddq = *aba(model, data, q, v, &(tau - f));
-    rnea_derivatives(model, data, dd, q, v, &ddq, friction);
-    dd.minv = MassFactor::new(&dd.mass_matrix)?.inverse();
+    rnea_derivatives(model, data, dd, q, v, &SVector::zeros(), friction);
+    // dd.tau is now b(q, q̇) + friction.
+    let bias = dd.tau;
+    invert_spd(&dd.mass_matrix, &mut dd.minv)?;
+    let ddq = dd.minv * (tau - bias);
+    acceleration_terms(model, dd, &ddq);
+    dd.tau = bias + dd.mass_matrix * ddq;
     dd.ddq = ddq;
     dd.ddq_dq = -(dd.minv * dd.dtau_dq);
     dd.ddq_dv = -(dd.minv * dd.dtau_dv);
+    Ok(())
+}
+
+/// Add to `dd.dtau_dq` the part of `∂τ/∂q` that is linear in the joint
+/// accelerations, `∂(M(q) a)/∂q`: what the passes of [`rnea_derivatives`]
+/// contribute through `a` alone (no velocity, no gravity). Needs the poses,
+/// `S`, body and composite inertias and `Yc S` those passes left in `dd`;
+/// reuses `oa`, `da`, `fc` and `dfdq` as scratch.
+fn acceleration_terms<const N: usize>(
+    model: &Model<N>,
+    dd: &mut DerivativesData<N>,
+    a: &SVector<f64, N>,
+) {
+    for i in 0..N {
+        let s = dd.s[i];
+        let p = model.parents[i];
+        let (acc, da) = if p == BASE {
+            (s * a[i], Motion::ZERO)
+        } else {
+            let ap = dd.oa[p];
+            (ap + s * a[i], ap.cross(&s))
+        };
+        dd.fc[i] = mul(&dd.yb[i], &acc);
+        dd.oa[i] = acc;
+        dd.da[i] = da;
+    }
+    for i in (0..N).rev() {
+        let (s, da, fc) = (dd.s[i], dd.da[i], dd.fc[i]);
+        let dfdq = mul(&dd.yc[i], &da);
+        dd.dtau_dq[(i, i)] += dfdq.dot(&s);
+        for j in i + 1..model.subtree_end[i] {
+            dd.dtau_dq[(i, j)] += dd.dfdq[j].dot(&s);
+            dd.dtau_dq[(j, i)] += dd.ys[j].dot(&da);
+        }
+        dd.dfdq[i] = dfdq + s.cross_force(&fc);
+        let p = model.parents[i];
+        if p != BASE {
+            dd.fc[p] += fc;
+        }
+    }
+}
+
+/// `out = M⁻¹` for a symmetric positive definite `M`, by `M = Lᵀ D L` (L unit
+/// lower triangular; eliminating from the last joint up, as Featherstone's
+/// LTDL does, so a depth-first tree causes no fill-in) and
+/// `M⁻¹ = L⁻¹ D⁻¹ L⁻ᵀ`. Plain arrays: for N ≤ 12 this is several times faster
+/// than a general Cholesky inverse.
+fn invert_spd<const N: usize>(m: &SMatrix<f64, N, N>, out: &mut SMatrix<f64, N, N>) -> Result<()> {
+    // Lower triangles, row-major: h[r][c] with c ≤ r.
+    let mut h = [[0.0f64; N]; N];
+    for r in 0..N {
+        for c in 0..=r {
+            h[r][c] = m[(r, c)];
+        }
+    }
+    let mut dinv = [0.0f64; N];
+    for k in (0..N).rev() {
+        let d = h[k][k];
+        // Also catches NaN.
+        if !(d > 0.0) {
+            return Err(Error::Singular {
+                what: "mass matrix",
+                value: d,
+            });
+        }
+        let di = 1.0 / d;
+        dinv[k] = di;
+        // Down from k − 1: row k left of i still holds M's entries, not L's.
+        for i in (0..k).rev() {
+            let l = h[k][i] * di;
+            if l != 0.0 {
+                for j in 0..=i {
+                    h[i][j] -= l * h[k][j];
+                }
+            }
+            h[k][i] = l;
+        }
+    }
+    // X = L⁻¹, unit lower triangular.
+    let mut x = [[0.0f64; N]; N];
+    for r in 0..N {
+        x[r][r] = 1.0;
+        for c in 0..r {
+            let mut acc = h[r][c];
+            for k in c + 1..r {
+                acc += h[r][k] * x[k][c];
+            }
+            x[r][c] = -acc;
+        }
+    }
+    // M⁻¹[r][c] = Σ_{k ≤ c} X[r][k] D⁻¹[k] X[c][k] for c ≤ r.
+    for r in 0..N {
+        for c in 0..=r {
+            let mut acc = 0.0;
+            for k in 0..=c {
+                acc += x[r][k] * dinv[k] * x[c][k];
+            }
+            out[(r, c)] = acc;
+            out[(c, r)] = acc;
+        }
+    }
     Ok(())
 }

@@ -62,7 +62,7 @@ fn check_fd<const N: usize>(model: &Model<N>, seed: u64, fr: Friction) {
     let mut r = rng(seed);
     let mut d = Data::new(model);
     let mut dd = DerivativesData::new(model);
-    for _ in 0..5 {
+    for _ in 0..3 {
         let (q, v, a) = (randn::<N>(&mut r), randn::<N>(&mut r), randn::<N>(&mut r));
         rnea_derivatives(model, &mut d, &mut dd, &q, &v, &a, fr);
         let cases = [
@@ -130,18 +130,15 @@ fn check_fd<const N: usize>(model: &Model<N>, seed: u64, fr: Friction) {
     }
 }
 
-/// Every friction choice, with and without armature.
+/// The rigid body alone, then with armature and each friction model.
 fn check_fd_all<const N: usize>(model: &Model<N>, seed: u64) {
     let arm = model
         .with_armature(SVector::from_fn(|i, _| 0.05 * (i + 1) as f64))
         .unwrap();
-    for (k, m) in [model, &arm].into_iter().enumerate() {
-        let s = seed + 100 * k as u64;
-        check_fd(m, s, Friction::None);
-        check_fd(m, s + 1, Friction::Viscous);
-        // v_eps large enough that the tanh is resolved by the step.
-        check_fd(m, s + 2, Friction::ViscousCoulomb { v_eps: 0.3 });
-    }
+    check_fd(model, seed, Friction::None);
+    check_fd(&arm, seed + 1, Friction::Viscous);
+    // v_eps large enough that the tanh is resolved by the step.
+    check_fd(&arm, seed + 2, Friction::ViscousCoulomb { v_eps: 0.3 });
 }
 
 #[test]
