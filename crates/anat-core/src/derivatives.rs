@@ -105,6 +105,8 @@ pub struct DerivativesData<const N: usize> {
     kc: [[f64; 6]; N],
     /// Composite wrenches `Σ (I_k a_k + v_k ×* I_k v_k)`.
     fc: [Force; N],
+    /// Acceleration wrenches added after the first backward pass ([`aba_derivatives`]).
+    fa: [Force; N],
     /// `Yc_i S_i`.
     ys: [Force; N],
     /// Angular part of `Bc_iᵀ S_i` (its linear part is zero).
@@ -145,6 +147,7 @@ impl<const N: usize> DerivativesData<N> {
             hc: [Force::ZERO; N],
             kc: [[0.0; 6]; N],
             fc: [Force::ZERO; N],
+            fa: [Force::ZERO; N],
             ys: [Force::ZERO; N],
             bts: [Vector3::zeros(); N],
             dfdq: [Force::ZERO; N],
@@ -264,11 +267,24 @@ pub fn rnea_derivatives<const N: usize>(
     } else {
         forward::<N, false>(model, data, dd, q, v, a);
     }
-    backward(model, dd);
+    composites(model, dd);
+    q_columns::<N, false>(model, dd);
+    dd.tau += model.armature.component_mul(a);
+    add_armature_friction(model, dd, v, friction);
+}
+
+/// Armature on the diagonal of `M`, friction in `τ` and on the diagonal of
+/// `∂τ/∂q̇`.
+#[inline(always)]
+fn add_armature_friction<const N: usize>(
+    model: &Model<N>,
+    dd: &mut DerivativesData<N>,
+    v: &SVector<f64, N>,
+    friction: Friction,
+) {
     for i in 0..N {
         dd.mass_matrix[(i, i)] += model.armature[i];
     }
-    dd.tau += model.armature.component_mul(a);
     if friction != Friction::None {
         let (f, slope) = friction.torque(model, v);
         dd.tau += f;
@@ -333,10 +349,11 @@ fn forward<const N: usize, const PRINCIPAL: bool>(
     }
 }
 
-/// Backward pass: composites, leaves to root; row `i` and column `i` of each
-/// matrix over `i`'s subtree once the subtree's composites are complete.
+/// First backward pass, leaves to root: composites, `τ`, `M` and `∂τ/∂q̇`
+/// (row `i` and column `i` over `i`'s subtree once its composites are
+/// complete). Leaves every composite in place for [`q_columns`].
 #[inline(always)]
-fn backward<const N: usize>(model: &Model<N>, dd: &mut DerivativesData<N>) {
+fn composites<const N: usize>(model: &Model<N>, dd: &mut DerivativesData<N>) {
     // Joints neither ancestor nor descendant of each other do not couple; a
     // chain overwrites every entry, a tree leaves those zero.
     if (1..N).any(|i| model.parents[i] != i - 1) {
@@ -345,30 +362,25 @@ fn backward<const N: usize>(model: &Model<N>, dd: &mut DerivativesData<N>) {
         dd.mass_matrix.fill(0.0);
     }
     for i in (0..N).rev() {
-        let (s, dv, da) = (dd.s[i], dd.dv[i], dd.da[i]);
+        let (s, dv) = (dd.s[i], dd.dv[i]);
         let (yc, hc, kc, fc) = (dd.yc[i], dd.hc[i], dd.kc[i], dd.fc[i]);
         dd.tau[i] = fc.dot(&s);
         let ys = mul(&yc, &s);
         let bts = hc.lin.cross(&s.lin) * 2.0 + sym_mul(&kc, &s.ang) + hc.ang.cross(&s.ang);
-        let dfdq = mul(&yc, &da) + b_mul(&hc, &kc, &dv);
         let dfdv = b_mul(&hc, &kc, &s) + mul(&yc, &dv) * 2.0;
         dd.mass_matrix[(i, i)] = ys.dot(&s);
-        dd.dtau_dq[(i, i)] = dfdq.dot(&s);
         dd.dtau_dv[(i, i)] = dfdv.dot(&s);
         for j in i + 1..model.subtree_end[i] {
             // Row i (j below i): S_iᵀ of the subtree-j wrench change.
             let mij = dd.ys[j].dot(&s);
             dd.mass_matrix[(i, j)] = mij;
             dd.mass_matrix[(j, i)] = mij;
-            dd.dtau_dq[(i, j)] = dd.dfdq[j].dot(&s);
             dd.dtau_dv[(i, j)] = dd.dfdv[j].dot(&s);
-            // Column i (j moved rigidly by q_i): S_jᵀ (Yc_j dA_i + Bc_j dV_i).
-            dd.dtau_dq[(j, i)] = dd.ys[j].dot(&da) + dd.bts[j].dot(&dv.ang);
+            // Column i (j moved by q̇_i): S_jᵀ (2 Yc_j dV_i + Bc_j S_i).
             dd.dtau_dv[(j, i)] = dd.ys[j].dot(&dv) * 2.0 + dd.bts[j].dot(&s.ang);
         }
         dd.ys[i] = ys;
         dd.bts[i] = bts;
-        dd.dfdq[i] = dfdq + s.cross_force(&fc);
         dd.dfdv[i] = dfdv;
         let p = model.parents[i];
         if p != BASE {
@@ -382,6 +394,33 @@ fn backward<const N: usize>(model: &Model<N>, dd: &mut DerivativesData<N>) {
     }
 }
 
+/// Second backward pass: `∂τ/∂q` from the composites. With `ACC`, `dd.fa`
+/// holds body wrenches `I_k a_k` of accelerations not yet in the composite
+/// wrenches (see [`aba_derivatives`]); they are summed here on the way up.
+#[inline(always)]
+fn q_columns<const N: usize, const ACC: bool>(model: &Model<N>, dd: &mut DerivativesData<N>) {
+    for i in (0..N).rev() {
+        let (s, dv, da) = (dd.s[i], dd.dv[i], dd.da[i]);
+        let f = if ACC { dd.fc[i] + dd.fa[i] } else { dd.fc[i] };
+        let dfdq = mul(&dd.yc[i], &da) + b_mul(&dd.hc[i], &dd.kc[i], &dv);
+        dd.dtau_dq[(i, i)] = dfdq.dot(&s);
+        for j in i + 1..model.subtree_end[i] {
+            // Row i: S_iᵀ of the subtree-j wrench change per q_j.
+            dd.dtau_dq[(i, j)] = dd.dfdq[j].dot(&s);
+            // Column i (j moved rigidly by q_i): S_jᵀ (Yc_j dA_i + Bc_j dV_i).
+            dd.dtau_dq[(j, i)] = dd.ys[j].dot(&da) + dd.bts[j].dot(&dv.ang);
+        }
+        dd.dfdq[i] = dfdq + s.cross_force(&f);
+        if ACC {
+            let p = model.parents[i];
+            if p != BASE {
+                let fa = dd.fa[i];
+                dd.fa[p] += fa;
+            }
+        }
+    }
+}
+
 /// Derivatives of forward dynamics at `(q, q̇, τ)`: `q̈` solves
 /// `rnea(q, q̇, q̈) + friction(q̇) = τ` (the simulator's plant with
 /// [`Friction::of_sim`]; [`crate::aba`] with the friction subtracted), and
@@ -390,10 +429,10 @@ fn backward<const N: usize>(model: &Model<N>, dd: &mut DerivativesData<N>) {
 /// the inverse dynamics at `q̈`, i.e. `τ` up to rounding) and the poses of
 /// `data`.
 ///
-/// No ABA: the passes of [`rnea_derivatives`] at `q̈ = 0` give `M`, the bias
-/// `b(q, q̇)` and every term but the acceleration's, `q̈ = M⁻¹ (τ − f − b)`, and
-/// one more O(N · depth) pass adds `∂(M(q) q̈)/∂q`. `∂τ/∂q̇` does not depend
-/// on `q̈` at all.
+/// No ABA: the forward pass and the first backward pass of
+/// [`rnea_derivatives`] at `q̈ = 0` give `M`, the bias `b(q, q̇)` and `∂τ/∂q̇`
+/// (which does not depend on `q̈`); then `q̈ = M⁻¹ (τ − f − b)`, its share is
+/// added to the accelerations and wrenches, and the `∂τ/∂q` pass runs once.
 ///
 /// # Errors
 /// [`crate::Error::Singular`] when the mass matrix is not positive definite
@@ -407,56 +446,36 @@ pub fn aba_derivatives<const N: usize>(
     tau: &SVector<f64, N>,
     friction: Friction,
 ) -> Result<()> {
-    rnea_derivatives(model, data, dd, q, v, &SVector::zeros(), friction);
-    // dd.tau is now b(q, q̇) + friction.
+    let zero = SVector::zeros();
+    if model.principal_inertias {
+        forward::<N, true>(model, data, dd, q, v, &zero);
+    } else {
+        forward::<N, false>(model, data, dd, q, v, &zero);
+    }
+    composites(model, dd);
+    add_armature_friction(model, dd, v, friction);
+    // dd.tau is now the bias b(q, q̇) + friction.
     let bias = dd.tau;
     invert_spd(&dd.mass_matrix, &mut dd.minv)?;
     let ddq = dd.minv * (tau - bias);
-    acceleration_terms(model, dd, &ddq);
+    // The accelerations' share of every a-dependent quantity: base-frame
+    // accelerations Σ S_k q̈_k, their body wrenches, and dA.
+    let mut acc = [Motion::ZERO; N];
+    for i in 0..N {
+        let s = dd.s[i];
+        let p = model.parents[i];
+        let ap = if p == BASE { Motion::ZERO } else { acc[p] };
+        acc[i] = ap + s * ddq[i];
+        dd.oa[i] += acc[i];
+        dd.da[i] += ap.cross(&s);
+        dd.fa[i] = mul(&dd.yb[i], &acc[i]);
+    }
+    q_columns::<N, true>(model, dd);
     dd.tau = bias + dd.mass_matrix * ddq;
     dd.ddq = ddq;
     dd.ddq_dq = -(dd.minv * dd.dtau_dq);
     dd.ddq_dv = -(dd.minv * dd.dtau_dv);
     Ok(())
-}
-
-/// Add to `dd.dtau_dq` the part of `∂τ/∂q` that is linear in the joint
-/// accelerations, `∂(M(q) a)/∂q`: what the passes of [`rnea_derivatives`]
-/// contribute through `a` alone (no velocity, no gravity). Needs the poses,
-/// `S`, body and composite inertias and `Yc S` those passes left in `dd`;
-/// reuses `oa`, `da`, `fc` and `dfdq` as scratch.
-fn acceleration_terms<const N: usize>(
-    model: &Model<N>,
-    dd: &mut DerivativesData<N>,
-    a: &SVector<f64, N>,
-) {
-    for i in 0..N {
-        let s = dd.s[i];
-        let p = model.parents[i];
-        let (acc, da) = if p == BASE {
-            (s * a[i], Motion::ZERO)
-        } else {
-            let ap = dd.oa[p];
-            (ap + s * a[i], ap.cross(&s))
-        };
-        dd.fc[i] = mul(&dd.yb[i], &acc);
-        dd.oa[i] = acc;
-        dd.da[i] = da;
-    }
-    for i in (0..N).rev() {
-        let (s, da, fc) = (dd.s[i], dd.da[i], dd.fc[i]);
-        let dfdq = mul(&dd.yc[i], &da);
-        dd.dtau_dq[(i, i)] += dfdq.dot(&s);
-        for j in i + 1..model.subtree_end[i] {
-            dd.dtau_dq[(i, j)] += dd.dfdq[j].dot(&s);
-            dd.dtau_dq[(j, i)] += dd.ys[j].dot(&da);
-        }
-        dd.dfdq[i] = dfdq + s.cross_force(&fc);
-        let p = model.parents[i];
-        if p != BASE {
-            dd.fc[p] += fc;
-        }
-    }
 }
 
 /// `out = M⁻¹` for a symmetric positive definite `M`, by `M = Lᵀ D L` (L unit
