@@ -473,8 +473,9 @@ pub fn aba_derivatives<const N: usize>(
     q_columns::<N, true>(model, dd);
     dd.tau = bias + dd.mass_matrix * ddq;
     dd.ddq = ddq;
-    dd.ddq_dq = -(dd.minv * dd.dtau_dq);
-    dd.ddq_dv = -(dd.minv * dd.dtau_dv);
+    // In place, no temporaries: ddq_dx = −M⁻¹ dtau_dx.
+    dd.ddq_dq.gemm(-1.0, &dd.minv, &dd.dtau_dq, 0.0);
+    dd.ddq_dv.gemm(-1.0, &dd.minv, &dd.dtau_dv, 0.0);
     Ok(())
 }
 
