@@ -14,7 +14,7 @@
 //! simulator's plant applies `τ − F q̇ − F_c tanh(q̇ / v_eps)` to ABA, so its
 //! inverse dynamics is `rnea(q, q̇, q̈) + F q̇ + F_c tanh(q̇ / v_eps)`, and
 //! [`Friction`] picks how much of that the derivatives include. Armature is in
-//! `M` (the diagonal of `∂τ/∂q̈`), as in [`crate::rnea`] and [`crate::aba`].
+//! `M` (the diagonal of `∂τ/∂q̈`), as in [`crate::rnea()`] and [`crate::aba()`].
 //!
 //! The buffers live in [`DerivativesData`], apart from [`Data`]: they are
 //! about 80 numbers per joint and six N×N matrices, which every control loop
@@ -423,7 +423,7 @@ fn q_columns<const N: usize, const ACC: bool>(model: &Model<N>, dd: &mut Derivat
 
 /// Derivatives of forward dynamics at `(q, q̇, τ)`: `q̈` solves
 /// `rnea(q, q̇, q̈) + friction(q̇) = τ` (the simulator's plant with
-/// [`Friction::of_sim`]; [`crate::aba`] with the friction subtracted), and
+/// [`Friction::of_sim`]; [`crate::aba()`] with the friction subtracted), and
 /// `∂q̈/∂x = −M⁻¹ ∂τ/∂x` at `(q, q̇, q̈)`, `∂q̈/∂τ = M⁻¹` (Pinocchio's
 /// `computeABADerivatives`). Fills every result field of `dd` (`dd.tau` is
 /// the inverse dynamics at `q̈`, i.e. `τ` up to rounding) and the poses of
@@ -495,8 +495,7 @@ fn invert_spd<const N: usize>(m: &SMatrix<f64, N, N>, out: &mut SMatrix<f64, N, 
     let mut dinv = [0.0f64; N];
     for k in (0..N).rev() {
         let d = h[k][k];
-        // Also catches NaN.
-        if !(d > 0.0) {
+        if d.is_nan() || d <= 0.0 {
             return Err(Error::Singular {
                 what: "mass matrix",
                 value: d,
