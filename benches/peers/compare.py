@@ -198,6 +198,9 @@ def main() -> int:
         ran = False if args.no_cargo else run_cargo(args.cpu, only)
         if ran or args.no_cargo:
             o, d = read_criterion(target_dir())
+            if only:
+                # The filter runs no dynibo group: what is on disk is from an earlier run.
+                d = {}
             keep_min(ours, o)
             keep_min(dynibo, d)
             if not o and not d:
