@@ -2,6 +2,7 @@
 //! time, dispatched onto the core's const-generic `Model<N>`.
 
 use crate::convert::{array1, array2, check_finite, core_err, floats_n, urdf_err, vector};
+use anat_core::derivatives::{aba_derivatives, rnea_derivatives, DerivativesData, Friction};
 use anat_core::{robots, Data, Model, UrdfModel, UrdfOptions};
 use numpy::{PyArray1, PyArray2};
 use pyo3::exceptions::{
@@ -61,6 +62,13 @@ any_model!(
     D10 = 10,
     D11 = 11,
     D12 = 12
+);
+
+/// Three (dof, dof) matrices: what the derivative functions return.
+type Matrices3<'py> = (
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
 );
 
 /// `dispatch!(any, slot, N => body)`: run `body` with `slot` bound to the
@@ -461,6 +469,43 @@ impl PyModel {
                 ));
             }
             Ok(array1(py, ddq.as_slice()))
+        })
+    }
+
+    /// Derivatives of inverse dynamics (rigid body and armature, no friction:
+    /// Pinocchio's `computeRNEADerivatives`): `(dtau_dq, dtau_dv, dtau_da)`,
+    /// each (dof, dof), `dtau_da = M(q)`.
+    fn rnea_derivatives<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        v: &Bound<'py, PyAny>,
+        a: &Bound<'py, PyAny>,
+    ) -> PyResult<Matrices3<'py>> {
+        dispatch!(&mut self.inner, s, N => {
+            let (q, v, a) = (vector::<N>(q, "q")?, vector::<N>(v, "v")?, vector::<N>(a, "a")?);
+            let mut dd = Box::new(DerivativesData::new(&s.model));
+            rnea_derivatives(&s.model, &mut s.data, &mut dd, &q, &v, &a, Friction::None);
+            Ok((array2(py, &dd.dtau_dq), array2(py, &dd.dtau_dv), array2(py, &dd.mass_matrix)))
+        })
+    }
+
+    /// Derivatives of forward dynamics (rigid body and armature, no friction:
+    /// Pinocchio's `computeABADerivatives`): `(ddq_dq, ddq_dv, ddq_dtau)`,
+    /// each (dof, dof), `ddq_dtau = M(q)⁻¹`.
+    fn forward_dynamics_derivatives<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        v: &Bound<'py, PyAny>,
+        tau: &Bound<'py, PyAny>,
+    ) -> PyResult<Matrices3<'py>> {
+        dispatch!(&mut self.inner, s, N => {
+            let (q, v, tau) = (vector::<N>(q, "q")?, vector::<N>(v, "v")?, vector::<N>(tau, "tau")?);
+            let mut dd = Box::new(DerivativesData::new(&s.model));
+            aba_derivatives(&s.model, &mut s.data, &mut dd, &q, &v, &tau, Friction::None)
+                .map_err(core_err)?;
+            Ok((array2(py, &dd.ddq_dq), array2(py, &dd.ddq_dv), array2(py, &dd.minv)))
         })
     }
 
