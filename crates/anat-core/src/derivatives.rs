@@ -7,8 +7,9 @@
 //! torques `τ_k = S_kᵀ F_k` of the joints it moves unchanged, so only the
 //! "intrinsic" change of velocities and accelerations is left, and it is the
 //! same for every body of the subtree (`dV_j`, `dA_j` below). The composite
-//! quantities of each subtree then give a whole column of `∂τ/∂q` in one
-//! backward pass: O(N · depth) like CRBA.
+//! quantities of each subtree then give a whole row and column of `∂τ/∂q`
+//! and `∂τ/∂q̇` at once: one forward and two backward passes, O(N · depth)
+//! like CRBA.
 //!
 //! Friction is not part of the rigid-body recursion (nor of Pinocchio's): the
 //! simulator's plant applies `τ − F q̇ − F_c tanh(q̇ / v_eps)` to ABA, so its
