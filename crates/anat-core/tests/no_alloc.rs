@@ -12,6 +12,7 @@
 //! adds a field to `Ctx`, built in [`Ctx::new`], outside the measured region.
 mod common;
 use anat_core::control::{Controller, Gains, Hierarchical, Robust};
+use anat_core::derivatives::{aba_derivatives, rnea_derivatives, DerivativesData, Friction};
 use anat_core::kinematics::jacobian_from_poses;
 use anat_core::solve::MassFactor;
 use anat_core::{
@@ -95,6 +96,8 @@ struct Ctx<const N: usize> {
     reg: Regressor<N>,
     /// The hierarchical law (default O(N) evaluation, robust term on).
     hier: Hierarchical<N>,
+    /// Buffers of the dynamics derivatives.
+    dd: DerivativesData<N>,
 }
 
 impl<const N: usize> Ctx<N> {
@@ -109,6 +112,7 @@ impl<const N: usize> Ctx<N> {
             phi: SVector::repeat(0.05),
         };
         let hier = Hierarchical::new(&m, gains).with_robust(robust).unwrap();
+        let dd = DerivativesData::new(&m);
         let mut c = Self {
             m,
             d,
@@ -121,6 +125,7 @@ impl<const N: usize> Ctx<N> {
             factor,
             reg: Regressor::new(),
             hier,
+            dd,
         };
         c.set_state(0);
         c
@@ -153,6 +158,8 @@ fn cases<const N: usize>() -> Vec<Case<N>> {
         ("MassFactor::solve", |c| { black_box(c.factor.solve(&c.tau)); }),
         ("regressor", |c| { black_box(regressor(&c.m, &mut c.d, &mut c.reg, &c.q, &c.v, &c.a, 1e-3)); }),
         ("Hierarchical::update", |c| { black_box(c.hier.update(&c.q, &c.v, &c.a, &c.w, &c.tau).unwrap()); }),
+        ("rnea_derivatives", |c| rnea_derivatives(&c.m, &mut c.d, &mut c.dd, &c.q, &c.v, &c.a, Friction::ViscousCoulomb { v_eps: 1e-3 })),
+        ("aba_derivatives", |c| aba_derivatives(&c.m, &mut c.d, &mut c.dd, &c.q, &c.v, &c.tau, Friction::ViscousCoulomb { v_eps: 1e-3 }).unwrap()),
     ]
 }
 
