@@ -8,32 +8,12 @@ use nalgebra::SVector;
 use std::hint::black_box;
 use std::time::Duration;
 
-/// 64 seeded states near the rest posture: (q, v, q_d, v_d, a_d).
-fn states() -> Vec<[SVector<f64, 5>; 5]> {
-    let mut s = 0x2545_F491_4F6C_DD1Du64;
-    let mut u = move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-    };
-    (0..64)
-        .map(|_| {
-            let mut v = [SVector::zeros(); 5];
-            for (k, x) in v.iter_mut().enumerate() {
-                *x = SVector::from_fn(|_, _| u() * if k == 0 { 0.2 } else { 1.0 });
-                if k == 0 || k == 2 {
-                    *x += anat_rest();
-                }
-            }
-            v
-        })
-        .collect()
-}
+mod common;
+use common::states;
 
 fn bench(c: &mut Criterion) {
     let m = Model::<5>::anat();
-    let st = states();
+    let st = states(anat_rest());
     let mut g = c.benchmark_group("control");
     g.warm_up_time(Duration::from_millis(500))
         .measurement_time(Duration::from_millis(1500));

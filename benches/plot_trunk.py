@@ -7,7 +7,7 @@ that is the sample least disturbed, where the mean and the median move with
 the load. Writes docs/figures/trunk_cost.png. Run from the repository root:
 
     taskset -c 1 cargo bench --bench trunk -- --measurement-time 2 --warm-up-time 1
-    /work/main/.venv/bin/python benches/plot_trunk.py   # any Python with matplotlib
+    .venv/bin/python benches/plot_trunk.py   # any Python with matplotlib
 """
 
 import json

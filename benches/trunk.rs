@@ -5,38 +5,17 @@ use anat_core::control::{Controller, Evaluation, Hierarchical};
 use anat_core::robots::{anat_trunk_gains, anat_trunk_rest};
 use anat_core::{rnea, Data, Model};
 use criterion::{criterion_group, criterion_main, Criterion};
-use nalgebra::SVector;
 use std::hint::black_box;
 use std::time::Duration;
 
-/// 64 seeded states near the rest posture: (q, v, q_d, v_d, a_d).
-fn states<const K: usize>() -> Vec<[SVector<f64, K>; 5]> {
-    let rest = anat_trunk_rest::<K>().expect("k in range");
-    let mut s = 0x2545_F491_4F6C_DD1Du64;
-    let mut u = move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-    };
-    (0..64)
-        .map(|_| {
-            let mut v = [SVector::zeros(); 5];
-            for (k, x) in v.iter_mut().enumerate() {
-                *x = SVector::from_fn(|_, _| u() * if k == 0 { 0.2 } else { 1.0 });
-                if k == 0 || k == 2 {
-                    *x += rest;
-                }
-            }
-            v
-        })
-        .collect()
-}
+mod common;
+use common::states;
 
 fn trunk<const K: usize>(c: &mut Criterion) {
     let m = Model::<K>::anat_trunk().expect("k in range");
     let gains = anat_trunk_gains::<K>().expect("k in range");
-    let st = states::<K>();
+    let rest = anat_trunk_rest::<K>().expect("k in range");
+    let st = states::<K>(rest);
     let name = format!("trunk{K}");
     let mut i = 0;
     let mut g = c.benchmark_group("control");
