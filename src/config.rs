@@ -402,11 +402,18 @@ pub struct SimArgs {
     /// Plant integration step (RK4) [s] [default: 0.0001, 10 kHz]
     #[arg(long, value_name = "SECONDS", help_heading = "Simulation")]
     pub plant_dt: Option<f64>,
+
+    /// The simulated robot's own URDF, loaded with the controllers' tip and
+    /// locked joints (same active joints, same names); its drives' armature
+    /// from its `<transmission>`s; --mismatch scales it further
+    /// [default: the controllers' model]
+    #[arg(long, value_name = "FILE", help_heading = "Simulation")]
+    pub plant_urdf: Option<PathBuf>,
 }
 
 impl SimArgs {
     fn or(self, other: Self) -> Self {
-        or_fields!(self, other; preset, mismatch, seed, plant_dt)
+        or_fields!(self, other; preset, mismatch, seed, plant_dt, plant_urdf)
     }
 }
 
@@ -537,6 +544,7 @@ pub fn read_config(path: &Path) -> AppResult<(ExperimentArgs, toml::Table)> {
     for p in [
         &mut args.traj.csv,
         &mut args.robot.urdf,
+        &mut args.sim.plant_urdf,
         &mut args.output.out,
     ]
     .into_iter()
@@ -628,6 +636,7 @@ impl ExperimentArgs {
         }
         Ok(Settings {
             robot,
+            plant_urdf: self.sim.plant_urdf,
             controllers,
             trajectory: traj.trajectory,
             laps: traj.laps,
@@ -897,6 +906,8 @@ impl TrajSpec {
 pub struct Settings {
     /// The robot.
     pub robot: RobotSpec,
+    /// The simulated robot's own URDF (else the controllers' model).
+    pub plant_urdf: Option<PathBuf>,
     /// Control laws, in run order, without duplicates.
     pub controllers: Vec<Law>,
     /// The trajectory.

@@ -15,6 +15,7 @@ use anat_core::{
 };
 use indicatif::ProgressBar;
 use nalgebra::SVector;
+use std::path::Path;
 use std::time::Instant;
 
 /// Memory a stored run may take (records and their flat copies) [bytes].
@@ -147,8 +148,11 @@ impl RunResult {
 /// A checked plan: model, trajectory, start, gains. Shared by every run.
 #[derive(Clone, Debug)]
 pub struct Plan<const N: usize> {
-    /// The controllers' model (the plant is derived from it with the mismatch).
+    /// The controllers' model.
     pub model: Model<N>,
+    /// The simulated robot before the mismatch scaling: `--plant-urdf`'s
+    /// model, else the controllers' model.
+    pub plant: Model<N>,
     /// The workspace trajectory.
     pub traj: WorkspaceTrajectory,
     /// Start posture (at rest).
@@ -214,6 +218,58 @@ pub fn with_model<T: DofTask>(robot: &RobotSpec, task: T) -> AppResult<T::Output
             })
         }
     }
+}
+
+/// URDF options of the controllers' robot without its armature: a plant URDF
+/// is loaded with the same tip and locked joints, its armature its own.
+pub fn plant_options(robot: &RobotSpec) -> UrdfOptions {
+    match robot {
+        RobotSpec::Anat { q6, q7 } => {
+            let mut o = anat_core::robots::anat_options(*q6, *q7);
+            o.armature.clear();
+            o
+        }
+        RobotSpec::Urdf { tip, locks, .. } => {
+            let mut o = UrdfOptions::default();
+            if let Some(t) = tip {
+                o = o.with_tip(t);
+            }
+            for (j, v) in locks {
+                o = o.lock(j, *v);
+            }
+            o
+        }
+    }
+}
+
+/// The simulated robot's own model: `path` loaded with [`plant_options`];
+/// it must have the controllers' active joints, by number and name.
+pub fn plant_model<const N: usize>(
+    robot: &RobotSpec,
+    path: &Path,
+    model: &Model<N>,
+) -> AppResult<Model<N>> {
+    let urdf = UrdfModel::from_file(path, &plant_options(robot))
+        .map_err(|e| AppError::input(format!("--plant-urdf: {e}")))?;
+    let theirs = urdf.joint_names();
+    let ours: Vec<String> = model
+        .joint_names()
+        .iter()
+        .map(|n| n.as_str().to_string())
+        .collect();
+    if theirs != ours {
+        return Err(AppError::input(format!(
+            "--plant-urdf {}: active joints [{}] ({}) differ from the controllers' model, {} [{}] ({});              the plant needs the same joints, in the same order, after the same locks",
+            path.display(),
+            theirs.join(", "),
+            theirs.len(),
+            robot.describe(),
+            ours.join(", "),
+            ours.len()
+        )));
+    }
+    urdf.build::<N>()
+        .map_err(|e| AppError::input(format!("--plant-urdf {}: {e}", path.display())))
 }
 
 fn vector<const N: usize>(what: &str, v: &[f64]) -> AppResult<SVector<f64, N>> {
@@ -328,8 +384,13 @@ pub fn plan<const N: usize>(model: Model<N>, s: &Settings) -> AppResult<Plan<N>>
     let summary = core
         .summary
         .ok_or_else(|| AppError::runtime("the plan was not checked"))?;
+    let plant = match &s.plant_urdf {
+        Some(p) => plant_model(&s.robot, p, &model)?,
+        None => model.clone(),
+    };
     Ok(Plan {
         model,
+        plant,
         traj: core.traj,
         q0: core.q0,
         ik_cfg: core.ik_cfg,
@@ -418,8 +479,11 @@ pub fn run<const N: usize>(
         ns: Vec::with_capacity(plan.steps),
     };
     let mut step_ns: Vec<u32> = Vec::with_capacity(plan.steps);
-    let mut sim =
-        Simulator::new(m, cfg, plan.q0).map_err(|e| AppError::input(format!("simulator: {e}")))?;
+    let mut sim = plan
+        .plant
+        .with_scaled_inertia(&SVector::repeat(cfg.mismatch))
+        .and_then(|p| Simulator::with_plant(p, cfg, plan.q0))
+        .map_err(|e| AppError::input(format!("simulator: {e}")))?;
     let mut ik = Ik::new(m, plan.q0, plan.ik_cfg)
         .map_err(|e| AppError::input(format!("inverse kinematics: {e}")))?;
     let dt = cfg.control_dt;

@@ -184,6 +184,11 @@ pub struct McuSimArgs {
     /// Run the emulator thread at SCHED_FIFO 81 (warns and goes on without).
     #[arg(long)]
     pub rt: bool,
+    /// The emulated robot's own URDF (the ANAT's joints 1–5 active, tip
+    /// `tool`, joints 6 and 7 locked at 0; armature from its
+    /// `<transmission>`s) [default: the embedded ANAT]
+    #[arg(long, value_name = "FILE")]
+    pub plant_urdf: Option<PathBuf>,
 }
 
 fn stop_flag() -> Arc<AtomicBool> {
@@ -562,7 +567,18 @@ pub fn run_mcu_sim(args: McuSimArgs) -> ExitCode {
     if args.byte_timing {
         cfg.byte_time = Some(EmulatorConfig::byte_time_at(args.baud));
     }
-    let mut emu = match Emulator::new(&Model::anat(), sim, anat_rest(), anat_drives(), cfg) {
+    let plant = match &args.plant_urdf {
+        Some(p) => match experiment::plant_model(
+            &crate::config::RobotSpec::Anat { q6: 0.0, q7: 0.0 },
+            p,
+            &Model::anat(),
+        ) {
+            Ok(m) => m,
+            Err(e) => return usage(e.to_string()),
+        },
+        None => Model::anat(),
+    };
+    let mut emu = match Emulator::new(&plant, sim, anat_rest(), anat_drives(), cfg) {
         Ok(e) => e,
         Err(e) => return usage(e.to_string()),
     };

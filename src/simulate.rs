@@ -41,6 +41,9 @@ pub fn context(s: &Settings, mismatch: Option<f64>) -> String {
     if let Some(m) = mismatch {
         c.push_str(&format!(", mismatch {} %", report::pct(m)));
     }
+    if s.plant_urdf.is_some() {
+        c.push_str(", plant URDF");
+    }
     c.push_str(&format!(", {} trajectory", s.trajectory.name()));
     c
 }
@@ -49,6 +52,12 @@ pub fn context(s: &Settings, mismatch: Option<f64>) -> String {
 pub fn print_header<const N: usize>(s: &Settings, plan: &Plan<N>, command: &str) {
     let cfg = &s.sim;
     println!("anat {command}: {}", s.robot.describe());
+    if let Some(p) = &s.plant_urdf {
+        println!(
+            "simulated plant: URDF {} (its own inertia, friction and armature)",
+            p.display()
+        );
+    }
     println!(
         "trajectory: {}, {} lap{} × {:.2} s, {:.2} s simulated; control {:.0} Hz, plant {:.0} Hz (RK4); preset {}, mismatch {} %",
         s.trajectory.name(),

@@ -213,7 +213,11 @@ fn sweep_tables(cells: &[Cell], levels: &[f64], controllers: &[anat_core::Law]) 
         ),
     ] {
         let mut h = vec!["controller".to_string()];
-        h.extend(levels.iter().map(|l| format!("{} %", crate::report::pct(*l))));
+        h.extend(
+            levels
+                .iter()
+                .map(|l| format!("{} %", crate::report::pct(*l))),
+        );
         let mut t = Table::new(h);
         for c in controllers {
             let mut row = vec![c.name().to_string()];
