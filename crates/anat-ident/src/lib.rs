@@ -15,6 +15,7 @@ pub mod names;
 pub mod physical;
 pub mod process;
 pub mod simulate;
+pub mod urdf;
 pub mod validate;
 
 pub use base::{BaseConfig, BaseParams};
@@ -25,6 +26,7 @@ pub use names::{param_name, param_names};
 pub use physical::{is_consistent, physical_fit, PhysicalConfig, PhysicalFit};
 pub use process::{process, Butterworth, Log, ProcessConfig, Processed};
 pub use simulate::log_excitation;
+pub use urdf::to_urdf;
 pub use validate::{validate, Validation};
 
 use anat_core::Model;
