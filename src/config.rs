@@ -409,11 +409,23 @@ pub struct SimArgs {
     /// [default: the controllers' model]
     #[arg(long, value_name = "FILE", help_heading = "Simulation")]
     pub plant_urdf: Option<PathBuf>,
+
+    /// Lock a joint of --plant-urdf only, `JOINT=VALUE` [rad or m], e.g. the
+    /// ANAT's joint6=0,joint7=0 when the controllers' URDF has them folded
+    /// already; repeat or comma-separate for several
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        value_name = "JOINT=VALUE",
+        help_heading = "Simulation"
+    )]
+    pub plant_lock: Option<Vec<String>>,
 }
 
 impl SimArgs {
     fn or(self, other: Self) -> Self {
-        or_fields!(self, other; preset, mismatch, seed, plant_dt, plant_urdf)
+        or_fields!(self, other; preset, mismatch, seed, plant_dt, plant_urdf, plant_lock)
     }
 }
 
@@ -636,6 +648,10 @@ impl ExperimentArgs {
         }
         Ok(Settings {
             robot,
+            plant_lock: match (&self.sim.plant_lock, &self.sim.plant_urdf) {
+                (Some(_), None) => return Err(AppError::input("--plant-lock needs --plant-urdf")),
+                (l, _) => parse_locks("--plant-lock", l.as_deref().unwrap_or_default())?,
+            },
             plant_urdf: self.sim.plant_urdf,
             controllers,
             trajectory: traj.trajectory,
@@ -674,16 +690,7 @@ impl ModelArgs {
                         "--q6/--q7 lock the embedded ANAT's joints; with --urdf use --lock JOINT=VALUE",
                     ));
                 }
-                let mut locks = Vec::new();
-                for l in self.lock.clone().unwrap_or_default() {
-                    let (j, v) = l.split_once('=').ok_or_else(|| {
-                        AppError::input(format!("--lock `{l}`: expected JOINT=VALUE"))
-                    })?;
-                    let v: f64 = v.trim().parse().map_err(|_| {
-                        AppError::input(format!("--lock `{l}`: `{v}` is not a number"))
-                    })?;
-                    locks.push((j.trim().to_string(), finite("--lock value", v)?));
-                }
+                let locks = parse_locks("--lock", self.lock.as_deref().unwrap_or_default())?;
                 RobotSpec::Urdf {
                     path: path.clone(),
                     tip: self.tip.clone(),
@@ -701,6 +708,22 @@ impl ModelArgs {
             }
         })
     }
+}
+
+/// `JOINT=VALUE` items of `flag`.
+pub fn parse_locks(flag: &str, items: &[String]) -> AppResult<Vec<(String, f64)>> {
+    let mut locks = Vec::new();
+    for l in items {
+        let (j, v) = l
+            .split_once('=')
+            .ok_or_else(|| AppError::input(format!("{flag} `{l}`: expected JOINT=VALUE")))?;
+        let v: f64 = v
+            .trim()
+            .parse()
+            .map_err(|_| AppError::input(format!("{flag} `{l}`: `{v}` is not a number")))?;
+        locks.push((j.trim().to_string(), finite(&format!("{flag} value"), v)?));
+    }
+    Ok(locks)
 }
 
 /// The trajectory options, checked.
@@ -908,6 +931,8 @@ pub struct Settings {
     pub robot: RobotSpec,
     /// The simulated robot's own URDF (else the controllers' model).
     pub plant_urdf: Option<PathBuf>,
+    /// Joints locked in the plant URDF only.
+    pub plant_lock: Vec<(String, f64)>,
     /// Control laws, in run order, without duplicates.
     pub controllers: Vec<Law>,
     /// The trajectory.

@@ -242,14 +242,20 @@ pub fn plant_options(robot: &RobotSpec) -> UrdfOptions {
     }
 }
 
-/// The simulated robot's own model: `path` loaded with [`plant_options`];
-/// it must have the controllers' active joints, by number and name.
+/// The simulated robot's own model: `path` loaded with [`plant_options`]
+/// and the plant's own `locks`; it must have the controllers' active joints,
+/// by number and name.
 pub fn plant_model<const N: usize>(
     robot: &RobotSpec,
     path: &Path,
+    locks: &[(String, f64)],
     model: &Model<N>,
 ) -> AppResult<Model<N>> {
-    let urdf = UrdfModel::from_file(path, &plant_options(robot))
+    let mut opts = plant_options(robot);
+    for (j, v) in locks {
+        opts = opts.lock(j, *v);
+    }
+    let urdf = UrdfModel::from_file(path, &opts)
         .map_err(|e| AppError::input(format!("--plant-urdf: {e}")))?;
     let theirs = urdf.joint_names();
     let ours: Vec<String> = model
@@ -385,7 +391,7 @@ pub fn plan<const N: usize>(model: Model<N>, s: &Settings) -> AppResult<Plan<N>>
         .summary
         .ok_or_else(|| AppError::runtime("the plan was not checked"))?;
     let plant = match &s.plant_urdf {
-        Some(p) => plant_model(&s.robot, p, &model)?,
+        Some(p) => plant_model(&s.robot, p, &s.plant_lock, &model)?,
         None => model.clone(),
     };
     Ok(Plan {

@@ -571,6 +571,7 @@ pub fn run_mcu_sim(args: McuSimArgs) -> ExitCode {
         Some(p) => match experiment::plant_model(
             &crate::config::RobotSpec::Anat { q6: 0.0, q7: 0.0 },
             p,
+            &[],
             &Model::anat(),
         ) {
             Ok(m) => m,

@@ -7,6 +7,7 @@ mod config;
 mod error;
 mod experiment;
 mod hw_cli;
+mod identify;
 mod layout;
 mod output;
 mod plot;
@@ -81,6 +82,12 @@ enum Command {
     /// Emulate the ATmega16 motor nodes and the ANAT plant on a
     /// pseudo-terminal (prints `pty: PATH` first).
     McuSim(hw_cli::McuSimArgs),
+    /// Identify the robot's dynamic parameters from its own motion: run an
+    /// excitation on the simulated plant (or read a log with --from), write
+    /// the identified model as URDF, the base-parameter table, the data and
+    /// a validation on a held-out run.
+    #[command(after_help = identify::AFTER_HELP)]
+    Identify(identify::IdentifyArgs),
 }
 
 fn main() -> ExitCode {
@@ -91,6 +98,7 @@ fn main() -> ExitCode {
         Some(Command::Sweep(args)) => sweep::main(args),
         Some(Command::Run(args)) => return hw_cli::run_hardware(args),
         Some(Command::McuSim(args)) => return hw_cli::run_mcu_sim(args),
+        Some(Command::Identify(args)) => identify::main(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
