@@ -392,6 +392,48 @@ impl PyModel {
         })
     }
 
+    /// The identification regressor `Y(q, v, a)`, shape (n, 10·n + 3·n):
+    /// `Y @ parameters() = rnea + damping·v + coulomb·tanh(v / v_eps) +
+    /// armature·a`. Columns: per body the ten inertial parameters in
+    /// Pinocchio's order (m, m·c, I about the body origin: xx, xy, yy, xz,
+    /// yz, zz), then per joint viscous, Coulomb, armature.
+    #[pyo3(signature = (q, v, a, v_eps=1e-3))]
+    fn regressor<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        v: &Bound<'py, PyAny>,
+        a: &Bound<'py, PyAny>,
+        v_eps: f64,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        if !(v_eps.is_finite() && v_eps > 0.0) {
+            return Err(PyValueError::new_err(format!(
+                "`v_eps` must be finite and > 0 [rad/s or m/s], got {v_eps}"
+            )));
+        }
+        dispatch!(&mut self.inner, s, N => {
+            let (q, v, a) = (vector::<N>(q, "q")?, vector::<N>(v, "v")?, vector::<N>(a, "a")?);
+            let mut reg = Box::new(anat_core::Regressor::<N>::new());
+            anat_core::regressor(&s.model, &mut s.data, &mut reg, &q, &v, &a, v_eps);
+            let cols = anat_core::regressor::param_count(N);
+            let flat: Vec<f64> = (0..N)
+                .flat_map(|j| (0..cols).map(move |c| (j, c)))
+                .map(|(j, c)| reg.get(j, c))
+                .collect();
+            crate::convert::array2_rows(py, N, cols, flat)
+        })
+    }
+
+    /// The model's parameters π in the regressor's column order (10 per body,
+    /// then viscous, Coulomb, armature per joint).
+    fn parameters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        dispatch!(&self.inner, s, N => {
+            let mut pi = vec![0.0; anat_core::regressor::param_count(N)];
+            anat_core::Params::from_model(&s.model).write_to(&mut pi).map_err(core_err)?;
+            Ok(array1(py, &pi))
+        })
+    }
+
     /// The modified recursion `B(q) a + C(q, v) w + G(q)` (Christoffel-consistent C).
     fn modified_rnea<'py>(
         &mut self,

@@ -34,6 +34,8 @@ from ._anat import (
     UrdfError,
     __version__,
     anat_urdf,
+    excitation_raw,
+    identify_raw,
     simulate_raw,
 )
 
@@ -49,6 +51,8 @@ __all__ = [
     "UrdfError",
     "__version__",
     "anat_urdf",
+    "excitation",
+    "identify",
     "simulate",
     "simulate_many",
     "SIMULATE_OPTIONS",
@@ -181,3 +185,64 @@ def simulate_many(
     jobs: Sequence[Mapping[str, Any]] = list(runs)
     with ThreadPoolExecutor(max_workers=max_workers) as pool:
         return list(pool.map(lambda kw: simulate(**kw), jobs))
+
+
+def excitation(
+    model: Model,
+    period: float = 8.0,
+    harmonics: int = 5,
+    periods: int = 1,
+    dt: float = 0.001,
+    seed: int = 11,
+) -> dict[str, Any]:
+    """An identification excitation of ``model``: a finite Fourier series per
+    joint (``harmonics`` harmonics, ``period`` [s]), at rest at the start and
+    after every period, inside the position, velocity, acceleration (5 rad/s²
+    or m/s²) and torque limits, optimised for the condition number of the base
+    regressor (the one ``anat identify`` runs). Returns a dict: ``t`` (k,) [s],
+    ``q``, ``v``, ``a`` (k, n) sampled every ``dt`` over ``periods`` periods,
+    ``condition`` (of the column-normalised base regressor), ``period``."""
+    return excitation_raw(model, period, harmonics, periods, dt, seed)
+
+
+def identify(
+    model: Model,
+    dt: float,
+    q: ArrayLike,
+    tau: ArrayLike,
+    period: Optional[float] = None,
+    cutoff_hz: float = 20.0,
+    parallel_cutoff_hz: Optional[float] = 4.0,
+    decimate: int = 5,
+) -> dict[str, Any]:
+    """Identify ``model``'s dynamic parameters from a log: ``q`` measured
+    positions and ``tau`` commanded torques, (k, n) arrays sampled every
+    ``dt`` [s] (``tau[i]`` held from sample i to i + 1). ``period`` [s]: the
+    excitation's, if the log repeats one (averaged over periods, the first
+    discarded). Positions are low-passed at ``cutoff_hz`` and differentiated;
+    the regressor and torque are low-passed again at ``parallel_cutoff_hz``
+    (None: off) and decimated by ``decimate``.
+
+    Returns a dict: ``table`` (one dict per base parameter: ``name``,
+    ``combination``, ``value``, ``std``, ``rel_std_percent``,
+    ``consistent_value``), ``model`` (the identified, physically consistent
+    ``Model``), ``fit_percent`` (torque error on the data per joint, % of
+    RMS), ``condition``, ``samples``. Too little excitation raises
+    ``ValueError`` naming what cannot be identified."""
+    n = model.dof
+    arrays = []
+    for name, x in (("q", q), ("tau", tau)):
+        a = np.asarray(x, dtype=np.float64)
+        if a.ndim != 2 or a.shape[1] != n:
+            raise ValueError(f"`{name}` must have shape (k, {n}), got {a.shape}")
+        bad = np.argwhere(~np.isfinite(a))
+        if len(bad):
+            i, j = bad[0]
+            raise ValueError(f"`{name}`[{i}, {j}] is {a[i, j]}, not finite")
+        arrays.append(a)
+    if arrays[0].shape != arrays[1].shape:
+        raise ValueError(f"`q` {arrays[0].shape} and `tau` {arrays[1].shape} differ in shape")
+    return identify_raw(
+        model, float(dt), arrays[0].ravel(), arrays[1].ravel(), arrays[0].shape[0],
+        period, cutoff_hz, parallel_cutoff_hz, decimate,
+    )

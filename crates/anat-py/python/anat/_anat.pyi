@@ -18,6 +18,8 @@ __all__ = [
     "UrdfError",
     "__version__",
     "anat_urdf",
+    "excitation_raw",
+    "identify_raw",
     "simulate_raw",
 ]
 
@@ -80,6 +82,8 @@ class Model:
     def total_mass(self) -> float: ...
     def with_gravity(self, gravity: _Vec) -> Model: ...
     def rnea(self, q: _Vec, v: _Vec, a: _Vec) -> _F64: ...
+    def regressor(self, q: _Vec, v: _Vec, a: _Vec, v_eps: float = 1e-3) -> _F64: ...
+    def parameters(self) -> _F64: ...
     def modified_rnea(self, q: _Vec, v: _Vec, w: _Vec, a: _Vec) -> _F64: ...
     def mass_matrix(self, q: _Vec) -> _F64: ...
     def crba(self, q: _Vec) -> _F64: ...
@@ -132,6 +136,25 @@ class SlotineLiController(Controller):
     def __new__(cls, model: Model, kp: _Vec, kd: _Vec) -> SlotineLiController: ...
 
 def anat_urdf() -> str: ...
+def excitation_raw(
+    model: Model,
+    period: float = 8.0,
+    harmonics: int = 5,
+    periods: int = 1,
+    dt: float = 0.001,
+    seed: int = 11,
+) -> dict[str, Any]: ...
+def identify_raw(
+    model: Model,
+    dt: float,
+    q: _Vec,
+    tau: _Vec,
+    rows: int,
+    period: Optional[float] = None,
+    cutoff_hz: float = 20.0,
+    parallel_cutoff_hz: Optional[float] = ...,
+    decimate: int = 5,
+) -> dict[str, Any]: ...
 def simulate_raw(
     model: Optional[Model] = None,
     controller: Union[str, Controller, None] = None,
