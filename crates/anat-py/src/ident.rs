@@ -133,3 +133,28 @@ pub fn identify_raw<'py>(
         Ok(d)
     })
 }
+
+/// The identifiable base parameters of `model` (numerical, pivoted QR of
+/// regressors stacked at random states): dict with `names`, `combinations`
+/// (each as a linear combination of full parameters), `columns` (the
+/// regressor's base columns) and `projection` P (b, 13 n): β = P π, and
+/// `Y π = Y[:, columns] β` at every state.
+#[pyfunction]
+pub fn base_parameters<'py>(py: Python<'py>, model: &PyModel) -> PyResult<Bound<'py, PyDict>> {
+    dispatch!(&model.inner, s, N => {
+        let b = BaseParams::find(&s.model, &BaseConfig::default()).map_err(ident_err)?;
+        let p = &b.combination;
+        let flat: Vec<f64> = (0..p.nrows())
+            .flat_map(|r| (0..p.ncols()).map(move |c| p[(r, c)]))
+            .collect();
+        let d = PyDict::new(py);
+        d.set_item("names", b.names.clone())?;
+        d.set_item(
+            "combinations",
+            (0..b.len()).map(|k| b.describe(k)).collect::<Vec<_>>(),
+        )?;
+        d.set_item("columns", b.base.clone())?;
+        d.set_item("projection", array2_rows(py, p.nrows(), p.ncols(), flat)?)?;
+        Ok(d)
+    })
+}

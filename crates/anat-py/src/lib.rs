@@ -28,5 +28,6 @@ fn _anat(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sim::simulate_raw, m)?)?;
     m.add_function(wrap_pyfunction!(ident::excitation_raw, m)?)?;
     m.add_function(wrap_pyfunction!(ident::identify_raw, m)?)?;
+    m.add_function(wrap_pyfunction!(ident::base_parameters, m)?)?;
     Ok(())
 }

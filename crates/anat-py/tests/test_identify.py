@@ -87,3 +87,19 @@ def test_identify_names_bad_logs() -> None:
     q[10, 2] = 0.0
     with pytest.raises(ValueError, match="poor excitation"):
         anat.identify(m, 0.001, q + [0, 0.4, 0.5, 0.5, 0.4], tau + [40, 0, 0, 0, 0])
+
+
+def test_base_parameters_reproduce_the_torque(rng: np.random.Generator) -> None:
+    """Y π = Y[:, base] (P π) at any state: the regrouping loses nothing."""
+    m = anat.Model.anat()
+    b = anat.base_parameters(m)
+    p, cols = b["projection"], b["columns"]
+    assert p.shape == (len(b["names"]), 65) and len(b["combinations"]) == len(cols)
+    # Joint 1 is a vertical lift: only the total mass acts on it (hand reasoning).
+    assert b["names"][0] == "m_1" and b["combinations"][0] == "m_1 + m_2 + m_3 + m_4 + m_5"
+    pi = m.parameters()
+    for _ in range(10):
+        q = rng.uniform(-1, 1, 5) * [0.1, 2, 2, 2, 2]
+        v, a = rng.normal(size=5), rng.normal(size=5)
+        y = m.regressor(q, v, a)
+        assert close(y[:, cols] @ (p @ pi), y @ pi)

@@ -18,6 +18,7 @@ __all__ = [
     "UrdfError",
     "__version__",
     "anat_urdf",
+    "base_parameters",
     "excitation_raw",
     "identify_raw",
     "simulate_raw",
@@ -136,6 +137,7 @@ class SlotineLiController(Controller):
     def __new__(cls, model: Model, kp: _Vec, kd: _Vec) -> SlotineLiController: ...
 
 def anat_urdf() -> str: ...
+def base_parameters(model: Model) -> dict[str, Any]: ...
 def excitation_raw(
     model: Model,
     period: float = 8.0,
