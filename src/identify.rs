@@ -103,6 +103,10 @@ pub struct IdentifyArgs {
     /// Output folder (created if missing) [default: identified]
     #[arg(long, short = 'o', value_name = "DIR", help_heading = "Output")]
     pub out: Option<PathBuf>,
+
+    /// Write no figure (validation.png/svg)
+    #[arg(long, help_heading = "Output")]
+    pub no_plot: bool,
 }
 
 /// Help after the options.
@@ -118,7 +122,8 @@ Writes to --out: identified.urdf (load it with --urdf; the armature is in its
 <transmission> elements, drake:rotor_inertia with gear_ratio 1), base_params.csv,
 data.csv (t_s, q…, tau…: the layout --from reads), validation.csv (per joint: RMS of
 predicted − measured torque on the held-out run, and as % of the torque's RMS) and
-validation_data.csv (the held-out run's measured and predicted torques).
+validation_data.csv (the held-out run's measured and predicted torques) and the figure
+validation.png/svg (both per joint; --no-plot: none).
 
 Examples:
   anat identify --plant-urdf tests/data/urdf/anat_perturbed.urdf --out id
@@ -387,7 +392,8 @@ fn identify_with<const N: usize>(
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(DEFAULT_OUT));
-    let planned: Vec<String> = FILES.iter().map(|s| s.to_string()).collect();
+    let mut planned: Vec<String> = FILES.iter().map(|s| s.to_string()).collect();
+    planned.extend(crate::plot::validation_file_names());
     output::check(&out, &planned)?;
     let base_cfg = BaseConfig::default();
     let base = BaseParams::find(&nominal, &base_cfg).map_err(ident_err)?;
@@ -567,6 +573,32 @@ fn identify_with<const N: usize>(
                 d.push('\n');
             }
             write(&out, "validation_data.csv", &d, &mut files)?;
+            if !args.no_plot {
+                let dt = held.as_ref().map_or(0.0, |h| h.dt) * cfg.process.decimate as f64;
+                let t: Vec<f64> = (0..measured.nrows()).map(|k| k as f64 * dt).collect();
+                let joints: Vec<crate::plot::TorqueSeries> = (0..N)
+                    .map(|j| {
+                        let prismatic = !nominal.joints()[j].is_revolute();
+                        crate::plot::TorqueSeries {
+                            label: format!(
+                                "joint {} ({})",
+                                j + 1,
+                                if prismatic { "prismatic" } else { "revolute" }
+                            ),
+                            unit: if prismatic { "N" } else { "N·m" },
+                            measured: measured.column(j).iter().copied().collect(),
+                            predicted: v.predicted.column(j).iter().copied().collect(),
+                            percent: v.percent[j],
+                        }
+                    })
+                    .collect();
+                files.extend(crate::plot::plot_validation(
+                    &t,
+                    &joints,
+                    "Held-out torque: measured vs predicted by the identified model",
+                    &out,
+                )?);
+            }
         }
         None => {
             for j in 0..N {

@@ -1157,3 +1157,89 @@ mod tests {
         assert_eq!(hl - hs, long.row());
     }
 }
+
+/// One joint of a torque validation: label, unit, measured and predicted
+/// torque over `t`, the error in % of RMS.
+pub struct TorqueSeries {
+    /// E.g. "joint 2 (revolute)".
+    pub label: String,
+    /// "N" or "N·m".
+    pub unit: &'static str,
+    /// Measured torque per sample.
+    pub measured: Vec<f64>,
+    /// Predicted torque per sample.
+    pub predicted: Vec<f64>,
+    /// RMS of predicted − measured as % of the measured RMS.
+    pub percent: f64,
+}
+
+/// Measured against predicted torque per joint (`anat identify`).
+struct TorqueValidation<'a> {
+    t: &'a [f64],
+    joints: &'a [TorqueSeries],
+    title: &'a str,
+}
+
+impl Figure for TorqueValidation<'_> {
+    fn size(&self) -> (u32, u32) {
+        let (rows, cols) = grid_shape(self.joints.len());
+        (if cols == 1 { 1100 } else { 1500 }, 80 + 300 * rows as u32)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+        let root = root.titled(self.title, font(26))?;
+        let (rows, cols) = grid_shape(self.joints.len());
+        let cells = root.split_evenly((rows, cols));
+        let idx = stride(self.t.len(), 1500);
+        let t1 = self.t.last().copied().unwrap_or(1.0);
+        for (j, cell) in self.joints.iter().zip(&cells) {
+            let pts =
+                |v: &[f64]| -> Vec<(f64, f64)> { idx.iter().map(|&k| (self.t[k], v[k])).collect() };
+            let (m, p) = (pts(&j.measured), pts(&j.predicted));
+            let y = range(m.iter().chain(&p).map(|x| x.1));
+            Panel {
+                caption: Some((
+                    format!("{}: error {} % of RMS", j.label, num(j.percent, 3)),
+                    20,
+                )),
+                margin: PANEL_MARGIN,
+                y_desc: format!("τ [{}]", j.unit),
+                lines: vec![
+                    Line {
+                        pts: m,
+                        style: DESIRED.stroke_width(4),
+                        label: "measured".into(),
+                    },
+                    Line {
+                        pts: p,
+                        style: MEASURED.stroke_width(2),
+                        label: "predicted".into(),
+                    },
+                ],
+                t1,
+                y,
+                grow_down: true,
+                zero_line: false,
+                label_size: 15,
+                legend_size: 15,
+            }
+            .draw(cell)?;
+        }
+        Ok(())
+    }
+}
+
+/// File names [`plot_validation`] writes.
+pub fn validation_file_names() -> Vec<String> {
+    both("validation").to_vec()
+}
+
+/// `dir/validation.png` and `.svg`: measured against predicted torque per joint.
+pub fn plot_validation(
+    t: &[f64],
+    joints: &[TorqueSeries],
+    title: &str,
+    dir: &Path,
+) -> AppResult<Vec<PathBuf>> {
+    save(&TorqueValidation { t, joints, title }, dir, "validation")
+}

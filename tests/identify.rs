@@ -94,6 +94,9 @@ fn identifies_the_perturbed_plant_and_predicts_held_out_torques() {
         out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
+    let png = std::fs::read(out.join("validation.png")).unwrap();
+    assert!(png.len() > 20_000 && &png[1..4] == b"PNG");
+    assert!(out.join("validation.svg").is_file());
     // Held-out prediction within 5 % of RMS per joint (realistic sensing),
     // better than the nominal model on every joint.
     let (h, rows) = csv(&out.join("validation.csv"));
@@ -174,6 +177,7 @@ fn identifies_the_perturbed_plant_and_predicts_held_out_torques() {
         data.to_str().unwrap(),
         "--period",
         "8",
+        "--no-plot",
         "--out",
         again.to_str().unwrap(),
     ]);
