@@ -117,6 +117,8 @@ least squares with standard deviations, then a physically consistent full set
 (positive mass, positive-definite pseudo-inertia, friction and armature ≥ 0) closest
 to the model where the data say nothing. Too little excitation is an error naming
 the parameters that cannot be identified; an inconsistent model is never written.
+The excitation runs about the middle of the joint ranges, or about --q-rest if given;
+the plant tracks it with computed torque on the model (ωn = 30 rad/s).
 
 Writes to --out: identified.urdf (load it with --urdf; the armature is in its
 <transmission> elements, drake:rotor_inertia with gear_ratio 1), base_params.csv,
