@@ -1016,6 +1016,8 @@ mod tests {
             "mismatch",
             "no-plot",
             "lock",
+            "plant-urdf",
+            "plant-lock",
         ] {
             assert!(keys.iter().any(|x| x == k), "{k} not in {keys:?}");
         }
