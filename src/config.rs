@@ -402,11 +402,30 @@ pub struct SimArgs {
     /// Plant integration step (RK4) [s] [default: 0.0001, 10 kHz]
     #[arg(long, value_name = "SECONDS", help_heading = "Simulation")]
     pub plant_dt: Option<f64>,
+
+    /// The simulated robot's own URDF, loaded with the controllers' tip and
+    /// locked joints (same active joints, same names); its drives' armature
+    /// from its `<transmission>`s; --mismatch scales it further
+    /// [default: the controllers' model]
+    #[arg(long, value_name = "FILE", help_heading = "Simulation")]
+    pub plant_urdf: Option<PathBuf>,
+
+    /// Lock a joint of --plant-urdf only, `JOINT=VALUE` [rad or m], e.g. the
+    /// ANAT's joint6=0,joint7=0 when the controllers' URDF has them folded
+    /// already; repeat or comma-separate for several
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        value_name = "JOINT=VALUE",
+        help_heading = "Simulation"
+    )]
+    pub plant_lock: Option<Vec<String>>,
 }
 
 impl SimArgs {
     fn or(self, other: Self) -> Self {
-        or_fields!(self, other; preset, mismatch, seed, plant_dt)
+        or_fields!(self, other; preset, mismatch, seed, plant_dt, plant_urdf, plant_lock)
     }
 }
 
@@ -537,6 +556,7 @@ pub fn read_config(path: &Path) -> AppResult<(ExperimentArgs, toml::Table)> {
     for p in [
         &mut args.traj.csv,
         &mut args.robot.urdf,
+        &mut args.sim.plant_urdf,
         &mut args.output.out,
     ]
     .into_iter()
@@ -628,6 +648,11 @@ impl ExperimentArgs {
         }
         Ok(Settings {
             robot,
+            plant_lock: match (&self.sim.plant_lock, &self.sim.plant_urdf) {
+                (Some(_), None) => return Err(AppError::input("--plant-lock needs --plant-urdf")),
+                (l, _) => parse_locks("--plant-lock", l.as_deref().unwrap_or_default())?,
+            },
+            plant_urdf: self.sim.plant_urdf,
             controllers,
             trajectory: traj.trajectory,
             laps: traj.laps,
@@ -665,16 +690,7 @@ impl ModelArgs {
                         "--q6/--q7 lock the embedded ANAT's joints; with --urdf use --lock JOINT=VALUE",
                     ));
                 }
-                let mut locks = Vec::new();
-                for l in self.lock.clone().unwrap_or_default() {
-                    let (j, v) = l.split_once('=').ok_or_else(|| {
-                        AppError::input(format!("--lock `{l}`: expected JOINT=VALUE"))
-                    })?;
-                    let v: f64 = v.trim().parse().map_err(|_| {
-                        AppError::input(format!("--lock `{l}`: `{v}` is not a number"))
-                    })?;
-                    locks.push((j.trim().to_string(), finite("--lock value", v)?));
-                }
+                let locks = parse_locks("--lock", self.lock.as_deref().unwrap_or_default())?;
                 RobotSpec::Urdf {
                     path: path.clone(),
                     tip: self.tip.clone(),
@@ -692,6 +708,22 @@ impl ModelArgs {
             }
         })
     }
+}
+
+/// `JOINT=VALUE` items of `flag`.
+pub fn parse_locks(flag: &str, items: &[String]) -> AppResult<Vec<(String, f64)>> {
+    let mut locks = Vec::new();
+    for l in items {
+        let (j, v) = l
+            .split_once('=')
+            .ok_or_else(|| AppError::input(format!("{flag} `{l}`: expected JOINT=VALUE")))?;
+        let v: f64 = v
+            .trim()
+            .parse()
+            .map_err(|_| AppError::input(format!("{flag} `{l}`: `{v}` is not a number")))?;
+        locks.push((j.trim().to_string(), finite(&format!("{flag} value"), v)?));
+    }
+    Ok(locks)
 }
 
 /// The trajectory options, checked.
@@ -897,6 +929,10 @@ impl TrajSpec {
 pub struct Settings {
     /// The robot.
     pub robot: RobotSpec,
+    /// The simulated robot's own URDF (else the controllers' model).
+    pub plant_urdf: Option<PathBuf>,
+    /// Joints locked in the plant URDF only.
+    pub plant_lock: Vec<(String, f64)>,
     /// Control laws, in run order, without duplicates.
     pub controllers: Vec<Law>,
     /// The trajectory.
@@ -980,6 +1016,8 @@ mod tests {
             "mismatch",
             "no-plot",
             "lock",
+            "plant-urdf",
+            "plant-lock",
         ] {
             assert!(keys.iter().any(|x| x == k), "{k} not in {keys:?}");
         }
