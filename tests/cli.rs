@@ -3,8 +3,10 @@
 //! for `cargo test --release`; the tests that simulate seconds are skipped in
 //! unoptimised builds.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
+use common::*;
+
+use std::path::Path;
 
 /// Workspace RMS error bound of the hierarchical law in the `realistic`
 /// preset, default experiment (README, "Results"): measured 10.2 mm; the
@@ -14,32 +16,6 @@ const REALISTIC_WS_RMS_BOUND_M: f64 = 20e-3;
 /// Same for hierarchical_robust (the reaching term cancels the friction):
 /// measured 0.86 mm.
 const REALISTIC_ROBUST_WS_RMS_BOUND_M: f64 = 2e-3;
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_anat"))
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("cli-{name}"));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn run(args: &[&str]) -> Output {
-    let out = bin().args(args).output().expect("run anat");
-    eprintln!(
-        "$ anat {}\n--- stdout\n{}--- stderr\n{}",
-        args.join(" "),
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
 
 struct Csv {
     header: Vec<String>,
@@ -160,7 +136,7 @@ fn help_explains_every_option_with_units_and_defaults() {
     ignore = "simulates seconds; unoptimised builds are ~500x slower: run `cargo test --release`"
 )]
 fn short_run_writes_csv_and_plots() {
-    let dir = tmp("short");
+    let dir = tmp("cli", "short");
     let d = dir.to_str().unwrap();
     let o = run(&[
         "--duration",
@@ -254,7 +230,7 @@ fn short_run_writes_csv_and_plots() {
     ignore = "simulates seconds; unoptimised builds are ~500x slower: run `cargo test --release`"
 )]
 fn realistic_preset_errors_are_within_the_readme_bounds() {
-    let dir = tmp("realistic");
+    let dir = tmp("cli", "realistic");
     let o = run(&[
         "-c",
         "hierarchical,hierarchical_robust",
@@ -285,7 +261,7 @@ fn realistic_preset_errors_are_within_the_readme_bounds() {
     ignore = "simulates seconds; unoptimised builds are ~500x slower: run `cargo test --release`"
 )]
 fn sweep_runs_every_level_and_hides_the_progress_bar_off_terminal() {
-    let dir = tmp("sweep");
+    let dir = tmp("cli", "sweep");
     let o = run(&[
         "sweep",
         "--levels",
@@ -320,7 +296,7 @@ fn sweep_runs_every_level_and_hides_the_progress_bar_off_terminal() {
 
 #[test]
 fn config_file_is_read_and_flags_override_it() {
-    let dir = tmp("config");
+    let dir = tmp("cli", "config");
     let cfg = dir.join("exp.toml");
     std::fs::write(
         &cfg,
@@ -348,7 +324,7 @@ fn config_file_is_read_and_flags_override_it() {
 
 #[test]
 fn bad_input_exits_2_with_a_clear_message() {
-    let dir = tmp("bad");
+    let dir = tmp("cli", "bad");
     let d = dir.to_str().unwrap();
     let cases: Vec<(Vec<String>, &str)> = vec![
         (vec!["-c".into(), "nope".into()], "invalid value 'nope'"),
@@ -409,7 +385,7 @@ fn bad_input_exits_2_with_a_clear_message() {
 
 #[test]
 fn a_diverging_plant_is_a_runtime_fault_exit_1() {
-    let dir = tmp("fault");
+    let dir = tmp("cli", "fault");
     let o = run(&[
         "--preset",
         "ideal",

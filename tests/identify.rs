@@ -3,37 +3,14 @@
 //! from its own data and from a telemetry-layout log, and its bad input. The
 //! runs that simulate the excitation are skipped in unoptimised builds.
 
+mod common;
+use common::*;
+
 use anat_core::regressor::{param_count, Params};
 use anat_core::{Model, UrdfModel, UrdfOptions};
 use anat_ident::{is_consistent, BaseConfig, BaseParams};
 use nalgebra::DVector;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn tmp(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("identify-{name}"));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn run(args: &[&str]) -> Output {
-    let out = Command::new(env!("CARGO_BIN_EXE_anat"))
-        .args(args)
-        .output()
-        .expect("run anat");
-    eprintln!(
-        "$ anat {}\n--- stdout\n{}--- stderr\n{}",
-        args.join(" "),
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
 
 fn perturbed() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/urdf/anat_perturbed.urdf")
@@ -84,7 +61,7 @@ fn help_explains_the_command() {
     ignore = "simulates 56 s of the plant at 10 kHz: run `cargo test --release`"
 )]
 fn identifies_the_perturbed_plant_and_predicts_held_out_torques() {
-    let dir = tmp("sim");
+    let dir = tmp("identify", "sim");
     let out = dir.join("id");
     let o = run(&[
         "identify",
@@ -240,7 +217,7 @@ fn identifies_the_perturbed_plant_and_predicts_held_out_torques() {
 
 #[test]
 fn bad_logs_name_the_row_and_column() {
-    let dir = tmp("bad");
+    let dir = tmp("identify", "bad");
     // A log that does not move: nothing beyond gravity can be identified.
     let mut still = String::from(
         "t_s,q1_m,q2_rad,q3_rad,q4_rad,q5_rad,tau1_N,tau2_Nm,tau3_Nm,tau4_Nm,tau5_Nm\n",

@@ -2,28 +2,10 @@
 //! (never a mix), leaves other commands' and the user's files alone, and
 //! refuses to overwrite a file it did not write. Runs the binary.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
+use common::*;
 
-fn tmp(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("outdir-{name}"));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
-
-fn run(args: &[&str]) -> Output {
-    let out = Command::new(env!("CARGO_BIN_EXE_anat"))
-        .args(args)
-        .output()
-        .expect("run anat");
-    eprintln!(
-        "$ anat {}\n--- stdout\n{}--- stderr\n{}",
-        args.join(" "),
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
+use std::path::Path;
 
 fn names(dir: &Path) -> Vec<String> {
     let mut v: Vec<String> = std::fs::read_dir(dir)
@@ -58,7 +40,7 @@ fn simulate_files(controllers: &[&str]) -> Vec<String> {
     ignore = "simulates and plots; unoptimised builds are slow: run `cargo test --release`"
 )]
 fn a_second_run_replaces_the_first_and_keeps_what_anat_did_not_write() {
-    let dir = tmp("replace");
+    let dir = tmp_path("outdir", "replace");
     let d = dir.to_str().unwrap();
     let short = ["--duration", "0.2", "--preset", "ideal", "--out", d];
     let with = |extra: &[&'static str]| -> Vec<&str> {
@@ -126,7 +108,7 @@ fn help_says_who_owns_the_output_folder() {
 
 #[test]
 fn a_file_anat_did_not_write_is_not_overwritten_and_nothing_runs() {
-    let dir = tmp("clash");
+    let dir = tmp_path("outdir", "clash");
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::write(dir.join("summary.csv"), "the user's").unwrap();
     let o = run(&[

@@ -2,29 +2,10 @@
 //! sweep`, `anat mcu-sim`), run as a process. The runs that simulate seconds
 //! are skipped in unoptimised builds.
 
+mod common;
+use common::*;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn tmp(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("plant-{name}"));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn run(args: &[&str]) -> Output {
-    let out = Command::new(env!("CARGO_BIN_EXE_anat"))
-        .args(args)
-        .output()
-        .expect("run anat");
-    eprintln!(
-        "$ anat {}\n--- stdout\n{}--- stderr\n{}",
-        args.join(" "),
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
 
 fn anat_urdf() -> String {
     std::fs::read_to_string(
@@ -95,7 +76,7 @@ fn ws_rms(dir: &Path, ctl: &str) -> f64 {
 
 #[test]
 fn a_plant_with_other_joints_is_refused_naming_both() {
-    let dir = tmp("names");
+    let dir = tmp("plant", "names");
     let bad = dir.join("renamed.urdf");
     std::fs::write(&bad, anat_urdf().replace("\"joint3\"", "\"elbow\"")).unwrap();
     let b = bad.to_str().unwrap();
@@ -130,7 +111,7 @@ fn a_plant_with_other_joints_is_refused_naming_both() {
     ignore = "simulates seconds; unoptimised builds are ~500x slower: run `cargo test --release`"
 )]
 fn a_heavier_plant_urdf_is_the_mismatch_and_mismatch_still_applies() {
-    let dir = tmp("heavier");
+    let dir = tmp("plant", "heavier");
     let heavy = dir.join("heavy.urdf");
     std::fs::write(&heavy, scaled_anat(1.5)).unwrap();
     let h = heavy.to_str().unwrap();
@@ -172,7 +153,7 @@ fn a_heavier_plant_urdf_is_the_mismatch_and_mismatch_still_applies() {
     ignore = "simulates seconds; unoptimised builds are ~500x slower: run `cargo test --release`"
 )]
 fn sweep_and_mcu_sim_take_the_perturbed_plant() {
-    let dir = tmp("sweep");
+    let dir = tmp("plant", "sweep");
     let p = perturbed();
     let o = run(&[
         "sweep",

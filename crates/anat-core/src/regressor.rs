@@ -368,19 +368,11 @@ pub fn regressor<'a, const N: usize>(
     }
     let a0 = Motion::new(-model.gravity, Vector3::zeros());
     for i in 0..N {
+        // The RNEA's forward step: placement, velocity, acceleration of body i.
+        crate::rnea::forward_body_kinematics(model, data, i, q[i], v[i], a[i], &a0);
         let jk = &model.joints[i];
-        let li = jk.placement_at(&model.placements[i], q[i]);
-        data.li_m_i[i] = li;
+        let (li, vi, ai) = (data.li_m_i[i], data.v[i], data.a[i]);
         let p = model.parents[i];
-        let (vi, ai) = if p == BASE {
-            (jk.motion(v[i]), li.act_inv_motion(&a0) + jk.motion(a[i]))
-        } else {
-            let vi = li.act_inv_motion(&data.v[p]) + jk.motion(v[i]);
-            let ai = li.act_inv_motion(&data.a[p]) + jk.motion(a[i]) + jk.cross_motion(&vi, v[i]);
-            (vi, ai)
-        };
-        data.v[i] = vi;
-        data.a[i] = ai;
 
         reg.axes[i][i] = jk.motion(1.0);
         let mut j = p;
