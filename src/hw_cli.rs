@@ -58,8 +58,9 @@ replies, busy time and wake-up latency (us).
 
 Exit codes: 0 completed; 2 bad options or plan rejected; 3 start-up failed
 (port, a node not answering, wrong node, not at the rest posture); 4
-interrupted (Ctrl-C, SIGTERM); 5 link lost (K consecutive lost replies, a
-transport error, or a node that did not acknowledge the final Disable); 6 node
+interrupted (Ctrl-C, SIGTERM); 5 link lost (a node's newest state older than
+--max-state-age-ms, a transport error, or a node that did not acknowledge the
+final Disable); 6 node
 fault (watchdog, e-stop, over-current) or refused set-point; 7 a non-finite
 torque from the controller (never sent) or a measured joint outside its limits
 (beyond 0.05 m or rad); 8 IK or controller failure; 1 the telemetry file could
@@ -113,9 +114,12 @@ pub struct RunArgs {
     /// Node watchdog timeout, ms (1..=10000).
     #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u16).range(1..=10000))]
     pub watchdog_ms: u16,
-    /// K: consecutive lost replies of one node that stop the run.
-    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..))]
-    pub max_lost: u32,
+    /// Oldest node state the controller acts on, ms: a missing reply is
+    /// bridged on the node's last good state while that is younger; older
+    /// stops the run (exit 5). Must be > the control period and < --watchdog-ms
+    /// (default: 40, with --free-run 500; see docs/protocol.md section 7).
+    #[arg(long, value_name = "MS", value_parser = clap::value_parser!(u32).range(1..=10000))]
+    pub max_state_age_ms: Option<u32>,
     /// Re-sends per missing reply (in-cycle GetState rounds) and per start-up request.
     #[arg(long, default_value_t = 3)]
     pub retries: u32,
@@ -355,7 +359,9 @@ fn run_plan(args: &RunArgs, law: Law, plan: &experiment::Plan<5>) -> ExitCode {
     };
     cfg.control_dt = period;
     cfg.watchdog_ms = args.watchdog_ms;
-    cfg.max_lost = args.max_lost;
+    if let Some(ms) = args.max_state_age_ms {
+        cfg.max_state_age = Duration::from_millis(u64::from(ms));
+    }
     cfg.retries = args.retries;
     cfg.home_at_rest = args.home_at_rest;
     cfg.shared_bus = args.shared_bus;
@@ -407,7 +413,7 @@ fn run_plan(args: &RunArgs, law: Law, plan: &experiment::Plan<5>) -> ExitCode {
     };
     eprintln!(
         "anat run: {} on {} ({} nodes, channels {:?}), control period {} s ({:.0} Hz){}, \
-         {:.3} s of the trajectory ({} lap(s)), watchdog {} ms, K = {}{}{}",
+         {:.3} s of the trajectory ({} lap(s)), watchdog {} ms, max state age {} ms{}{}",
         ctrl.name(),
         args.port,
         args.nodes,
@@ -422,7 +428,7 @@ fn run_plan(args: &RunArgs, law: Law, plan: &experiment::Plan<5>) -> ExitCode {
         duration,
         plan.laps,
         args.watchdog_ms,
-        args.max_lost,
+        cfg.max_state_age.as_millis(),
         if args.shared_bus {
             ", shared bus: one request at a time"
         } else {
@@ -434,13 +440,36 @@ fn run_plan(args: &RunArgs, law: Law, plan: &experiment::Plan<5>) -> ExitCode {
             ""
         }
     );
-    let report = hw.run(&mut ctrl, &mut ik, traj, &stop, &mut |r| {
+    // The file is written by another thread: a write that blocks (a disk
+    // busy with other writers) must not stall the loop past its state-age
+    // bound. The queue holds 4 s of cycles at 1 kHz; rows that find it
+    // full are counted and reported, never waited for.
+    let (tx, rx) = std::sync::mpsc::sync_channel::<CycleRecord<5>>(4096);
+    let writer = std::thread::spawn(move || {
+        for r in rx {
+            if csv_error.is_none() {
+                csv_error = csv_row(&mut csv, &r).err();
+            }
+        }
         if csv_error.is_none() {
-            csv_error = csv_row(&mut csv, r).err();
+            csv_error = csv.flush().err();
+        }
+        csv_error
+    });
+    let mut dropped = 0u64;
+    let report = hw.run(&mut ctrl, &mut ik, traj, &stop, &mut |r| {
+        if tx.try_send(*r).is_err() {
+            dropped += 1;
         }
     });
-    if csv_error.is_none() {
-        csv_error = csv.flush().err();
+    drop(tx);
+    let mut csv_error = writer.join().unwrap_or_else(|_| {
+        Some(std::io::Error::other("the telemetry writer panicked"))
+    });
+    if csv_error.is_none() && dropped > 0 {
+        csv_error = Some(std::io::Error::other(format!(
+            "{dropped} rows dropped (the file could not be written fast enough)"
+        )));
     }
     let code = report.exit_code();
     let st = &report.stats;
@@ -451,11 +480,23 @@ fn run_plan(args: &RunArgs, law: Law, plan: &experiment::Plan<5>) -> ExitCode {
         if matches!(
             report.reason,
             StopReason::Startup(StartupError::AwayFromStart { .. })
-        ) && !args.home_at_rest
-        {
+        ) {
             eprintln!(
-                "hint: if the arm is parked at the rest posture, --home-at-rest takes the \
-                 present encoder counts as that posture"
+                "hint: the arm is not at the rest posture (a run that stopped leaves it where it \
+                 stopped; nothing brings it back). Against `anat mcu-sim`: restart the emulator, \
+                 its arm starts at rest. A real arm: move it to the rest posture{}",
+                if args.home_at_rest {
+                    ""
+                } else {
+                    "; with incremental encoders parked there, --home-at-rest takes the present \
+                     counts as that posture"
+                }
+            );
+        }
+        if st.cycles > 0 {
+            eprintln!(
+                "note: the arm stopped mid-path; the next run starts only from the rest posture \
+                 (against `anat mcu-sim`: restart it)"
             );
         }
         if matches!(report.reason, StopReason::LinkLost { .. })

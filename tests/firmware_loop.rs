@@ -220,10 +220,8 @@ fn firmware_tracks_like_the_emulator() {
         "--shared-bus",
         "--control-dt",
         CONTROL_DT,
-        // A pty hands bytes over in a kernel worker at normal priority: on a
-        // loaded machine a reply can be milliseconds late (tests/hw_loop.rs).
-        "--max-lost",
-        "25",
+        // A reply milliseconds late (a pty on a loaded machine) is bridged
+        // within the default 40 ms state-age bound (docs/protocol.md §7).
     ];
 
     let fw = firmware_nodes("fw");
@@ -328,7 +326,14 @@ fn firmware_unhomed_start_is_refused() {
     eprintln!("{err}");
     assert_eq!(code, 3, "{err}");
     assert!(err.contains("are the encoders homed?"), "{err}");
-    assert!(err.contains("hint: if the arm is parked"), "{err}");
+    assert!(
+        err.contains("hint: the arm is not at the rest posture"),
+        "{err}"
+    );
+    assert!(
+        err.contains("--home-at-rest takes the present counts"),
+        "{err}"
+    );
     assert!(err.contains("acknowledged by nodes [1, 2, 3]"), "{err}");
     assert!(!err.contains("homing (--home-at-rest)"), "{err}");
     assert!(report.contains("plant anat:"), "{report}");

@@ -42,10 +42,14 @@ struct Emu {
 }
 
 fn mcu_sim(extra: &[&str]) -> Emu {
+    spawn_mcu_sim(&[&["--rt"], extra].concat())
+}
+
+/// `anat mcu-sim` with exactly `args`.
+fn spawn_mcu_sim(args: &[&str]) -> Emu {
     let mut child = Command::new(BIN)
         .arg("mcu-sim")
-        .arg("--rt")
-        .args(extra)
+        .args(args)
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()
@@ -160,7 +164,8 @@ fn number_after(s: &str, key: &str) -> Option<u64> {
     digits.parse().ok()
 }
 
-/// The emulator is killed mid-run: the host notices within 3 cycles, sends
+/// The emulator is killed mid-run: the host notices within 3 cycles (the
+/// closed port is a transport error, well within the 50 ms watchdog), sends
 /// no further set-point, exits 5 with a clear message.
 #[test]
 fn emulator_killed_mid_run() {
@@ -170,8 +175,9 @@ fn emulator_killed_mid_run() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let mut emu = mcu_sim(&[]);
     let csv = tmp("killed_emu.csv");
-    // K = 50: the stop must come from the dead line, not from load.
-    let h = host(&emu.path, &["--duration", "10", "--max-lost", "50"], &csv);
+    // Default options: the dead line stops the run at once (a transport
+    // error), not the state-age bound.
+    let h = host(&emu.path, &["--duration", "10"], &csv);
     emu.wait_for(Duration::from_secs(10), |l| l.contains("node 3: enabled"));
     thread::sleep(Duration::from_millis(1000));
     emu.child.kill().unwrap();
@@ -214,14 +220,7 @@ fn host_killed_watchdog_turns_pwm_off() {
     let csv = tmp("killed_host.csv");
     let mut h = host(
         &emu.path,
-        &[
-            "--duration",
-            "10",
-            "--max-lost",
-            "50",
-            "--watchdog-ms",
-            "50",
-        ],
+        &["--duration", "10", "--watchdog-ms", "50"],
         &csv,
     );
     emu.wait_for(Duration::from_secs(10), |l| l.contains("node 3: enabled"));
@@ -271,7 +270,7 @@ fn ctrl_c_disables_every_node() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let emu = mcu_sim(&[]);
     let csv = tmp("ctrl_c.csv");
-    let h = host(&emu.path, &["--duration", "10", "--max-lost", "50"], &csv);
+    let h = host(&emu.path, &["--duration", "10"], &csv);
     emu.wait_for(Duration::from_secs(10), |l| l.contains("node 3: enabled"));
     thread::sleep(Duration::from_millis(500));
     signal(&h, "-INT");
@@ -327,7 +326,7 @@ fn short_run_completes() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let emu = mcu_sim(&[]);
     let csv = tmp("complete.csv");
-    let h = host(&emu.path, &["--duration", "0.3", "--max-lost", "50"], &csv);
+    let h = host(&emu.path, &["--duration", "0.3"], &csv);
     let (code, err) = finish(h, Duration::from_secs(20));
     eprintln!("{err}");
     assert_eq!(code, 0, "{err}");
@@ -365,4 +364,34 @@ fn telemetry_not_writable_exit_1() {
     let (code, err) = finish(h, Duration::from_secs(10));
     assert_eq!(code, 1, "{err}");
     assert!(err.contains("cannot create /dev/null/anat"), "{err}");
+}
+
+/// The loop holds with default options (no `--rt`): consecutive runs against
+/// `anat mcu-sim` complete, each from a fresh emulator (a stopped arm sags
+/// once disabled, so it is no longer at the rest posture). The README's
+/// 20 runs of 10 s, shortened to 3 of 2 s.
+#[test]
+fn consecutive_default_runs_complete() {
+    if skip_in_debug("consecutive_default_runs_complete") {
+        return;
+    }
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let mut failed = Vec::new();
+    for i in 0..3 {
+        let emu = spawn_mcu_sim(&[]);
+        let csv = tmp(&format!("consecutive{i}.csv"));
+        let h = Command::new(BIN)
+            .args(["run", "--port", &emu.path, "--duration", "2", "--telemetry"])
+            .arg(&csv)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn anat run");
+        let (code, err) = finish(h, Duration::from_secs(30));
+        eprintln!("run {}: exit {code}\n{err}", i + 1);
+        if code != 0 {
+            failed.push((i + 1, code, err));
+        }
+    }
+    assert!(failed.is_empty(), "runs that did not complete: {failed:#?}");
 }

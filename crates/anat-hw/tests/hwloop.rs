@@ -297,8 +297,8 @@ fn pty_realtime_run_and_timing() {
     cfg.watchdog_ms = 200;
     // A pty hands bytes over in a kernel worker at normal priority: on a
     // loaded machine a reply can be milliseconds late even with SCHED_FIFO
-    // threads. This test measures timing; K = 3 is tested in lock-step.
-    cfg.max_lost = 20;
+    // threads. This test measures timing; the stop rule is tested in lock-step.
+    cfg.max_state_age = Duration::from_millis(150);
     let host = run_host(host_port, cfg, &mut hierarchical(), &stop);
     let (emu, _) = emu.finish();
     drop(slave);
@@ -414,11 +414,12 @@ fn unacknowledged_final_disable_exits_5() {
     all_disabled(&emu);
 }
 
-/// K = 3 consecutive lost replies of one node stop the run: node 2's
-/// transmit line dies after 500 set-points; the host stops 3 cycles after
-/// its last good reply and disables every node (node 2 still listens).
+/// The stop rule: node 2's transmit line dies after 500 set-points; each
+/// cycle without its reply is bridged on its last good state (about 80 ms of
+/// waiting per cycle here) until that state is older than the 200 ms bound;
+/// then the run stops and every node is disabled (node 2 still listens).
 #[test]
-fn k_consecutive_lost_replies_stop_safely() {
+fn state_older_than_the_bound_stops_safely() {
     let _one = serial();
     let (host_port, node_port) = memory_link();
     let emu = spawn(
@@ -431,36 +432,84 @@ fn k_consecutive_lost_replies_stop_safely() {
         node_port,
     );
     let stop = AtomicBool::new(false);
-    let host = run_host(
-        host_port,
-        HostConfig::free_run(8.0),
-        &mut hierarchical(),
-        &stop,
-    );
+    let mut cfg = HostConfig::free_run(8.0);
+    cfg.reply_grace = Duration::from_millis(20);
+    cfg.retry_timeout = Duration::from_millis(20);
+    cfg.retry_budget = Duration::from_millis(80);
+    cfg.max_state_age = Duration::from_millis(200);
+    let host = run_host(host_port, cfg, &mut hierarchical(), &stop);
     let (emu, _) = emu.finish();
     let r = &host.report;
-    eprintln!("{}", r.reason);
-    match r.reason {
-        StopReason::LinkLost {
-            node,
-            lost,
-            cycle,
-            last_reply_cycle,
-        } => {
-            assert_eq!((node, lost), (2, 3));
-            assert_eq!(last_reply_cycle, Some(500));
-            assert_eq!(cycle, 503);
-        }
-        ref other => panic!("{other:?}"),
-    }
+    eprintln!("{}\n{}", r.reason, r.stats);
+    let StopReason::LinkLost {
+        node,
+        age_ms,
+        max_state_age_ms,
+        cycle,
+        last_reply_cycle,
+    } = r.reason
+    else {
+        panic!("{:?}", r.reason)
+    };
+    assert_eq!(node, 2);
+    assert_eq!(max_state_age_ms, 200.0);
+    // The state in use answers the set-point sent in cycle 499.
+    assert_eq!(last_reply_cycle, Some(500));
+    // Each cycle without the reply waits 80 ms (grace and retries): the
+    // state is ~80 ms old in cycle 501, ~160 in 502, ~240 > 200 in 503 (502
+    // only if the cycles themselves took > 40 ms).
+    assert!((502..=503).contains(&cycle), "stopped in cycle {cycle}");
+    assert!(
+        age_ms > 200.0 && age_ms < 200.0 + 80.0 + 100.0,
+        "{age_ms} ms"
+    );
     assert_eq!(r.exit_code(), EXIT_LINK);
-    assert_eq!(r.stats.lost, 3);
-    assert!(r.stats.retries >= 9, "3 retries per lost reply");
+    // One bridged node-cycle per cycle from 501 to the stop.
+    assert_eq!(r.stats.lost, cycle - 500);
+    assert!(
+        r.stats.retries >= cycle - 500,
+        "re-asked in every bridged cycle"
+    );
     assert_eq!(r.shutdown.disabled, vec![1, 3]);
     assert_eq!(r.shutdown.not_acknowledged, vec![2]);
     all_disabled(&emu);
-    // No command after the stop: the last cycle run was 502.
-    assert_eq!(host.records.last().unwrap().cycle, 502);
+    // The bridged cycles ran (commands sent); none after the stop.
+    assert_eq!(host.records.last().unwrap().cycle, cycle - 1);
+    assert!(host.records.iter().filter(|c| c.lost == 1).count() as u64 == cycle - 501);
+}
+
+/// The state-age bound must lie between one control period and the
+/// watchdog timeout: beyond the watchdog the node would stop before the host.
+#[test]
+fn state_age_bound_outside_period_and_watchdog_is_refused() {
+    let model = Model::anat();
+    for (ms, ok) in [(1, false), (2, true), (49, true), (50, false), (60, false)] {
+        let mut cfg = HostConfig::realtime(1.0);
+        cfg.max_state_age = Duration::from_millis(ms);
+        let (host_port, _node_port) = memory_link();
+        let r = HwLoop::new(
+            host_port,
+            &model,
+            anat_drives(),
+            node_maps(&[2, 2, 1]).unwrap(),
+            cfg,
+            anat_rest(),
+        );
+        match r {
+            Ok(_) => assert!(ok, "{ms} ms accepted"),
+            Err(e) => {
+                assert!(!ok, "{ms} ms refused: {e}");
+                assert_eq!(
+                    e,
+                    ConfigError::MaxStateAge {
+                        max_state_age_ms: ms as f64,
+                        control_dt_ms: 1.0,
+                        watchdog_ms: 50,
+                    }
+                );
+            }
+        }
+    }
 }
 
 /// A node that never answers: start-up fails with a clear message, nothing

@@ -13,6 +13,10 @@ use std::time::{Duration, Instant};
 /// catch up with the wall clock before it skips ahead.
 pub const MAX_CATCH_UP: u32 = 20;
 
+/// How late past its intended wake-up (µs) the serve loop counts itself as
+/// stalled (preempted), and serves the bytes in hand before its watchdogs.
+const STALL_US: u64 = 1_000;
+
 /// How the emulator's plant time advances (module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Clock {
@@ -185,10 +189,18 @@ impl<const N: usize> Emulator<N> {
                 .map_err(EmulatorError::Transport)?;
             let t_rx = Instant::now();
             let now = us(t_rx);
-            // Watchdogs first: a command arriving after the timeout is too late.
-            self.check_watchdogs(now);
+            // Watchdogs first: a command arriving after the timeout is too
+            // late. But an emulator that woke late (preempted: a real node
+            // never is) may hold bytes that arrived in time, during its stall.
+            let stalled = now > wake + STALL_US;
+            if !stalled {
+                self.check_watchdogs(now);
+            }
             if n > 0 {
                 self.receive(buf.get(..n).unwrap_or(&[]), now);
+            }
+            if stalled {
+                self.check_watchdogs(now);
             }
             if !self.tx.is_empty() {
                 let tx = self.take_tx();

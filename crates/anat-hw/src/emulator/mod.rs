@@ -34,7 +34,11 @@
 //!   timestamps are plant time. Runs are then independent of scheduling: the
 //!   host can run as fast as the link goes, and a seeded run is reproducible.
 //!
-//! The watchdog and the over-current timer always run on wall-clock time.
+//! The watchdog and the over-current timer always run on wall-clock time. A
+//! watchdog is checked before the bytes just read are served (a command after
+//! the timeout is too late), except when the emulator itself woke more than
+//! 1 ms late: then the bytes may have arrived in time during its stall (a real
+//! node is never preempted), and they are served first.
 
 use crate::cobs;
 use crate::drive::Drive;

@@ -3,10 +3,10 @@
 
 use super::error::{BusError, RequestError, TransportFailure};
 use super::report::StopReason;
-use super::run::HwLoop;
+use super::run::{HwLoop, Sent};
 use super::MAX_NODES;
 use crate::frame::{Address, Frame, MAX_WIRE};
-use crate::message::{Message, MsgType, NackCode, Status};
+use crate::message::{Message, MsgType, NackCode, State, Status};
 use crate::transport::{LinkError, Transport};
 use std::time::{Duration, Instant};
 
@@ -86,6 +86,11 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             return Ok(Some(r));
         }
         self.outstanding[k] = Some(frame.seq);
+        self.recent[k].note(Sent {
+            seq: frame.seq,
+            at: Instant::now(),
+            cycle,
+        });
         self.send_frames(core::slice::from_ref(frame))?;
         self.pending = Some((k, frame.seq, Instant::now() + self.cfg.exchange_timeout));
         if wait {
@@ -204,13 +209,16 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             let left = until.saturating_duration_since(Instant::now());
             match self.read(left)? {
                 Read::Frame(f) => {
+                    // Any recent request of the node: a late reply is still a state.
                     let k = self.nodes.iter().position(|m| m.address == f.address);
-                    let matched = k.filter(|&k| self.outstanding[k] == Some(f.seq));
-                    let Some(k) = matched else {
+                    let matched = k.and_then(|k| Some((k, self.recent[k].find(f.seq)?)));
+                    let Some((k, sent)) = matched else {
                         self.stats.unexpected += 1;
                         continue;
                     };
-                    self.outstanding[k] = None;
+                    if self.outstanding[k] == Some(f.seq) {
+                        self.outstanding[k] = None;
+                    }
                     if self
                         .pending
                         .is_some_and(|(p, seq, _)| p == k && seq == f.seq)
@@ -218,7 +226,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                         self.pending = None;
                     }
                     match f.message {
-                        Message::State(s) => self.fresh[k] = Some(s),
+                        Message::State(s) => self.take_state(k, s, sent),
                         Message::Nack(nack) if nack.code == NackCode::FaultLatched => {
                             return Ok(Some(StopReason::NodeFault {
                                 node: f.address.get(),
@@ -246,6 +254,63 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             }
         }
         Ok(None)
+    }
+
+    /// Keeps `s` as node `k`'s newest state unless a state of a later
+    /// request is already in (replies can come late and out of order).
+    fn take_state(&mut self, k: usize, s: State, sent: Sent) {
+        let newer = |o: Option<Sent>| o.is_none_or(|o| sent.at > o.at);
+        if newer(self.fresh[k].map(|f| f.1)) && newer(self.good[k]) {
+            self.fresh[k] = Some((s, sent));
+        } else {
+            self.stats.unexpected += 1;
+        }
+    }
+
+    /// Age of node `k`'s newest state (in use or received), from its request.
+    pub(super) fn newest_age(&self, k: usize, now: Instant) -> Duration {
+        let f = self.fresh[k].map(|f| f.1.at);
+        let g = self.good[k].map(|g| g.at);
+        f.max(g)
+            .map_or(Duration::MAX, |at| now.saturating_duration_since(at))
+    }
+
+    /// Asks every node whose newest state is older than the bound once more
+    /// (GetState, awaited up to [`HostConfig::retry_timeout`](super::HostConfig::retry_timeout)):
+    /// after the host itself stalled, the replies in hand answer requests
+    /// sent before the stall; a node that is there answers now.
+    pub(super) fn repoll_stale(&mut self, cycle: u64) -> Result<Option<StopReason>, BusError> {
+        let now = Instant::now();
+        let mut frames = [Frame::new(Address::BROADCAST, 0, Message::Ping); MAX_NODES];
+        let mut n = 0;
+        for k in 0..self.nodes.len() {
+            if self.newest_age(k, now) <= self.cfg.max_state_age {
+                continue;
+            }
+            let seq = self.next_seq();
+            let f = Frame::new(self.nodes[k].address, seq, Message::GetState);
+            self.stats.retries += 1;
+            if self.cfg.shared_bus {
+                let end = Instant::now() + self.cfg.retry_timeout;
+                if let Some(r) = self.exchange(k, &f, true, end, cycle)? {
+                    return Ok(Some(r));
+                }
+                continue;
+            }
+            self.outstanding[k] = Some(seq);
+            self.recent[k].note(Sent {
+                seq,
+                at: now,
+                cycle,
+            });
+            frames[n] = f;
+            n += 1;
+        }
+        if n == 0 {
+            return Ok(None);
+        }
+        self.send_frames(frames.get(..n).unwrap_or(&[]))?;
+        self.collect(Instant::now() + self.cfg.retry_timeout, cycle, None)
     }
 
     /// The read phase of cycle `k` (module docs, step 1).
@@ -293,10 +358,12 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             }
             let mut frames = [Frame::new(Address::BROADCAST, 0, Message::Ping); MAX_NODES];
             let mut n = 0;
+            let at = Instant::now();
             for k in 0..self.nodes.len() {
                 if self.outstanding[k].is_some() {
                     let seq = self.next_seq();
                     self.outstanding[k] = Some(seq);
+                    self.recent[k].note(Sent { seq, at, cycle });
                     frames[n] = Frame::new(self.nodes[k].address, seq, Message::GetState);
                     n += 1;
                 }

@@ -65,8 +65,10 @@ pub struct HostConfig {
     pub duration: f64,
     /// Node watchdog timeout configured at start-up, ms.
     pub watchdog_ms: u16,
-    /// K: consecutive lost replies of one node that stop the run.
-    pub max_lost: u32,
+    /// Oldest node state the controller may act on (module docs, "The stop
+    /// rule"): a node whose newest state is older stops the run. Must lie
+    /// between one control period and the watchdog timeout.
+    pub max_state_age: Duration,
     /// Re-sends per missing reply (per cycle) and per start-up/shutdown request.
     pub retries: u32,
     /// How long after the deadline the read phase waits for outstanding replies.
@@ -101,7 +103,8 @@ pub struct HostConfig {
 }
 
 impl HostConfig {
-    /// Real-time defaults: 1 kHz, watchdog 50 ms, K = 3, 3 retry rounds,
+    /// Real-time defaults: 1 kHz, watchdog 50 ms, state age at most 40 ms
+    /// (module docs, "The stop rule"), 3 retry rounds,
     /// 200 µs reply grace, 300 µs per round within 700 µs, 100 Hz velocity
     /// filter; no homing; requests in one write (a 2 ms exchange timeout
     /// should [`HostConfig::shared_bus`] be set).
@@ -111,7 +114,7 @@ impl HostConfig {
             pacing: Pacing::RealTime,
             duration,
             watchdog_ms: 50,
-            max_lost: 3,
+            max_state_age: Duration::from_millis(40),
             retries: 3,
             reply_grace: Duration::from_micros(200),
             retry_timeout: Duration::from_micros(300),
@@ -129,12 +132,13 @@ impl HostConfig {
 
     /// Free-run defaults for a lock-step emulator: as [`HostConfig::realtime`]
     /// but no deadlines, replies (and shared-line exchanges) awaited up to
-    /// 100 ms, watchdog 1 s (a free
-    /// run on a loaded machine may pause).
+    /// 100 ms, watchdog 1 s and state age at most 500 ms (a free run on a
+    /// loaded machine may pause).
     pub fn free_run(duration: f64) -> HostConfig {
         HostConfig {
             pacing: Pacing::FreeRun,
             watchdog_ms: 1000,
+            max_state_age: Duration::from_millis(500),
             reply_grace: Duration::from_millis(100),
             retry_timeout: Duration::from_millis(100),
             retry_budget: Duration::from_millis(400),

@@ -194,6 +194,21 @@ pub enum ConfigError {
         /// The duration, s.
         duration_s: f64,
     },
+    /// The state-age bound is not above one control period or not below the
+    /// node watchdog timeout (the host must stop before a node's watchdog
+    /// would, and a state is one period old when it is used).
+    #[error(
+        "max state age {max_state_age_ms} ms must be > the control period ({control_dt_ms} ms) \
+         and < the watchdog timeout ({watchdog_ms} ms)"
+    )]
+    MaxStateAge {
+        /// The bound, ms.
+        max_state_age_ms: f64,
+        /// The control period, ms.
+        control_dt_ms: f64,
+        /// The node watchdog timeout, ms.
+        watchdog_ms: u16,
+    },
 }
 
 /// `rad` for a revolute joint, `m` for a prismatic one.

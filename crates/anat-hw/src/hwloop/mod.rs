@@ -19,15 +19,15 @@
 //!    (normally already in the OS buffer); the nodes whose reply is missing
 //!    after [`HostConfig::reply_grace`] are asked again with `GetState`, all
 //!    in one write (up to `retries` rounds within [`HostConfig::retry_budget`]). A reply still
-//!    missing is a *lost* reply; [`HostConfig::max_lost`] (K, default 3)
-//!    consecutive lost replies of one node stop the run. A node reporting
-//!    `FAULT` (or no longer `ENABLED`) stops it too.
+//!    missing is a *lost* reply for that cycle, bridged by the stop rule
+//!    below. A node reporting `FAULT` (or no longer `ENABLED`) stops the run.
 //! 2. **positions and velocities**: unwrapped encoder counts → joint
 //!    positions; velocity by differentiation over the node timestamps,
 //!    first-order filter at [`HostConfig::velocity_cutoff_hz`] (the same
 //!    estimator as the simulator's `realistic` preset). The state is one
 //!    period old when the new command takes effect; with
-//!    [`HostConfig::predict`] the controller sees `q + v · period`.
+//!    [`HostConfig::predict`] the controller sees `q + v · m · period`, m ≥ 1
+//!    the periods since the state's request was sent (1 but for a bridged state).
 //!    Before anything is computed, a measured position outside the joint
 //!    limits by more than [`HostConfig::position_margin`] stops the run.
 //! 3. **desired sample**: trajectory at `t = k · period`, closed-loop IK.
@@ -49,6 +49,18 @@
 //! for its replies (for an emulator in lock-step, see
 //! [`crate::emulator::Clock::LockStep`]).
 //!
+//! # The stop rule (protocol §7)
+//! Safety, not a count of cycles: a transport error (the port closed, a
+//! read or write failed) stops the run at once. A reply that comes late
+//! (after its cycle's read phase, to any of the node's last 16 requests) is
+//! used in the next cycle; a missing one is bridged on the node's last good
+//! state. A state's age is the time since the request it answers was sent;
+//! a node whose newest state is older than [`HostConfig::max_state_age`]
+//! (40 ms in real time, below the 50 ms watchdog) is asked once more (the
+//! host may itself have stalled) and, still without a younger state, stops
+//! the run ([`StopReason::LinkLost`]). The bound lies between one control
+//! period and the watchdog timeout ([`ConfigError::MaxStateAge`]).
+//!
 //! # Stop
 //! Whatever the reason (end of the trajectory, the stop flag, a fault), the
 //! loop ends with the safe stop: `Disable` broadcast twice, then to each node
@@ -60,7 +72,7 @@
 //! | 0 | completed, every node disabled |
 //! | 3 | start-up failed ([`StartupError`]: port, a node not answering, wrong node, not at the start posture) |
 //! | 4 | interrupted (Ctrl-C / SIGTERM / stop flag) |
-//! | 5 | link lost: K consecutive lost replies, a transport error, or a node that did not acknowledge the final Disable |
+//! | 5 | link lost: a node's newest state older than [`HostConfig::max_state_age`], a transport error, or a node that did not acknowledge the final Disable |
 //! | 6 | a node reported a fault (watchdog, e-stop, over-current, driver) or refused a set-point |
 //! | 7 | a non-finite torque (never sent) or a measured joint outside its limits |
 //! | 8 | the IK or the controller failed |

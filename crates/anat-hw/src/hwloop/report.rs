@@ -40,12 +40,16 @@ pub enum StopReason {
     },
     /// Start-up failed.
     Startup(StartupError),
-    /// K consecutive lost replies from a node.
+    /// A node's newest state is older than
+    /// [`HostConfig::max_state_age`](super::HostConfig::max_state_age): no
+    /// reply for that long.
     LinkLost {
         /// The node.
         node: u8,
-        /// Consecutive lost replies.
-        lost: u32,
+        /// Age of its newest state, ms (from the request it answered).
+        age_ms: f64,
+        /// The bound, ms.
+        max_state_age_ms: f64,
         /// Cycle at which the run stopped.
         cycle: u64,
         /// Last cycle with a good reply from that node.
@@ -144,13 +148,15 @@ impl fmt::Display for StopReason {
             StopReason::Startup(s) => write!(f, "start-up failed: {s}"),
             StopReason::LinkLost {
                 node,
-                lost,
+                age_ms,
+                max_state_age_ms,
                 cycle,
                 last_reply_cycle,
             } => write!(
                 f,
-                "link lost: no reply from node {node} in {lost} consecutive cycles \
-                 (last good reply in cycle {}, stopped in cycle {cycle})",
+                "link lost: no reply from node {node} for {age_ms:.1} ms, beyond the state-age \
+                 bound of {max_state_age_ms} ms (last good reply in cycle {}, stopped in cycle \
+                 {cycle})",
                 last(last_reply_cycle)
             ),
             StopReason::Transport {
@@ -326,11 +332,19 @@ pub struct LoopStats {
     pub wake_latency: Histogram,
     /// Replies missing when the read phase ended (before retries).
     pub timeouts: u64,
-    /// Replies still missing after the retries.
+    /// Replies still missing after the retries: node-cycles bridged on the
+    /// node's last good state.
     pub lost: u64,
+    /// Replies that came after their cycle's read phase and were used in a
+    /// later cycle (the newest state of the node at that time).
+    pub late: u64,
+    /// Per cycle, the age of the oldest node state the controller used
+    /// (from the request it answered to the cycle's wake-up).
+    pub state_age: Histogram,
     /// Requests re-sent (GetState retries in the loop, start-up and shutdown re-sends).
     pub retries: u64,
-    /// Good frames that matched no outstanding request (late, duplicated).
+    /// Good frames that matched no recent request of their node, or a state
+    /// older than one already used (duplicated, reordered).
     pub unexpected: u64,
     /// Torque commands clamped to the effort limits (joint-cycles).
     pub torque_clamped: u64,
@@ -365,13 +379,22 @@ impl fmt::Display for LoopStats {
             w.quantile_us(0.99),
             w.max_us()
         )?;
+        let a = &self.state_age;
+        writeln!(
+            f,
+            "state age p50 {} us  p99 {} us  max {} us",
+            a.quantile_us(0.5),
+            a.quantile_us(0.99),
+            a.max_us()
+        )?;
         let d = &self.decoder;
         write!(
             f,
-            "timeouts {}  lost {}  retries {}  unexpected {}  torque clamped {}  \
+            "timeouts {}  lost {}  late {}  retries {}  unexpected {}  torque clamped {}  \
              rx frames {}  bad CRC {}  framing {}  rejected {}",
             self.timeouts,
             self.lost,
+            self.late,
             self.retries,
             self.unexpected,
             self.torque_clamped,
@@ -423,7 +446,7 @@ pub struct CycleRecord<const N: usize> {
     pub sent: [SentCommand; MAX_NODES],
     /// Valid entries of `sent`.
     pub sent_len: usize,
-    /// Nodes whose reply was lost this cycle.
+    /// Nodes whose reply was missing this cycle (bridged on their last good state).
     pub lost: u32,
     /// Busy time of this cycle up to the send, µs.
     pub busy_us: u32,

@@ -35,9 +35,13 @@ pub struct HwLoop<'m, T: Transport, const N: usize> {
     pub(super) seq: u8,
     pub(super) stats: LoopStats,
     pub(super) outstanding: Vec<Option<u8>>,
-    pub(super) fresh: Vec<Option<State>>,
+    /// Per node: the newest state received and not yet used, with its request.
+    pub(super) fresh: Vec<Option<(State, Sent)>>,
+    /// Per node: the request whose reply is the state in use.
+    pub(super) good: Vec<Option<Sent>>,
+    /// Per node: its recent requests (a late reply is matched against them).
+    pub(super) recent: Vec<Recent>,
     pub(super) last_ts: Vec<Option<u32>>,
-    pub(super) lost_run: Vec<u32>,
     pub(super) last_reply: Vec<Option<u64>>,
     pub(super) raw: [i32; N],
     pub(super) counts: [i64; N],
@@ -48,6 +52,46 @@ pub struct HwLoop<'m, T: Transport, const N: usize> {
     /// Shared line: the last request whose reply has not come yet (node
     /// index, seq, when its reply is surely over).
     pub(super) pending: Option<(usize, u8, Instant)>,
+}
+
+/// A request sent to a node: its seq, when it went out, in which cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct Sent {
+    pub(super) seq: u8,
+    pub(super) at: Instant,
+    pub(super) cycle: u64,
+}
+
+/// How many of a node's requests a reply may answer: with 3 retry rounds a
+/// node gets at most 4 requests a cycle, so 16 cover 4 cycles — older
+/// replies are past any useful age at 1 kHz (and the seq, counting to 256
+/// over all nodes, would no longer tell them apart).
+const RECENT: usize = 16;
+
+/// A node's last [`RECENT`] requests.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct Recent {
+    slots: [Option<Sent>; RECENT],
+    next: usize,
+}
+
+impl Recent {
+    pub(super) fn note(&mut self, s: Sent) {
+        if let Some(slot) = self.slots.get_mut(self.next) {
+            *slot = Some(s);
+        }
+        self.next = (self.next + 1) % RECENT;
+    }
+
+    /// The newest request with `seq`.
+    pub(super) fn find(&self, seq: u8) -> Option<Sent> {
+        self.slots
+            .iter()
+            .flatten()
+            .filter(|s| s.seq == seq)
+            .max_by_key(|s| s.at)
+            .copied()
+    }
 }
 
 impl<T: Transport, const N: usize> fmt::Debug for HwLoop<'_, T, N> {
@@ -119,6 +163,14 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 duration_s: cfg.duration,
             });
         }
+        let watchdog = Duration::from_millis(u64::from(cfg.watchdog_ms));
+        if cfg.max_state_age <= cfg.control_dt || cfg.max_state_age >= watchdog {
+            return Err(ConfigError::MaxStateAge {
+                max_state_age_ms: cfg.max_state_age.as_secs_f64() * 1e3,
+                control_dt_ms: cfg.control_dt.as_secs_f64() * 1e3,
+                watchdog_ms: cfg.watchdog_ms,
+            });
+        }
         let n = nodes.len();
         Ok(HwLoop {
             link: Link::new(transport),
@@ -132,8 +184,9 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             stats: LoopStats::default(),
             outstanding: vec![None; n],
             fresh: vec![None; n],
+            good: vec![None; n],
+            recent: vec![Recent::default(); n],
             last_ts: vec![None; n],
-            lost_run: vec![0; n],
             last_reply: vec![None; n],
             raw: [0; N],
             counts: [0; N],
@@ -319,6 +372,35 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         let period = self.cfg.control_dt;
         let dt = secs(period);
         let n_cycles = (self.cfg.duration / dt).round() as u64 + 1;
+        // A state read now, after Enable, is cycle 0's (the start-up read
+        // may be long past on a slow start).
+        for i in 0..self.nodes.len() {
+            let node = self.nodes[i].address;
+            let at = Instant::now();
+            match self.request(node, Message::GetState) {
+                Ok(Some(Message::State(s))) => {
+                    let sent = Sent {
+                        seq: 0,
+                        at,
+                        cycle: 0,
+                    };
+                    self.fresh[i] = Some((s, sent));
+                }
+                Ok(Some(m)) => {
+                    return StopReason::Startup(unexpected(node, MsgType::GetState, &m).into())
+                }
+                Ok(None) => {
+                    return StopReason::Startup(self.no_answer(node, MsgType::GetState).into())
+                }
+                Err(error) => {
+                    return StopReason::Transport {
+                        error,
+                        cycle: 0,
+                        last_reply_cycle: None,
+                    }
+                }
+            }
+        }
         let start = Instant::now();
         let mut k: u64 = 0;
         let mut last_all = Some(0u64);
@@ -380,40 +462,65 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 Ok(Some(r)) => return r,
                 Ok(None) => {}
             }
+            // The stop rule (module docs): a missing reply is bridged on the
+            // node's last good state while that is younger than the bound;
+            // an older one is asked for once more first.
+            match self.repoll_stale(k) {
+                Err(error) => {
+                    return StopReason::Transport {
+                        error,
+                        cycle: k,
+                        last_reply_cycle: last_all,
+                    }
+                }
+                Ok(Some(r)) => return r,
+                Ok(None) => {}
+            }
             let mut lost_now = 0;
             let mut all = true;
+            let now = Instant::now();
+            let mut oldest = Duration::ZERO;
             for i in 0..self.nodes.len() {
                 let node = self.nodes[i].address.get();
-                if self.outstanding[i].take().is_some() {
-                    all = false;
-                    lost_now += 1;
-                    self.stats.lost += 1;
-                    self.lost_run[i] += 1;
-                    if self.lost_run[i] >= self.cfg.max_lost {
-                        return StopReason::LinkLost {
-                            node,
-                            lost: self.lost_run[i],
-                            cycle: k,
-                            last_reply_cycle: self.last_reply[i],
-                        };
+                // A reply still to come is taken when it comes (`recent`).
+                self.outstanding[i] = None;
+                match self.fresh[i].take() {
+                    Some((s, sent)) => {
+                        if sent.cycle + 1 < k {
+                            self.stats.late += 1;
+                        }
+                        self.last_reply[i] = Some(k);
+                        if s.status.has(Status::FAULT) || !s.status.has(Status::ENABLED) {
+                            return StopReason::NodeFault {
+                                node,
+                                status: s.status,
+                                cycle: k,
+                            };
+                        }
+                        // 2. Positions and velocities.
+                        self.absorb(i, &s, false);
+                        self.good[i] = Some(sent);
                     }
-                    continue;
+                    None => {
+                        all = false;
+                        lost_now += 1;
+                        self.stats.lost += 1;
+                    }
                 }
-                let Some(s) = self.fresh[i].take() else {
-                    continue;
-                };
-                self.lost_run[i] = 0;
-                self.last_reply[i] = Some(k);
-                if s.status.has(Status::FAULT) || !s.status.has(Status::ENABLED) {
-                    return StopReason::NodeFault {
+                let age =
+                    self.good[i].map_or(Duration::MAX, |g| now.saturating_duration_since(g.at));
+                if age > self.cfg.max_state_age {
+                    return StopReason::LinkLost {
                         node,
-                        status: s.status,
+                        age_ms: age.as_secs_f64() * 1e3,
+                        max_state_age_ms: self.cfg.max_state_age.as_secs_f64() * 1e3,
                         cycle: k,
+                        last_reply_cycle: self.last_reply[i],
                     };
                 }
-                // 2. Positions and velocities.
-                self.absorb(i, &s, false);
+                oldest = oldest.max(age);
             }
+            self.stats.state_age.push(oldest);
             if all {
                 last_all = Some(k);
             }
@@ -440,12 +547,17 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 Ok(js) => js,
                 Err(error) => return StopReason::Control { error, cycle: k },
             };
-            // 4. Controller.
-            let q_ctrl = if self.cfg.predict {
-                self.q + self.v * dt
-            } else {
-                self.q
-            };
+            // 4. Controller. A state is at least one period old when the
+            // command takes effect; a bridged one older by whole periods.
+            let mut q_ctrl = self.q;
+            if self.cfg.predict {
+                for (i, m) in self.nodes.iter().enumerate() {
+                    let periods = self.good[i].map_or(1, |g| k.saturating_sub(g.cycle).max(1));
+                    for &j in m.joints.iter().flatten() {
+                        q_ctrl[j] += self.v[j] * dt * periods as f64;
+                    }
+                }
+            }
             let out = match ctrl.update(&q_ctrl, &self.v, &js.q, &js.v, &js.a) {
                 Ok(o) => o,
                 Err(error) => return StopReason::Control { error, cycle: k },
@@ -510,12 +622,22 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                         }
                     }
                 }
-            } else if let Err(error) = self.send_frames(frames.get(..n).unwrap_or(&[])) {
-                return StopReason::Transport {
-                    error,
-                    cycle: k,
-                    last_reply_cycle: last_all,
-                };
+            } else {
+                let at = Instant::now();
+                for (i, f) in frames.iter().enumerate().take(n) {
+                    self.recent[i].note(Sent {
+                        seq: f.seq,
+                        at,
+                        cycle: k,
+                    });
+                }
+                if let Err(error) = self.send_frames(frames.get(..n).unwrap_or(&[])) {
+                    return StopReason::Transport {
+                        error,
+                        cycle: k,
+                        last_reply_cycle: last_all,
+                    };
+                }
             }
             let busy = wake.elapsed();
             self.stats.cycle_time.push(busy);
