@@ -463,9 +463,9 @@ fn run_plan(args: &RunArgs, law: Law, plan: &experiment::Plan<5>) -> ExitCode {
         }
     });
     drop(tx);
-    let mut csv_error = writer.join().unwrap_or_else(|_| {
-        Some(std::io::Error::other("the telemetry writer panicked"))
-    });
+    let mut csv_error = writer
+        .join()
+        .unwrap_or_else(|_| Some(std::io::Error::other("the telemetry writer panicked")));
     if csv_error.is_none() && dropped > 0 {
         csv_error = Some(std::io::Error::other(format!(
             "{dropped} rows dropped (the file could not be written fast enough)"

@@ -12,8 +12,8 @@ use anat_core::{Data, Ik, IkConfig, Model, SimConfig, Simulator, Trajectory};
 use anat_hw::drive::{anat_drives, channel_layout, Drive};
 use anat_hw::emulator::{Clock, Emulator, EmulatorConfig, Event, EventKind, Mute, NodeMode};
 use anat_hw::hwloop::{
-    node_maps, CycleRecord, HostConfig, HwLoop, RequestError, RunReport, SentCommand, StartupError,
-    StopReason, EXIT_LINK, EXIT_NODE_FAULT, EXIT_STARTUP, EXIT_UNSAFE,
+    node_maps, ConfigError, CycleRecord, HostConfig, HwLoop, RequestError, RunReport, SentCommand,
+    StartupError, StopReason, EXIT_LINK, EXIT_NODE_FAULT, EXIT_STARTUP, EXIT_UNSAFE,
 };
 use anat_hw::transport::{memory_link, FaultConfig, SerialTransport, Transport, BAUD};
 use anat_hw::MsgType;

@@ -36,6 +36,17 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         self.seq
     }
 
+    /// The next seq of a cycle's request to node `k`: counted per node, so
+    /// that its 256 values span at least 256 / 5 cycles (a SetDuty, 3 retry
+    /// rounds and a re-ask a cycle) — longer than any reply worth matching.
+    pub(super) fn node_seq(&mut self, k: usize) -> u8 {
+        let Some(s) = self.node_seqs.get_mut(k) else {
+            return self.next_seq();
+        };
+        *s = s.wrapping_add(1);
+        *s
+    }
+
     pub(super) fn read(&mut self, timeout: Duration) -> Result<Read, BusError> {
         let before = *self.link.decoder().stats();
         match self.link.recv_any(timeout) {
@@ -211,7 +222,8 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 Read::Frame(f) => {
                     // Any recent request of the node: a late reply is still a state.
                     let k = self.nodes.iter().position(|m| m.address == f.address);
-                    let matched = k.and_then(|k| Some((k, self.recent[k].find(f.seq)?)));
+                    let oldest = Instant::now().checked_sub(self.cfg.max_state_age);
+                    let matched = k.and_then(|k| Some((k, self.recent[k].find(f.seq, oldest)?)));
                     let Some((k, sent)) = matched else {
                         self.stats.unexpected += 1;
                         continue;
@@ -287,7 +299,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             if self.newest_age(k, now) <= self.cfg.max_state_age {
                 continue;
             }
-            let seq = self.next_seq();
+            let seq = self.node_seq(k);
             let f = Frame::new(self.nodes[k].address, seq, Message::GetState);
             self.stats.retries += 1;
             if self.cfg.shared_bus {
@@ -346,7 +358,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                     if self.outstanding[k].is_none() {
                         continue;
                     }
-                    let seq = self.next_seq();
+                    let seq = self.node_seq(k);
                     let f = Frame::new(self.nodes[k].address, seq, Message::GetState);
                     self.stats.retries += 1;
                     let end = (Instant::now() + self.cfg.retry_timeout).min(budget_end);
@@ -361,7 +373,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             let at = Instant::now();
             for k in 0..self.nodes.len() {
                 if self.outstanding[k].is_some() {
-                    let seq = self.next_seq();
+                    let seq = self.node_seq(k);
                     self.outstanding[k] = Some(seq);
                     self.recent[k].note(Sent { seq, at, cycle });
                     frames[n] = Frame::new(self.nodes[k].address, seq, Message::GetState);

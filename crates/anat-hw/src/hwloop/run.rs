@@ -33,6 +33,8 @@ pub struct HwLoop<'m, T: Transport, const N: usize> {
     pub(super) cfg: HostConfig,
     pub(super) q_start: SVector<f64, N>,
     pub(super) seq: u8,
+    /// Per node: the seq of its last in-cycle request ([`HwLoop::node_seq`]).
+    pub(super) node_seqs: Vec<u8>,
     pub(super) stats: LoopStats,
     pub(super) outstanding: Vec<Option<u8>>,
     /// Per node: the newest state received and not yet used, with its request.
@@ -62,17 +64,24 @@ pub(super) struct Sent {
     pub(super) cycle: u64,
 }
 
-/// How many of a node's requests a reply may answer: with 3 retry rounds a
-/// node gets at most 4 requests a cycle, so 16 cover 4 cycles — older
-/// replies are past any useful age at 1 kHz (and the seq, counting to 256
-/// over all nodes, would no longer tell them apart).
-const RECENT: usize = 16;
+/// How many of a node's requests a reply may answer (those younger than
+/// [`HostConfig::max_state_age`]; the node's seq counts to 256 before it repeats).
+const RECENT: usize = 128;
 
 /// A node's last [`RECENT`] requests.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy)]
 pub(super) struct Recent {
     slots: [Option<Sent>; RECENT],
     next: usize,
+}
+
+impl Default for Recent {
+    fn default() -> Self {
+        Recent {
+            slots: [None; RECENT],
+            next: 0,
+        }
+    }
 }
 
 impl Recent {
@@ -83,12 +92,13 @@ impl Recent {
         self.next = (self.next + 1) % RECENT;
     }
 
-    /// The newest request with `seq`.
-    pub(super) fn find(&self, seq: u8) -> Option<Sent> {
+    /// The newest request with `seq` sent after `oldest` (older replies are
+    /// past the state-age bound, and their seq may repeat).
+    pub(super) fn find(&self, seq: u8, oldest: Option<Instant>) -> Option<Sent> {
         self.slots
             .iter()
             .flatten()
-            .filter(|s| s.seq == seq)
+            .filter(|s| s.seq == seq && oldest.is_none_or(|o| s.at >= o))
             .max_by_key(|s| s.at)
             .copied()
     }
@@ -181,6 +191,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             cfg,
             q_start,
             seq: 0,
+            node_seqs: vec![0; n],
             stats: LoopStats::default(),
             outstanding: vec![None; n],
             fresh: vec![None; n],
@@ -594,7 +605,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                         d[ch] = duty[*j];
                     }
                 }
-                let seq = self.next_seq();
+                let seq = self.node_seq(i);
                 let node = self.nodes[i].address;
                 frames[i] = Frame::new(node, seq, Message::SetDuty { duty: d });
                 sent[i] = SentCommand {
