@@ -151,7 +151,12 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             if attempt > 0 {
                 self.stats.retries += 1;
             }
-            let seq = self.next_seq();
+            // The node's own counter: a late reply to a cycle's request
+            // never carries this request's seq.
+            let seq = match self.nodes.iter().position(|m| m.address == node) {
+                Some(k) => self.node_seq(k),
+                None => self.next_seq(),
+            };
             self.send_frames(&[Frame::new(node, seq, msg)])?;
             let until = Instant::now() + self.cfg.request_timeout;
             loop {

@@ -52,7 +52,8 @@
 //! # The stop rule (protocol §7)
 //! Safety, not a count of cycles: a transport error (the port closed, a
 //! read or write failed) stops the run at once. A reply that comes late
-//! (after its cycle's read phase, to any of the node's last 16 requests) is
+//! (after its cycle's read phase, to any request of the node younger than
+//! the bound; seqs are counted per node, so they do not repeat within it) is
 //! used in the next cycle; a missing one is bridged on the node's last good
 //! state. A state's age is the time since the request it answers was sent;
 //! a node whose newest state is older than [`HostConfig::max_state_age`]
