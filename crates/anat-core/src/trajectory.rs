@@ -346,15 +346,63 @@ impl Trajectory for WorkspaceTrajectory {
     }
 }
 
+/// Why a waypoint CSV was refused; lines are counted from 1.
+#[cfg(feature = "std")]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum CsvError {
+    /// A row without exactly the four columns `t,x,y,z`.
+    #[error("line {line}: expected 4 columns t,x,y,z, found {found}")]
+    Columns {
+        /// The line.
+        line: usize,
+        /// Columns found.
+        found: usize,
+    },
+    /// A field that is not a number (after the first data row).
+    #[error("line {line}: `{field}` is not a number in `{row}`")]
+    NotANumber {
+        /// The line.
+        line: usize,
+        /// The field.
+        field: std::string::String,
+        /// The whole row.
+        row: std::string::String,
+    },
+    /// NaN or an infinity.
+    #[error("line {line}: value {value} is not finite")]
+    NonFinite {
+        /// The line.
+        line: usize,
+        /// The value.
+        value: f64,
+    },
+    /// Arrival times must increase.
+    #[error("line {line}: time {time} s is not after the previous {previous} s")]
+    TimeNotIncreasing {
+        /// The line.
+        line: usize,
+        /// Its time \[s\].
+        time: f64,
+        /// The previous row's time \[s\].
+        previous: f64,
+    },
+    /// Fewer than two waypoints.
+    #[error("need at least 2 waypoints, found {found}")]
+    TooFew {
+        /// Waypoints found.
+        found: usize,
+    },
+    /// The waypoints do not make a path (too many, bad durations).
+    #[error("{0}")]
+    Path(Error),
+}
+
 /// Parse waypoints from CSV text: rows `t,x,y,z` (arrival time \[s\], position
 /// \[m\]); `#` comments and a header row are allowed; times strictly increasing,
 /// the first row is the start (its time is the start time).
 #[cfg(feature = "std")]
-pub fn polyline_from_csv(
-    text: &str,
-    laps: u32,
-) -> core::result::Result<Polyline, std::string::String> {
-    use std::format;
+pub fn polyline_from_csv(text: &str, laps: u32) -> core::result::Result<Polyline, CsvError> {
     use std::vec::Vec;
     let mut pts = Vec::new();
     let mut times: Vec<f64> = Vec::new();
@@ -365,38 +413,86 @@ pub fn polyline_from_csv(
         }
         let cols: Vec<&str> = line.split(',').map(|c| c.trim()).collect();
         if cols.len() != 4 {
-            return Err(format!(
-                "line {}: expected 4 columns t,x,y,z, found {}",
-                ln + 1,
-                cols.len()
-            ));
+            return Err(CsvError::Columns {
+                line: ln + 1,
+                found: cols.len(),
+            });
         }
-        let nums: core::result::Result<Vec<f64>, _> =
-            cols.iter().map(|c| c.parse::<f64>()).collect();
-        let nums = match nums {
-            Ok(n) => n,
-            Err(_) if pts.is_empty() && times.is_empty() => continue, // header
-            Err(e) => return Err(format!("line {}: {e} in `{line}`", ln + 1)),
-        };
-        if let Some(bad) = nums.iter().find(|x| !x.is_finite()) {
-            return Err(format!("line {}: value {bad} is not finite", ln + 1));
+        let mut nums = [0.0; 4];
+        let mut bad = None;
+        for (n, c) in nums.iter_mut().zip(&cols) {
+            match c.parse::<f64>() {
+                Ok(v) => *n = v,
+                Err(_) => {
+                    bad = Some(*c);
+                    break;
+                }
+            }
         }
-        if let Some(&prev) = times.last() {
-            if nums[0] <= prev {
-                return Err(format!(
-                    "line {}: time {} s is not after the previous {} s",
-                    ln + 1,
-                    nums[0],
-                    prev
-                ));
+        match bad {
+            Some(_) if pts.is_empty() && times.is_empty() => continue, // header
+            Some(field) => {
+                return Err(CsvError::NotANumber {
+                    line: ln + 1,
+                    field: field.into(),
+                    row: line.into(),
+                })
+            }
+            None => {}
+        }
+        if let Some(value) = nums.iter().copied().find(|x| !x.is_finite()) {
+            return Err(CsvError::NonFinite {
+                line: ln + 1,
+                value,
+            });
+        }
+        if let Some(&previous) = times.last() {
+            if nums[0] <= previous {
+                return Err(CsvError::TimeNotIncreasing {
+                    line: ln + 1,
+                    time: nums[0],
+                    previous,
+                });
             }
         }
         times.push(nums[0]);
         pts.push(Vector3::new(nums[1], nums[2], nums[3]));
     }
     if pts.len() < 2 {
-        return Err(format!("need at least 2 waypoints, found {}", pts.len()));
+        return Err(CsvError::TooFew { found: pts.len() });
     }
     let durations: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
-    Polyline::new(&pts, &durations, laps).map_err(|e| format!("{e}"))
+    Polyline::new(&pts, &durations, laps).map_err(CsvError::Path)
+}
+
+#[cfg(all(test, feature = "std"))]
+mod csv_tests {
+    use super::*;
+
+    #[test]
+    fn csv_errors_carry_the_line_and_value() {
+        let e = polyline_from_csv("t,x,y,z\n0,0,0,0\n1,0,0\n", 1).unwrap_err();
+        assert_eq!(e, CsvError::Columns { line: 3, found: 3 });
+        let e = polyline_from_csv("0,0,0,0\n1,a,0,0\n", 1).unwrap_err();
+        assert!(matches!(e, CsvError::NotANumber { line: 2, ref field, .. } if field == "a"));
+        let e = polyline_from_csv("0,0,0,0\n1,inf,0,0\n", 1).unwrap_err();
+        assert!(matches!(e, CsvError::NonFinite { line: 2, .. }));
+        let e = polyline_from_csv("1,0,0,0\n# c\n1,1,0,0\n", 1).unwrap_err();
+        assert_eq!(
+            e,
+            CsvError::TimeNotIncreasing {
+                line: 3,
+                time: 1.0,
+                previous: 1.0
+            }
+        );
+        assert_eq!(
+            polyline_from_csv("t,x,y,z\n0,0,0,0\n", 1).unwrap_err(),
+            CsvError::TooFew { found: 1 }
+        );
+        // Two rows 2 s apart: one segment, 0.1 m along x.
+        let p = polyline_from_csv("0,0,0,0\n2,0.1,0,0\n", 1).unwrap();
+        assert_eq!(p.lap_time(), 2.0);
+        assert_eq!(p.points()[1], Vector3::new(0.1, 0.0, 0.0));
+    }
 }
