@@ -20,7 +20,7 @@ export PATH="$VENV/bin:$PATH"
 
 # Build backend and test requirements (pip leaves satisfied ones alone).
 "$PY" -m pip install -q "maturin>=1.9.4,<2" numpy pytest mypy typing_extensions \
-  matplotlib mujoco pin example-robot-data
+  matplotlib mujoco pin example-robot-data "dask[distributed]" pandas
 
 # Build the abi3 wheel with the venv's maturin and install it (always
 # reinstalled: cargo only recompiles what changed).

@@ -1,6 +1,7 @@
 //! Controllers: `anat.Controller` and its subclasses, one per law of the core
 //! (`anat_core::control`). Each holds the core controller for its model's DOF.
 
+use crate::batch::{self, arg, Fault};
 use crate::convert::{array1, core_err, floats_n};
 use crate::model::{AnyModel, PyModel};
 use anat_core::control::registry;
@@ -10,6 +11,7 @@ use numpy::PyArray1;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use std::sync::Mutex;
 
 /// The law by name, as every front end names it (the core's registry).
 pub fn parse_law(name: &str) -> PyResult<Law> {
@@ -70,8 +72,11 @@ impl Spec {
 /// A controller of run-time DOF: the core's `Controller<N>` behind slices.
 pub trait DynController: Send + Sync {
     fn name(&self) -> &'static str;
-    /// `(tau, equivalent, switching, sliding)`.
-    fn update(&mut self, x: [&[f64]; 5]) -> Result<[Vec<f64>; 4], Error>;
+    /// One step: `x` = `[q, v, q_d, v_d, a_d]`; writes `tau` into `out`, and
+    /// when `out` is four times as long, `tau, equivalent, switching, sliding`.
+    fn update_into(&mut self, x: &[&[f64]], out: &mut [f64]) -> Result<(), Error>;
+    /// An independent copy (for another thread of a batch).
+    fn clone_box(&self) -> Box<dyn DynController>;
 }
 
 struct Typed<const N: usize>(anat_core::AnyController<N>);
@@ -80,12 +85,21 @@ impl<const N: usize> DynController for Typed<N> {
     fn name(&self) -> &'static str {
         self.0.name()
     }
-    fn update(&mut self, x: [&[f64]; 5]) -> Result<[Vec<f64>; 4], Error> {
+    fn update_into(&mut self, x: &[&[f64]], out: &mut [f64]) -> Result<(), Error> {
         let v = |s: &[f64]| SVector::<f64, N>::from_column_slice(s);
         let o = self
             .0
             .update(&v(x[0]), &v(x[1]), &v(x[2]), &v(x[3]), &v(x[4]))?;
-        Ok([o.tau, o.equivalent, o.switching, o.sliding].map(|s| s.as_slice().to_vec()))
+        for (part, src) in
+            out.chunks_exact_mut(N)
+                .zip([&o.tau, &o.equivalent, &o.switching, &o.sliding])
+        {
+            part.copy_from_slice(src.as_slice());
+        }
+        Ok(())
+    }
+    fn clone_box(&self) -> Box<dyn DynController> {
+        Box::new(Typed::<N>(self.0.clone()))
     }
 }
 
@@ -104,7 +118,11 @@ fn build_dyn(model: &AnyModel, spec: &Spec) -> PyResult<Box<dyn DynController>> 
 pub struct PyController {
     pub spec: Spec,
     pub model: AnyModel,
-    inner: Box<dyn DynController>,
+    /// Scratch space of single calls and the first thread of a batch.
+    inner: Mutex<Box<dyn DynController>>,
+    /// Never run: copied for further threads (and calls that find `inner` busy).
+    proto: Box<dyn DynController>,
+    name: &'static str,
 }
 
 impl PyController {
@@ -122,21 +140,39 @@ impl PyController {
             kd: floats_n(kd, "kd", n)?,
             robust,
         };
-        let inner = build_dyn(&model.inner, &spec)?;
+        let proto = build_dyn(&model.inner, &spec)?;
         Ok(Self {
             spec,
             model: model.inner.clone(),
-            inner,
+            inner: Mutex::new(proto.clone_box()),
+            name: proto.name(),
+            proto,
         })
     }
 
-    fn inputs(&self, args: [(&Bound<'_, PyAny>, &str); 5]) -> PyResult<[Vec<f64>; 5]> {
+    /// `tau` (and with `all`, every term) for one state or a batch.
+    fn eval<'py>(
+        &self,
+        py: Python<'py>,
+        args: [(&Bound<'py, PyAny>, &'static str); 5],
+        all: bool,
+        threads: Option<usize>,
+    ) -> PyResult<Vec<Bound<'py, PyAny>>> {
         let n = self.model.dof();
-        let mut out: [Vec<f64>; 5] = Default::default();
-        for (o, (a, what)) in out.iter_mut().zip(args) {
-            *o = floats_n(a, what, n)?;
+        let mut xs = Vec::with_capacity(5);
+        for (a, what) in args {
+            xs.push(arg(a, what, n)?);
         }
-        Ok(out)
+        let one: &[usize] = &[n];
+        let outs: &[&[usize]] = if all { &[one; 4] } else { &[one] };
+        batch::run(
+            py,
+            &xs,
+            outs,
+            threads,
+            || batch::scratch(&self.inner, || self.proto.clone_box()),
+            |c, x, o| c.update_into(x, o).map_err(Fault::Core),
+        )
     }
 }
 
@@ -145,7 +181,7 @@ impl PyController {
     /// The law's name (`hierarchical`, `hierarchical_robust`, `pd_gravity`, …).
     #[getter]
     fn name(&self) -> &'static str {
-        self.inner.name()
+        self.name
     }
 
     /// Number of joints.
@@ -167,47 +203,102 @@ impl PyController {
     }
 
     /// The torque command for measured `(q, v)` and desired `(q_d, v_d, a_d)`.
+    /// Batched like the `Model` functions: (K, dof) arguments, (K, dof) result.
+    #[pyo3(signature = (q, v, q_d, v_d, a_d, *, threads=None))]
+    #[allow(clippy::too_many_arguments)]
     fn torque<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         v: &Bound<'py, PyAny>,
         q_d: &Bound<'py, PyAny>,
         v_d: &Bound<'py, PyAny>,
         a_d: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let x = self.inputs([(q, "q"), (v, "v"), (q_d, "q_d"), (v_d, "v_d"), (a_d, "a_d")])?;
-        let [tau, ..] = self
-            .inner
-            .update([&x[0], &x[1], &x[2], &x[3], &x[4]])
-            .map_err(core_err)?;
-        Ok(array1(py, &tau))
+        threads: Option<usize>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let args = [(q, "q"), (v, "v"), (q_d, "q_d"), (v_d, "v_d"), (a_d, "a_d")];
+        let mut r = self.eval(py, args, false, threads)?;
+        r.pop()
+            .ok_or_else(|| PyValueError::new_err("internal error: no result"))
     }
 
     /// Like `torque`, with every term: a dict of arrays `tau`, `equivalent`
-    /// (model-based part), `switching` (feedback part), `sliding` (S_i, eq. 12).
+    /// (model-based part), `switching` (feedback part), `sliding` (S_i, eq. 12);
+    /// batched: each (K, dof).
+    #[pyo3(signature = (q, v, q_d, v_d, a_d, *, threads=None))]
+    #[allow(clippy::too_many_arguments)]
     fn update<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         v: &Bound<'py, PyAny>,
         q_d: &Bound<'py, PyAny>,
         v_d: &Bound<'py, PyAny>,
         a_d: &Bound<'py, PyAny>,
+        threads: Option<usize>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let x = self.inputs([(q, "q"), (v, "v"), (q_d, "q_d"), (v_d, "v_d"), (a_d, "a_d")])?;
-        let out = self
-            .inner
-            .update([&x[0], &x[1], &x[2], &x[3], &x[4]])
-            .map_err(core_err)?;
+        let args = [(q, "q"), (v, "v"), (q_d, "q_d"), (v_d, "v_d"), (a_d, "a_d")];
+        let out = self.eval(py, args, true, threads)?;
         let d = PyDict::new(py);
         for (k, v) in ["tau", "equivalent", "switching", "sliding"]
             .iter()
-            .zip(out.iter())
+            .zip(out)
         {
-            d.set_item(*k, array1(py, v))?;
+            d.set_item(*k, v)?;
         }
         Ok(d)
+    }
+
+    /// Pickle support: the law, model, gains and robust term
+    /// (`anat._pickle.controller`).
+    #[allow(clippy::type_complexity)]
+    fn __reduce__<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(
+        Bound<'py, PyAny>,
+        (
+            &'static str,
+            PyModel,
+            Vec<f64>,
+            Vec<f64>,
+            Option<Vec<f64>>,
+            Option<Vec<f64>>,
+        ),
+    )> {
+        let f = py.import("anat._pickle")?.getattr("controller")?;
+        let (rk, rphi) = match &self.spec.robust {
+            Some((k, p)) => (Some(k.clone()), Some(p.clone())),
+            None => (None, None),
+        };
+        let model = PyModel {
+            inner: self.model.clone(),
+        };
+        Ok((
+            f,
+            (
+                self.spec.law.name(),
+                model,
+                self.spec.kp.clone(),
+                self.spec.kd.clone(),
+                rk,
+                rphi,
+            ),
+        ))
+    }
+
+    /// Equal controllers: the same law, gains, robust term and model.
+    fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
+        let Ok(o) = other.cast::<PyController>() else {
+            return false;
+        };
+        let o = o.borrow();
+        let (a, b) = (&self.spec, &o.spec);
+        a.law == b.law
+            && a.kp == b.kp
+            && a.kd == b.kd
+            && a.robust == b.robust
+            && self.model.state() == o.model.state()
     }
 
     fn __repr__(&self) -> String {

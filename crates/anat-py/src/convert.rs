@@ -2,7 +2,6 @@
 //! the mapping of core errors onto Python exceptions.
 
 use anat_core::Error;
-use nalgebra::{SMatrix, SVector};
 use numpy::ndarray::Array2;
 use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods,
@@ -99,23 +98,9 @@ pub fn floats_n(obj: &Bound<'_, PyAny>, what: &str, n: usize) -> PyResult<Vec<f6
     Ok(v)
 }
 
-/// A finite `SVector<f64, N>`.
-pub fn vector<const N: usize>(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<SVector<f64, N>> {
-    let v = floats_n(obj, what, N)?;
-    Ok(SVector::from_column_slice(&v))
-}
-
 /// A new 1-D float64 array.
 pub fn array1<'py>(py: Python<'py>, x: &[f64]) -> Bound<'py, PyArray1<f64>> {
     PyArray1::from_slice(py, x)
-}
-
-/// A new 2-D float64 array (row-major copy of a column-major matrix).
-pub fn array2<'py, const R: usize, const C: usize>(
-    py: Python<'py>,
-    m: &SMatrix<f64, R, C>,
-) -> Bound<'py, PyArray2<f64>> {
-    Array2::from_shape_fn((R, C), |(i, j)| m[(i, j)]).into_pyarray(py)
 }
 
 /// A new 2-D float64 array of `rows` rows of `cols` values taken row by row.

@@ -3,11 +3,13 @@
 //! over the core: convert and check the arguments, call, copy the result into a
 //! new numpy array. Long calls release the GIL.
 
+mod batch;
 mod control;
 mod convert;
 #[macro_use]
 mod model;
 mod ident;
+mod pickle;
 mod sim;
 
 use pyo3::prelude::*;
@@ -26,6 +28,9 @@ fn _anat(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<control::PySlotineLi>()?;
     m.add_function(wrap_pyfunction!(model::anat_urdf, m)?)?;
     m.add_function(wrap_pyfunction!(sim::simulate_raw, m)?)?;
+    m.add_function(wrap_pyfunction!(sim::law_gains, m)?)?;
+    let laws: Vec<&str> = anat_core::Law::ALL.iter().map(|l| l.name()).collect();
+    m.add("LAWS", laws)?;
     m.add_function(wrap_pyfunction!(ident::excitation_raw, m)?)?;
     m.add_function(wrap_pyfunction!(ident::identify_raw, m)?)?;
     m.add_function(wrap_pyfunction!(ident::base_parameters, m)?)?;

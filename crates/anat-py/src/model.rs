@@ -1,9 +1,11 @@
 //! `anat.Model`: a rigid-body model whose DOF (1 to 12) is known only at run
 //! time, dispatched onto the core's const-generic `Model<N>`.
 
-use crate::convert::{array1, array2, check_finite, core_err, floats_n, urdf_err, vector};
+use crate::batch::{self, arg, Fault, Scratch};
+use crate::convert::{array1, check_finite, core_err, floats_n, urdf_err};
 use anat_core::derivatives::{aba_derivatives, rnea_derivatives, DerivativesData, Friction};
 use anat_core::{robots, Data, Model, UrdfModel, UrdfOptions};
+use nalgebra::SVector;
 use numpy::{PyArray1, PyArray2};
 use pyo3::exceptions::{
     PyFileNotFoundError, PyIsADirectoryError, PyOSError, PyPermissionError, PyTypeError,
@@ -12,17 +14,25 @@ use pyo3::exceptions::{
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
+use std::sync::Mutex;
 
-/// A model and its scratch buffers, for one compile-time DOF.
+/// A model and its scratch buffers, for one compile-time DOF. The buffers
+/// are locked per call, so calls from several Python threads (the GIL is
+/// released) never share them: a call that finds them busy uses fresh ones.
 pub struct Slot<const N: usize> {
     pub model: Model<N>,
-    pub data: Data<N>,
+    pub data: Mutex<Data<N>>,
 }
 
 impl<const N: usize> Slot<N> {
     pub fn new(model: Model<N>) -> Box<Self> {
-        let data = Data::new(&model);
+        let data = Mutex::new(Data::new(&model));
         Box::new(Self { model, data })
+    }
+
+    /// Scratch buffers for one thread of one call.
+    pub fn scratch(&self) -> Scratch<'_, Data<N>> {
+        batch::scratch(&self.data, || Data::new(&self.model))
     }
 }
 
@@ -31,9 +41,14 @@ impl<const N: usize> Clone for Slot<N> {
     fn clone(&self) -> Self {
         Self {
             model: self.model.clone(),
-            data: Data::new(&self.model),
+            data: Mutex::new(Data::new(&self.model)),
         }
     }
+}
+
+/// One state of `N` values (the batch helper gives rows of exactly `N`).
+fn sv<const N: usize>(x: &[f64]) -> SVector<f64, N> {
+    SVector::from_column_slice(x)
 }
 
 macro_rules! any_model {
@@ -64,12 +79,19 @@ any_model!(
     D12 = 12
 );
 
-/// Three (dof, dof) matrices: what the derivative functions return.
-type Matrices3<'py> = (
-    Bound<'py, PyArray2<f64>>,
-    Bound<'py, PyArray2<f64>>,
-    Bound<'py, PyArray2<f64>>,
-);
+/// Three (dof, dof) matrices (or three stacks of them): what the derivative
+/// functions return.
+type Matrices3<'py> = (Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>);
+
+fn three(v: Vec<Bound<'_, PyAny>>) -> PyResult<Matrices3<'_>> {
+    let mut it = v.into_iter();
+    match (it.next(), it.next(), it.next()) {
+        (Some(a), Some(b), Some(c)) => Ok((a, b, c)),
+        _ => Err(PyValueError::new_err(
+            "internal error: expected three results",
+        )),
+    }
+}
 
 /// `dispatch!(any, slot, N => body)`: run `body` with `slot` bound to the
 /// `Box<Slot<N>>` of the variant and `N` a `const usize`.
@@ -228,7 +250,13 @@ fn options(
 /// A rigid-body tree with 1 to 12 one-DOF joints, loaded from URDF.
 ///
 /// Joint angles are one number per joint; inputs accept any float sequence or
-/// numpy array; outputs are new float64 arrays.
+/// numpy array; outputs are new float64 arrays. Every state function also
+/// takes stacked states, (K, dof) arrays (one state per row), and returns
+/// the results stacked, (K, …); a 1-D argument beside stacked ones is used
+/// for every row. Batches run with the GIL released, split over `threads`
+/// threads (default: all cores) from 2048 rows on, and equal the loop of
+/// single calls bit for bit. Errors name the row from 0 (numpy's index) and
+/// the joint from 1.
 #[pyclass(module = "anat._anat", name = "Model")]
 #[derive(Clone)]
 pub struct PyModel {
@@ -387,48 +415,60 @@ impl PyModel {
     }
 
     /// Inverse dynamics `B(q) a + C(q, v) v + G(q)` (no friction).
+    /// Batched: (K, dof) arguments give a (K, dof) result (see the class doc).
+    #[pyo3(signature = (q, v, a, *, threads=None))]
     fn rnea<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         v: &Bound<'py, PyAny>,
         a: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        dispatch!(&mut self.inner, s, N => {
-            let (q, v, a) = (vector::<N>(q, "q")?, vector::<N>(v, "v")?, vector::<N>(a, "a")?);
-            Ok(array1(py, anat_core::rnea(&s.model, &mut s.data, &q, &v, &a).as_slice()))
-        })
+        threads: Option<usize>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let n = self.inner.dof();
+        let args = [arg(q, "q", n)?, arg(v, "v", n)?, arg(a, "a", n)?];
+        dispatch!(&self.inner, s, N => batch::run1(py, &args, &[N], threads, || s.scratch(), |d, x, o| {
+            let tau = anat_core::rnea(&s.model, d, &sv::<N>(x[0]), &sv::<N>(x[1]), &sv::<N>(x[2]));
+            o.copy_from_slice(tau.as_slice());
+            Ok(())
+        }))
     }
 
     /// The identification regressor `Y(q, v, a)`, shape (n, 10·n + 3·n):
     /// `Y @ parameters() = rnea + damping·v + coulomb·tanh(v / v_eps) +
     /// armature·a`. Columns: per body the ten inertial parameters in
     /// Pinocchio's order (m, m·c, I about the body origin: xx, xy, yy, xz,
-    /// yz, zz), then per joint viscous, Coulomb, armature.
-    #[pyo3(signature = (q, v, a, v_eps=1e-3))]
+    /// yz, zz), then per joint viscous, Coulomb, armature. Batched: (K, n, cols).
+    #[pyo3(signature = (q, v, a, v_eps=1e-3, *, threads=None))]
     fn regressor<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         v: &Bound<'py, PyAny>,
         a: &Bound<'py, PyAny>,
         v_eps: f64,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        threads: Option<usize>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         if !(v_eps.is_finite() && v_eps > 0.0) {
             return Err(PyValueError::new_err(format!(
                 "`v_eps` must be finite and > 0 [rad/s or m/s], got {v_eps}"
             )));
         }
-        dispatch!(&mut self.inner, s, N => {
-            let (q, v, a) = (vector::<N>(q, "q")?, vector::<N>(v, "v")?, vector::<N>(a, "a")?);
-            let mut reg = Box::new(anat_core::Regressor::<N>::new());
-            anat_core::regressor(&s.model, &mut s.data, &mut reg, &q, &v, &a, v_eps);
+        let n = self.inner.dof();
+        let args = [arg(q, "q", n)?, arg(v, "v", n)?, arg(a, "a", n)?];
+        dispatch!(&self.inner, s, N => {
             let cols = anat_core::regressor::param_count(N);
-            let flat: Vec<f64> = (0..N)
-                .flat_map(|j| (0..cols).map(move |c| (j, c)))
-                .map(|(j, c)| reg.get(j, c))
-                .collect();
-            crate::convert::array2_rows(py, N, cols, flat)
+            batch::run1(py, &args, &[N, cols], threads,
+                || (s.scratch(), Box::new(anat_core::Regressor::<N>::new())),
+                |(d, reg), x, o| {
+                    anat_core::regressor(&s.model, d, reg, &sv::<N>(x[0]), &sv::<N>(x[1]), &sv::<N>(x[2]), v_eps);
+                    for j in 0..N {
+                        for c in 0..cols {
+                            o[j * cols + c] = reg.get(j, c);
+                        }
+                    }
+                    Ok(())
+                })
         })
     }
 
@@ -443,170 +483,227 @@ impl PyModel {
     }
 
     /// The modified recursion `B(q) a + C(q, v) w + G(q)` (Christoffel-consistent C).
+    #[pyo3(signature = (q, v, w, a, *, threads=None))]
     fn modified_rnea<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         v: &Bound<'py, PyAny>,
         w: &Bound<'py, PyAny>,
         a: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        dispatch!(&mut self.inner, s, N => {
-            let (q, v) = (vector::<N>(q, "q")?, vector::<N>(v, "v")?);
-            let (w, a) = (vector::<N>(w, "w")?, vector::<N>(a, "a")?);
-            Ok(array1(py, anat_core::modified_rnea(&s.model, &mut s.data, &q, &v, &w, &a).as_slice()))
-        })
+        threads: Option<usize>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let n = self.inner.dof();
+        let args = [
+            arg(q, "q", n)?,
+            arg(v, "v", n)?,
+            arg(w, "w", n)?,
+            arg(a, "a", n)?,
+        ];
+        dispatch!(&self.inner, s, N => batch::run1(py, &args, &[N], threads, || s.scratch(), |d, x, o| {
+            let tau = anat_core::modified_rnea(&s.model, d, &sv::<N>(x[0]), &sv::<N>(x[1]), &sv::<N>(x[2]), &sv::<N>(x[3]));
+            o.copy_from_slice(tau.as_slice());
+            Ok(())
+        }))
     }
 
-    /// Joint-space mass matrix `B(q)`, shape (dof, dof).
+    /// Joint-space mass matrix `B(q)`, shape (dof, dof); batched (K, dof, dof).
+    #[pyo3(signature = (q, *, threads=None))]
     fn mass_matrix<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        dispatch!(&mut self.inner, s, N => {
-            let q = vector::<N>(q, "q")?;
-            Ok(array2(py, anat_core::crba(&s.model, &mut s.data, &q)))
-        })
+        threads: Option<usize>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let args = [arg(q, "q", self.inner.dof())?];
+        dispatch!(&self.inner, s, N => batch::run1(py, &args, &[N, N], threads, || s.scratch(), |d, x, o| {
+            batch::put_matrix(o, anat_core::crba(&s.model, d, &sv::<N>(x[0])));
+            Ok(())
+        }))
     }
 
     /// Pinocchio's name for `mass_matrix`: the composite-rigid-body algorithm.
+    #[pyo3(signature = (q, *, threads=None))]
     fn crba<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        self.mass_matrix(py, q)
+        threads: Option<usize>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        self.mass_matrix(py, q, threads)
     }
 
-    /// Christoffel-consistent Coriolis matrix `C(q, v)`, shape (dof, dof).
+    /// Christoffel-consistent Coriolis matrix `C(q, v)`, shape (dof, dof);
+    /// batched (K, dof, dof).
+    #[pyo3(signature = (q, v, *, threads=None))]
     fn coriolis_matrix<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         v: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        dispatch!(&mut self.inner, s, N => {
-            let (q, v) = (vector::<N>(q, "q")?, vector::<N>(v, "v")?);
-            Ok(array2(py, anat_core::coriolis_matrix(&s.model, &mut s.data, &q, &v)))
-        })
+        threads: Option<usize>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let n = self.inner.dof();
+        let args = [arg(q, "q", n)?, arg(v, "v", n)?];
+        dispatch!(&self.inner, s, N => batch::run1(py, &args, &[N, N], threads, || s.scratch(), |d, x, o| {
+            batch::put_matrix(o, anat_core::coriolis_matrix(&s.model, d, &sv::<N>(x[0]), &sv::<N>(x[1])));
+            Ok(())
+        }))
     }
 
-    /// Generalized gravity `G(q)`.
+    /// Generalized gravity `G(q)`; batched (K, dof).
+    #[pyo3(signature = (q, *, threads=None))]
     fn gravity_torque<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        dispatch!(&mut self.inner, s, N => {
-            let q = vector::<N>(q, "q")?;
-            Ok(array1(py, anat_core::gravity_torque(&s.model, &mut s.data, &q).as_slice()))
-        })
+        threads: Option<usize>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let args = [arg(q, "q", self.inner.dof())?];
+        dispatch!(&self.inner, s, N => batch::run1(py, &args, &[N], threads, || s.scratch(), |d, x, o| {
+            o.copy_from_slice(anat_core::gravity_torque(&s.model, d, &sv::<N>(x[0])).as_slice());
+            Ok(())
+        }))
     }
 
-    /// Forward dynamics of the rigid body (no friction): `q̈` with `rnea(q, v, q̈) = tau`.
+    /// Forward dynamics of the rigid body (no friction): `q̈` with `rnea(q, v, q̈) = tau`;
+    /// batched (K, dof).
+    #[pyo3(signature = (q, v, tau, *, threads=None))]
     fn forward_dynamics<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         v: &Bound<'py, PyAny>,
         tau: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        dispatch!(&mut self.inner, s, N => {
-            let (q, v, tau) = (vector::<N>(q, "q")?, vector::<N>(v, "v")?, vector::<N>(tau, "tau")?);
-            let ddq = anat_core::aba(&s.model, &mut s.data, &q, &v, &tau);
+        threads: Option<usize>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let n = self.inner.dof();
+        let args = [arg(q, "q", n)?, arg(v, "v", n)?, arg(tau, "tau", n)?];
+        dispatch!(&self.inner, s, N => batch::run1(py, &args, &[N], threads, || s.scratch(), |d, x, o| {
+            let ddq = anat_core::aba(&s.model, d, &sv::<N>(x[0]), &sv::<N>(x[1]), &sv::<N>(x[2]));
             if ddq.iter().any(|x| !x.is_finite()) {
-                return Err(PyValueError::new_err(
+                return Err(Fault::Msg(
                     "forward dynamics: the mass matrix is singular at this configuration (a joint carries no inertia)",
                 ));
             }
-            Ok(array1(py, ddq.as_slice()))
-        })
+            o.copy_from_slice(ddq.as_slice());
+            Ok(())
+        }))
     }
 
     /// Derivatives of inverse dynamics (rigid body and armature, no friction:
     /// Pinocchio's `computeRNEADerivatives`): `(dtau_dq, dtau_dv, dtau_da)`,
-    /// each (dof, dof), `dtau_da = M(q)`.
+    /// each (dof, dof), `dtau_da = M(q)`; batched: each (K, dof, dof).
+    #[pyo3(signature = (q, v, a, *, threads=None))]
     fn rnea_derivatives<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         v: &Bound<'py, PyAny>,
         a: &Bound<'py, PyAny>,
+        threads: Option<usize>,
     ) -> PyResult<Matrices3<'py>> {
-        dispatch!(&mut self.inner, s, N => {
-            let (q, v, a) = (vector::<N>(q, "q")?, vector::<N>(v, "v")?, vector::<N>(a, "a")?);
-            let mut dd = Box::new(DerivativesData::new(&s.model));
-            rnea_derivatives(&s.model, &mut s.data, &mut dd, &q, &v, &a, Friction::None);
-            Ok((array2(py, &dd.dtau_dq), array2(py, &dd.dtau_dv), array2(py, &dd.mass_matrix)))
-        })
+        let n = self.inner.dof();
+        let args = [arg(q, "q", n)?, arg(v, "v", n)?, arg(a, "a", n)?];
+        let r = dispatch!(&self.inner, s, N => batch::run(py, &args, &[&[N, N][..]; 3], threads,
+        || (s.scratch(), Box::new(DerivativesData::new(&s.model))),
+        |(d, dd), x, o| {
+            rnea_derivatives(&s.model, d, dd, &sv::<N>(x[0]), &sv::<N>(x[1]), &sv::<N>(x[2]), Friction::None);
+            let (a, rest) = o.split_at_mut(N * N);
+            let (b, c) = rest.split_at_mut(N * N);
+            batch::put_matrix(a, &dd.dtau_dq);
+            batch::put_matrix(b, &dd.dtau_dv);
+            batch::put_matrix(c, &dd.mass_matrix);
+            Ok(())
+        }))?;
+        three(r)
     }
 
     /// Derivatives of forward dynamics (rigid body and armature, no friction:
     /// Pinocchio's `computeABADerivatives`): `(ddq_dq, ddq_dv, ddq_dtau)`,
-    /// each (dof, dof), `ddq_dtau = M(q)⁻¹`.
+    /// each (dof, dof), `ddq_dtau = M(q)⁻¹`; batched: each (K, dof, dof).
+    #[pyo3(signature = (q, v, tau, *, threads=None))]
     fn forward_dynamics_derivatives<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         v: &Bound<'py, PyAny>,
         tau: &Bound<'py, PyAny>,
+        threads: Option<usize>,
     ) -> PyResult<Matrices3<'py>> {
-        dispatch!(&mut self.inner, s, N => {
-            let (q, v, tau) = (vector::<N>(q, "q")?, vector::<N>(v, "v")?, vector::<N>(tau, "tau")?);
-            let mut dd = Box::new(DerivativesData::new(&s.model));
-            aba_derivatives(&s.model, &mut s.data, &mut dd, &q, &v, &tau, Friction::None)
-                .map_err(core_err)?;
-            Ok((array2(py, &dd.ddq_dq), array2(py, &dd.ddq_dv), array2(py, &dd.minv)))
-        })
+        let n = self.inner.dof();
+        let args = [arg(q, "q", n)?, arg(v, "v", n)?, arg(tau, "tau", n)?];
+        let r = dispatch!(&self.inner, s, N => batch::run(py, &args, &[&[N, N][..]; 3], threads,
+        || (s.scratch(), Box::new(DerivativesData::new(&s.model))),
+        |(d, dd), x, o| {
+            aba_derivatives(&s.model, d, dd, &sv::<N>(x[0]), &sv::<N>(x[1]), &sv::<N>(x[2]), Friction::None)?;
+            let (a, rest) = o.split_at_mut(N * N);
+            let (b, c) = rest.split_at_mut(N * N);
+            batch::put_matrix(a, &dd.ddq_dq);
+            batch::put_matrix(b, &dd.ddq_dv);
+            batch::put_matrix(c, &dd.minv);
+            Ok(())
+        }))?;
+        three(r)
     }
 
     /// Pinocchio's name for `forward_dynamics`: the articulated-body algorithm.
+    #[pyo3(signature = (q, v, tau, *, threads=None))]
     fn aba<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         v: &Bound<'py, PyAny>,
         tau: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        self.forward_dynamics(py, q, v, tau)
+        threads: Option<usize>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        self.forward_dynamics(py, q, v, tau, threads)
     }
 
-    /// Pose of the tip in the base frame, 4×4 homogeneous matrix.
+    /// Pose of the tip in the base frame, 4×4 homogeneous matrix; batched (K, 4, 4).
+    #[pyo3(signature = (q, *, threads=None))]
     fn tip_pose<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        dispatch!(&mut self.inner, s, N => {
-            let q = vector::<N>(q, "q")?;
-            Ok(array2(py, &anat_core::tip_pose(&s.model, &mut s.data, &q)))
-        })
+        threads: Option<usize>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let args = [arg(q, "q", self.inner.dof())?];
+        dispatch!(&self.inner, s, N => batch::run1(py, &args, &[4, 4], threads, || s.scratch(), |d, x, o| {
+            batch::put_matrix(o, &anat_core::tip_pose(&s.model, d, &sv::<N>(x[0])));
+            Ok(())
+        }))
     }
 
-    /// Tip position in the base frame [m].
+    /// Tip position in the base frame [m]; batched (K, 3).
+    #[pyo3(signature = (q, *, threads=None))]
     fn tip_position<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        dispatch!(&mut self.inner, s, N => {
-            let q = vector::<N>(q, "q")?;
-            Ok(array1(py, anat_core::tip_position(&s.model, &mut s.data, &q).as_slice()))
-        })
+        threads: Option<usize>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let args = [arg(q, "q", self.inner.dof())?];
+        dispatch!(&self.inner, s, N => batch::run1(py, &args, &[3], threads, || s.scratch(), |d, x, o| {
+            o.copy_from_slice(anat_core::tip_position(&s.model, d, &sv::<N>(x[0])).as_slice());
+            Ok(())
+        }))
     }
 
     /// Tip Jacobian, shape (6, dof): `[linear; angular]` rows, base axes, at the
-    /// tip origin (Pinocchio's LOCAL_WORLD_ALIGNED).
+    /// tip origin (Pinocchio's LOCAL_WORLD_ALIGNED); batched (K, 6, dof).
+    #[pyo3(signature = (q, *, threads=None))]
     fn jacobian<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        dispatch!(&mut self.inner, s, N => {
-            let q = vector::<N>(q, "q")?;
-            Ok(array2(py, anat_core::jacobian(&s.model, &mut s.data, &q)))
-        })
+        threads: Option<usize>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let args = [arg(q, "q", self.inner.dof())?];
+        dispatch!(&self.inner, s, N => batch::run1(py, &args, &[6, N], threads, || s.scratch(), |d, x, o| {
+            batch::put_matrix(o, anat_core::jacobian(&s.model, d, &sv::<N>(x[0])));
+            Ok(())
+        }))
     }
 
     fn __repr__(&self) -> String {
@@ -617,6 +714,37 @@ impl PyModel {
             self.tip(),
             self.joint_names()
         )
+    }
+
+    /// Pickle support: the model as its bodies (`anat._pickle.model`).
+    fn __reduce__<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyAny>,))> {
+        let f = py.import("anat._pickle")?.getattr("model")?;
+        Ok((f, (self._state(py)?,)))
+    }
+
+    /// The model as plain data: `(version, robot_name, bodies, tip, gravity,
+    /// armature)`, every number exact (what pickling stores).
+    fn _state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        dispatch!(&self.inner, s, N => crate::pickle::state(&s.model).into_pyobject(py).map(|t| t.into_any()))
+    }
+
+    /// Rebuild a model from `_state()`.
+    #[staticmethod]
+    fn _from_state(state: crate::pickle::State) -> PyResult<Self> {
+        Ok(Self {
+            inner: crate::pickle::from_state(state)?,
+        })
+    }
+
+    /// Equal models: the same bodies, joints, tip, gravity, friction and armature.
+    fn __eq__(&self, other: &Bound<'_, PyAny>) -> bool {
+        match other.cast::<PyModel>() {
+            Ok(o) => self.inner.state() == o.borrow().inner.state(),
+            Err(_) => false,
+        }
     }
 
     fn __copy__(&self) -> Self {

@@ -569,3 +569,20 @@ fn to_dict<'py>(
     d.set_item("info", info)?;
     Ok(d)
 }
+
+/// The gains `(kp, kd)` the law called `law` runs with on `model` when none
+/// are given: the model's defaults (the paper's on the ANAT), or for
+/// computed torque the critically damped `(ωn², 2ωn)` at `wn` (default: the
+/// registry's). Raises `ValueError` for a law without defaults on this model.
+#[pyfunction]
+#[pyo3(signature = (model, law, wn=None))]
+pub fn law_gains(
+    model: PyRef<'_, PyModel>,
+    law: &str,
+    wn: Option<f64>,
+) -> PyResult<(Vec<f64>, Vec<f64>)> {
+    let law = parse_law(law)?;
+    let wn = if law == Law::ComputedTorque { wn } else { None };
+    let spec = named_spec(&model.inner, law, None, wn, None)?;
+    Ok((spec.kp, spec.kd))
+}

@@ -50,8 +50,8 @@ def test_wrong_types(m: anat.Model) -> None:
         m.gravity_torque(None)
     with pytest.raises(TypeError, match="`q`"):
         m.gravity_torque([0, 0, "x", 0, 0])
-    with pytest.raises(ValueError, match="`q` must be 1-D"):
-        m.gravity_torque(np.zeros((1, 5)))
+    with pytest.raises(ValueError, match=r"`q` must be 1-D \(5,\) \(one state\) or 2-D \(K, 5\)"):
+        m.gravity_torque(np.zeros((1, 5, 1)))
     with pytest.raises(ValueError, match="`q` has length 0"):
         m.gravity_torque(np.zeros(0))
 

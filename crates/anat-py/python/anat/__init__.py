@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._anat import (
+    LAWS,
     MAX_DOF,
     ComputedTorqueController,
     Controller,
@@ -37,10 +38,12 @@ from ._anat import (
     base_parameters,
     excitation_raw,
     identify_raw,
+    law_gains,
     simulate_raw,
 )
 
 __all__ = [
+    "LAWS",
     "MAX_DOF",
     "ComputedTorqueController",
     "Controller",
@@ -58,6 +61,8 @@ __all__ = [
     "simulate",
     "simulate_many",
     "SIMULATE_OPTIONS",
+    "law_gains",
+    "sweep",
 ]
 
 #: Keyword options ``simulate`` accepts besides model/controller/trajectory/preset.
@@ -125,12 +130,34 @@ class SimulationResult:
 
         return plot_result(self, directory=directory, prefix=prefix, dpi=dpi)
 
+    def __eq__(self, other: object) -> bool:
+        """Equal results: every array, metric, plan entry and setting equal
+        (exactly; NaN equals NaN)."""
+        if not isinstance(other, SimulationResult):
+            return NotImplemented
+        return _same(vars(self), vars(other))
+
+    __hash__ = None  # type: ignore[assignment]
+
     def __repr__(self) -> str:
         m = self.metrics
         return (
             f"SimulationResult(controller={self.info['controller']!r}, preset={self.info['preset']!r}, "
             f"steps={m['steps']}, ws_rms={m['ws_rms']:.3e} m, ws_max={m['ws_max']:.3e} m)"
         )
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Exact equality of nested dicts, lists and arrays (NaN equals NaN)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return bool(np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True))
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, float) and isinstance(b, float) and a != a and b != b:
+        return True
+    return bool(a == b)
 
 
 def simulate(
@@ -248,3 +275,6 @@ def identify(
         model, float(dt), arrays[0].ravel(), arrays[1].ravel(), arrays[0].shape[0],
         period, cutoff_hz, parallel_cutoff_hz, decimate,
     )
+
+
+from ._sweep import DEFAULT_LEVELS, sweep  # noqa: E402  (needs simulate above)
