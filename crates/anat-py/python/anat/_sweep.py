@@ -4,6 +4,7 @@ Dask cluster, as a table with one row per run (the CLI's ``anat sweep``)."""
 
 from __future__ import annotations
 
+import importlib
 import math
 import os
 import sys
@@ -78,12 +79,12 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
             model, ctl, job["trajectory"], job["preset"],
             mismatch=job["mismatch"], seed=job["seed"], **opts,
         )
-        m = res.metrics
+        met = res.metrics
         for k in SCALAR_METRICS:
-            row[k] = m[k]
+            row[k] = met[k]
         for k in JOINT_METRICS:
             for j in range(n):
-                row[f"{k}_{j + 1}"] = float(m[k][j])
+                row[f"{k}_{j + 1}"] = float(met[k][j])
     except Exception as e:  # reported in the row, never dropped
         row["error"] = f"{type(e).__name__}: {e}"
     return row
@@ -121,13 +122,14 @@ class _Progress:
 def _table(rows: list[dict[str, Any]], cols: list[str], as_pandas: Optional[bool]) -> Any:
     if as_pandas is None or as_pandas:
         try:
-            import pandas as pd
+            pd: Any = importlib.import_module("pandas")
         except ImportError:
             if as_pandas:
                 raise
         else:
             return pd.DataFrame(rows, columns=cols)
-    return np.rec.fromrecords([tuple(r[c] for c in cols) for r in rows], names=cols)
+    records: Any = np.rec.fromrecords
+    return records([tuple(r[c] for c in cols) for r in rows], names=cols)
 
 
 def sweep(
@@ -174,26 +176,23 @@ def sweep(
         raise ValueError(f"unknown option(s) {unknown} (known: {sorted(SIMULATE_OPTIONS - GRID_KEYS)})")
     laws = list(_anat.LAWS) if controllers == "all" else (
         [controllers] if isinstance(controllers, str) else list(controllers))
-    grid = {
-        "controllers": laws,
-        "levels": [float(x) for x in levels],
-        "seeds": [int(x) for x in seeds],
-        "gains": [float(x) for x in gains],
-        "trajectories": list(trajectories),
-    }
-    for k, v in grid.items():
+    lv = [float(x) for x in levels]
+    sd = [int(x) for x in seeds]
+    gs = [float(x) for x in gains]
+    tr = list(trajectories)
+    for k, v in (("controllers", laws), ("levels", lv), ("seeds", sd), ("gains", gs), ("trajectories", tr)):
         if not v:
             raise ValueError(f"`{k}` is empty")
-    for x in grid["levels"]:
+    for x in lv:
         if not (math.isfinite(x) and x > -1.0):
             raise ValueError(f"mismatch level {x} is out of range: each must be a fraction > -1")
-    for x in grid["gains"]:
+    for x in gs:
         if not (math.isfinite(x) and x > 0.0):
             raise ValueError(f"gain factor {x} is out of range: each must be finite and > 0")
     m = model if model is not None else _anat.Model.anat()
     dof = m.dof
     # Base gains per law, resolved once here (a bad law name fails now).
-    base = {}
+    base: dict[str, tuple[list[float], list[float]]] = {}
     for law in laws:
         if law != "computed_torque" and "kp" in options and "kd" in options:
             base[law] = (list(map(float, options["kp"])), list(map(float, options["kd"])))
@@ -206,11 +205,11 @@ def sweep(
             "gain": g, "trajectory": t, "label": _traj_label(t, ti), "preset": preset,
             "base_gains": base[law], "options": other,
         }
-        for law in grid["controllers"]
-        for lvl in grid["levels"]
-        for seed in grid["seeds"]
-        for g in grid["gains"]
-        for ti, t in enumerate(grid["trajectories"])
+        for law in laws
+        for lvl in lv
+        for seed in sd
+        for g in gs
+        for ti, t in enumerate(tr)
     ]
     bar = _Progress(len(jobs), progress)
     rows: list[Optional[dict[str, Any]]] = [None] * len(jobs)
@@ -234,7 +233,7 @@ def sweep(
                     rows[i] = failed(i, e)
                 bar.step(rows[i])  # type: ignore[arg-type]
     else:
-        from distributed import as_completed as dask_completed
+        dask_completed: Any = importlib.import_module("distributed").as_completed
 
         futures = client.map(run_one, jobs, pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
