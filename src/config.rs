@@ -522,10 +522,10 @@ pub fn config_keys() -> Vec<String> {
 }
 
 /// Config-file keys that are not experiment options but belong to a command.
-const COMMAND_KEYS: [&str; 1] = ["levels"];
+const COMMAND_KEYS: [&str; 4] = ["levels", "seeds", "gains", "trajectories"];
 
 /// Read a TOML config file. Keys of a command rather than the experiment
-/// (`levels` of the sweep) are returned separately; any other unknown key is
+/// (`levels`, `seeds`, `gains`, `trajectories` of the sweep) are returned separately; any other unknown key is
 /// an error naming it.
 pub fn read_config(path: &Path) -> AppResult<(ExperimentArgs, toml::Table)> {
     let text = std::fs::read_to_string(path).map_err(|e| {

@@ -2,7 +2,7 @@
 //! masses and inertias heavier than the controllers' model) for every control
 //! law, all runs in parallel, with a progress bar.
 
-use crate::config::{ExperimentArgs, Settings, ALL_CONTROLLERS};
+use crate::config::{ExperimentArgs, Settings, TrajSpec, ALL_CONTROLLERS};
 use crate::error::{AppError, AppResult};
 use crate::experiment::{self, with_model, DofTask, RunResult};
 use crate::output;
@@ -39,13 +39,45 @@ pub struct SweepArgs {
     )]
     pub levels: Option<Vec<f64>>,
 
+    /// Noise seeds to run (as --seed), comma-separated; config key
+    /// `seeds = [1, 2]` [default: --seed, 1]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        value_name = "N,...",
+        help_heading = "Sweep"
+    )]
+    pub seeds: Option<Vec<u64>>,
+
+    /// Gain factors to run, comma-separated, each > 0: every law's Kp and Kd
+    /// (--kp/--kd or the defaults; computed torque's ωn², 2ωn) times the
+    /// factor; config key `gains = [0.5, 1, 2]` [default: 1]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        value_name = "FACTOR,...",
+        help_heading = "Sweep"
+    )]
+    pub gains: Option<Vec<f64>>,
+
+    /// Trajectories to run (as --trajectory: rectangle, line, circle; csv
+    /// with --csv), comma-separated; config key `trajectories = ["line"]`
+    /// [default: --trajectory]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        value_name = "SHAPE,...",
+        help_heading = "Sweep"
+    )]
+    pub trajectories: Option<Vec<String>>,
+
     /// The experiment (as for `simulate`; --mismatch is replaced by --levels).
     #[command(flatten)]
     pub exp: ExperimentArgs,
 }
 
-fn levels_from_toml(v: &toml::Value) -> AppResult<Vec<f64>> {
-    let bad = || AppError::input("config key `levels` must be an array of numbers [fraction]");
+fn floats_from_toml(key: &str, v: &toml::Value) -> AppResult<Vec<f64>> {
+    let bad = || AppError::input(format!("config key `{key}` must be an array of numbers"));
     v.as_array()
         .ok_or_else(bad)?
         .iter()
@@ -55,6 +87,59 @@ fn levels_from_toml(v: &toml::Value) -> AppResult<Vec<f64>> {
                 .ok_or_else(bad)
         })
         .collect()
+}
+
+fn seeds_from_toml(v: &toml::Value) -> AppResult<Vec<u64>> {
+    let bad = || AppError::input("config key `seeds` must be an array of integers >= 0");
+    v.as_array()
+        .ok_or_else(bad)?
+        .iter()
+        .map(|x| {
+            x.as_integer()
+                .and_then(|i| u64::try_from(i).ok())
+                .ok_or_else(bad)
+        })
+        .collect()
+}
+
+fn names_from_toml(v: &toml::Value) -> AppResult<Vec<String>> {
+    let bad = || AppError::input("config key `trajectories` must be an array of names");
+    v.as_array()
+        .ok_or_else(bad)?
+        .iter()
+        .map(|x| x.as_str().map(str::to_string).ok_or_else(bad))
+        .collect()
+}
+
+/// A `--trajectories` name as the experiment's trajectory.
+fn trajectory(name: &str, s: &Settings) -> AppResult<TrajSpec> {
+    Ok(match name {
+        "rectangle" => TrajSpec::Rectangle,
+        "line" => TrajSpec::Line,
+        "circle" => TrajSpec::Circle,
+        "csv" => match &s.trajectory {
+            t @ TrajSpec::Csv { .. } => t.clone(),
+            _ => {
+                return Err(AppError::input(
+                    "--trajectories csv needs the waypoint file: --csv FILE",
+                ))
+            }
+        },
+        other => {
+            return Err(AppError::input(format!(
+                "--trajectories: unknown trajectory `{other}` (known: rectangle, line, circle, csv)"
+            )))
+        }
+    })
+}
+
+fn traj_name(t: &TrajSpec) -> &'static str {
+    match t {
+        TrajSpec::Rectangle => "rectangle",
+        TrajSpec::Line => "line",
+        TrajSpec::Circle => "circle",
+        TrajSpec::Csv { .. } => "csv",
+    }
 }
 
 /// Run the command.
@@ -68,9 +153,40 @@ pub fn main(args: SweepArgs) -> AppResult<()> {
     let (settings, extra) = args.exp.resolve(&ALL_CONTROLLERS)?;
     let levels = match (args.levels, extra.get("levels")) {
         (Some(l), _) => l,
-        (None, Some(v)) => levels_from_toml(v)?,
+        (None, Some(v)) => floats_from_toml("levels", v)?,
         (None, None) => DEFAULT_LEVELS.to_vec(),
     };
+    let seeds = match (args.seeds, extra.get("seeds")) {
+        (Some(l), _) => l,
+        (None, Some(v)) => seeds_from_toml(v)?,
+        (None, None) => vec![settings.sim.seed],
+    };
+    let gains = match (args.gains, extra.get("gains")) {
+        (Some(l), _) => l,
+        (None, Some(v)) => floats_from_toml("gains", v)?,
+        (None, None) => vec![1.0],
+    };
+    let trajectories = match (args.trajectories, extra.get("trajectories")) {
+        (Some(l), _) => l
+            .iter()
+            .map(|n| trajectory(n, &settings))
+            .collect::<AppResult<Vec<_>>>()?,
+        (None, Some(v)) => names_from_toml(v)?
+            .iter()
+            .map(|n| trajectory(n, &settings))
+            .collect::<AppResult<Vec<_>>>()?,
+        (None, None) => vec![settings.trajectory.clone()],
+    };
+    if seeds.is_empty() || gains.is_empty() || trajectories.is_empty() {
+        return Err(AppError::input(
+            "--seeds, --gains and --trajectories need at least one value each",
+        ));
+    }
+    if let Some(g) = gains.iter().find(|g| !(g.is_finite() && **g > 0.0)) {
+        return Err(AppError::input(format!(
+            "gain factor {g} is out of range: each must be finite and > 0"
+        )));
+    }
     if levels.is_empty() {
         return Err(AppError::input("--levels is empty"));
     }
@@ -84,6 +200,9 @@ pub fn main(args: SweepArgs) -> AppResult<()> {
         Sweep {
             s: &settings,
             levels: &levels,
+            seeds: &seeds,
+            gains: &gains,
+            trajectories: &trajectories,
             t0,
         },
     )
@@ -92,18 +211,49 @@ pub fn main(args: SweepArgs) -> AppResult<()> {
 struct Sweep<'a> {
     s: &'a Settings,
     levels: &'a [f64],
+    seeds: &'a [u64],
+    gains: &'a [f64],
+    trajectories: &'a [TrajSpec],
     t0: Instant,
 }
 
-type Cell = (f64, &'static str, AppResult<RunResult>);
+/// One run: its grid point and its result.
+struct Cell {
+    level: f64,
+    law: &'static str,
+    seed: u64,
+    gain: f64,
+    trajectory: &'static str,
+    res: AppResult<RunResult>,
+}
+
+/// The plan with every law's gains times `g`.
+fn scaled<const N: usize>(plan: &experiment::Plan<N>, g: f64) -> experiment::Plan<N> {
+    let mut p = plan.clone();
+    for gains in [&mut p.params.gains, &mut p.params.computed_torque] {
+        gains.kp *= g;
+        gains.kd *= g;
+    }
+    p
+}
 
 impl DofTask for Sweep<'_> {
     type Output = ();
 
     fn run<const N: usize>(self, model: Model<N>) -> AppResult<()> {
         let s = self.s;
-        let plan = experiment::plan(model, s)?;
-        print_header(s, &plan, "sweep");
+        // One plan per trajectory (each checked before anything runs).
+        let mut plans = Vec::with_capacity(self.trajectories.len());
+        for t in self.trajectories {
+            let mut st = s.clone();
+            st.trajectory = t.clone();
+            plans.push((traj_name(t), experiment::plan(model.clone(), &st)?));
+        }
+        let Some((_, plan)) = plans.first() else {
+            return Err(AppError::input("--trajectories is empty"));
+        };
+        print_header(s, plan, "sweep");
+        let joints = plan.joints.clone();
         let out = &s.out;
         let mut planned = vec![SWEEP_CSV.to_string()];
         if s.plot {
@@ -111,18 +261,29 @@ impl DofTask for Sweep<'_> {
         }
         // Refuse before the sweep, not after, if --out is not ours to write.
         output::check(out, &planned)?;
-        let jobs: Vec<(f64, anat_core::Law)> = self
-            .levels
-            .iter()
-            .flat_map(|&l| s.controllers.iter().map(move |&c| (l, c)))
-            .collect();
+        // Grid order: controllers × levels × seeds × gains × trajectories.
+        let mut jobs = Vec::new();
+        for &c in &s.controllers {
+            for &l in self.levels {
+                for &seed in self.seeds {
+                    for &g in self.gains {
+                        for p in 0..plans.len() {
+                            jobs.push((c, l, seed, g, p));
+                        }
+                    }
+                }
+            }
+        }
         println!(
-            "sweep: {} mismatch levels × {} controllers = {} runs",
-            self.levels.len(),
+            "sweep: {} controllers × {} mismatch levels × {} seeds × {} gains × {} trajectories = {} runs",
             s.controllers.len(),
+            self.levels.len(),
+            self.seeds.len(),
+            self.gains.len(),
+            plans.len(),
             jobs.len()
         );
-        let total = (jobs.len() * plan.steps) as u64;
+        let total: u64 = jobs.iter().map(|j| plans[j.4].1.steps as u64).sum();
         let pb = if std::io::stdout().is_terminal() {
             let pb = ProgressBar::new(total);
             pb.set_style(
@@ -138,23 +299,33 @@ impl DofTask for Sweep<'_> {
         let t_sim = Instant::now();
         let cells: Vec<Cell> = jobs
             .par_iter()
-            .map(|&(level, kind)| {
+            .map(|&(kind, level, seed, gain, p)| {
                 let mut cfg = s.sim;
                 cfg.mismatch = level;
-                (
+                cfg.seed = seed;
+                let (trajectory, plan) = &plans[p];
+                let res = if gain == 1.0 {
+                    experiment::run(plan, kind, cfg, false, Some(&pb))
+                } else {
+                    experiment::run(&scaled(plan, gain), kind, cfg, false, Some(&pb))
+                };
+                Cell {
                     level,
-                    kind.name(),
-                    experiment::run(&plan, kind, cfg, false, Some(&pb)),
-                )
+                    law: kind.name(),
+                    seed,
+                    gain,
+                    trajectory,
+                    res,
+                }
             })
             .collect();
         pb.finish_and_clear();
         let sim_wall = t_sim.elapsed().as_secs_f64();
 
-        let tables = sweep_tables(&cells, self.levels, &s.controllers);
+        let tables = sweep_tables(&cells, self.levels);
         print!("\n{tables}");
         let _ = std::io::stdout().flush();
-        let failed: Vec<&AppError> = cells.iter().filter_map(|c| c.2.as_ref().err()).collect();
+        let failed: Vec<&AppError> = cells.iter().filter_map(|c| c.res.as_ref().err()).collect();
         for e in &failed {
             eprintln!("error: {e}");
         }
@@ -165,17 +336,28 @@ impl DofTask for Sweep<'_> {
         );
 
         let claim = output::claim(out, "sweep", &planned)?;
-        let mut files = vec![write_sweep_csv(&cells, &plan.joints, out)?];
+        let mut files = vec![write_sweep_csv(&cells, &joints, out)?];
         if s.plot {
             let series: Vec<SweepSeries> = s
                 .controllers
                 .iter()
                 .map(|c| SweepSeries {
                     controller: c.name(),
+                    // The first seed, gain and trajectory: one curve per law.
                     points: cells
                         .iter()
-                        .filter(|x| x.1 == c.name())
-                        .filter_map(|x| x.2.as_ref().ok().map(|r| (x.0 * 100.0, r.metrics.ws_rms)))
+                        .filter(|x| {
+                            x.law == c.name()
+                                && x.seed == self.seeds[0]
+                                && x.gain == self.gains[0]
+                                && x.trajectory == plans[0].0
+                        })
+                        .filter_map(|x| {
+                            x.res
+                                .as_ref()
+                                .ok()
+                                .map(|r| (x.level * 100.0, r.metrics.ws_rms))
+                        })
                         .collect(),
                 })
                 .collect();
@@ -200,7 +382,26 @@ impl DofTask for Sweep<'_> {
     }
 }
 
-fn sweep_tables(cells: &[Cell], levels: &[f64], controllers: &[anat_core::Law]) -> String {
+fn sweep_tables(cells: &[Cell], levels: &[f64]) -> String {
+    // One table row per (controller, seed, gain, trajectory), in grid order;
+    // a dimension with one value is left out of the row's label.
+    let mut keys: Vec<(&str, u64, f64, &str)> = Vec::new();
+    for c in cells {
+        let k = (c.law, c.seed, c.gain, c.trajectory);
+        if !keys.contains(&k) {
+            keys.push(k);
+        }
+    }
+    let many = |f: &dyn Fn(&(&str, u64, f64, &str)) -> String| {
+        let mut v: Vec<String> = keys.iter().map(f).collect();
+        v.dedup();
+        v.len() > 1
+    };
+    let (seeds, gains, trajs) = (
+        many(&|k| k.1.to_string()),
+        many(&|k| k.2.to_string()),
+        many(&|k| k.3.to_string()),
+    );
     let mut out = String::new();
     for (title, pick) in [
         (
@@ -219,13 +420,23 @@ fn sweep_tables(cells: &[Cell], levels: &[f64], controllers: &[anat_core::Law]) 
                 .map(|l| format!("{} %", crate::report::pct(*l))),
         );
         let mut t = Table::new(h);
-        for c in controllers {
-            let mut row = vec![c.name().to_string()];
+        for k in &keys {
+            let mut label = k.0.to_string();
+            if seeds {
+                let _ = write!(label, " seed {}", k.1);
+            }
+            if gains {
+                let _ = write!(label, " gain ×{}", k.2);
+            }
+            if trajs {
+                let _ = write!(label, " {}", k.3);
+            }
+            let mut row = vec![label];
             for l in levels {
                 let cell = cells
                     .iter()
-                    .find(|x| x.0 == *l && x.1 == c.name())
-                    .map(|x| match &x.2 {
+                    .find(|x| x.level == *l && (x.law, x.seed, x.gain, x.trajectory) == *k)
+                    .map(|x| match &x.res {
                         Ok(r) => num(pick(r) * 1e3, 3),
                         Err(e) => fault_cell(e),
                     })
@@ -251,6 +462,9 @@ fn write_sweep_csv(
     let mut h: Vec<String> = [
         "controller",
         "mismatch_pct",
+        "seed",
+        "gain",
+        "trajectory",
         "status",
         "ws_rms_m",
         "ws_max_m",
@@ -268,17 +482,23 @@ fn write_sweep_csv(
     }
     h.push("message".into());
     let _ = writeln!(text, "{}", h.join(","));
-    for (level, name, res) in cells {
-        match res {
+    for c in cells {
+        let grid = [
+            c.law.to_string(),
+            crate::report::pct(c.level),
+            c.seed.to_string(),
+            c.gain.to_string(),
+            c.trajectory.to_string(),
+        ];
+        match &c.res {
             Ok(r) => {
                 let m = &r.metrics;
-                let mut row = vec![
-                    name.to_string(),
-                    crate::report::pct(*level),
+                let mut row = grid.to_vec();
+                row.extend([
                     "ok".into(),
                     format!("{:e}", m.ws_rms),
                     format!("{:e}", m.ws_max),
-                ];
+                ]);
                 row.extend(
                     m.joint_rms
                         .iter()
@@ -290,7 +510,8 @@ fn write_sweep_csv(
                 let _ = writeln!(text, "{}", row.join(","));
             }
             Err(e) => {
-                let mut row = vec![name.to_string(), crate::report::pct(*level), "fault".into()];
+                let mut row = grid.to_vec();
+                row.push("fault".into());
                 row.extend(std::iter::repeat_n(String::new(), 2 + 3 * joints.len()));
                 row.push(format!("\"{}\"", e.to_string().replace('"', "'")));
                 let _ = writeln!(text, "{}", row.join(","));

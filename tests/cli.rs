@@ -285,13 +285,135 @@ fn sweep_runs_every_level_and_hides_the_progress_bar_off_terminal() {
     let rows: Vec<&str> = text.lines().skip(1).collect();
     assert_eq!(rows.len(), 4);
     assert!(
-        rows.iter().all(|r| r.split(',').nth(2) == Some("ok")),
+        rows.iter().all(|r| r.split(',').nth(5) == Some("ok")),
         "{text}"
     );
     assert!(dir.join("sweep.png").exists() && dir.join("sweep.svg").exists());
     // Mismatch is swept, not set.
     let o = run(&["sweep", "--mismatch", "0.1"]);
     assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "simulates seconds; unoptimised builds are ~500x slower: run `cargo test --release`"
+)]
+fn sweep_grid_of_seeds_gains_and_trajectories() {
+    let dir = tmp("cli", "sweep_grid");
+    let base = [
+        "sweep",
+        "-c",
+        "pd_gravity",
+        "--levels",
+        "0",
+        "--duration",
+        "0.2",
+        "--no-plot",
+    ];
+    let grid = dir.join("grid");
+    let mut args = base.to_vec();
+    args.extend([
+        "--seeds",
+        "1,2",
+        "--gains",
+        "1,0.5",
+        "--trajectories",
+        "rectangle,line",
+    ]);
+    args.extend(["--out", grid.to_str().unwrap()]);
+    let o = run(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(grid.join("sweep.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(
+        header[..6],
+        [
+            "controller",
+            "mismatch_pct",
+            "seed",
+            "gain",
+            "trajectory",
+            "status"
+        ]
+    );
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    // Grid order: seeds × gains × trajectories, trajectories fastest.
+    let keys: Vec<String> = rows.iter().map(|r| r[2..5].join(" ")).collect();
+    assert_eq!(
+        keys,
+        [
+            "1 1 rectangle",
+            "1 1 line",
+            "1 0.5 rectangle",
+            "1 0.5 line",
+            "2 1 rectangle",
+            "2 1 line",
+            "2 0.5 rectangle",
+            "2 0.5 line"
+        ]
+    );
+    assert!(rows.iter().all(|r| r[5] == "ok"), "{text}");
+    // Every grid point is its own run: seeds, gains and trajectories all change the error.
+    let rms: Vec<&str> = rows.iter().map(|r| r[6]).collect();
+    let mut distinct = rms.clone();
+    distinct.sort();
+    distinct.dedup();
+    assert_eq!(distinct.len(), 8, "{text}");
+    // The point (seed 1, gain 1, rectangle) is the plain sweep's run, and
+    // (seed 2, gain 0.5) the run with --seed 2 and half the default gains.
+    let one = |extra: &[&str], name: &str| -> Vec<String> {
+        let out = dir.join(name);
+        let mut a = base.to_vec();
+        a.extend_from_slice(extra);
+        a.extend(["--out", out.to_str().unwrap()]);
+        let o = run(&a);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let t = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
+        t.lines()
+            .nth(1)
+            .unwrap()
+            .split(',')
+            .map(String::from)
+            .collect()
+    };
+    assert_eq!(one(&[], "plain")[6], rms[0]);
+    let half = one(
+        &[
+            "--seed",
+            "2",
+            "--kp",
+            "50,17.5,10,12.5,10",
+            "--kd",
+            "50,0.925,1,2,2",
+            "-t",
+            "line",
+        ],
+        "half",
+    );
+    assert_eq!(half[6], rms[7]);
+    // TOML keys are the flags' names.
+    let cfg = dir.join("grid.toml");
+    std::fs::write(
+        &cfg,
+        "seeds = [2]\ngains = [0.5]\ntrajectories = [\"line\"]\n",
+    )
+    .unwrap();
+    let mut a = base.to_vec();
+    let out = dir.join("toml");
+    a.extend([
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let o = run(&a);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let t = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
+    assert_eq!(t.lines().nth(1).unwrap().split(',').nth(6), Some(rms[7]));
+    let o = run(&["sweep", "--gains", "0"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 }
 
 #[test]
