@@ -9,10 +9,9 @@
 //! Rows are counted from 0, as numpy indexes them (`` `q`[3, 1] `` is row 3,
 //! joint 2); joints from 1, as everywhere in the project.
 
-use numpy::ndarray::{ArrayD, IxDyn};
+use numpy::ndarray::IxDyn;
 use numpy::{
-    IntoPyArray, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArray,
-    PyUntypedArrayMethods,
+    PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArray, PyUntypedArrayMethods,
 };
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
@@ -276,13 +275,14 @@ struct Input<'a> {
     batched: bool,
 }
 
-/// Compute rows `r0..` into `out` (whole rows of `len`); stops at the first
-/// failing row.
+/// Compute rows `r0..r0 + count` into `outs` (one slice per output, whole
+/// rows of `sizes[o]`); stops at the first failing row.
 fn rows<St, Mk, F>(
     inputs: &[Input<'_>],
     r0: usize,
-    out: &mut [f64],
-    len: usize,
+    count: usize,
+    mut outs: Vec<&mut [f64]>,
+    sizes: &[usize],
     make: &Mk,
     kernel: &F,
 ) -> Result<(), RowFault>
@@ -292,7 +292,16 @@ where
 {
     let mut st = make();
     let mut xs: Vec<&[f64]> = Vec::with_capacity(inputs.len());
-    for (i, o) in out.chunks_exact_mut(len.max(1)).enumerate() {
+    // Several outputs: the kernel writes one row of each, concatenated, here.
+    let mut row_buf = vec![
+        0.0;
+        if sizes.len() > 1 {
+            sizes.iter().sum()
+        } else {
+            0
+        }
+    ];
+    for i in 0..count {
         let r = r0 + i;
         xs.clear();
         for inp in inputs {
@@ -313,7 +322,17 @@ where
             }
             xs.push(x);
         }
-        kernel(&mut st, &xs, o).map_err(|fault| RowFault::Kernel { row: r, fault })?;
+        let fault = |fault| RowFault::Kernel { row: r, fault };
+        if let ([out], [sz]) = (outs.as_mut_slice(), sizes) {
+            kernel(&mut st, &xs, &mut out[i * sz..(i + 1) * sz]).map_err(fault)?;
+        } else {
+            kernel(&mut st, &xs, &mut row_buf).map_err(fault)?;
+            let mut off = 0;
+            for (out, &sz) in outs.iter_mut().zip(sizes) {
+                out[i * sz..(i + 1) * sz].copy_from_slice(&row_buf[off..off + sz]);
+                off += sz;
+            }
+        }
     }
     Ok(())
 }
@@ -322,8 +341,9 @@ where
 /// entry of `outs` (each the shape of one row's result, row-major), stacked
 /// along a first axis of length K unless every argument is 1-D. `make`
 /// builds one thread's scratch state; the kernel writes one row's outputs,
-/// concatenated, into its slice. Batches of `2 × MIN_ROWS_PER_THREAD` rows or
-/// more are split over `threads` threads (default: all cores).
+/// concatenated, into its slice. The GIL is released for batches (more than
+/// one row); batches of `2 × MIN_ROWS_PER_THREAD` rows or more are split over
+/// `threads` threads (default: all cores).
 pub fn run<'py, St, Mk, F>(
     py: Python<'py>,
     args: &[Arg<'py>],
@@ -371,28 +391,60 @@ where
         })?;
     }
     let sizes: Vec<usize> = outs.iter().map(|s| s.iter().product()).collect();
-    let len: usize = sizes.iter().sum();
-    let mut buf = vec![0.0; k * len];
+    // The results are written in place into new numpy arrays.
+    let arrays: Vec<Bound<'py, PyArrayDyn<f64>>> = outs
+        .iter()
+        .map(|s| {
+            let shape: Vec<usize> = if single {
+                s.to_vec()
+            } else {
+                std::iter::once(k).chain(s.iter().copied()).collect()
+            };
+            PyArrayDyn::<f64>::zeros(py, IxDyn(&shape), false)
+        })
+        .collect();
+    let mut guards = Vec::with_capacity(arrays.len());
+    for a in &arrays {
+        guards.push(a.try_readwrite()?);
+    }
+    let mut slices: Vec<&mut [f64]> = Vec::with_capacity(guards.len());
+    for g in guards.iter_mut() {
+        slices.push(
+            g.as_slice_mut()
+                .map_err(|e| PyValueError::new_err(format!("internal error: {e}")))?,
+        );
+    }
     let chunks = threads.min(k / MIN_ROWS_PER_THREAD).max(1);
-    let result = py.detach(|| {
-        if chunks == 1 || len == 0 {
-            return rows(&inputs, 0, &mut buf, len, &make, &kernel);
+    let (make, kernel) = (&make, &kernel);
+    let work = move || {
+        if chunks == 1 {
+            return rows(&inputs, 0, k, slices, &sizes, make, kernel);
         }
         let per = k.div_ceil(chunks);
+        // parts[c][o]: chunk c of output o.
+        let mut parts: Vec<Vec<&mut [f64]>> = (0..chunks).map(|_| Vec::new()).collect();
+        for (s, &sz) in slices.into_iter().zip(&sizes) {
+            for (c, part) in s.chunks_mut((per * sz).max(1)).enumerate() {
+                if let Some(p) = parts.get_mut(c) {
+                    p.push(part);
+                }
+            }
+        }
         std::thread::scope(|sc| {
-            let mut parts = buf.chunks_mut(per * len).enumerate();
-            let first = parts.next();
-            let handles: Vec<_> = parts
+            let mut it = parts.into_iter().enumerate();
+            let first = it.next();
+            let handles: Vec<_> = it
                 .map(|(c, part)| {
-                    let (inputs, make, kernel) = (&inputs, &make, &kernel);
+                    let (inputs, sizes) = (&inputs, &sizes);
+                    let (r0, n) = (c * per, per.min(k.saturating_sub(c * per)));
                     (
-                        c * per,
-                        sc.spawn(move || rows(inputs, c * per, part, len, make, kernel)),
+                        r0,
+                        sc.spawn(move || rows(inputs, r0, n, part, sizes, make, kernel)),
                     )
                 })
                 .collect();
             let mut res = match first {
-                Some((_, part)) => rows(&inputs, 0, part, len, &make, &kernel),
+                Some((_, part)) => rows(&inputs, 0, per.min(k), part, &sizes, make, kernel),
                 None => Ok(()),
             };
             // The lowest failing row wins: chunks are in row order.
@@ -407,34 +459,12 @@ where
             }
             res
         })
-    });
+    };
+    // A single state takes about a µs: releasing the GIL would cost a tenth of it.
+    let result = if single { work() } else { py.detach(work) };
     result.map_err(|f| f.into_err(single))?;
-    let shape = |s: &[usize]| -> Vec<usize> {
-        if single {
-            s.to_vec()
-        } else {
-            std::iter::once(k).chain(s.iter().copied()).collect()
-        }
-    };
-    let array = |s: &[usize], v: Vec<f64>| -> PyResult<Bound<'py, PyAny>> {
-        let a = ArrayD::from_shape_vec(IxDyn(&shape(s)), v)
-            .map_err(|e| PyValueError::new_err(format!("internal shape error: {e}")))?;
-        Ok(a.into_pyarray(py).into_any())
-    };
-    if outs.len() == 1 {
-        return Ok(vec![array(outs[0], buf)?]);
-    }
-    let mut res = Vec::with_capacity(outs.len());
-    let mut off = 0;
-    for (s, &sz) in outs.iter().zip(&sizes) {
-        let mut v = Vec::with_capacity(k * sz);
-        for r in 0..k {
-            v.extend_from_slice(&buf[r * len + off..r * len + off + sz]);
-        }
-        res.push(array(s, v)?);
-        off += sz;
-    }
-    Ok(res)
+    drop(guards);
+    Ok(arrays.into_iter().map(|a| a.into_any()).collect())
 }
 
 /// [`run`] for a method with one result.
