@@ -382,17 +382,20 @@ impl DofTask for Sweep<'_> {
     }
 }
 
+/// A table row: controller, seed, gain, trajectory.
+type RowKey<'a> = (&'a str, u64, f64, &'a str);
+
 fn sweep_tables(cells: &[Cell], levels: &[f64]) -> String {
     // One table row per (controller, seed, gain, trajectory), in grid order;
     // a dimension with one value is left out of the row's label.
-    let mut keys: Vec<(&str, u64, f64, &str)> = Vec::new();
+    let mut keys: Vec<RowKey> = Vec::new();
     for c in cells {
         let k = (c.law, c.seed, c.gain, c.trajectory);
         if !keys.contains(&k) {
             keys.push(k);
         }
     }
-    let many = |f: &dyn Fn(&(&str, u64, f64, &str)) -> String| {
+    let many = |f: &dyn Fn(&RowKey) -> String| {
         let mut v: Vec<String> = keys.iter().map(f).collect();
         v.dedup();
         v.len() > 1

@@ -16,8 +16,10 @@ with `cargo bench --bench dynamics -- '^rnea/panda$'` (the kernel alone).
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
+import threading
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -62,8 +64,23 @@ def main() -> None:
         assert np.array_equal(out[: len(s)], ref)  # the batch is the single calls
         wall, cores = best(lambda: m.rnea(Q, V, A, threads=t), a.repeat)
         results[t] = wall
-        print(f"anat batched, threads={t}:  {wall / a.k * 1e9:8.1f} ns/state   (cores busy {cores:.2f})")
+        print(f"anat batched, threads={t}:  {wall / a.k * 1e9:8.1f} ns/state   (cores busy {cores:.2f}, "
+              f"CPU {wall * cores / a.k * 1e9:.1f} ns/state)")
     print(f"  speed-up of 2 threads over 1: {results[1] / results[2]:.2f}")
+    # What the machine gives two threads right now: a workload known to run
+    # in parallel (hashlib releases the GIL), one vs two threads.
+    blob = bytes(32 << 20)
+
+    def h2() -> None:
+        ts = [threading.Thread(target=lambda: hashlib.sha256(blob).digest()) for _ in range(2)]
+        for th in ts:
+            th.start()
+        for th in ts:
+            th.join()
+
+    h1w, _ = best(lambda: [hashlib.sha256(blob).digest() for _ in range(2)], a.repeat)
+    h2w, _ = best(h2, a.repeat)
+    print(f"  reference (2 x sha256 of 32 MiB, GIL released): speed-up of 2 threads {h1w / h2w:.2f}")
     n = min(a.loop_k, a.k)
     wall, _ = best(lambda: [m.rnea(Q[i], V[i], A[i]) for i in range(n)], max(1, a.repeat // 2))
     print(f"anat loop of single calls:  {wall / n * 1e9:8.1f} ns/state")
