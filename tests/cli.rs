@@ -319,7 +319,7 @@ fn sweep_grid_of_seeds_gains_and_trajectories() {
         "--gains",
         "1,0.5",
         "--trajectories",
-        "rectangle,line",
+        "rectangle,circle",
     ]);
     args.extend(["--out", grid.to_str().unwrap()]);
     let o = run(&args);
@@ -345,13 +345,13 @@ fn sweep_grid_of_seeds_gains_and_trajectories() {
         keys,
         [
             "1 1 rectangle",
-            "1 1 line",
+            "1 1 circle",
             "1 0.5 rectangle",
-            "1 0.5 line",
+            "1 0.5 circle",
             "2 1 rectangle",
-            "2 1 line",
+            "2 1 circle",
             "2 0.5 rectangle",
-            "2 0.5 line"
+            "2 0.5 circle"
         ]
     );
     assert!(rows.iter().all(|r| r[5] == "ok"), "{text}");
@@ -388,7 +388,7 @@ fn sweep_grid_of_seeds_gains_and_trajectories() {
             "--kd",
             "50,0.925,1,2,2",
             "-t",
-            "line",
+            "circle",
         ],
         "half",
     );
@@ -397,7 +397,7 @@ fn sweep_grid_of_seeds_gains_and_trajectories() {
     let cfg = dir.join("grid.toml");
     std::fs::write(
         &cfg,
-        "seeds = [2]\ngains = [0.5]\ntrajectories = [\"line\"]\n",
+        "seeds = [2]\ngains = [0.5]\ntrajectories = [\"circle\"]\n",
     )
     .unwrap();
     let mut a = base.to_vec();
