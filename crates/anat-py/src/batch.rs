@@ -60,8 +60,7 @@ fn from_array<'py>(
     name: &'static str,
     width: usize,
 ) -> PyResult<Arg<'py>> {
-    let shape = a.shape().to_vec();
-    let rows = match shape.as_slice() {
+    let rows = match a.shape() {
         [len] => {
             if *len != width {
                 return Err(PyValueError::new_err(format!(
@@ -78,7 +77,7 @@ fn from_array<'py>(
             }
             Some(*k)
         }
-        _ => return Err(bad_ndim(name, &shape, width)),
+        shape => return Err(bad_ndim(name, shape, width)),
     };
     let r = a.try_readonly()?;
     let store = if r.as_slice().is_ok() {
@@ -403,16 +402,14 @@ where
             PyArrayDyn::<f64>::zeros(py, IxDyn(&shape), false)
         })
         .collect();
-    let mut guards = Vec::with_capacity(arrays.len());
+    let mut slices: Vec<&mut [f64]> = Vec::with_capacity(arrays.len());
     for a in &arrays {
-        guards.push(a.try_readwrite()?);
-    }
-    let mut slices: Vec<&mut [f64]> = Vec::with_capacity(guards.len());
-    for g in guards.iter_mut() {
-        slices.push(
-            g.as_slice_mut()
-                .map_err(|e| PyValueError::new_err(format!("internal error: {e}")))?,
-        );
+        // SAFETY: the array was created above and is not yet visible to
+        // Python or anyone else; this is the only reference to its data
+        // until it is returned (after `work` has finished with the slice).
+        let s = unsafe { a.as_slice_mut() }
+            .map_err(|e| PyValueError::new_err(format!("internal error: {e}")))?;
+        slices.push(s);
     }
     let chunks = threads.min(k / MIN_ROWS_PER_THREAD).max(1);
     let (make, kernel) = (&make, &kernel);
@@ -463,7 +460,6 @@ where
     // A single state takes about a µs: releasing the GIL would cost a tenth of it.
     let result = if single { work() } else { py.detach(work) };
     result.map_err(|f| f.into_err(single))?;
-    drop(guards);
     Ok(arrays.into_iter().map(|a| a.into_any()).collect())
 }
 
