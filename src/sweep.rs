@@ -150,6 +150,11 @@ pub fn main(args: SweepArgs) -> AppResult<()> {
             "`sweep` sets the mismatch itself: give the levels with --levels instead of --mismatch",
         ));
     }
+    if args.seeds.is_some() && args.exp.sim.seed.is_some() {
+        return Err(AppError::input(
+            "give the seeds with --seeds (or one with --seed), not both",
+        ));
+    }
     let (settings, extra) = args.exp.resolve(&ALL_CONTROLLERS)?;
     let levels = match (args.levels, extra.get("levels")) {
         (Some(l), _) => l,

@@ -414,6 +414,9 @@ fn sweep_grid_of_seeds_gains_and_trajectories() {
     assert_eq!(t.lines().nth(1).unwrap().split(',').nth(6), Some(rms[7]));
     let o = run(&["sweep", "--gains", "0"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let o = run(&["sweep", "--seed", "1", "--seeds", "1,2"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--seeds"), "{}", stderr(&o));
 }
 
 #[test]
