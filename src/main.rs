@@ -40,8 +40,9 @@ not write, too) or a plan rejected before running (unreachable target, joint
 position/velocity/torque limit); 1 runtime fault.";
 
 const SWEEP_AFTER_HELP: &str = "\
-Output (in --out): sweep.csv (one row per controller and level, SI units) and
-unless --no-plot sweep.png/svg. A sweep replaces the files of the previous
+Output (in --out): sweep.csv (one row per run: controller, level, seed, gain
+factor, trajectory; SI units) and unless --no-plot sweep.png/svg (the first
+seed, gain and trajectory). A sweep replaces the files of the previous
 sweep in the same folder (listed in .anat-manifest) and leaves `simulate`'s and
 any other files alone; it stops with exit code 2 rather than overwrite a file
 anat did not write.";
