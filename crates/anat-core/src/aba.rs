@@ -1,9 +1,10 @@
 //! Articulated-body algorithm: forward dynamics `q̈ = B⁻¹(τ − C q̇ − G)` in O(N).
 
-use crate::data::Data;
-use crate::model::{Model, BASE};
+use crate::data::DataOf;
+use crate::dof::{Dof, DofAlloc, VecD};
+use crate::model::{ModelOf, BASE};
 use crate::spatial::{Force, Motion};
-use nalgebra::{SVector, Vector6};
+use nalgebra::{DefaultAllocator, Vector6};
 
 #[inline(always)]
 fn motion_of(v: &Vector6<f64>) -> Motion {
@@ -63,15 +64,18 @@ fn axis_column(j: &crate::joint::JointKind) -> Option<usize> {
 
 /// Forward dynamics of the rigid body (no friction): returns `q̈` (also in
 /// `data.ddq`) such that `rnea(q, v, q̈) = τ`.
-pub fn aba<'a, const N: usize>(
-    model: &Model<N>,
-    data: &'a mut Data<N>,
-    q: &SVector<f64, N>,
-    v: &SVector<f64, N>,
-    tau: &SVector<f64, N>,
-) -> &'a SVector<f64, N> {
+pub fn aba<'a, D: Dof>(
+    model: &ModelOf<D>,
+    data: &'a mut DataOf<D>,
+    q: &VecD<D>,
+    v: &VecD<D>,
+    tau: &VecD<D>,
+) -> &'a VecD<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     // Pass 1: kinematics, velocity-product accelerations, bias forces.
-    for i in 0..N {
+    for i in 0..model.dof() {
         let jk = &model.joints[i];
         let li = jk.placement_at(&model.placements[i], q[i]);
         data.li_m_i[i] = li;
@@ -88,7 +92,7 @@ pub fn aba<'a, const N: usize>(
         data.p_a[i] = vi.cross_force(&y.mul_motion(&vi)).to_vector();
     }
     // Pass 2: articulated inertias, leaves to root.
-    for i in (0..N).rev() {
+    for i in (0..model.dof()).rev() {
         let jk = &model.joints[i];
         // Axis-aligned joints: S is a unit column, so U = I_A S is a column of
         // I_A and Sᵀ p is one component.
@@ -121,7 +125,7 @@ pub fn aba<'a, const N: usize>(
     }
     // Pass 3: accelerations, root to leaves.
     let a0 = Motion::new(-model.gravity, nalgebra::Vector3::zeros());
-    for i in 0..N {
+    for i in 0..model.dof() {
         let jk = &model.joints[i];
         let p = model.parents[i];
         let ap = if p == BASE { a0 } else { data.a[p] };

@@ -4,12 +4,12 @@
 //! without any transform, and `B_ji = S_jᵀ (Y_i S_i)` is a 6-term dot product
 //! instead of a chain of wrench transforms up the tree.
 
-use crate::data::Data;
+use crate::data::DataOf;
+use crate::dof::{Dof, DofAlloc, MatD, VecD};
 use crate::kinematics::forward_kinematics;
-use crate::model::{Model, BASE};
+use crate::model::{ModelOf, BASE};
 use crate::spatial::{Inertia, Se3};
-use core::mem::MaybeUninit;
-use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use nalgebra::{DefaultAllocator, Matrix3, Vector3};
 
 /// A spatial inertia about the base origin: mass, first moment `h = m c`, and
 /// the 6 unique entries of the rotational inertia about the origin. Additive,
@@ -120,17 +120,16 @@ pub(crate) fn world_axis(j: &crate::joint::JointKind, r: &Matrix3<f64>) -> Vecto
 
 /// Mass matrix `B(q)` including the armature (symmetric, both triangles),
 /// written to and returned from `data.mass_matrix`. Runs forward kinematics.
-pub fn crba<'a, const N: usize>(
-    model: &Model<N>,
-    data: &'a mut Data<N>,
-    q: &SVector<f64, N>,
-) -> &'a SMatrix<f64, N, N> {
+pub fn crba<'a, D: Dof>(model: &ModelOf<D>, data: &'a mut DataOf<D>, q: &VecD<D>) -> &'a MatD<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     forward_kinematics(model, data, q);
     // One branch per call, not per body.
     if model.principal_inertias {
-        composite::<N, true>(model, data);
+        composite::<D, true>(model, data);
     } else {
-        composite::<N, false>(model, data);
+        composite::<D, false>(model, data);
     }
     &data.mass_matrix
 }
@@ -138,28 +137,27 @@ pub fn crba<'a, const N: usize>(
 /// The CRBA proper, from the poses in `data`. Out of line: inlining both
 /// instances into `crba` measured slower.
 #[inline(never)]
-fn composite<const N: usize, const PRINCIPAL: bool>(model: &Model<N>, data: &mut Data<N>) {
-    // Both arrays are written whole by the forward loop before any read.
-    let mut yc = [MaybeUninit::<OriginInertia>::uninit(); N];
-    let mut s_w = [MaybeUninit::<[f64; 6]>::uninit(); N];
-    for i in 0..N {
+fn composite<D: Dof, const PRINCIPAL: bool>(model: &ModelOf<D>, data: &mut DataOf<D>)
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    let n = model.dof();
+    // Scratch in `data`: a DynData must not allocate per call.
+    let yc = data.crb_origin.as_mut();
+    let s_w = data.s_world.as_mut();
+    for i in 0..n {
         let o = &data.o_m_i[i];
-        yc[i] = MaybeUninit::new(OriginInertia::new::<PRINCIPAL>(o, &model.inertias[i]));
+        yc[i] = OriginInertia::new::<PRINCIPAL>(o, &model.inertias[i]);
         let a = world_axis(&model.joints[i], &o.rot);
-        s_w[i] = MaybeUninit::new(if model.joints[i].is_revolute() {
+        s_w[i] = if model.joints[i].is_revolute() {
             let l = o.trans.cross(&a);
             [l.x, l.y, l.z, a.x, a.y, a.z]
         } else {
             [a.x, a.y, a.z, 0.0, 0.0, 0.0]
-        });
+        };
     }
-    // SAFETY: every element of both arrays was initialised by the loop above.
-    let s_w = unsafe { &*(&s_w as *const [MaybeUninit<[f64; 6]>; N] as *const [[f64; 6]; N]) };
-    let yc = unsafe {
-        &mut *(&mut yc as *mut [MaybeUninit<OriginInertia>; N] as *mut [OriginInertia; N])
-    };
     let b = &mut data.mass_matrix;
-    for i in (0..N).rev() {
+    for i in (0..n).rev() {
         let f = yc[i].mul_motion(&s_w[i]);
         b[(i, i)] = dot6(&f, &s_w[i]) + model.armature[i];
         // Zero the row first: bodies off i's ancestor path do not couple.

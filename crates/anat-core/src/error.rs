@@ -130,6 +130,14 @@ pub enum Error {
         /// SI unit (m or rad).
         unit: &'static str,
     },
+    /// A tip kinematics call (or a controller, IK, experiment needing a tip)
+    /// on a model loaded without a tip: choose a tip link, or use the frame
+    /// kinematics with a link of the robot.
+    #[error("robot `{robot}` has no tip: choose a tip link or pass a frame")]
+    NoTip {
+        /// Robot name (cut to 48 bytes).
+        robot: heapless::String<48>,
+    },
     /// A URDF problem (parse error or invalid content).
     #[cfg(feature = "std")]
     #[error(transparent)]

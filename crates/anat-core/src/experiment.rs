@@ -315,6 +315,7 @@ pub fn solve_position<const N: usize>(
     tol: f64,
 ) -> Result<SVector<f64, N>> {
     crate::error::check_finite("target", x.as_slice())?;
+    model.require_tip()?;
     let mut data = Data::new(model);
     let mut q = q_init;
     let mut err = f64::INFINITY;
@@ -326,7 +327,7 @@ pub fn solve_position<const N: usize>(
         if err <= tol {
             return Ok(q);
         }
-        jacobian_from_poses(model, &mut data);
+        jacobian_from_poses(model, &mut data)?;
         let j = data.jacobian.fixed_rows::<3>(0).into_owned();
         let (jp, _, _) = damped_pseudo_inverse(&j, 0.05, 0.05)?;
         let step = jp * e;

@@ -61,7 +61,7 @@ pub fn velocity_ik<const N: usize>(
     xd: &Vector3<f64>,
 ) -> Result<SVector<f64, N>> {
     forward_kinematics(model, data, q);
-    jacobian_from_poses(model, data);
+    jacobian_from_poses(model, data)?;
     let j = data.jacobian.fixed_rows::<3>(0).into_owned();
     Ok(pseudo_inverse(&j)? * xd)
 }
@@ -138,7 +138,9 @@ pub struct Ik<const N: usize> {
 
 impl<const N: usize> Ik<N> {
     /// Start at rest at `q0`.
+    /// [`Error::NoTip`] for a model without a tip (the IK tracks the tip).
     pub fn new(model: &Model<N>, q0: SVector<f64, N>, cfg: IkConfig<N>) -> Result<Self> {
+        model.require_tip()?;
         crate::error::check_finite("q0", q0.as_slice())?;
         crate::error::check_finite("q_rest", cfg.q_rest.as_slice())?;
         for (what, v) in [
@@ -191,8 +193,8 @@ impl<const N: usize> Ik<N> {
         dt: f64,
     ) -> Result<JointSample<N>> {
         let (q, v) = (self.q, self.v);
-        let jdqd = jdot_qdot(model, &mut self.data, &q, &v);
-        jacobian_from_poses(model, &mut self.data);
+        let jdqd = jdot_qdot(model, &mut self.data, &q, &v)?;
+        jacobian_from_poses(model, &mut self.data)?;
         let j = self.data.jacobian.fixed_rows::<3>(0).into_owned();
         let pos = self.data.o_m_tip.trans;
         let (jp, sigma, lambda) = damped_pseudo_inverse(&j, self.cfg.epsilon, self.cfg.lambda_max)?;

@@ -1,17 +1,23 @@
-//! Forward kinematics, the tip Jacobian and `J̇·q̇`.
+//! Forward kinematics, frame poses, frame Jacobians and `J̇·q̇`.
+//!
+//! Every quantity exists for any [`Frame`] (a link of the robot, resolved once
+//! with `UrdfModel::frame`); the `tip_*` forms use the model's tip and return
+//! [`Error::NoTip`] for a model loaded without one.
 
-use crate::data::Data;
-use crate::model::{Model, BASE};
+use crate::data::DataOf;
+use crate::dof::{Dof, DofAlloc, Mat3D, Mat6D, VecD};
+use crate::error::{Error, Result};
+use crate::model::{Frame, ModelOf, BASE};
 use crate::spatial::{Motion, Se3};
-use nalgebra::{SMatrix, SVector, Vector3, Vector6};
+use nalgebra::{DefaultAllocator, Vector3, Vector6};
 
-/// Poses of every body and of the tip: fills `li_m_i`, `o_m_i`, `o_m_tip`.
-pub fn forward_kinematics<const N: usize>(
-    model: &Model<N>,
-    data: &mut Data<N>,
-    q: &SVector<f64, N>,
-) {
-    for i in 0..N {
+/// Poses of every body and of the tip: fills `li_m_i`, `o_m_i`, `o_m_tip`
+/// (identity when the model has no tip).
+pub fn forward_kinematics<D: Dof>(model: &ModelOf<D>, data: &mut DataOf<D>, q: &VecD<D>)
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    for i in 0..model.dof() {
         let li = model.joints[i].placement_at(&model.placements[i], q[i]);
         data.li_m_i[i] = li;
         let p = model.parents[i];
@@ -21,91 +27,208 @@ pub fn forward_kinematics<const N: usize>(
             data.o_m_i[p].compose(&li)
         };
     }
-    data.o_m_tip = tip_in_base(model, data);
+    data.o_m_tip = match &model.tip {
+        Some(t) => frame_in_base(data, t),
+        None => Se3::IDENTITY,
+    };
 }
 
+/// Pose of `frame` in the base frame from the poses already in `data`.
 #[inline]
-fn tip_in_base<const N: usize>(model: &Model<N>, data: &Data<N>) -> Se3 {
-    let t = &model.tip;
-    if t.body == BASE {
-        t.placement
+pub fn frame_in_base<D: Dof>(data: &DataOf<D>, frame: &Frame) -> Se3
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    if frame.body == BASE {
+        frame.placement
     } else {
-        data.o_m_i[t.body].compose(&t.placement)
+        data.o_m_i[frame.body].compose(&frame.placement)
     }
+}
+
+/// Pose of `frame` in the base frame, as a 4×4 homogeneous matrix. Runs
+/// forward kinematics. `frame.body` must be a body of `model` (as
+/// `UrdfModel::frame` guarantees); another index is [`Error::InvalidBody`].
+pub fn frame_pose<D: Dof>(
+    model: &ModelOf<D>,
+    data: &mut DataOf<D>,
+    q: &VecD<D>,
+    frame: &Frame,
+) -> Result<nalgebra::Matrix4<f64>>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    check_frame(model, frame)?;
+    forward_kinematics(model, data, q);
+    Ok(frame_in_base(data, frame).to_homogeneous())
 }
 
 /// Pose of the tip in the base frame, as a 4×4 homogeneous matrix.
-pub fn tip_pose<const N: usize>(
-    model: &Model<N>,
-    data: &mut Data<N>,
-    q: &SVector<f64, N>,
-) -> nalgebra::Matrix4<f64> {
+pub fn tip_pose<D: Dof>(
+    model: &ModelOf<D>,
+    data: &mut DataOf<D>,
+    q: &VecD<D>,
+) -> Result<nalgebra::Matrix4<f64>>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    model.require_tip()?;
     forward_kinematics(model, data, q);
-    data.o_m_tip.to_homogeneous()
+    Ok(data.o_m_tip.to_homogeneous())
 }
 
 /// Tip position in the base frame \[m\].
-pub fn tip_position<const N: usize>(
-    model: &Model<N>,
-    data: &mut Data<N>,
-    q: &SVector<f64, N>,
-) -> Vector3<f64> {
+pub fn tip_position<D: Dof>(
+    model: &ModelOf<D>,
+    data: &mut DataOf<D>,
+    q: &VecD<D>,
+) -> Result<Vector3<f64>>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    model.require_tip()?;
     forward_kinematics(model, data, q);
-    data.o_m_tip.trans
+    Ok(data.o_m_tip.trans)
 }
 
-/// Geometric Jacobian of the tip (6×N, base axes at the tip origin — Pinocchio's
-/// `LOCAL_WORLD_ALIGNED` — linear rows first). Runs forward kinematics; fills
-/// `data.jacobian` and returns a reference to it.
-pub fn jacobian<'a, const N: usize>(
-    model: &Model<N>,
-    data: &'a mut Data<N>,
-    q: &SVector<f64, N>,
-) -> &'a SMatrix<f64, 6, N> {
+/// Geometric Jacobian of the tip (6×DOF, base axes at the tip origin —
+/// Pinocchio's `LOCAL_WORLD_ALIGNED` — linear rows first). Runs forward
+/// kinematics; fills `data.jacobian` and returns a reference to it.
+pub fn jacobian<'a, D: Dof>(
+    model: &ModelOf<D>,
+    data: &'a mut DataOf<D>,
+    q: &VecD<D>,
+) -> Result<&'a Mat6D<D>>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    let tip = model.require_tip()?;
     forward_kinematics(model, data, q);
-    jacobian_from_poses(model, data);
-    &data.jacobian
+    fill_jacobian(model, data, tip);
+    Ok(&data.jacobian)
 }
 
-/// The Jacobian from the poses already in `data` (after [`forward_kinematics`]).
-pub fn jacobian_from_poses<const N: usize>(model: &Model<N>, data: &mut Data<N>) {
-    let p_tip = data.o_m_tip.trans;
-    for j in 0..N {
-        let mut col = Vector6::zeros();
-        if model.supports_tip[j] {
-            let o = &data.o_m_i[j];
-            let axis = o.rot * model.joints[j].axis();
-            if model.joints[j].is_revolute() {
-                let lin = axis.cross(&(p_tip - o.trans));
-                col = Vector6::new(lin.x, lin.y, lin.z, axis.x, axis.y, axis.z);
-            } else {
-                col = Vector6::new(axis.x, axis.y, axis.z, 0.0, 0.0, 0.0);
-            }
-        }
+/// Geometric Jacobian of `frame`, as [`jacobian`] for the tip: 6×DOF, base
+/// axes at the frame origin, linear rows first, zero columns for the joints
+/// that do not move the frame. Runs forward kinematics; fills `data.jacobian`.
+pub fn frame_jacobian<'a, D: Dof>(
+    model: &ModelOf<D>,
+    data: &'a mut DataOf<D>,
+    q: &VecD<D>,
+    frame: &Frame,
+) -> Result<&'a Mat6D<D>>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    check_frame(model, frame)?;
+    forward_kinematics(model, data, q);
+    fill_jacobian(model, data, frame);
+    Ok(&data.jacobian)
+}
+
+/// The tip Jacobian from the poses already in `data` (after
+/// [`forward_kinematics`]).
+pub fn jacobian_from_poses<D: Dof>(model: &ModelOf<D>, data: &mut DataOf<D>) -> Result<()>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    let tip = model.require_tip()?;
+    fill_jacobian(model, data, tip);
+    Ok(())
+}
+
+fn check_frame<D: Dof>(model: &ModelOf<D>, frame: &Frame) -> Result<()>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    if frame.body != BASE && frame.body >= model.dof() {
+        return Err(Error::InvalidBody {
+            body: frame.body,
+            reason: "frame body index out of range",
+            value: frame.body as f64,
+        });
+    }
+    Ok(())
+}
+
+/// Columns of the joints on the frame's path to the base; the rest are zero.
+#[inline]
+fn fill_jacobian<D: Dof>(model: &ModelOf<D>, data: &mut DataOf<D>, frame: &Frame)
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    let p = frame_in_base(data, frame).trans;
+    data.jacobian.fill(0.0);
+    let mut j = frame.body;
+    while j != BASE {
+        let o = &data.o_m_i[j];
+        let axis = o.rot * model.joints[j].axis();
+        let col = if model.joints[j].is_revolute() {
+            let lin = axis.cross(&(p - o.trans));
+            Vector6::new(lin.x, lin.y, lin.z, axis.x, axis.y, axis.z)
+        } else {
+            Vector6::new(axis.x, axis.y, axis.z, 0.0, 0.0, 0.0)
+        };
         data.jacobian.set_column(j, &col);
+        j = model.parents[j];
     }
 }
 
-/// The 3×N positional Jacobian of the tip (rows x, y, z of [`jacobian`]).
-pub fn position_jacobian<const N: usize>(
-    model: &Model<N>,
-    data: &mut Data<N>,
-    q: &SVector<f64, N>,
-) -> SMatrix<f64, 3, N> {
-    jacobian(model, data, q).fixed_rows::<3>(0).into_owned()
+/// The 3×DOF positional Jacobian of the tip (rows x, y, z of [`jacobian`]).
+pub fn position_jacobian<D: Dof>(
+    model: &ModelOf<D>,
+    data: &mut DataOf<D>,
+    q: &VecD<D>,
+) -> Result<Mat3D<D>>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    Ok(jacobian(model, data, q)?.fixed_rows::<3>(0).into_owned())
 }
 
-/// `J̇(q, q̇)·q̇`: the tip's classical acceleration at `q̈ = 0`, base axes,
-/// `[linear; angular]`. `ẍ = J q̈ + J̇ q̇` is what the IK needs. Runs forward
-/// kinematics and fills `data.v`, `data.a`.
-pub fn jdot_qdot<const N: usize>(
-    model: &Model<N>,
-    data: &mut Data<N>,
-    q: &SVector<f64, N>,
-    v: &SVector<f64, N>,
-) -> Vector6<f64> {
+/// `J̇(q, q̇)·q̇` of the tip: its classical acceleration at `q̈ = 0`, base
+/// axes, `[linear; angular]`. `ẍ = J q̈ + J̇ q̇` is what the IK needs. Runs
+/// forward kinematics and fills `data.v`, `data.a`.
+pub fn jdot_qdot<D: Dof>(
+    model: &ModelOf<D>,
+    data: &mut DataOf<D>,
+    q: &VecD<D>,
+    v: &VecD<D>,
+) -> Result<Vector6<f64>>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    let tip = model.require_tip()?;
+    Ok(frame_jdot_qdot_unchecked(model, data, q, v, tip))
+}
+
+/// [`jdot_qdot`] of any `frame`.
+pub fn frame_jdot_qdot<D: Dof>(
+    model: &ModelOf<D>,
+    data: &mut DataOf<D>,
+    q: &VecD<D>,
+    v: &VecD<D>,
+    frame: &Frame,
+) -> Result<Vector6<f64>>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    check_frame(model, frame)?;
+    Ok(frame_jdot_qdot_unchecked(model, data, q, v, frame))
+}
+
+fn frame_jdot_qdot_unchecked<D: Dof>(
+    model: &ModelOf<D>,
+    data: &mut DataOf<D>,
+    q: &VecD<D>,
+    v: &VecD<D>,
+    t: &Frame,
+) -> Vector6<f64>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     forward_kinematics(model, data, q);
-    for i in 0..N {
+    for i in 0..model.dof() {
         let jk = &model.joints[i];
         let p = model.parents[i];
         let (vp, ap) = if p == BASE {
@@ -118,14 +241,13 @@ pub fn jdot_qdot<const N: usize>(
         data.a[i] = li.act_inv_motion(&ap) + jk.cross_motion(&vi, v[i]);
         data.v[i] = vi;
     }
-    let t = &model.tip;
     if t.body == BASE {
         return Vector6::zeros();
     }
     let vt = t.placement.act_inv_motion(&data.v[t.body]);
     let at = t.placement.act_inv_motion(&data.a[t.body]);
     let lin = at.lin + vt.ang.cross(&vt.lin);
-    let r = &data.o_m_tip.rot;
+    let r = &frame_in_base(data, t).rot;
     let lin = r * lin;
     let ang = r * at.ang;
     Vector6::new(lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)

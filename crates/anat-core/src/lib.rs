@@ -11,11 +11,15 @@
 #[cfg(feature = "std")]
 extern crate std;
 
+#[cfg(feature = "alloc")]
+extern crate alloc;
+
 pub mod aba;
 pub mod control;
 pub mod crba;
 pub mod data;
 pub mod derivatives;
+pub mod dof;
 pub mod error;
 pub mod experiment;
 pub mod friction;
@@ -43,8 +47,11 @@ pub use control::{
     PdGravity, Robust, SlotineLi,
 };
 pub use crba::crba;
-pub use data::Data;
+#[cfg(feature = "alloc")]
+pub use data::DynData;
+pub use data::{Data, DataOf};
 pub use derivatives::{aba_derivatives, rnea_derivatives, DerivativesData, Friction};
+pub use dof::Dof;
 pub use error::{Error, Result};
 pub use experiment::{Metrics, Record, Runner};
 pub use ik::{Ik, IkConfig, JointSample};
@@ -52,7 +59,9 @@ pub use joint::JointKind;
 pub use kinematics::{
     forward_kinematics, jacobian, jdot_qdot, position_jacobian, tip_pose, tip_position,
 };
-pub use model::{BodySpec, JointLimits, Model, TipSpec, BASE, MAX_DOF};
+#[cfg(feature = "alloc")]
+pub use model::DynModel;
+pub use model::{BodySpec, Frame, JointLimits, Model, ModelOf, TipSpec, BASE, MAX_DOF};
 pub use plan::{Plan, PlanSpec, Shape};
 pub use regressor::{regressor, Params, Regressor};
 pub use rnea::{coriolis_matrix, gravity_torque, modified_rnea, rnea};

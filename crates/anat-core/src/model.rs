@@ -1,15 +1,17 @@
 //! The immutable robot model.
 
+use crate::dof::{Dof, DofAlloc, VecD};
 use crate::error::{Error, Result};
 use crate::joint::JointKind;
 use crate::spatial::{Inertia, Se3};
-use nalgebra::{SVector, Vector3};
+use nalgebra::{Const, DefaultAllocator, Vector3};
 
 /// Longest joint or link name kept in a model.
 pub const NAME_LEN: usize = 64;
 /// A fixed-capacity name (no allocation).
 pub type Name = heapless::String<NAME_LEN>;
-/// Largest DOF the dynamic dispatch helpers ([`crate::with_dof!`]) cover.
+/// Largest DOF the compile-time dispatch helper ([`crate::with_dof!`]) covers;
+/// larger models take the dynamically sized path (`DynModel`).
 pub const MAX_DOF: usize = 12;
 /// Parent index of a body attached to the base.
 pub const BASE: usize = usize::MAX;
@@ -60,85 +62,122 @@ pub struct BodySpec {
     pub coulomb: f64,
 }
 
-/// The tool frame the kinematics report.
+/// A frame fixed to a body (Pinocchio's operational frame): a link of the
+/// URDF, the tool tip. Resolve a link name to one once (`UrdfModel::frame`),
+/// then pass it to the frame kinematics ([`crate::kinematics::frame_pose`],
+/// [`crate::kinematics::frame_jacobian`]).
 #[derive(Clone, Debug, PartialEq)]
-pub struct TipSpec {
+pub struct Frame {
     /// Link name.
     pub name: Name,
-    /// Body carrying the tip, or [`BASE`].
+    /// Body carrying the frame, or [`BASE`].
     pub body: usize,
-    /// Pose of the tip frame in that body's frame.
+    /// Pose of the frame in that body's frame.
     pub placement: Se3,
 }
 
-/// An immutable rigid-body tree with `N` one-DOF joints (Pinocchio's `Model`).
+/// The tool frame the tip kinematics report (a [`Frame`]).
+pub type TipSpec = Frame;
+
+/// An immutable rigid-body tree of one-DOF joints, their number given by `D`
+/// (Pinocchio's `Model`): [`Model<N>`] fixes it at compile time (the control
+/// loop), `DynModel` at load (any robot). Both run the same algorithms.
 ///
 /// Bodies are in depth-first order: a body's parent comes before it and every
 /// subtree is a contiguous index range, which the recursions and the hierarchical
 /// law rely on.
 #[derive(Clone, Debug)]
-pub struct Model<const N: usize> {
-    pub(crate) parents: [usize; N],
-    pub(crate) joints: [JointKind; N],
-    pub(crate) placements: [Se3; N],
-    pub(crate) inertias: [Inertia; N],
+pub struct ModelOf<D: Dof>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    pub(crate) dim: D,
+    pub(crate) parents: D::Buf<usize>,
+    pub(crate) joints: D::Buf<JointKind>,
+    pub(crate) placements: D::Buf<Se3>,
+    pub(crate) inertias: D::Buf<Inertia>,
     /// Every body inertia given in principal axes (off-diagonals exactly 0):
     /// CRBA rotates those with a third of the products. Scaling keeps it.
     pub(crate) principal_inertias: bool,
-    pub(crate) limits: [JointLimits; N],
-    pub(crate) damping: SVector<f64, N>,
-    pub(crate) coulomb: SVector<f64, N>,
-    pub(crate) armature: SVector<f64, N>,
-    pub(crate) names: [Name; N],
-    pub(crate) subtree_end: [usize; N],
-    pub(crate) supports_tip: [bool; N],
+    pub(crate) limits: D::Buf<JointLimits>,
+    pub(crate) damping: VecD<D>,
+    pub(crate) coulomb: VecD<D>,
+    pub(crate) armature: VecD<D>,
+    pub(crate) names: D::Buf<Name>,
+    pub(crate) subtree_end: D::Buf<usize>,
+    pub(crate) supports_tip: D::Buf<bool>,
     pub(crate) gravity: Vector3<f64>,
-    pub(crate) tip: TipSpec,
+    pub(crate) tip: Option<Frame>,
     pub(crate) robot_name: Name,
 }
+
+/// A model with `N` joints fixed at compile time (no heap, the control loop's).
+pub type Model<const N: usize> = ModelOf<Const<N>>;
+
+/// A model whose joint count is fixed at load (feature `alloc`): any robot.
+#[cfg(feature = "alloc")]
+pub type DynModel = ModelOf<nalgebra::Dyn>;
 
 /// Standard gravity along −z \[m/s²\].
 pub const DEFAULT_GRAVITY: [f64; 3] = [0.0, 0.0, -9.81];
 
 impl<const N: usize> Model<N> {
+    /// Number of active joints.
+    pub const DOF: usize = N;
+}
+
+impl<D: Dof> ModelOf<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     /// Build and validate a model from body descriptions.
     ///
     /// Bodies must be given parents-first (each parent index smaller than the
     /// child's) and depth-first (each subtree contiguous). Masses must be
     /// non-negative, inertias symmetric positive semi-definite, axes unit, all
-    /// numbers finite.
+    /// numbers finite. `tip` is a [`Frame`] or `None` (then the tip kinematics
+    /// return [`Error::NoTip`]; the frame kinematics still work). For a
+    /// [`Model<N>`] there must be exactly `N` bodies; a `DynModel` takes any
+    /// number.
     pub fn from_bodies(
         robot_name: &str,
         bodies: &[BodySpec],
-        tip: TipSpec,
+        tip: impl Into<Option<Frame>>,
         gravity: [f64; 3],
     ) -> Result<Self> {
-        if bodies.len() != N {
-            return Err(Error::DofMismatch {
-                expected: N,
-                got: bodies.len(),
-            });
+        let tip = tip.into();
+        if let Some(n) = D::try_to_usize() {
+            if bodies.len() != n {
+                return Err(Error::DofMismatch {
+                    expected: n,
+                    got: bodies.len(),
+                });
+            }
         }
+        let n = bodies.len();
+        let dim = D::from_usize(n);
         for (i, b) in bodies.iter().enumerate() {
             validate_body(i, b)?;
         }
         crate::error::check_finite("gravity", &gravity)?;
-        if tip.body != BASE && tip.body >= N {
-            return Err(Error::InvalidBody {
-                body: tip.body,
-                reason: "tip body index out of range",
-                value: tip.body as f64,
-            });
+        if let Some(tip) = &tip {
+            if tip.body != BASE && tip.body >= n {
+                return Err(Error::InvalidBody {
+                    body: tip.body,
+                    reason: "tip body index out of range",
+                    value: tip.body as f64,
+                });
+            }
         }
-        let mut subtree_end: [usize; N] = core::array::from_fn(|i| i + 1);
-        for j in (0..N).rev() {
+        let mut subtree_end = dim.buf_from_fn(|i| i + 1);
+        for j in (0..n).rev() {
             let p = bodies[j].parent;
             if p != BASE {
                 subtree_end[p] = subtree_end[p].max(subtree_end[j]);
             }
         }
         // Depth-first check: every body in [i+1, end) descends from i.
-        for i in 0..N {
+        for i in 0..n {
             for j in i + 1..subtree_end[i] {
                 let mut k = bodies[j].parent;
                 while k != BASE && k > i {
@@ -153,26 +192,27 @@ impl<const N: usize> Model<N> {
                 }
             }
         }
-        let mut supports_tip = [false; N];
-        let mut k = tip.body;
+        let mut supports_tip = dim.buf_from_fn(|_| false);
+        let mut k = tip.as_ref().map_or(BASE, |t| t.body);
         while k != BASE {
             supports_tip[k] = true;
             k = bodies[k].parent;
         }
         Ok(Self {
-            parents: core::array::from_fn(|i| bodies[i].parent),
-            joints: core::array::from_fn(|i| bodies[i].joint),
-            placements: core::array::from_fn(|i| bodies[i].placement),
-            inertias: core::array::from_fn(|i| bodies[i].inertia),
+            dim,
+            parents: dim.buf_from_fn(|i| bodies[i].parent),
+            joints: dim.buf_from_fn(|i| bodies[i].joint),
+            placements: dim.buf_from_fn(|i| bodies[i].placement),
+            inertias: dim.buf_from_fn(|i| bodies[i].inertia),
             principal_inertias: bodies.iter().all(|b| {
                 let i = &b.inertia.rot_inertia;
                 i[(0, 1)] == 0.0 && i[(0, 2)] == 0.0 && i[(1, 2)] == 0.0
             }),
-            limits: core::array::from_fn(|i| bodies[i].limits),
-            damping: SVector::from_fn(|i, _| bodies[i].damping),
-            coulomb: SVector::from_fn(|i, _| bodies[i].coulomb),
-            armature: SVector::zeros(),
-            names: core::array::from_fn(|i| bodies[i].name.clone()),
+            limits: dim.buf_from_fn(|i| bodies[i].limits),
+            damping: VecD::<D>::from_fn_generic(dim, nalgebra::U1, |i, _| bodies[i].damping),
+            coulomb: VecD::<D>::from_fn_generic(dim, nalgebra::U1, |i, _| bodies[i].coulomb),
+            armature: VecD::<D>::zeros_generic(dim, nalgebra::U1),
+            names: dim.buf_from_fn(|i| bodies[i].name.clone()),
             subtree_end,
             supports_tip,
             gravity: Vector3::from(gravity),
@@ -182,60 +222,77 @@ impl<const N: usize> Model<N> {
     }
 
     /// Number of active joints.
-    pub const DOF: usize = N;
-
-    /// Number of active joints.
+    #[inline(always)]
     pub fn dof(&self) -> usize {
-        N
+        self.dim.value()
+    }
+    /// The joint count as a dimension (for building vectors of the right size).
+    pub fn dim(&self) -> D {
+        self.dim
+    }
+    /// A zero joint-space vector of this model's size.
+    pub fn zero_vector(&self) -> VecD<D> {
+        VecD::<D>::zeros_generic(self.dim, nalgebra::U1)
+    }
+    /// A joint-space vector from a slice; [`Error::DimensionMismatch`] unless it has
+    /// [`ModelOf::dof`] entries.
+    pub fn vector(&self, x: &[f64]) -> Result<VecD<D>> {
+        self.check_len("joint vector", x.len())?;
+        Ok(VecD::<D>::from_fn_generic(
+            self.dim,
+            nalgebra::U1,
+            |i, _| x[i],
+        ))
     }
     /// Robot name from the URDF.
     pub fn robot_name(&self) -> &str {
         &self.robot_name
     }
     /// Active joint names, in model order.
-    pub fn joint_names(&self) -> &[Name; N] {
+    pub fn joint_names(&self) -> &D::Buf<Name> {
         &self.names
     }
     /// Index of the named joint.
     pub fn joint_index(&self, name: &str) -> Option<usize> {
-        self.names.iter().position(|n| n.as_str() == name)
+        self.names.as_ref().iter().position(|n| n.as_str() == name)
     }
     /// Parent body of every body ([`BASE`] for bodies on the base).
-    pub fn parents(&self) -> &[usize; N] {
+    pub fn parents(&self) -> &D::Buf<usize> {
         &self.parents
     }
     /// Joint kinds.
-    pub fn joints(&self) -> &[JointKind; N] {
+    pub fn joints(&self) -> &D::Buf<JointKind> {
         &self.joints
     }
     /// Joint placements in their parent body at q = 0.
-    pub fn placements(&self) -> &[Se3; N] {
+    pub fn placements(&self) -> &D::Buf<Se3> {
         &self.placements
     }
     /// Body inertias (fixed children merged).
-    pub fn inertias(&self) -> &[Inertia; N] {
+    pub fn inertias(&self) -> &D::Buf<Inertia> {
         &self.inertias
     }
     /// Joint limits.
-    pub fn limits(&self) -> &[JointLimits; N] {
+    pub fn limits(&self) -> &D::Buf<JointLimits> {
         &self.limits
     }
     /// Viscous friction coefficients `F` (eq. 1).
-    pub fn damping(&self) -> &SVector<f64, N> {
+    pub fn damping(&self) -> &VecD<D> {
         &self.damping
     }
     /// Coulomb friction levels.
-    pub fn coulomb(&self) -> &SVector<f64, N> {
+    pub fn coulomb(&self) -> &VecD<D> {
         &self.coulomb
     }
     /// Reflected rotor inertia of each joint's drive, `N_gear² J_rotor`
     /// [kg·m² or kg]: added to the diagonal of `B(q)` (Pinocchio's and MuJoCo's
-    /// `armature`). URDF cannot express it; see [`Model::with_armature`].
-    pub fn armature(&self) -> &SVector<f64, N> {
+    /// `armature`). URDF cannot express it; see [`ModelOf::with_armature`].
+    pub fn armature(&self) -> &VecD<D> {
         &self.armature
     }
     /// A copy with the given armature (each ≥ 0, finite).
-    pub fn with_armature(&self, armature: SVector<f64, N>) -> Result<Self> {
+    pub fn with_armature(&self, armature: VecD<D>) -> Result<Self> {
+        self.check_len("armature", armature.len())?;
         crate::error::check_finite("armature", armature.as_slice())?;
         if let Some(a) = armature.iter().find(|a| **a < 0.0) {
             return Err(Error::OutOfRange {
@@ -252,9 +309,51 @@ impl<const N: usize> Model<N> {
     pub fn gravity(&self) -> &Vector3<f64> {
         &self.gravity
     }
-    /// The tip frame.
-    pub fn tip(&self) -> &TipSpec {
-        &self.tip
+    /// The tip frame, if the model has one.
+    pub fn tip(&self) -> Option<&Frame> {
+        self.tip.as_ref()
+    }
+    /// The tip frame, or [`Error::NoTip`] for a model loaded without one.
+    pub fn require_tip(&self) -> Result<&Frame> {
+        self.tip.as_ref().ok_or_else(|| Error::NoTip {
+            robot: crate::error::truncated(&self.robot_name),
+        })
+    }
+    /// A copy with another tip (`None`: no tip); the body must exist.
+    pub fn with_tip(&self, tip: impl Into<Option<Frame>>) -> Result<Self> {
+        let tip = tip.into();
+        if let Some(t) = &tip {
+            if t.body != BASE && t.body >= self.dof() {
+                return Err(Error::InvalidBody {
+                    body: t.body,
+                    reason: "tip body index out of range",
+                    value: t.body as f64,
+                });
+            }
+        }
+        let mut m = self.clone();
+        for s in m.supports_tip.as_mut() {
+            *s = false;
+        }
+        let mut k = tip.as_ref().map_or(BASE, |t| t.body);
+        while k != BASE {
+            m.supports_tip[k] = true;
+            k = m.parents[k];
+        }
+        m.tip = tip;
+        Ok(m)
+    }
+    /// [`Error::DimensionMismatch`] unless `len` is the joint count.
+    pub(crate) fn check_len(&self, what: &'static str, len: usize) -> Result<()> {
+        if len == self.dof() {
+            Ok(())
+        } else {
+            Err(Error::DimensionMismatch {
+                what,
+                expected: self.dof(),
+                got: len,
+            })
+        }
     }
     /// One past the last body of the subtree rooted at `i`.
     pub fn subtree_end(&self, i: usize) -> usize {
@@ -266,7 +365,7 @@ impl<const N: usize> Model<N> {
     }
     /// Total mass of the moving bodies \[kg\].
     pub fn total_mass(&self) -> f64 {
-        self.inertias.iter().map(|y| y.mass).sum()
+        self.inertias.as_ref().iter().map(|y| y.mass).sum()
     }
 
     /// A copy with a different gravity vector (e.g. another mounting).
@@ -279,10 +378,11 @@ impl<const N: usize> Model<N> {
 
     /// A copy whose body masses and inertias are scaled by `1 + scale[i]`
     /// (model mismatch studies: the plant heavier than the controller's model).
-    pub fn with_scaled_inertia(&self, scale: &SVector<f64, N>) -> Result<Self> {
+    pub fn with_scaled_inertia(&self, scale: &VecD<D>) -> Result<Self> {
+        self.check_len("scale", scale.len())?;
         crate::error::check_finite("scale", scale.as_slice())?;
         let mut m = self.clone();
-        for (i, y) in m.inertias.iter_mut().enumerate() {
+        for (i, y) in m.inertias.as_mut().iter_mut().enumerate() {
             let s = 1.0 + scale[i];
             if s < 0.0 {
                 return Err(Error::OutOfRange {
@@ -298,15 +398,16 @@ impl<const N: usize> Model<N> {
     }
 
     /// A copy with the limits replaced.
-    pub fn with_limits(&self, limits: [JointLimits; N]) -> Self {
+    pub fn with_limits(&self, limits: D::Buf<JointLimits>) -> Self {
         let mut m = self.clone();
         m.limits = limits;
         m
     }
 
     /// Check a configuration against the position limits.
-    pub fn check_position_limits(&self, q: &SVector<f64, N>) -> Result<()> {
-        for i in 0..N {
+    pub fn check_position_limits(&self, q: &VecD<D>) -> Result<()> {
+        self.check_len("q", q.len())?;
+        for i in 0..self.dof() {
             let l = &self.limits[i];
             if q[i] < l.lower || q[i] > l.upper {
                 return Err(Error::PositionOutOfLimits {

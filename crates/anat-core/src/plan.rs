@@ -175,7 +175,7 @@ pub fn rectangle<const N: usize>(
     edge_time: f64,
     laps: u32,
 ) -> Result<Polyline> {
-    let start = tip_position(model, &mut Data::new(model), q_rest);
+    let start = tip_position(model, &mut Data::new(model), q_rest)?;
     let (e1, e2) = rectangle_edges();
     Polyline::rectangle(start, e1, e2, (edge_time, edge_time), laps)
 }
@@ -187,7 +187,7 @@ fn trajectory<const N: usize>(
     edge_time: f64,
     laps: u32,
 ) -> Result<WorkspaceTrajectory> {
-    let start = tip_position(model, &mut Data::new(model), q_rest);
+    let start = tip_position(model, &mut Data::new(model), q_rest)?;
     let e = edge_time;
     Ok(match shape {
         Shape::Rectangle => WorkspaceTrajectory::Polyline(rectangle(model, q_rest, e, laps)?),

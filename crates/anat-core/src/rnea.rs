@@ -1,22 +1,26 @@
 //! Recursive Newton-Euler: inverse dynamics, its "modified" two-velocity form,
 //! gravity torques and the Coriolis matrix.
 
-use crate::data::Data;
-use crate::model::{Model, BASE};
+use crate::data::DataOf;
+use crate::dof::{Dof, DofAlloc, MatD, VecD};
+use crate::model::{ModelOf, BASE};
 use crate::spatial::{Force, Inertia, Motion};
-use nalgebra::{SMatrix, SVector};
+use nalgebra::DefaultAllocator;
 
 /// Inverse dynamics `τ = B(q) q̈ + C(q, q̇) q̇ + G(q)` (no friction).
 /// Fills `data.tau` (returned) and the body quantities.
-pub fn rnea<'a, const N: usize>(
-    model: &Model<N>,
-    data: &'a mut Data<N>,
-    q: &SVector<f64, N>,
-    v: &SVector<f64, N>,
-    a: &SVector<f64, N>,
-) -> &'a SVector<f64, N> {
+pub fn rnea<'a, D: Dof>(
+    model: &ModelOf<D>,
+    data: &'a mut DataOf<D>,
+    q: &VecD<D>,
+    v: &VecD<D>,
+    a: &VecD<D>,
+) -> &'a VecD<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     let a0 = Motion::new(-model.gravity, nalgebra::Vector3::zeros());
-    for i in 0..N {
+    for i in 0..model.dof() {
         let jk = &model.joints[i];
         let li = jk.placement_at(&model.placements[i], q[i]);
         data.li_m_i[i] = li;
@@ -33,20 +37,29 @@ pub fn rnea<'a, const N: usize>(
         data.v[i] = vi;
         data.a[i] = ai;
     }
-    backward(model, data, 0, N);
-    data.tau += model.armature.component_mul(a);
+    backward(model, data, 0, model.dof());
+    add_armature(model, data, a);
     &data.tau
+}
+
+/// `τ += armature ∘ a`, in place (a temporary would allocate for `Dyn`).
+#[inline(always)]
+fn add_armature<D: Dof>(model: &ModelOf<D>, data: &mut DataOf<D>, a: &VecD<D>)
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    for i in 0..model.dof() {
+        data.tau[i] += model.armature[i] * a[i];
+    }
 }
 
 /// Backward pass over bodies `[start, end)`: τ_i = Sᵀ f_i, and each wrench is
 /// added to its parent (if the parent lies inside the range).
 #[inline(always)]
-pub(crate) fn backward<const N: usize>(
-    model: &Model<N>,
-    data: &mut Data<N>,
-    start: usize,
-    end: usize,
-) {
+pub(crate) fn backward<D: Dof>(model: &ModelOf<D>, data: &mut DataOf<D>, start: usize, end: usize)
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     for i in (start..end).rev() {
         data.tau[i] = model.joints[i].project(&data.f[i]);
         let p = model.parents[i];
@@ -73,16 +86,18 @@ pub(crate) fn modified_wrench(y: &Inertia, v: &Motion, w: &Motion, alpha: &Motio
 /// `(v, w, α)` (or the base's) and the joint's `(q, q̇, w_ref, a_ref)`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn modified_forward_body<const N: usize>(
-    model: &Model<N>,
-    data: &mut Data<N>,
+pub(crate) fn modified_forward_body<D: Dof>(
+    model: &ModelOf<D>,
+    data: &mut DataOf<D>,
     i: usize,
     q: f64,
     qd: f64,
     wr: f64,
     ar: f64,
     a0: &Motion,
-) {
+) where
+    DefaultAllocator: DofAlloc<D>,
+{
     let li = model.joints[i].placement_at(&model.placements[i], q);
     modified_forward_body_at(model, data, i, li, qd, wr, ar, a0);
 }
@@ -90,16 +105,18 @@ pub(crate) fn modified_forward_body<const N: usize>(
 /// [`modified_forward_body`] with the body's placement `liMi` already computed.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn modified_forward_body_at<const N: usize>(
-    model: &Model<N>,
-    data: &mut Data<N>,
+pub(crate) fn modified_forward_body_at<D: Dof>(
+    model: &ModelOf<D>,
+    data: &mut DataOf<D>,
     i: usize,
     li: crate::spatial::Se3,
     qd: f64,
     wr: f64,
     ar: f64,
     a0: &Motion,
-) {
+) where
+    DefaultAllocator: DofAlloc<D>,
+{
     let jk = &model.joints[i];
     data.li_m_i[i] = li;
     let p = model.parents[i];
@@ -125,15 +142,17 @@ pub(crate) fn modified_forward_body_at<const N: usize>(
 /// The kinematic half of [`modified_forward_body`] with `w = v` (no wrench):
 /// what the hierarchical law's shared pass at the desired state needs.
 #[inline(always)]
-pub(crate) fn forward_body_kinematics<const N: usize>(
-    model: &Model<N>,
-    data: &mut Data<N>,
+pub(crate) fn forward_body_kinematics<D: Dof>(
+    model: &ModelOf<D>,
+    data: &mut DataOf<D>,
     i: usize,
     q: f64,
     qd: f64,
     ar: f64,
     a0: &Motion,
-) {
+) where
+    DefaultAllocator: DofAlloc<D>,
+{
     let jk = &model.joints[i];
     let li = jk.placement_at(&model.placements[i], q);
     data.li_m_i[i] = li;
@@ -154,31 +173,37 @@ pub(crate) fn forward_body_kinematics<const N: usize>(
 /// `τ = B(q) a + C(q, q̇) w + G(q)` with `C` the Christoffel-consistent Coriolis
 /// matrix (`Ḃ − 2C` skew-symmetric) — the kernel of the hierarchical law, eq. (24).
 /// Equals [`rnea`] when `w = q̇`. `B` includes the armature.
-pub fn modified_rnea<'a, const N: usize>(
-    model: &Model<N>,
-    data: &'a mut Data<N>,
-    q: &SVector<f64, N>,
-    qd: &SVector<f64, N>,
-    w: &SVector<f64, N>,
-    a: &SVector<f64, N>,
-) -> &'a SVector<f64, N> {
+pub fn modified_rnea<'a, D: Dof>(
+    model: &ModelOf<D>,
+    data: &'a mut DataOf<D>,
+    q: &VecD<D>,
+    qd: &VecD<D>,
+    w: &VecD<D>,
+    a: &VecD<D>,
+) -> &'a VecD<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     let a0 = Motion::new(-model.gravity, nalgebra::Vector3::zeros());
-    for i in 0..N {
+    for i in 0..model.dof() {
         modified_forward_body(model, data, i, q[i], qd[i], w[i], a[i], &a0);
     }
-    backward(model, data, 0, N);
-    data.tau += model.armature.component_mul(a);
+    backward(model, data, 0, model.dof());
+    add_armature(model, data, a);
     &data.tau
 }
 
 /// Generalized gravity `G(q)`, written to and returned from `data.tau`.
-pub fn gravity_torque<'a, const N: usize>(
-    model: &Model<N>,
-    data: &'a mut Data<N>,
-    q: &SVector<f64, N>,
-) -> &'a SVector<f64, N> {
+pub fn gravity_torque<'a, D: Dof>(
+    model: &ModelOf<D>,
+    data: &'a mut DataOf<D>,
+    q: &VecD<D>,
+) -> &'a VecD<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     let a0 = Motion::new(-model.gravity, nalgebra::Vector3::zeros());
-    for i in 0..N {
+    for i in 0..model.dof() {
         let jk = &model.joints[i];
         let li = jk.placement_at(&model.placements[i], q[i]);
         data.li_m_i[i] = li;
@@ -187,7 +212,7 @@ pub fn gravity_torque<'a, const N: usize>(
         data.f[i] = model.inertias[i].mul_motion(&ai);
         data.a[i] = ai;
     }
-    backward(model, data, 0, N);
+    backward(model, data, 0, model.dof());
     &data.tau
 }
 
@@ -195,13 +220,16 @@ pub fn gravity_torque<'a, const N: usize>(
 /// written to and returned from `data.coriolis`. Column k is the modified
 /// recursion with `w = e_k`, no acceleration, no gravity; the velocity pass is
 /// shared by all columns.
-pub fn coriolis_matrix<'a, const N: usize>(
-    model: &Model<N>,
-    data: &'a mut Data<N>,
-    q: &SVector<f64, N>,
-    qd: &SVector<f64, N>,
-) -> &'a SMatrix<f64, N, N> {
-    for i in 0..N {
+pub fn coriolis_matrix<'a, D: Dof>(
+    model: &ModelOf<D>,
+    data: &'a mut DataOf<D>,
+    q: &VecD<D>,
+    qd: &VecD<D>,
+) -> &'a MatD<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    for i in 0..model.dof() {
         let jk = &model.joints[i];
         let li = jk.placement_at(&model.placements[i], q[i]);
         data.li_m_i[i] = li;
@@ -212,7 +240,7 @@ pub fn coriolis_matrix<'a, const N: usize>(
             li.act_inv_motion(&data.v[p]) + jk.motion(qd[i])
         };
     }
-    for k in 0..N {
+    for k in 0..model.dof() {
         // Column k: only the subtree of k has w ≠ 0 and α ≠ 0.
         let end = model.subtree_end[k];
         for i in k..end {
@@ -232,7 +260,7 @@ pub fn coriolis_matrix<'a, const N: usize>(
         }
         // Backward over the subtree, then carry the wrench up through the ancestors.
         backward(model, data, k, end);
-        for i in 0..N {
+        for i in 0..model.dof() {
             data.coriolis[(i, k)] = if (k..end).contains(&i) {
                 data.tau[i]
             } else {

@@ -1,11 +1,15 @@
-//! Building a [`Model`] from URDF (feature `std`).
+//! Building a [`Model`] (or, for any DOF, a [`crate::DynModel`]) from URDF
+//! (feature `std`).
 //!
 //! Fixed joints and locked joints are folded: the child link's inertia is merged
 //! into the body that carries it, and its child joints are re-anchored. Meshes
 //! and `package://` paths are never read.
 
+use crate::dof::{Dof, DofAlloc};
 use crate::joint::JointKind;
-use crate::model::{self, BodySpec, JointLimits, Model, TipSpec, BASE, DEFAULT_GRAVITY, MAX_DOF};
+use crate::model::{
+    self, BodySpec, Frame, JointLimits, Model, ModelOf, TipSpec, BASE, DEFAULT_GRAVITY,
+};
 use crate::spatial::{Inertia, Se3};
 use nalgebra::{Matrix3, Vector3};
 use std::collections::HashMap;
@@ -109,13 +113,15 @@ pub enum UrdfError {
         /// Their names, comma separated.
         roots: String,
     },
-    /// Several leaves and no tip chosen.
-    #[error("{file}: several leaf links [{leaves}]: choose the tip link explicitly")]
-    AmbiguousTip {
+    /// A frame was asked for by a link name the file does not have.
+    #[error("{file}: no link named '{link}' (links: [{known}])")]
+    UnknownLink {
         /// File.
         file: String,
-        /// Leaf names, comma separated.
-        leaves: String,
+        /// Requested name.
+        link: String,
+        /// The file's links, comma separated.
+        known: String,
     },
     /// The requested tip link does not exist.
     #[error("{file}: tip link '{tip}' does not exist")]
@@ -162,13 +168,13 @@ pub enum UrdfError {
         mimicked: String,
     },
     /// Too many or no active joints.
-    #[error("{file}: {dof} active joints; supported: 1 to {max}")]
+    #[error("{file}: {dof} active joints; supported: {}", dof_range(*max))]
     Dof {
         /// File.
         file: String,
         /// Active joints found.
         dof: usize,
-        /// Maximum supported.
+        /// Maximum supported (`usize::MAX`: no limit).
         max: usize,
     },
 }
@@ -225,8 +231,9 @@ pub struct UrdfModel {
     pub name: String,
     /// Bodies in depth-first order.
     pub bodies: Vec<BodySpec>,
-    /// The tip.
-    pub tip: TipSpec,
+    /// The tip: the chosen link, else the single leaf; `None` for a tree with
+    /// several leaves and no tip chosen (the frame kinematics still work).
+    pub tip: Option<TipSpec>,
     /// Gravity.
     pub gravity: [f64; 3],
     /// Every link: (name, carrying body or [`BASE`], pose in that body).
@@ -252,7 +259,7 @@ impl UrdfModel {
 
     /// Parse URDF text; `file` labels the errors.
     pub fn from_str_labeled(text: &str, file: &str, opts: &UrdfOptions) -> Result<Self, UrdfError> {
-        Self::from_str_capped(text, file, opts, MAX_DOF)
+        Self::from_str_capped(text, file, opts, usize::MAX)
     }
 
     /// [`UrdfModel::from_str_labeled`] accepting up to `max_dof` active joints:
@@ -287,13 +294,53 @@ impl UrdfModel {
             .collect()
     }
 
-    /// The model with its DOF fixed at compile time.
+    /// The model with its DOF fixed at compile time
+    /// ([`crate::Error::DofMismatch`] unless the file has `N` active joints).
     pub fn build<const N: usize>(&self) -> crate::Result<Model<N>> {
-        let m = Model::from_bodies(&self.name, &self.bodies, self.tip.clone(), self.gravity)?;
+        self.build_of()
+    }
+
+    /// The model sized at run time: any number of active joints.
+    pub fn build_dyn(&self) -> crate::Result<crate::DynModel> {
+        self.build_of()
+    }
+
+    /// The model for any joint-count type ([`UrdfModel::build`],
+    /// [`UrdfModel::build_dyn`]).
+    pub fn build_of<D: Dof>(&self) -> crate::Result<ModelOf<D>>
+    where
+        nalgebra::DefaultAllocator: DofAlloc<D>,
+    {
+        let m =
+            ModelOf::<D>::from_bodies(&self.name, &self.bodies, self.tip.clone(), self.gravity)?;
         if self.armature.iter().all(|a| *a == 0.0) {
             return Ok(m);
         }
-        m.with_armature(nalgebra::SVector::from_fn(|i, _| self.armature[i]))
+        let armature = m.vector(&self.armature)?;
+        m.with_armature(armature)
+    }
+
+    /// The frame of a link, by name: resolve once, then pass it to
+    /// [`crate::kinematics::frame_pose`] / [`crate::kinematics::frame_jacobian`].
+    /// [`UrdfError::UnknownLink`] names the link and the file.
+    pub fn frame(&self, link: &str) -> Result<Frame, UrdfError> {
+        match self.link_frame(link) {
+            Some((body, placement)) => Ok(Frame {
+                name: model::name(link),
+                body,
+                placement,
+            }),
+            None => Err(UrdfError::UnknownLink {
+                file: self.file.clone(),
+                link: link.into(),
+                known: self
+                    .links
+                    .iter()
+                    .map(|l| l.0.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            }),
+        }
     }
 
     /// Carrying body and pose in it of a link.
@@ -313,6 +360,14 @@ impl<const N: usize> Model<N> {
         opts: &UrdfOptions,
     ) -> crate::Result<Self> {
         UrdfModel::from_file(path, opts)?.build()
+    }
+}
+
+fn dof_range(max: usize) -> String {
+    if max == usize::MAX {
+        "at least 1".into()
+    } else {
+        format!("1 to {max}")
     }
 }
 
@@ -808,36 +863,29 @@ impl Loader<'_> {
             }
         }
         // Tip.
+        // Tip: the chosen link, else the single leaf, else none.
         let tip_link = match &self.opts.tip {
-            Some(t) => *link_idx
-                .get(t.as_str())
-                .ok_or_else(|| UrdfError::UnknownTip {
-                    file: file.into(),
-                    tip: t.clone(),
-                })?,
-            None => {
-                let leaves: Vec<usize> = (0..robot.links.len())
-                    .filter(|&l| children[l].is_empty())
-                    .collect();
-                if leaves.len() != 1 {
-                    let names: Vec<&str> = leaves
-                        .iter()
-                        .map(|&l| robot.links[l].name.as_str())
-                        .collect();
-                    return Err(UrdfError::AmbiguousTip {
+            Some(t) => Some(
+                *link_idx
+                    .get(t.as_str())
+                    .ok_or_else(|| UrdfError::UnknownTip {
                         file: file.into(),
-                        leaves: names.join(", "),
-                    });
+                        tip: t.clone(),
+                    })?,
+            ),
+            None => {
+                let mut leaves = (0..robot.links.len()).filter(|&l| children[l].is_empty());
+                match (leaves.next(), leaves.next()) {
+                    (Some(l), None) => Some(l),
+                    _ => None,
                 }
-                leaves[0]
             }
         };
-        let (tb, tp) = final_frame[tip_link];
-        let tip = TipSpec {
-            name: model::name(&robot.links[tip_link].name),
-            body: tb,
-            placement: tp,
-        };
+        let tip = tip_link.map(|l| TipSpec {
+            name: model::name(&robot.links[l].name),
+            body: final_frame[l].0,
+            placement: final_frame[l].1,
+        });
         let mut armature = vec![0.0; bodies.len()];
         // The file's drives first; a locked joint's drive does not move.
         for (name, a) in self.drives {

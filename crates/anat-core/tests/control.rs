@@ -184,7 +184,7 @@ fn paper_pseudo_inverse_maps_workspace_velocity() {
     let q = anat_rest();
     let xd = nalgebra::Vector3::new(0.01, -0.02, 0.03);
     let qd = velocity_ik(&m, &mut d, &q, &xd).unwrap();
-    let j = anat_core::position_jacobian(&m, &mut d, &q);
+    let j = anat_core::position_jacobian(&m, &mut d, &q).unwrap();
     assert!((j * qd - xd).norm() < 1e-12);
     // Minimum norm: qd lies in the row space of J (orthogonal to the null space).
     let jp = pseudo_inverse(&j).unwrap();
@@ -201,7 +201,7 @@ fn pseudo_inverse_at_the_stretched_anat_singularity() {
     let m = Model::<5>::anat();
     let mut d = Data::new(&m);
     let q = SVector::<f64, 5>::from([0.05, 0.0, 0.0, 0.0, 0.0]);
-    let j = anat_core::position_jacobian(&m, &mut d, &q);
+    let j = anat_core::position_jacobian(&m, &mut d, &q).unwrap();
     // ∂(x, y, z)/∂q at q2..q5 = 0, q6 = 0: ∂x/∂q = 0 (all sines vanish), ∂y/∂q_k
     // is the reach beyond joint k, ∂z/∂q1 = 1.
     let (l, l3) = (0.20, 0.12);
@@ -404,7 +404,7 @@ fn closed_loop_ik_follows_the_rectangle_and_repeats_laps() {
 fn unreachable_and_too_fast_trajectories_are_rejected_before_running() {
     let m = Model::<5>::anat();
     let far = anat_core::Polyline::line(
-        anat_core::tip_position(&m, &mut Data::new(&m), &anat_rest()),
+        anat_core::tip_position(&m, &mut Data::new(&m), &anat_rest()).unwrap(),
         nalgebra::Vector3::new(1.5, 0.0, 0.2),
         2.0,
         1,

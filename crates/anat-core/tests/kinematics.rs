@@ -21,7 +21,7 @@ fn anat_fk_equals_eq5_for_several_locked_pitches() {
                     r.random_range(-2.6..2.6)
                 }
             });
-            let p = tip_position(&model, &mut data, &q);
+            let p = tip_position(&model, &mut data, &q).unwrap();
             let e = anat_eq5(&[q[0], q[1], q[2], q[3], q[4]], q6);
             worst = worst.max((p - Vector3::from(e)).norm());
         }
@@ -37,7 +37,7 @@ fn anat_model_has_five_active_joints_and_the_tool_tip() {
     let m = Model::<5>::anat();
     let names: Vec<&str> = m.joint_names().iter().map(|n| n.as_str()).collect();
     assert_eq!(names, ["joint1", "joint2", "joint3", "joint4", "joint5"]);
-    assert_eq!(m.tip().name.as_str(), "tool");
+    assert_eq!(m.tip().unwrap().name.as_str(), "tool");
     // Joints 6, 7 and the tool are folded into body 5: total mass of all links but the base.
     assert!((m.total_mass() - (2.0 + 3.0 * 0.5 + 0.3 + 0.2 + 0.1)).abs() < 1e-12);
 }
@@ -59,14 +59,14 @@ fn check_fixture<const N: usize>(robot: &str) {
         let q: SVector<f64, N> = sv(&s["q"]);
         let v: SVector<f64, N> = sv(&s["v"]);
         e_pose = e_pose.max(rel_err(
-            &tip_pose(&model, &mut data, &q),
+            &tip_pose(&model, &mut data, &q).unwrap(),
             &mat::<4, 4>(&s["tip_pose"]),
         ));
         e_jac = e_jac.max(rel_err(
-            jacobian(&model, &mut data, &q),
+            jacobian(&model, &mut data, &q).unwrap(),
             &mat::<6, N>(&s["jacobian"]),
         ));
-        let jd = jdot_qdot(&model, &mut data, &q, &v);
+        let jd = jdot_qdot(&model, &mut data, &q, &v).unwrap();
         e_jdot = e_jdot.max(rel_err(&jd, &sv::<6>(&s["jdot_v"])));
         anat_core::forward_kinematics(&model, &mut data, &q);
         for (link, pose) in s["body_poses"].as_object().unwrap() {
@@ -108,18 +108,19 @@ fn fd_checks<const N: usize>(model: &Model<N>, seed: u64) {
     for _ in 0..50 {
         let q = randn::<N>(&mut r);
         let v = randn::<N>(&mut r);
-        let j = *jacobian(model, &mut data, &q);
+        let j = *jacobian(model, &mut data, &q).unwrap();
         // J columns vs central differences of the tip position; angular part via rotation.
         for k in 0..N {
             let mut qp = q;
             let mut qm = q;
             qp[k] += h;
             qm[k] -= h;
-            let tp = tip_pose(model, &mut data, &qp);
-            let tm = tip_pose(model, &mut data, &qm);
+            let tp = tip_pose(model, &mut data, &qp).unwrap();
+            let tm = tip_pose(model, &mut data, &qm).unwrap();
             let dp = (tp.fixed_view::<3, 1>(0, 3) - tm.fixed_view::<3, 1>(0, 3)) / (2.0 * h);
             let dr = (tp.fixed_view::<3, 3>(0, 0) - tm.fixed_view::<3, 3>(0, 0)) / (2.0 * h);
             let r0 = tip_pose(model, &mut data, &q)
+                .unwrap()
                 .fixed_view::<3, 3>(0, 0)
                 .into_owned();
             let w = dr * r0.transpose();
@@ -134,10 +135,10 @@ fn fd_checks<const N: usize>(model: &Model<N>, seed: u64) {
             );
         }
         // J̇ q̇ vs d/dt (J(q + t q̇) q̇).
-        let jp = *jacobian(model, &mut data, &(q + v * h));
-        let jm = *jacobian(model, &mut data, &(q - v * h));
+        let jp = *jacobian(model, &mut data, &(q + v * h)).unwrap();
+        let jm = *jacobian(model, &mut data, &(q - v * h)).unwrap();
         let fd = (jp - jm) * v / (2.0 * h);
-        let jd = jdot_qdot(model, &mut data, &q, &v);
+        let jd = jdot_qdot(model, &mut data, &q, &v).unwrap();
         assert!(
             (fd - jd).norm() < 1e-6 * (1.0 + jd.norm()),
             "J̇q̇ {} vs fd {}",

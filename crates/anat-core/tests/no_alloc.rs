@@ -14,14 +14,15 @@ mod common;
 use anat_core::control::{Controller, Gains, Hierarchical, Robust};
 use anat_core::derivatives::{aba_derivatives, rnea_derivatives, DerivativesData, Friction};
 use anat_core::kinematics::jacobian_from_poses;
+use anat_core::kinematics::{frame_jacobian, frame_jdot_qdot, frame_pose};
 use anat_core::solve::MassFactor;
 use anat_core::{
     aba, coriolis_matrix, crba, forward_kinematics, gravity_torque, jacobian, jdot_qdot,
-    modified_rnea, position_jacobian, regressor, rnea, tip_pose, tip_position, Data, Model,
-    Regressor,
+    modified_rnea, position_jacobian, regressor, rnea, tip_pose, tip_position, Data, DynData,
+    DynModel, Model, Regressor,
 };
 use common::*;
-use nalgebra::SVector;
+use nalgebra::{DVector, SVector};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::hint::black_box;
@@ -142,12 +143,12 @@ type Case<const N: usize> = (&'static str, fn(&mut Ctx<N>));
 fn cases<const N: usize>() -> Vec<Case<N>> {
     vec![
         ("forward_kinematics", |c| forward_kinematics(&c.m, &mut c.d, &c.q)),
-        ("tip_pose", |c| { black_box(tip_pose(&c.m, &mut c.d, &c.q)); }),
-        ("tip_position", |c| { black_box(tip_position(&c.m, &mut c.d, &c.q)); }),
-        ("jacobian", |c| { black_box(jacobian(&c.m, &mut c.d, &c.q)); }),
-        ("jacobian_from_poses", |c| jacobian_from_poses(&c.m, &mut c.d)),
-        ("position_jacobian", |c| { black_box(position_jacobian(&c.m, &mut c.d, &c.q)); }),
-        ("jdot_qdot", |c| { black_box(jdot_qdot(&c.m, &mut c.d, &c.q, &c.v)); }),
+        ("tip_pose", |c| { black_box(tip_pose(&c.m, &mut c.d, &c.q).unwrap()); }),
+        ("tip_position", |c| { black_box(tip_position(&c.m, &mut c.d, &c.q).unwrap()); }),
+        ("jacobian", |c| { black_box(jacobian(&c.m, &mut c.d, &c.q).unwrap()); }),
+        ("jacobian_from_poses", |c| jacobian_from_poses(&c.m, &mut c.d).unwrap()),
+        ("position_jacobian", |c| { black_box(position_jacobian(&c.m, &mut c.d, &c.q).unwrap()); }),
+        ("jdot_qdot", |c| { black_box(jdot_qdot(&c.m, &mut c.d, &c.q, &c.v).unwrap()); }),
         ("rnea", |c| { black_box(rnea(&c.m, &mut c.d, &c.q, &c.v, &c.a)); }),
         ("modified_rnea", |c| { black_box(modified_rnea(&c.m, &mut c.d, &c.q, &c.v, &c.w, &c.a)); }),
         ("gravity_torque", |c| { black_box(gravity_torque(&c.m, &mut c.d, &c.q)); }),
@@ -191,6 +192,113 @@ fn check<const N: usize>(robot: &str, model: Model<N>) {
         "{robot} (N = {N}) allocates:\n  {}",
         bad.join("\n  ")
     );
+}
+
+/// The dynamically sized path: a `DynModel`'s kernels allocate nothing once
+/// its `DynData` exists (the vectors of the state are allocated beforehand).
+struct DynCtx {
+    m: DynModel,
+    d: DynData,
+    frame: anat_core::Frame,
+    q: DVector<f64>,
+    v: DVector<f64>,
+    a: DVector<f64>,
+    w: DVector<f64>,
+    tau: DVector<f64>,
+    states: Vec<[DVector<f64>; 5]>,
+}
+
+impl DynCtx {
+    fn new(m: DynModel, seed: u64) -> Self {
+        let n = m.dof();
+        let mut r = rng(seed);
+        let states = (0..STATES)
+            .map(|_| std::array::from_fn(|_| randn_dyn(&mut r, n)))
+            .collect();
+        let d = DynData::new(&m);
+        // A frame on a middle body, off the tip's path in a tree.
+        let frame = anat_core::Frame {
+            name: anat_core::model::name("mid"),
+            body: n / 2,
+            placement: anat_core::Se3::IDENTITY,
+        };
+        let z = m.zero_vector();
+        let mut c = Self {
+            m,
+            d,
+            frame,
+            q: z.clone(),
+            v: z.clone(),
+            a: z.clone(),
+            w: z.clone(),
+            tau: z,
+            states,
+        };
+        c.set_state(0);
+        c
+    }
+    fn set_state(&mut self, k: usize) {
+        let s = &self.states[k];
+        self.q.copy_from(&s[0]);
+        self.v.copy_from(&s[1]);
+        self.a.copy_from(&s[2]);
+        self.w.copy_from(&s[3]);
+        self.tau.copy_from(&s[4]);
+    }
+}
+
+type DynCase = (&'static str, fn(&mut DynCtx));
+
+#[rustfmt::skip]
+fn dyn_cases() -> Vec<DynCase> {
+    vec![
+        ("forward_kinematics", |c| forward_kinematics(&c.m, &mut c.d, &c.q)),
+        ("tip_pose", |c| { black_box(tip_pose(&c.m, &mut c.d, &c.q).unwrap()); }),
+        ("tip_position", |c| { black_box(tip_position(&c.m, &mut c.d, &c.q).unwrap()); }),
+        ("frame_pose", |c| { black_box(frame_pose(&c.m, &mut c.d, &c.q, &c.frame).unwrap()); }),
+        ("jacobian", |c| { black_box(jacobian(&c.m, &mut c.d, &c.q).unwrap()); }),
+        ("frame_jacobian", |c| { black_box(frame_jacobian(&c.m, &mut c.d, &c.q, &c.frame).unwrap()); }),
+        ("jacobian_from_poses", |c| jacobian_from_poses(&c.m, &mut c.d).unwrap()),
+        ("jdot_qdot", |c| { black_box(jdot_qdot(&c.m, &mut c.d, &c.q, &c.v).unwrap()); }),
+        ("frame_jdot_qdot", |c| { black_box(frame_jdot_qdot(&c.m, &mut c.d, &c.q, &c.v, &c.frame).unwrap()); }),
+        ("rnea", |c| { black_box(rnea(&c.m, &mut c.d, &c.q, &c.v, &c.a)); }),
+        ("modified_rnea", |c| { black_box(modified_rnea(&c.m, &mut c.d, &c.q, &c.v, &c.w, &c.a)); }),
+        ("gravity_torque", |c| { black_box(gravity_torque(&c.m, &mut c.d, &c.q)); }),
+        ("coriolis_matrix", |c| { black_box(coriolis_matrix(&c.m, &mut c.d, &c.q, &c.v)); }),
+        ("crba", |c| { black_box(crba(&c.m, &mut c.d, &c.q)); }),
+        ("aba", |c| { black_box(aba(&c.m, &mut c.d, &c.q, &c.v, &c.tau)); }),
+    ]
+}
+
+fn check_dyn(robot: &str, model: DynModel) {
+    let n = model.dof();
+    let mut ctx = DynCtx::new(model, 7);
+    let mut bad = Vec::new();
+    for (name, f) in dyn_cases() {
+        ctx.set_state(0);
+        f(&mut ctx); // warm-up
+        let count = allocations(|| {
+            for k in 0..STATES {
+                ctx.set_state(k);
+                f(black_box(&mut ctx));
+            }
+        });
+        if count != 0 {
+            bad.push(format!("{name}: {count} allocator calls"));
+        }
+    }
+    assert!(
+        bad.is_empty(),
+        "{robot} (dynamic, {n} DOF) allocates:\n  {}",
+        bad.join("\n  ")
+    );
+}
+
+#[test]
+fn dyn_models_allocate_nothing_per_call() {
+    check_dyn("random 40-DOF tree", random_dyn_model(40, 3, false));
+    check_dyn("random 33-DOF chain", random_dyn_model(33, 4, true));
+    check_dyn("panda", fixture("panda").urdf.build_dyn().unwrap());
 }
 
 #[test]

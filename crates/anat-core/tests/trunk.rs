@@ -48,7 +48,7 @@ fn check_tip<const K: usize>(seed: u64) {
                     r.random_range(-2.6..2.6)
                 }
             });
-            let p = tip_position(&m, &mut d, &q);
+            let p = tip_position(&m, &mut d, &q).unwrap();
             let e = trunk_eq5(q.as_slice(), qp);
             assert!(
                 (p - e).norm() < 1e-12,
@@ -110,7 +110,7 @@ fn scaling_keeps_reach_mass_and_total_bend() {
     fn props<const K: usize>() -> (f64, f64, f64, Gains<K>) {
         let m = Model::<K>::anat_trunk().unwrap();
         let mut d = Data::new(&m);
-        let reach = tip_position(&m, &mut d, &SVector::zeros()).x;
+        let reach = tip_position(&m, &mut d, &SVector::zeros()).unwrap().x;
         let rest = anat_trunk_rest::<K>().unwrap();
         let bend: f64 = rest.iter().skip(1).take(K - 2).sum();
         (
@@ -149,19 +149,13 @@ fn scaling_keeps_reach_mass_and_total_bend() {
 
 #[test]
 fn every_module_count_loads_and_bad_counts_are_typed_errors() {
-    // The public loader stops at the dispatch limit; longer trunks load
-    // through `Model::anat_trunk` (the tip test covers k = 20, 30).
+    // The public loader takes any DOF (past MAX_DOF as a `DynModel`).
     for k in ANAT_TRUNK_MODULES {
         let text = anat_trunk_urdf(k).unwrap();
-        let u = UrdfModel::from_str_labeled(&text, "trunk", &UrdfOptions::default());
-        if k + 2 <= MAX_DOF {
-            assert_eq!(
-                u.unwrap().dof(),
-                k + 2,
-                "k = {k}: all joints active, none locked"
-            );
-        } else {
-            assert!(u.is_err(), "k = {k}");
+        let u = UrdfModel::from_str_labeled(&text, "trunk", &UrdfOptions::default()).unwrap();
+        assert_eq!(u.dof(), k + 2, "k = {k}: all joints active, none locked");
+        if k + 2 > MAX_DOF {
+            assert_eq!(u.build_dyn().unwrap().dof(), k + 2);
         }
     }
     for k in [0, 2, 31] {

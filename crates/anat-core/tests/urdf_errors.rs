@@ -142,28 +142,15 @@ fn cases() -> Vec<Case> {
                 if element == "joint 'j1'" && value == "-10",
             ["joint 'j1'", "limit effort", "-10", ">= 0"]),
         // Tip, locking, DOF (options make some valid files invalid).
-        case!("several_leaves.urdf", defaults,
-            U::AmbiguousTip { leaves, .. } if leaves == "hand_left, hand_right, camera",
-            ["several leaf links", "hand_left", "hand_right", "camera", "choose the tip"]),
         case!(
             "no_active_joints.urdf",
             defaults,
             U::Dof {
                 dof: 0,
-                max: 12,
+                max: usize::MAX,
                 ..
             },
-            ["0 active joints", "1 to 12"]
-        ),
-        case!(
-            "too_many_joints.urdf",
-            defaults,
-            U::Dof {
-                dof: 13,
-                max: 12,
-                ..
-            },
-            ["13 active joints", "1 to 12"]
+            ["0 active joints", "at least 1"]
         ),
         // Malformed XML.
         case!("truncated.urdf", defaults,
@@ -182,7 +169,7 @@ fn cases() -> Vec<Case> {
 fn option_cases() -> Vec<Case> {
     use UrdfError as U;
     vec![
-        case!("several_leaves.urdf", || UrdfOptions::default().with_tip("hand_middle"),
+        case!("../good_urdf/several_leaves.urdf", || UrdfOptions::default().with_tip("hand_middle"),
             U::UnknownTip { tip, .. } if tip == "hand_middle",
             ["tip link 'hand_middle'", "does not exist"]),
         case!("mimic_joint.urdf", || UrdfOptions::default().with_tip("tcp").lock("finger_center", 0.0),
@@ -208,7 +195,7 @@ fn option_cases() -> Vec<Case> {
             ["options", "gravity", "inf", "finite"]),
         // Everything locked: no active joint left.
         case!(
-            "several_leaves.urdf",
+            "../good_urdf/several_leaves.urdf",
             || UrdfOptions::default()
                 .with_tip("camera")
                 .lock("torso", 0.1)
@@ -340,7 +327,7 @@ fn a_mimic_joint_loads_once_it_is_locked() {
     assert_eq!(u.joint_names(), ["j1", "finger_left"]);
     let m: Model<2> = u.build().unwrap();
     assert_eq!(m.parents(), &[BASE, 0]);
-    assert_eq!(m.tip().name.as_str(), "tcp");
+    assert_eq!(m.tip().unwrap().name.as_str(), "tcp");
     // The locked finger's 1 kg is carried by the palm.
     assert!((m.inertias()[0].mass - 2.0).abs() < 1e-15);
     assert!((m.total_mass() - 3.0).abs() < 1e-15);
@@ -557,24 +544,41 @@ fn a_tree_loads_depth_first_with_the_expected_parents() {
         (0..5).map(|i| m.supports_tip(i)).collect::<Vec<_>>(),
         [true, true, true, false, false]
     );
-    assert_eq!(m.tip().body, 2);
+    assert_eq!(m.tip().unwrap().body, 2);
     // The flange plate (0.2 kg) rides on the left upper arm.
     assert!((m.inertias()[1].mass - 1.2).abs() < 1e-15);
     assert!((m.total_mass() - 6.2).abs() < 1e-14);
-    // Without a tip the tree is ambiguous: l_hand, r_fore.
-    let e = UrdfModel::from_str_labeled(TREE, "tree.urdf", &UrdfOptions::default()).unwrap_err();
+    // Without a tip the tree (leaves l_hand, r_fore) loads tipless: the tip
+    // kinematics are a typed error, the frame kinematics work.
+    let u = UrdfModel::from_str_labeled(TREE, "tree.urdf", &UrdfOptions::default()).unwrap();
+    assert!(u.tip.is_none());
+    let m: Model<5> = u.build().unwrap();
+    assert!(m.tip().is_none());
+    let mut d = Data::new(&m);
+    let e = anat_core::tip_pose(&m, &mut d, &SVector::zeros()).unwrap_err();
     assert!(
-        matches!(&e, UrdfError::AmbiguousTip { leaves, .. } if leaves == "r_fore, l_hand"),
+        matches!(&e, Error::NoTip { robot } if robot.as_str() == m.robot_name()),
         "{e:?}"
     );
-    // The corpus tree loads once a tip is chosen.
+    let hand = u.frame("l_hand").unwrap();
+    assert_eq!(hand.body, 2);
+    let e = u.frame("l_hnad").unwrap_err();
+    assert!(
+        matches!(&e, UrdfError::UnknownLink { link, file, .. } if link == "l_hnad" && file == "tree.urdf"),
+        "{e:?}"
+    );
+    assert!(
+        e.to_string().contains("l_hnad") && e.to_string().contains("tree.urdf"),
+        "{e}"
+    );
+    // The tree loads with a tip chosen.
     let m = Model::<3>::from_urdf_file(
-        bad_dir().join("several_leaves.urdf"),
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/good_urdf/several_leaves.urdf"),
         &UrdfOptions::default().with_tip("camera"),
     )
     .unwrap();
     assert_eq!(m.parents(), &[BASE, 0, 0]);
-    assert_eq!(m.tip().body, 0);
+    assert_eq!(m.tip().unwrap().body, 0);
 }
 
 #[test]
@@ -602,8 +606,8 @@ fn a_non_unit_axis_is_normalised() {
     let mut r = rng(5);
     for _ in 0..20 {
         let q: SVector<f64, 2> = randn(&mut r);
-        let p1 = anat_core::tip_position(&scaled, &mut d1, &q);
-        let p2 = anat_core::tip_position(&unit, &mut d2, &q);
+        let p1 = anat_core::tip_position(&scaled, &mut d1, &q).unwrap();
+        let p2 = anat_core::tip_position(&unit, &mut d2, &q).unwrap();
         assert!((p1 - p2).norm() < 1e-14);
         let m1 = crba(&scaled, &mut d1, &q).clone_owned();
         assert!(rel_err(&m1, crba(&unit, &mut d2, &q)) < 1e-14);

@@ -169,7 +169,7 @@ fn true_ws_rms(emu: &Emulator<5>, records: &[CycleRecord<5>]) -> f64 {
     let mut sq = 0.0;
     for (k, r) in records.iter().enumerate() {
         assert_eq!(r.cycle, k as u64, "free run: no skipped cycle");
-        let x = tip_position(&model, &mut data, &plant[k]);
+        let x = tip_position(&model, &mut data, &plant[k]).unwrap();
         sq += (x - r.x_d).norm_squared();
     }
     (sq / records.len() as f64).sqrt()

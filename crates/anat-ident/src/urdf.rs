@@ -53,7 +53,7 @@ fn finite_or_zero(v: f64) -> f64 {
 /// The link name of body `i`: `<joint>_link`, unless the tip has that name.
 fn link_name<const N: usize>(model: &Model<N>, i: usize) -> String {
     let name = format!("{}_link", model.joint_names()[i].as_str());
-    if name == model.tip().name.as_str() {
+    if model.tip().is_some_and(|t| name == t.name.as_str()) {
         format!("{name}_body")
     } else {
         name
@@ -144,14 +144,16 @@ pub fn to_urdf<const N: usize>(model: &Model<N>, comment: &str) -> String {
         }
         let _ = writeln!(s, "  </link>");
     }
-    let tip = model.tip();
-    let tn = tip.name.as_str();
-    let _ = writeln!(s, "  <joint name=\"{tn}_fixed\" type=\"fixed\">");
-    let _ = writeln!(s, "    <parent link=\"{}\"/>", parent_link(tip.body));
-    let _ = writeln!(s, "    <child link=\"{tn}\"/>");
-    let _ = writeln!(s, "    {}", origin(&tip.placement));
-    let _ = writeln!(s, "  </joint>");
-    let _ = writeln!(s, "  <link name=\"{tn}\"/>");
+    // A tipless model is written without a tip link.
+    if let Some(tip) = model.tip() {
+        let tn = tip.name.as_str();
+        let _ = writeln!(s, "  <joint name=\"{tn}_fixed\" type=\"fixed\">");
+        let _ = writeln!(s, "    <parent link=\"{}\"/>", parent_link(tip.body));
+        let _ = writeln!(s, "    <child link=\"{tn}\"/>");
+        let _ = writeln!(s, "    {}", origin(&tip.placement));
+        let _ = writeln!(s, "  </joint>");
+        let _ = writeln!(s, "  <link name=\"{tn}\"/>");
+    }
     for i in 0..N {
         let jn = model.joint_names()[i].as_str();
         let _ = writeln!(

@@ -89,9 +89,36 @@ pub fn random_model<const N: usize>(seed: u64, chain: bool) -> Model<N> {
 /// [`random_model`], optionally with every inertia in principal axes (diagonal
 /// in the body frame), which CRBA handles on its own path.
 pub fn random_model_with<const N: usize>(seed: u64, chain: bool, principal: bool) -> Model<N> {
+    let (bodies, tip) = random_bodies(N, seed, chain, principal);
+    Model::from_bodies("random", &bodies, tip, [0.0, 0.0, -9.81]).unwrap()
+}
+
+/// The dynamically sized twin of [`random_model`]: the same bodies for the
+/// same `(n, seed, chain)`.
+#[allow(dead_code)]
+pub fn random_dyn_model(n: usize, seed: u64, chain: bool) -> anat_core::DynModel {
+    let (bodies, tip) = random_bodies(n, seed, chain, false);
+    anat_core::DynModel::from_bodies("random", &bodies, tip, [0.0, 0.0, -9.81]).unwrap()
+}
+
+/// A vector of `n` random entries in (−2, 2), as [`randn`].
+#[allow(dead_code)]
+pub fn randn_dyn(r: &mut SmallRng, n: usize) -> nalgebra::DVector<f64> {
+    nalgebra::DVector::from_fn(n, |_, _| {
+        r.random_range(-1.0..1.0) + r.random_range(-1.0..1.0)
+    })
+}
+
+/// Bodies and tip of [`random_model_with`] for `N` = `n`.
+pub fn random_bodies(
+    n: usize,
+    seed: u64,
+    chain: bool,
+    principal: bool,
+) -> (Vec<BodySpec>, TipSpec) {
     let mut r = rng(seed);
     // Random parent array, then relabel depth-first.
-    let parents_raw: Vec<usize> = (0..N)
+    let parents_raw: Vec<usize> = (0..n)
         .map(|i| {
             if i == 0 {
                 BASE
@@ -113,12 +140,12 @@ pub fn random_model_with<const N: usize>(seed: u64, chain: bool, principal: bool
             }
         }
     }
-    for i in 0..N {
+    for i in 0..n {
         if parents_raw[i] == BASE {
             dfs(i, &parents_raw, &mut order);
         }
     }
-    let mut new_index = vec![0; N];
+    let mut new_index = vec![0; n];
     for (k, &i) in order.iter().enumerate() {
         new_index[i] = k;
     }
@@ -184,8 +211,8 @@ pub fn random_model_with<const N: usize>(seed: u64, chain: bool, principal: bool
         .collect();
     let tip = TipSpec {
         name: name("tip"),
-        body: N - 1,
+        body: n - 1,
         placement: Se3::new(Matrix3::identity(), Vector3::new(0.1, 0.0, 0.05)),
     };
-    Model::from_bodies("random", &bodies, tip, [0.0, 0.0, -9.81]).unwrap()
+    (bodies, tip)
 }

@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- a 13-joint chain (MAX_DOF = 12) -->
+<!-- a 13-joint chain: one past the compile-time dispatch (MAX_DOF = 12), loads dynamically sized -->
 <robot name="too_many">
   <link name="base"/>
   <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.1" rpy="0 0 0"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="10" velocity="1"/></joint>

@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- a tree with leaves hand_left, hand_right and camera and no tip chosen -->
+<!-- a tree with leaves hand_left, hand_right and camera: loads without a tip -->
 <robot name="leaves">
   <link name="base"/>
   <joint name="torso" type="revolute"><parent link="base"/><child link="chest"/><origin xyz="0 0 0.1" rpy="0 0 0"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="10" velocity="1"/></joint>
