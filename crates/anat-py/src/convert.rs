@@ -2,7 +2,7 @@
 //! the mapping of core errors onto Python exceptions.
 
 use anat_core::Error;
-use nalgebra::{SMatrix, SVector};
+use nalgebra::{Dim, Matrix, RawStorage, SVector};
 use numpy::ndarray::Array2;
 use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods,
@@ -110,12 +110,13 @@ pub fn array1<'py>(py: Python<'py>, x: &[f64]) -> Bound<'py, PyArray1<f64>> {
     PyArray1::from_slice(py, x)
 }
 
-/// A new 2-D float64 array (row-major copy of a column-major matrix).
-pub fn array2<'py, const R: usize, const C: usize>(
+/// A new 2-D float64 array (row-major copy of a column-major matrix, fixed
+/// or dynamically sized).
+pub fn array2<'py, R: Dim, C: Dim, S: RawStorage<f64, R, C>>(
     py: Python<'py>,
-    m: &SMatrix<f64, R, C>,
+    m: &Matrix<f64, R, C, S>,
 ) -> Bound<'py, PyArray2<f64>> {
-    Array2::from_shape_fn((R, C), |(i, j)| m[(i, j)]).into_pyarray(py)
+    Array2::from_shape_fn(m.shape(), |(i, j)| m[(i, j)]).into_pyarray(py)
 }
 
 /// A new 2-D float64 array of `rows` rows of `cols` values taken row by row.

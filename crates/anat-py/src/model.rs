@@ -1,9 +1,11 @@
-//! `anat.Model`: a rigid-body model whose DOF (1 to 12) is known only at run
-//! time, dispatched onto the core's const-generic `Model<N>`.
+//! `anat.Model`: a rigid-body model whose DOF is known only at run time,
+//! dispatched onto the core's const-generic `Model<N>` (1 to 12 joints: every
+//! method) or its dynamically sized `DynModel` (more joints: the dynamics and
+//! kinematics; controllers, simulation and identification refuse it).
 
 use crate::convert::{array1, array2, check_finite, core_err, floats_n, urdf_err, vector};
 use anat_core::derivatives::{aba_derivatives, rnea_derivatives, DerivativesData, Friction};
-use anat_core::{robots, Data, Model, UrdfModel, UrdfOptions};
+use anat_core::{robots, Data, DynData, DynModel, Model, UrdfModel, UrdfOptions};
 use numpy::{PyArray1, PyArray2};
 use pyo3::exceptions::{
     PyFileNotFoundError, PyIsADirectoryError, PyOSError, PyPermissionError, PyTypeError,
@@ -12,17 +14,32 @@ use pyo3::exceptions::{
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
+use std::sync::Arc;
 
 /// A model and its scratch buffers, for one compile-time DOF.
 pub struct Slot<const N: usize> {
     pub model: Model<N>,
     pub data: Data<N>,
+    /// The URDF it came from (its links resolve frame names), if any.
+    pub urdf: Option<Arc<UrdfModel>>,
 }
 
 impl<const N: usize> Slot<N> {
     pub fn new(model: Model<N>) -> Box<Self> {
         let data = Data::new(&model);
-        Box::new(Self { model, data })
+        Box::new(Self {
+            model,
+            data,
+            urdf: None,
+        })
+    }
+    /// A finite joint vector of this model's size.
+    pub fn vector(
+        &self,
+        obj: &Bound<'_, PyAny>,
+        what: &str,
+    ) -> PyResult<nalgebra::SVector<f64, N>> {
+        vector::<N>(obj, what)
     }
 }
 
@@ -32,18 +49,88 @@ impl<const N: usize> Clone for Slot<N> {
         Self {
             model: self.model.clone(),
             data: Data::new(&self.model),
+            urdf: self.urdf.clone(),
         }
+    }
+}
+
+/// A model past [`anat_core::MAX_DOF`] joints and its scratch buffers, sized
+/// at load.
+pub struct DynSlot {
+    pub model: DynModel,
+    pub data: DynData,
+    /// The URDF it came from (its links resolve frame names), if any.
+    pub urdf: Option<Arc<UrdfModel>>,
+}
+
+impl DynSlot {
+    pub fn new(model: DynModel) -> Box<Self> {
+        let data = DynData::new(&model);
+        Box::new(Self {
+            model,
+            data,
+            urdf: None,
+        })
+    }
+    /// A finite joint vector of this model's size.
+    pub fn vector(&self, obj: &Bound<'_, PyAny>, what: &str) -> PyResult<nalgebra::DVector<f64>> {
+        let v = floats_n(obj, what, self.model.dof())?;
+        Ok(nalgebra::DVector::from_column_slice(&v))
+    }
+}
+
+impl Clone for DynSlot {
+    /// The same model with fresh scratch buffers.
+    fn clone(&self) -> Self {
+        Self {
+            model: self.model.clone(),
+            data: DynData::new(&self.model),
+            urdf: self.urdf.clone(),
+        }
+    }
+}
+
+/// What a const-only [`dispatch!`] returns for a dynamically sized model: an
+/// error naming the DOF and the limit, in the caller's error type.
+pub trait TooLarge {
+    fn too_large(dof: usize) -> Self;
+}
+
+impl<T> TooLarge for PyResult<T> {
+    fn too_large(dof: usize) -> Self {
+        Err(PyValueError::new_err(format!(
+            "the model has {dof} active joints: controllers, simulation, identification and derivatives support 1 to {} (the dynamics and kinematics methods of Model take any DOF)",
+            anat_core::MAX_DOF
+        )))
+    }
+}
+
+impl<T> TooLarge for Result<T, anat_core::Error> {
+    fn too_large(dof: usize) -> Self {
+        Err(anat_core::Error::DofMismatch {
+            expected: anat_core::MAX_DOF,
+            got: dof,
+        })
+    }
+}
+
+impl<T> TooLarge for Option<T> {
+    fn too_large(_dof: usize) -> Self {
+        None
     }
 }
 
 macro_rules! any_model {
     ($($V:ident = $n:literal),* $(,)?) => {
-        /// A model of any supported DOF.
+        /// A model of any DOF: const-generic up to MAX_DOF, else dynamic.
         #[derive(Clone)]
-        pub enum AnyModel { $($V(Box<Slot<$n>>)),* }
+        pub enum AnyModel { $($V(Box<Slot<$n>>),)* Dyn(Box<DynSlot>) }
         $(
             impl From<Box<Slot<$n>>> for AnyModel {
                 fn from(s: Box<Slot<$n>>) -> Self { AnyModel::$V(s) }
+            }
+            impl From<Model<$n>> for AnyModel {
+                fn from(m: Model<$n>) -> Self { AnyModel::$V(Slot::new(m)) }
             }
         )*
     };
@@ -64,6 +151,12 @@ any_model!(
     D12 = 12
 );
 
+impl From<DynModel> for AnyModel {
+    fn from(m: DynModel) -> Self {
+        AnyModel::Dyn(DynSlot::new(m))
+    }
+}
+
 /// Three (dof, dof) matrices: what the derivative functions return.
 type Matrices3<'py> = (
     Bound<'py, PyArray2<f64>>,
@@ -71,13 +164,42 @@ type Matrices3<'py> = (
     Bound<'py, PyArray2<f64>>,
 );
 
+/// `dispatch_all!(any, slot => body)`: run `body` with `slot` bound to the
+/// `Box<Slot<N>>` or the `Box<DynSlot>` of the variant; `body` uses only
+/// what both have (`s.model`, `s.data`, `s.vector(..)`, the generic core).
+#[macro_export]
+macro_rules! dispatch_all {
+    ($any:expr, $s:ident => $body:expr) => {{
+        use $crate::model::AnyModel as A;
+        match $any {
+            A::D1($s) => $body,
+            A::D2($s) => $body,
+            A::D3($s) => $body,
+            A::D4($s) => $body,
+            A::D5($s) => $body,
+            A::D6($s) => $body,
+            A::D7($s) => $body,
+            A::D8($s) => $body,
+            A::D9($s) => $body,
+            A::D10($s) => $body,
+            A::D11($s) => $body,
+            A::D12($s) => $body,
+            A::Dyn($s) => $body,
+        }
+    }};
+}
+
 /// `dispatch!(any, slot, N => body)`: run `body` with `slot` bound to the
-/// `Box<Slot<N>>` of the variant and `N` a `const usize`.
+/// `Box<Slot<N>>` of the variant and `N` a `const usize`. A dynamically sized
+/// model returns [`TooLarge::too_large`] from the enclosing function.
 #[macro_export]
 macro_rules! dispatch {
     ($any:expr, $s:ident, $N:ident => $body:expr) => {{
         use $crate::model::AnyModel as A;
         match $any {
+            A::Dyn($s) => {
+                return $crate::model::TooLarge::too_large($s.model.dof());
+            }
             A::D1($s) => {
                 #[allow(dead_code)]
                 const $N: usize = 1;
@@ -150,25 +272,34 @@ impl AnyModel {
             .build::<N>()
             .map(|m| AnyModel::from(Slot::new(m)))
             .map_err(core_err));
-        built.unwrap_or_else(|| {
-            Err(crate::convert::UrdfError::new_err(format!(
-                "{}: {n} active joints; supported: 1 to {}",
-                urdf.file,
-                anat_core::MAX_DOF
-            )))
-        })
+        let built = built.unwrap_or_else(|| {
+            // Past the compile-time list: sized at load.
+            Ok(AnyModel::from(urdf.build_dyn().map_err(core_err)?))
+        })?;
+        Ok(built.with_urdf(Some(Arc::new(urdf.clone()))))
+    }
+
+    /// The URDF the model came from, if any.
+    pub fn urdf(&self) -> Option<Arc<UrdfModel>> {
+        dispatch_all!(self, s => s.urdf.clone())
+    }
+
+    /// The same model remembering the URDF it came from.
+    pub fn with_urdf(mut self, urdf: Option<Arc<UrdfModel>>) -> Self {
+        dispatch_all!(&mut self, s => s.urdf = urdf);
+        self
     }
 
     /// "revolute" or "prismatic" per active joint.
     pub fn joint_types(&self) -> Vec<&'static str> {
-        dispatch!(self, s, N => s.model.joints().iter()
+        dispatch_all!(self, s => s.model.joints().iter()
             .map(|j| if j.is_revolute() { "revolute" } else { "prismatic" })
             .collect())
     }
 
     /// Number of active joints.
     pub fn dof(&self) -> usize {
-        dispatch!(self, s, N => { let _ = s; N })
+        dispatch_all!(self, s => s.model.dof())
     }
 }
 
@@ -235,6 +366,19 @@ pub struct PyModel {
     pub inner: AnyModel,
 }
 
+impl PyModel {
+    /// The frame of the link `name`, resolved through the model's URDF.
+    fn frame(&self, name: &str) -> PyResult<anat_core::Frame> {
+        let Some(u) = self.inner.urdf() else {
+            return Err(crate::convert::UrdfError::new_err(format!(
+                "model `{}` was not loaded from a URDF: no link named '{name}' to resolve",
+                self.name()
+            )));
+        };
+        u.frame(name).map_err(urdf_err)
+    }
+}
+
 #[pymethods]
 impl PyModel {
     /// Load a URDF file. `tip`: link name (default: the single leaf);
@@ -283,9 +427,15 @@ impl PyModel {
     fn anat(q6: f64, q7: f64) -> PyResult<Self> {
         check_finite("q6", &[q6])?;
         check_finite("q7", &[q7])?;
-        let m = Model::<5>::anat_locked(q6, q7).map_err(core_err)?;
+        // `Model::anat_locked`'s path, keeping the link table for the frames.
+        let u = UrdfModel::from_str_labeled(
+            robots::ANAT_URDF,
+            "anat.urdf (embedded)",
+            &robots::anat_options(q6, q7),
+        )
+        .map_err(urdf_err)?;
         Ok(Self {
-            inner: AnyModel::from(Slot::new(m)),
+            inner: AnyModel::from_urdf(&u)?,
         })
     }
 
@@ -298,7 +448,7 @@ impl PyModel {
     /// Active joint names, in model order.
     #[getter]
     fn joint_names(&self) -> Vec<String> {
-        dispatch!(&self.inner, s, N => s.model.joint_names().iter().map(|n| n.to_string()).collect())
+        dispatch_all!(&self.inner, s => s.model.joint_names().iter().map(|n| n.to_string()).collect())
     }
 
     /// Kind of each active joint: "revolute" (continuous too) or "prismatic".
@@ -310,54 +460,54 @@ impl PyModel {
     /// Robot name from the URDF.
     #[getter]
     fn name(&self) -> String {
-        dispatch!(&self.inner, s, N => s.model.robot_name().to_string())
+        dispatch_all!(&self.inner, s => s.model.robot_name().to_string())
     }
 
-    /// Tip link name.
+    /// Tip link name (None for a model loaded without a tip).
     #[getter]
-    fn tip(&self) -> String {
-        dispatch!(&self.inner, s, N => s.model.tip().name.to_string())
+    fn tip(&self) -> Option<String> {
+        dispatch_all!(&self.inner, s => s.model.tip().map(|t| t.name.to_string()))
     }
 
     /// Gravity in the base frame [m/s²].
     #[getter]
     fn gravity<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        dispatch!(&self.inner, s, N => array1(py, s.model.gravity().as_slice()))
+        dispatch_all!(&self.inner, s => array1(py, s.model.gravity().as_slice()))
     }
 
     /// Viscous friction coefficients F (URDF `<dynamics damping>`).
     #[getter]
     fn damping<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        dispatch!(&self.inner, s, N => array1(py, s.model.damping().as_slice()))
+        dispatch_all!(&self.inner, s => array1(py, s.model.damping().as_slice()))
     }
 
     /// Reflected rotor inertia per joint (added to the mass matrix diagonal).
     #[getter]
     fn armature<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        dispatch!(&self.inner, s, N => array1(py, s.model.armature().as_slice()))
+        dispatch_all!(&self.inner, s => array1(py, s.model.armature().as_slice()))
     }
 
     /// Coulomb friction levels (URDF `<dynamics friction>`).
     #[getter]
     fn coulomb<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        dispatch!(&self.inner, s, N => array1(py, s.model.coulomb().as_slice()))
+        dispatch_all!(&self.inner, s => array1(py, s.model.coulomb().as_slice()))
     }
 
     /// Position limits, shape (2, dof): lower row, upper row (±inf when unbounded).
     #[getter]
     fn position_limits<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        dispatch!(&self.inner, s, N => {
+        dispatch_all!(&self.inner, s => {
             let l = s.model.limits();
             let mut flat: Vec<f64> = l.iter().map(|x| x.lower).collect();
             flat.extend(l.iter().map(|x| x.upper));
-            crate::convert::array2_rows(py, 2, N, flat)
+            crate::convert::array2_rows(py, 2, s.model.dof(), flat)
         })
     }
 
     /// Velocity limits (inf when unknown).
     #[getter]
     fn velocity_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        dispatch!(&self.inner, s, N => {
+        dispatch_all!(&self.inner, s => {
             let v: Vec<f64> = s.model.limits().iter().map(|x| x.velocity).collect();
             array1(py, &v)
         })
@@ -366,7 +516,7 @@ impl PyModel {
     /// Effort limits (inf when unknown).
     #[getter]
     fn effort_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        dispatch!(&self.inner, s, N => {
+        dispatch_all!(&self.inner, s => {
             let v: Vec<f64> = s.model.limits().iter().map(|x| x.effort).collect();
             array1(py, &v)
         })
@@ -375,15 +525,17 @@ impl PyModel {
     /// Total mass of the moving bodies [kg].
     #[getter]
     fn total_mass(&self) -> f64 {
-        dispatch!(&self.inner, s, N => s.model.total_mass())
+        dispatch_all!(&self.inner, s => s.model.total_mass())
     }
 
     /// A copy with another gravity vector.
     fn with_gravity(&self, gravity: &Bound<'_, PyAny>) -> PyResult<Self> {
         let g = floats_n(gravity, "gravity", 3)?;
-        let inner = dispatch!(&self.inner, s, N => AnyModel::from(Slot::new(
-            s.model.with_gravity([g[0], g[1], g[2]]).map_err(core_err)?)));
-        Ok(Self { inner })
+        let inner = dispatch_all!(&self.inner, s => AnyModel::from(
+            s.model.with_gravity([g[0], g[1], g[2]]).map_err(core_err)?));
+        Ok(Self {
+            inner: inner.with_urdf(self.inner.urdf()),
+        })
     }
 
     /// Inverse dynamics `B(q) a + C(q, v) v + G(q)` (no friction).
@@ -394,8 +546,8 @@ impl PyModel {
         v: &Bound<'py, PyAny>,
         a: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        dispatch!(&mut self.inner, s, N => {
-            let (q, v, a) = (vector::<N>(q, "q")?, vector::<N>(v, "v")?, vector::<N>(a, "a")?);
+        dispatch_all!(&mut self.inner, s => {
+            let (q, v, a) = (s.vector(q, "q")?, s.vector(v, "v")?, s.vector(a, "a")?);
             Ok(array1(py, anat_core::rnea(&s.model, &mut s.data, &q, &v, &a).as_slice()))
         })
     }
@@ -451,9 +603,9 @@ impl PyModel {
         w: &Bound<'py, PyAny>,
         a: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        dispatch!(&mut self.inner, s, N => {
-            let (q, v) = (vector::<N>(q, "q")?, vector::<N>(v, "v")?);
-            let (w, a) = (vector::<N>(w, "w")?, vector::<N>(a, "a")?);
+        dispatch_all!(&mut self.inner, s => {
+            let (q, v) = (s.vector(q, "q")?, s.vector(v, "v")?);
+            let (w, a) = (s.vector(w, "w")?, s.vector(a, "a")?);
             Ok(array1(py, anat_core::modified_rnea(&s.model, &mut s.data, &q, &v, &w, &a).as_slice()))
         })
     }
@@ -464,8 +616,8 @@ impl PyModel {
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        dispatch!(&mut self.inner, s, N => {
-            let q = vector::<N>(q, "q")?;
+        dispatch_all!(&mut self.inner, s => {
+            let q = s.vector(q, "q")?;
             Ok(array2(py, anat_core::crba(&s.model, &mut s.data, &q)))
         })
     }
@@ -486,8 +638,8 @@ impl PyModel {
         q: &Bound<'py, PyAny>,
         v: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        dispatch!(&mut self.inner, s, N => {
-            let (q, v) = (vector::<N>(q, "q")?, vector::<N>(v, "v")?);
+        dispatch_all!(&mut self.inner, s => {
+            let (q, v) = (s.vector(q, "q")?, s.vector(v, "v")?);
             Ok(array2(py, anat_core::coriolis_matrix(&s.model, &mut s.data, &q, &v)))
         })
     }
@@ -498,8 +650,8 @@ impl PyModel {
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        dispatch!(&mut self.inner, s, N => {
-            let q = vector::<N>(q, "q")?;
+        dispatch_all!(&mut self.inner, s => {
+            let q = s.vector(q, "q")?;
             Ok(array1(py, anat_core::gravity_torque(&s.model, &mut s.data, &q).as_slice()))
         })
     }
@@ -512,8 +664,8 @@ impl PyModel {
         v: &Bound<'py, PyAny>,
         tau: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        dispatch!(&mut self.inner, s, N => {
-            let (q, v, tau) = (vector::<N>(q, "q")?, vector::<N>(v, "v")?, vector::<N>(tau, "tau")?);
+        dispatch_all!(&mut self.inner, s => {
+            let (q, v, tau) = (s.vector(q, "q")?, s.vector(v, "v")?, s.vector(tau, "tau")?);
             let ddq = anat_core::aba(&s.model, &mut s.data, &q, &v, &tau);
             if ddq.iter().any(|x| !x.is_finite()) {
                 return Err(PyValueError::new_err(
@@ -578,9 +730,9 @@ impl PyModel {
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        dispatch!(&mut self.inner, s, N => {
-            let q = vector::<N>(q, "q")?;
-            Ok(array2(py, &anat_core::tip_pose(&s.model, &mut s.data, &q)))
+        dispatch_all!(&mut self.inner, s => {
+            let q = s.vector(q, "q")?;
+            Ok(array2(py, &anat_core::tip_pose(&s.model, &mut s.data, &q).map_err(core_err)?))
         })
     }
 
@@ -590,9 +742,9 @@ impl PyModel {
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        dispatch!(&mut self.inner, s, N => {
-            let q = vector::<N>(q, "q")?;
-            Ok(array1(py, anat_core::tip_position(&s.model, &mut s.data, &q).as_slice()))
+        dispatch_all!(&mut self.inner, s => {
+            let q = s.vector(q, "q")?;
+            Ok(array1(py, anat_core::tip_position(&s.model, &mut s.data, &q).map_err(core_err)?.as_slice()))
         })
     }
 
@@ -603,18 +755,48 @@ impl PyModel {
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        dispatch!(&mut self.inner, s, N => {
-            let q = vector::<N>(q, "q")?;
-            Ok(array2(py, anat_core::jacobian(&s.model, &mut s.data, &q)))
+        dispatch_all!(&mut self.inner, s => {
+            let q = s.vector(q, "q")?;
+            Ok(array2(py, anat_core::jacobian(&s.model, &mut s.data, &q).map_err(core_err)?))
+        })
+    }
+
+    /// Pose of the link `frame` in the base frame, 4×4 homogeneous matrix
+    /// (`tip_pose` for any link).
+    fn frame_pose<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        frame: &str,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let f = self.frame(frame)?;
+        dispatch_all!(&mut self.inner, s => {
+            let q = s.vector(q, "q")?;
+            Ok(array2(py, &anat_core::kinematics::frame_pose(&s.model, &mut s.data, &q, &f).map_err(core_err)?))
+        })
+    }
+
+    /// Jacobian of the link `frame`, shape (6, dof), as `jacobian` for the tip
+    /// (zero columns for the joints that do not move it).
+    fn frame_jacobian<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        frame: &str,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let f = self.frame(frame)?;
+        dispatch_all!(&mut self.inner, s => {
+            let q = s.vector(q, "q")?;
+            Ok(array2(py, anat_core::kinematics::frame_jacobian(&s.model, &mut s.data, &q, &f).map_err(core_err)?))
         })
     }
 
     fn __repr__(&self) -> String {
         format!(
-            "anat.Model(name={:?}, dof={}, tip={:?}, joints={:?})",
+            "anat.Model(name={:?}, dof={}, tip={}, joints={:?})",
             self.name(),
             self.dof(),
-            self.tip(),
+            self.tip().map_or("None".into(), |t| format!("{t:?}")),
             self.joint_names()
         )
     }
