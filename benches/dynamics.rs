@@ -10,13 +10,20 @@
 //! has no Coriolis matrix; its `C(q, v) v` is reported as
 //! `dynibo_velocity_product/<robot>` (not comparable to `coriolis/<robot>`).
 //!
+//! `rnea/human`, `crba/human`, `aba/human`: the dynamically sized path
+//! (`DynModel`) on the 36-DOF human of example-robot-data
+//! (`tests/data/urdf/human.urdf`, a tree loaded without a tip), 100 seeded
+//! random states (joint positions within the limits).
+//!
 //! `taskset -c 1 cargo bench --bench dynamics -- --noplot`; side by side with
 //! C++ Pinocchio: `python3 benches/peers/compare.py`.
 
 use anat_core::derivatives::{aba_derivatives, rnea_derivatives, DerivativesData, Friction};
-use anat_core::{aba, coriolis_matrix, crba, jacobian, rnea, Data, Model, UrdfModel, UrdfOptions};
+use anat_core::{
+    aba, coriolis_matrix, crba, jacobian, rnea, Data, DynData, Model, UrdfModel, UrdfOptions,
+};
 use criterion::{criterion_group, criterion_main, Criterion};
-use nalgebra::{SMatrix, SVector};
+use nalgebra::{DVector, SMatrix, SVector};
 use serde_json::Value;
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
@@ -128,7 +135,7 @@ fn bench_anat<const N: usize>(c: &mut Criterion, robot: &str, fx: &Fixture<N>) {
     c.benchmark_group("jacobian").bench_function(robot, |b| {
         b.iter(|| {
             let s = next(st, &mut k);
-            black_box(jacobian(m, &mut d, black_box(&s.q)));
+            black_box(jacobian(m, &mut d, black_box(&s.q)).expect("tip"));
         })
     });
     c.benchmark_group("coriolis").bench_function(robot, |b| {
@@ -354,10 +361,65 @@ fn robot<const N: usize>(c: &mut Criterion, name: &str) {
     bench_dynibo(c, name, &fx);
 }
 
+/// The dynamically sized path on a robot past `MAX_DOF`.
+fn dyn_robot(c: &mut Criterion, name: &str) {
+    let path = root().join(format!("tests/data/urdf/{name}.urdf"));
+    let model = UrdfModel::from_file(&path, &UrdfOptions::default())
+        .unwrap_or_else(|e| panic!("{name}: {e}"))
+        .build_dyn()
+        .unwrap_or_else(|e| panic!("{name}: {e}"));
+    let n = model.dof();
+    // xorshift64*: a fixed, dependency-free stream in [0, 1).
+    let mut x = 0x9E37_79B9_7F4A_7C15u64;
+    let mut unit = move || {
+        x ^= x >> 12;
+        x ^= x << 25;
+        x ^= x >> 27;
+        (x.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let states: Vec<[DVector<f64>; 3]> = (0..STATES)
+        .map(|_| {
+            let q = DVector::from_fn(n, |i, _| {
+                let l = &model.limits()[i];
+                let (lo, hi) = if l.lower.is_finite() && l.upper.is_finite() {
+                    (l.lower, l.upper)
+                } else {
+                    (-std::f64::consts::PI, std::f64::consts::PI)
+                };
+                lo + (hi - lo) * unit()
+            });
+            let v = DVector::from_fn(n, |_, _| 2.0 * unit() - 1.0);
+            let a = DVector::from_fn(n, |_, _| 2.0 * unit() - 1.0);
+            [q, v, a]
+        })
+        .collect();
+    let mut d = DynData::new(&model);
+    let mut k = 0;
+    c.benchmark_group("rnea").bench_function(name, |b| {
+        b.iter(|| {
+            let [q, v, a] = next(&states, &mut k);
+            black_box(rnea(&model, &mut d, black_box(q), v, a));
+        })
+    });
+    c.benchmark_group("crba").bench_function(name, |b| {
+        b.iter(|| {
+            let [q, _, _] = next(&states, &mut k);
+            black_box(crba(&model, &mut d, black_box(q)));
+        })
+    });
+    c.benchmark_group("aba").bench_function(name, |b| {
+        b.iter(|| {
+            let [q, v, a] = next(&states, &mut k);
+            black_box(aba(&model, &mut d, black_box(q), v, a));
+        })
+    });
+}
+
 fn dynamics(c: &mut Criterion) {
     robot::<7>(c, "panda");
     robot::<6>(c, "ur5");
     robot::<5>(c, "anat");
+    dyn_robot(c, "human");
 }
 
 criterion_group! {

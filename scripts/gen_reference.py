@@ -52,9 +52,14 @@ ROBOTS = {
     "ur5": ("tests/data/urdf/ur5.urdf", "tool0", {}),
     "anat": (ANAT_URDF, "tool", {"joint6": 0.0, "joint7": 0.0}),
     "anat_q6": (ANAT_URDF, "tool", {"joint6": 0.3, "joint7": -0.7}),
+    # 36 DOF, for the peer bench of the dynamically sized path only (no JSON
+    # fixture by default: it would be megabytes).
+    "human": ("tests/data/urdf/human.urdf", "right_hand", {}),
 }
+#: Robots written as JSON fixtures when none are named.
+FIXTURE_ROBOTS = ["panda", "ur5", "anat", "anat_q6"]
 
-SEEDS = {"panda": 1001, "ur5": 1002, "anat": 1003, "anat_q6": 1004}
+SEEDS = {"panda": 1001, "ur5": 1002, "anat": 1003, "anat_q6": 1004, "human": 1005}
 GRAVITY = [0.0, 0.0, -9.81]
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -269,7 +274,7 @@ def main() -> int:
     ap.add_argument("--samples", type=int, default=250)
     ap.add_argument("--peer-dir", default=None)
     ap.add_argument("--peer-only", action="store_true")
-    ap.add_argument("robots", nargs="*", default=list(ROBOTS))
+    ap.add_argument("robots", nargs="*", default=FIXTURE_ROBOTS)
     args = ap.parse_args()
 
     outdir = os.path.join(ROOT, "tests", "data", "reference")

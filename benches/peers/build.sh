@@ -46,7 +46,7 @@ echo "== pinocchio $(grep -m1 'PINOCCHIO_VERSION "' "$PREFIX/include/pinocchio/c
 
 mkdir -p "$BUILD/data"
 echo "== writing model archives and states"
-(cd "$ROOT" && "$PY" scripts/gen_reference.py --peer-dir "$BUILD/data" --peer-only panda ur5 anat)
+(cd "$ROOT" && "$PY" scripts/gen_reference.py --peer-dir "$BUILD/data" --peer-only panda ur5 anat human)
 
 echo "== compiling pinocchio_bench (2-3 minutes; compiler output in build/compile.log)"
 # No PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION: every algorithm is instantiated here,

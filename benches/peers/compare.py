@@ -44,7 +44,7 @@ BIN = os.path.join(HERE, "build", "pinocchio_bench")
 DATA = os.path.join(HERE, "build", "data")
 
 ALGOS = ["rnea", "crba", "aba", "jacobian", "coriolis", "rnea_derivatives", "aba_derivatives"]
-ROBOTS = ["panda", "ur5", "anat"]
+ROBOTS = ["panda", "ur5", "anat", "human"]
 
 
 def pin_cmd(cpu: str) -> list[str]:

@@ -22,7 +22,10 @@ fn round_trip<const N: usize>(m: &Model<N>) -> Model<N> {
     let text = to_urdf(m, "round trip -- test");
     let back = UrdfModel::from_str_labeled(&text, "written.urdf", &UrdfOptions::default())
         .unwrap_or_else(|e| panic!("{e}\n{text}"));
-    assert_eq!(back.tip.as_ref().unwrap().name.as_str(), m.tip().unwrap().name.as_str());
+    assert_eq!(
+        back.tip.as_ref().unwrap().name.as_str(),
+        m.tip().unwrap().name.as_str()
+    );
     back.build::<N>().unwrap()
 }
 
@@ -46,7 +49,10 @@ fn check<const N: usize>(m: &Model<N>) {
     let mut rng = anat_core::rng::SplitMix64::new(3);
     for _ in 0..20 {
         let q = SVector::<f64, N>::from_fn(|_, _| rng.uniform() * 2.0 - 1.0);
-        let (t1, t2) = (tip_pose(m, &mut d1, &q).unwrap(), tip_pose(&b, &mut d2, &q).unwrap());
+        let (t1, t2) = (
+            tip_pose(m, &mut d1, &q).unwrap(),
+            tip_pose(&b, &mut d2, &q).unwrap(),
+        );
         assert!((t1 - t2).norm() < 1e-12, "{t1} vs {t2}");
     }
 }

@@ -59,7 +59,7 @@ pub fn perturbed_anat(seed: u64) -> Model<5> {
         })
         .collect();
     let tip = TipSpec {
-        ..nom.tip().clone()
+        ..nom.tip().cloned().unwrap()
     };
     let plant = Model::from_bodies("anat-perturbed", &bodies, tip, [0.0, 0.0, -9.81]).unwrap();
     let arm = SVector::<f64, 5>::from_fn(|j, _| nom.armature()[j] * uniform(&mut r, 0.7, 1.3));
