@@ -20,9 +20,13 @@ pub mod error;
 pub mod experiment;
 pub mod friction;
 pub mod ik;
+#[cfg(feature = "std")]
+pub mod inertia_policy;
 pub mod joint;
 pub mod kinematics;
 mod math;
+#[cfg(feature = "std")]
+pub mod mimic;
 pub mod model;
 pub mod plan;
 pub mod regressor;
@@ -60,7 +64,9 @@ pub use sim::{SimConfig, Simulator};
 pub use spatial::{Force, Inertia, Motion, Se3};
 pub use trajectory::{Circle, Polyline, Trajectory, WorkspaceSample, WorkspaceTrajectory};
 #[cfg(feature = "std")]
-pub use urdf::{UrdfError, UrdfModel, UrdfOptions};
+pub use urdf::{
+    Coupled, Coupling, InertiaPolicy, LoadWarning, MimicMode, UrdfError, UrdfModel, UrdfOptions,
+};
 
 /// Run an expression with a compile-time DOF chosen from a run-time one
 /// (1 ≤ n ≤ [`MAX_DOF`]): inside, `$N` is a `const usize`. Evaluates to

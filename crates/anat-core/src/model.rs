@@ -113,6 +113,19 @@ impl<const N: usize> Model<N> {
         tip: TipSpec,
         gravity: [f64; 3],
     ) -> Result<Self> {
+        Self::from_bodies_checked(robot_name, bodies, tip, gravity, true)
+    }
+
+    /// [`Model::from_bodies`]; `physical_inertia = false` accepts inertias that
+    /// break positivity or the triangle inequality (the URDF loader's `warn`
+    /// policy, which has already reported them).
+    pub(crate) fn from_bodies_checked(
+        robot_name: &str,
+        bodies: &[BodySpec],
+        tip: TipSpec,
+        gravity: [f64; 3],
+        physical_inertia: bool,
+    ) -> Result<Self> {
         if bodies.len() != N {
             return Err(Error::DofMismatch {
                 expected: N,
@@ -120,7 +133,7 @@ impl<const N: usize> Model<N> {
             });
         }
         for (i, b) in bodies.iter().enumerate() {
-            validate_body(i, b)?;
+            validate_body_with(i, b, physical_inertia)?;
         }
         crate::error::check_finite("gravity", &gravity)?;
         if tip.body != BASE && tip.body >= N {
@@ -336,6 +349,10 @@ pub fn name(s: &str) -> Name {
 }
 
 pub(crate) fn validate_body(i: usize, b: &BodySpec) -> Result<()> {
+    validate_body_with(i, b, true)
+}
+
+fn validate_body_with(i: usize, b: &BodySpec, physical_inertia: bool) -> Result<()> {
     let bad = |reason: &'static str, value: f64| Error::InvalidBody {
         body: i,
         reason,
@@ -376,12 +393,12 @@ pub(crate) fn validate_body(i: usize, b: &BodySpec) -> Result<()> {
     }
     let eig = y.rot_inertia.symmetric_eigenvalues();
     let min = eig.iter().cloned().fold(f64::INFINITY, f64::min);
-    if min < -1e-12 * (1.0 + y.rot_inertia.norm()) {
+    if physical_inertia && min < -1e-12 * (1.0 + y.rot_inertia.norm()) {
         return Err(bad("inertia tensor is not positive semi-definite", min));
     }
     // Principal moments must satisfy the triangle inequality to be physical.
     let sum: f64 = eig.iter().sum();
-    for e in eig.iter() {
+    for e in eig.iter().filter(|_| physical_inertia) {
         if *e > sum - *e + 1e-9 * (1.0 + sum) {
             return Err(bad("inertia violates the triangle inequality", *e));
         }

@@ -2,9 +2,16 @@
 //!
 //! Fixed joints and locked joints are folded: the child link's inertia is merged
 //! into the body that carries it, and its child joints are re-anchored. Meshes
-//! and `package://` paths are never read.
+//! and `package://` paths are never read; `<visual>` and `<collision>` elements
+//! are cut from the text before parsing, so geometry can never refuse a model.
+//!
+//! What loads with a caveat is reported as a [`LoadWarning`]
+//! ([`UrdfModel::warnings`]): mimic joints loaded as independent joints
+//! ([`MimicMode`]) and inconsistent link inertias ([`InertiaPolicy`]).
 
+pub use crate::inertia_policy::{InertiaPolicy, InertiaViolation};
 use crate::joint::JointKind;
+pub use crate::mimic::{Coupled, Coupling, MimicLink, MimicMode};
 use crate::model::{self, BodySpec, JointLimits, Model, TipSpec, BASE, DEFAULT_GRAVITY, MAX_DOF};
 use crate::spatial::{Inertia, Se3};
 use nalgebra::{Matrix3, Vector3};
@@ -151,8 +158,8 @@ pub enum UrdfError {
         /// Movable joints, comma separated.
         known: String,
     },
-    /// A `<mimic>` joint that is not locked.
-    #[error("{file}: joint '{joint}' mimics '{mimicked}': mimic joints are not supported as free joints; lock it (locked = {{\"{joint}\": <position>}})")]
+    /// A `<mimic>` element that cannot be honoured.
+    #[error("{file}: joint '{joint}' mimics '{mimicked}': {reason}")]
     Mimic {
         /// File.
         file: String,
@@ -160,6 +167,8 @@ pub enum UrdfError {
         joint: String,
         /// Joint it follows.
         mimicked: String,
+        /// Why.
+        reason: &'static str,
     },
     /// Too many or no active joints.
     #[error("{file}: {dof} active joints; supported: 1 to {max}")]
@@ -173,6 +182,83 @@ pub enum UrdfError {
     },
 }
 
+/// An option value that names no choice (`mimic = "lenient"`).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{option} = `{value}`: expected one of {known}")]
+pub struct OptionValueError {
+    /// The option.
+    pub option: &'static str,
+    /// The value given.
+    pub value: String,
+    /// The accepted values, comma separated.
+    pub known: &'static str,
+}
+
+/// Something the loader accepted but the user should know. Every variant names
+/// the file and the element.
+#[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
+pub enum LoadWarning {
+    /// A mimic joint loaded as an independent joint ([`MimicMode::Independent`]).
+    MimicIndependent {
+        /// File.
+        file: String,
+        /// The mimic joint.
+        joint: String,
+        /// The joint it mimics.
+        mimicked: String,
+        /// `multiplier` (1 when absent).
+        multiplier: f64,
+        /// `offset` \[rad or m\] (0 when absent).
+        offset: f64,
+    },
+    /// An inconsistent link inertia loaded as written ([`InertiaPolicy::Warn`]).
+    InertiaKept {
+        /// File.
+        file: String,
+        /// Link.
+        link: String,
+        /// The violated inequality and by how much.
+        violation: InertiaViolation,
+    },
+    /// An inconsistent link inertia replaced by the nearest consistent one
+    /// ([`InertiaPolicy::Balance`]).
+    InertiaBalanced {
+        /// File.
+        file: String,
+        /// Link.
+        link: String,
+        /// The violated inequality and by how much.
+        violation: InertiaViolation,
+        /// Principal moments before, ascending \[kg·m²\].
+        before: [f64; 3],
+        /// The same moments after \[kg·m²\].
+        after: [f64; 3],
+        /// Frobenius norm of the change of the inertia tensor \[kg·m²\].
+        change: f64,
+    },
+}
+
+impl core::fmt::Display for LoadWarning {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::MimicIndependent { file, joint, mimicked, multiplier, offset } => write!(
+                f,
+                "{file}: joint '{joint}' mimics '{mimicked}' (multiplier {multiplier}, offset {offset}): loaded as an independent joint, as Pinocchio does (mimic = \"coupled\" couples it; or lock it)"
+            ),
+            Self::InertiaKept { file, link, violation } => write!(
+                f,
+                "{file}: link '{link}' <inertial>: {violation}; loaded as written (inertia = \"strict\" refuses it, \"balance\" repairs it)"
+            ),
+            Self::InertiaBalanced { file, link, violation, before, after, change } => write!(
+                f,
+                "{file}: link '{link}' <inertial>: {violation}; balanced: principal moments [{:.3e}, {:.3e}, {:.3e}] -> [{:.3e}, {:.3e}, {:.3e}] kg·m², change {change:.3e} kg·m² (Frobenius norm)",
+                before[0], before[1], before[2], after[0], after[1], after[2]
+            ),
+        }
+    }
+}
+
 /// Options for loading a URDF.
 #[derive(Clone, Debug, PartialEq)]
 pub struct UrdfOptions {
@@ -184,6 +270,10 @@ pub struct UrdfOptions {
     pub gravity: [f64; 3],
     /// Reflected rotor inertia per joint name \[kg·m² or kg\] (URDF has no field for it).
     pub armature: Vec<(String, f64)>,
+    /// How `<mimic>` joints load (default: independent, as Pinocchio).
+    pub mimic: MimicMode,
+    /// What an inconsistent link inertia does (default: load it and warn).
+    pub inertia: InertiaPolicy,
 }
 
 impl Default for UrdfOptions {
@@ -193,6 +283,8 @@ impl Default for UrdfOptions {
             lock: Vec::new(),
             gravity: DEFAULT_GRAVITY,
             armature: Vec::new(),
+            mimic: MimicMode::default(),
+            inertia: InertiaPolicy::default(),
         }
     }
 }
@@ -211,6 +303,16 @@ impl UrdfOptions {
     /// Options with one more locked joint.
     pub fn lock(mut self, joint: &str, position: f64) -> Self {
         self.lock.push((joint.into(), position));
+        self
+    }
+    /// Options with this mimic mode.
+    pub fn mimic(mut self, mode: MimicMode) -> Self {
+        self.mimic = mode;
+        self
+    }
+    /// Options with this inertia policy.
+    pub fn inertia(mut self, policy: InertiaPolicy) -> Self {
+        self.inertia = policy;
         self
     }
 }
@@ -233,6 +335,10 @@ pub struct UrdfModel {
     pub links: Vec<(String, usize, Se3)>,
     /// Armature per body.
     pub armature: Vec<f64>,
+    /// What loaded with a caveat, in file order.
+    pub warnings: Vec<LoadWarning>,
+    /// The mimic coupling ([`MimicMode::Coupled`] and at least one free mimic joint).
+    pub coupling: Option<Coupling>,
 }
 
 impl UrdfModel {
@@ -287,9 +393,42 @@ impl UrdfModel {
             .collect()
     }
 
+    /// What loaded with a caveat (print them; the CLI and Python do).
+    pub fn warnings(&self) -> &[LoadWarning] {
+        &self.warnings
+    }
+
+    /// The mimic coupling, when loaded with [`MimicMode::Coupled`] and the file
+    /// has a free mimic joint: [`UrdfModel::build`] gives every joint, and
+    /// [`Coupled`] reduces it to the independent ones.
+    pub fn coupling(&self) -> Option<&Coupling> {
+        self.coupling.as_ref()
+    }
+
+    /// The coupled model ([`UrdfModel::coupling`]; without one, every joint is
+    /// independent).
+    pub fn build_coupled<const N: usize>(&self) -> crate::Result<Coupled<N>> {
+        let c = match &self.coupling {
+            Some(c) => c.clone(),
+            None => Coupling::new(self.dof(), &[])?,
+        };
+        Coupled::new(self.build()?, c)
+    }
+
     /// The model with its DOF fixed at compile time.
     pub fn build<const N: usize>(&self) -> crate::Result<Model<N>> {
-        let m = Model::from_bodies(&self.name, &self.bodies, self.tip.clone(), self.gravity)?;
+        // Inertias the loader kept under the `warn` policy are not physical.
+        let physical = !self
+            .warnings
+            .iter()
+            .any(|w| matches!(w, LoadWarning::InertiaKept { .. }));
+        let m = Model::from_bodies_checked(
+            &self.name,
+            &self.bodies,
+            self.tip.clone(),
+            self.gravity,
+            physical,
+        )?;
         if self.armature.iter().all(|a| *a == 0.0) {
             return Ok(m);
         }
@@ -320,6 +459,8 @@ fn parse_robot(text: &str, file: &str) -> Result<urdf_rs::Robot, UrdfError> {
     // urdf-rs is not hardened against every malformed input; never let it take
     // the process down.
     let res = std::panic::catch_unwind(|| {
+        let stripped = strip_geometry(text);
+        let text: &str = &stripped;
         check_numbers(text, file)?;
         urdf_rs::read_from_string(text).map_err(|e| {
             let mut message = e.to_string();
@@ -345,6 +486,129 @@ fn parse_robot(text: &str, file: &str) -> Result<urdf_rs::Robot, UrdfError> {
             message: "the XML parser failed on this input".into(),
         }),
     }
+}
+
+/// `text` without its `<visual>` and `<collision>` elements (each replaced by
+/// its newlines, so positions keep their line). anat never reads geometry, and
+/// urdf-rs refuses some geometry that other parsers accept (a `<mesh>` without
+/// `filename`). Text this scanner cannot follow is returned whole, for the XML
+/// parser to report.
+fn strip_geometry(text: &str) -> std::borrow::Cow<'_, str> {
+    const NAMES: [&str; 2] = ["visual", "collision"];
+    if !NAMES.iter().any(|n| text.contains(&format!("<{n}"))) {
+        return text.into();
+    }
+    let mut out = String::with_capacity(text.len());
+    let (mut i, mut copied) = (0, 0);
+    while let Some(off) = text[i..].find('<') {
+        i += off;
+        let rest = &text[i..];
+        if let Some(skip) = markup_len(rest) {
+            i += skip;
+            continue;
+        }
+        if let Some(name) = NAMES.iter().find(|n| opens(rest, n)) {
+            let Some(end) = element_end(text, i, name) else {
+                return text.into();
+            };
+            out.push_str(&text[copied..i]);
+            out.extend(text[i..end].chars().filter(|&c| c == '\n'));
+            copied = end;
+            i = end;
+            continue;
+        }
+        i += 1;
+    }
+    out.push_str(&text[copied..]);
+    out.into()
+}
+
+/// Length of a comment, CDATA section or processing instruction at the start of
+/// `s` (to its end, or all of `s` if unterminated).
+fn markup_len(s: &str) -> Option<usize> {
+    for (open, close) in [
+        ("<!--", "-->"),
+        ("<![CDATA[", "]]>"),
+        ("<?", "?>"),
+        ("<!", ">"),
+    ] {
+        if s.starts_with(open) {
+            return Some(
+                s[open.len()..]
+                    .find(close)
+                    .map_or(s.len(), |e| open.len() + e + close.len()),
+            );
+        }
+    }
+    None
+}
+
+/// `s` starts with the start tag `<name` (then a space, `/` or `>`).
+fn opens(s: &str, name: &str) -> bool {
+    s.strip_prefix('<')
+        .and_then(|r| r.strip_prefix(name))
+        .and_then(|r| r.chars().next())
+        .is_some_and(|c| c.is_whitespace() || c == '/' || c == '>')
+}
+
+/// `s` starts with the end tag `</name`.
+fn closes(s: &str, name: &str) -> bool {
+    s.strip_prefix("</")
+        .and_then(|r| r.strip_prefix(name))
+        .and_then(|r| r.chars().next())
+        .is_some_and(|c| c.is_whitespace() || c == '>')
+}
+
+/// Index just past the `>` of the tag starting at `start` (quotes respected),
+/// and whether it is self-closing.
+fn tag_end(text: &str, start: usize) -> Option<(usize, bool)> {
+    let mut quote = None;
+    for (k, c) in text[start..].char_indices() {
+        match (quote, c) {
+            (Some(q), c) if c == q => quote = None,
+            (Some(_), _) => {}
+            (None, '"' | '\'') => quote = Some(c),
+            (None, '>') => {
+                let end = start + k + 1;
+                return Some((end, text[..end - 1].ends_with('/')));
+            }
+            _ => {}
+        }
+    }
+    None
+}
+
+/// Index just past the element `name` that starts at `start`.
+fn element_end(text: &str, start: usize, name: &str) -> Option<usize> {
+    let mut depth = 0usize;
+    let mut i = start;
+    while let Some(off) = text[i..].find('<') {
+        i += off;
+        let rest = &text[i..];
+        if let Some(skip) = markup_len(rest) {
+            i += skip;
+            continue;
+        }
+        if opens(rest, name) {
+            let (end, empty) = tag_end(text, i)?;
+            if !empty {
+                depth += 1;
+            } else if depth == 0 {
+                return Some(end);
+            }
+            i = end;
+        } else if closes(rest, name) {
+            let (end, _) = tag_end(text, i)?;
+            depth = depth.checked_sub(1)?;
+            if depth == 0 {
+                return Some(end);
+            }
+            i = end;
+        } else {
+            i += 1;
+        }
+    }
+    None
 }
 
 /// Numeric attributes the loader uses: (element, attribute, count, label).
@@ -403,7 +667,7 @@ fn check_numbers(text: &str, file: &str) -> Result<(), UrdfError> {
         for c in &e.children {
             if let xml::Xml::ElementNode(c) = c {
                 let sub = match c.name.as_str() {
-                    "inertial" | "visual" | "collision" => format!("{label} <{}>", c.name),
+                    "inertial" => format!("{label} <{}>", c.name),
                     _ => label.into(),
                 };
                 walk(c, &sub, file)?;
@@ -714,6 +978,51 @@ impl Loader<'_> {
         if let Some(g) = self.opts.gravity.iter().find(|x| !x.is_finite()) {
             return Err(self.invalid("options".into(), "gravity", g, "must be finite"));
         }
+        let coupled = self.opts.mimic == MimicMode::Coupled;
+        let mut warnings: Vec<LoadWarning> = Vec::new();
+        // Every <mimic>: (follower, master, multiplier, offset), checked.
+        let mut mimics: Vec<(&str, &str, f64, f64)> = Vec::new();
+        for j in &robot.joints {
+            let Some(m) = &j.mimic else { continue };
+            if !movable.contains(&j.name.as_str()) {
+                continue;
+            }
+            let err = |reason| UrdfError::Mimic {
+                file: file.into(),
+                joint: j.name.clone(),
+                mimicked: m.joint.clone(),
+                reason,
+            };
+            let (k, c) = (m.multiplier.unwrap_or(1.0), m.offset.unwrap_or(0.0));
+            if !(k.is_finite() && c.is_finite()) {
+                return Err(err("multiplier and offset must be finite"));
+            }
+            if !robot.joints.iter().any(|x| x.name == m.joint) {
+                return Err(err("the mimicked joint does not exist"));
+            }
+            if coupled && !movable.contains(&m.joint.as_str()) {
+                return Err(err(
+                    "the mimicked joint is not a revolute, continuous or prismatic joint",
+                ));
+            }
+            if m.joint == j.name {
+                return Err(err("a joint cannot mimic itself"));
+            }
+            mimics.push((j.name.as_str(), m.joint.as_str(), k, c));
+        }
+        if coupled {
+            // A follower of a locked joint is locked where it follows it to
+            // (chains resolved by repetition; a cycle never gets a position).
+            for _ in 0..mimics.len() {
+                for &(f, m, k, c) in &mimics {
+                    if !locked.contains_key(f) {
+                        if let Some(&p) = locked.get(m) {
+                            locked.insert(f, k * p + c);
+                        }
+                    }
+                }
+            }
+        }
 
         // Depth-first pre-order walk: a body is created when its link is popped,
         // so bodies come parents-first and every subtree is contiguous.
@@ -739,11 +1048,13 @@ impl Loader<'_> {
                     (Kind::Fixed, _) => (parent_body, origin),
                     (Kind::Active(k), Some(&pos)) => (parent_body, k.placement_at(&origin, pos)),
                     (Kind::Active(kind), None) => {
-                        if let Some(m) = &j.mimic {
-                            return Err(UrdfError::Mimic {
+                        if let (Some(m), false) = (&j.mimic, coupled) {
+                            warnings.push(LoadWarning::MimicIndependent {
                                 file: file.into(),
                                 joint: j.name.clone(),
                                 mimicked: m.joint.clone(),
+                                multiplier: m.multiplier.unwrap_or(1.0),
+                                offset: m.offset.unwrap_or(0.0),
                             });
                         }
                         let limits = self.limits(j, &el)?;
@@ -798,10 +1109,40 @@ impl Loader<'_> {
                 max: self.max_dof,
             });
         }
+        // The coupling of the free mimic joints.
+        let coupling = if coupled {
+            let index = |n: &str| bodies.iter().position(|b| b.name.as_str() == n);
+            let links: Vec<MimicLink> = mimics
+                .iter()
+                .filter_map(|&(f, m, k, c)| {
+                    Some(MimicLink {
+                        follower: index(f)?,
+                        master: index(m)?,
+                        multiplier: k,
+                        offset: c,
+                    })
+                })
+                .collect();
+            if links.is_empty() {
+                None
+            } else {
+                Some(Coupling::new(bodies.len(), &links).map_err(|_| {
+                    let (f, m, ..) = mimics[0];
+                    UrdfError::Mimic {
+                        file: file.into(),
+                        joint: f.into(),
+                        mimicked: m.into(),
+                        reason: "the mimic joints form a cycle",
+                    }
+                })?)
+            }
+        } else {
+            None
+        };
         // Inertias, merged into the carrying body.
         for (l, link) in robot.links.iter().enumerate() {
             let (body, pose) = final_frame[l];
-            let y = self.link_inertia(link)?;
+            let y = self.link_inertia(link, &mut warnings)?;
             if body != BASE {
                 let yb = pose.act_inertia(&y);
                 bodies[body].inertia = bodies[body].inertia.add(&yb);
@@ -888,6 +1229,8 @@ impl Loader<'_> {
             gravity: self.opts.gravity,
             links,
             armature,
+            warnings,
+            coupling,
         })
     }
 
@@ -966,7 +1309,11 @@ impl Loader<'_> {
         Ok(out)
     }
 
-    fn link_inertia(&self, link: &urdf_rs::Link) -> Result<Inertia, UrdfError> {
+    fn link_inertia(
+        &self,
+        link: &urdf_rs::Link,
+        warnings: &mut Vec<LoadWarning>,
+    ) -> Result<Inertia, UrdfError> {
         let el = format!("link '{}' <inertial>", link.name);
         let i = &link.inertial;
         let m = i.mass.value;
@@ -978,28 +1325,47 @@ impl Loader<'_> {
         if let Some(v) = vals.iter().find(|v| !v.is_finite()) {
             return Err(self.invalid(el, "inertia", v, "must be finite"));
         }
-        let ic = Matrix3::new(
+        let mut ic = Matrix3::new(
             t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz,
         );
-        let eig = ic.symmetric_eigenvalues();
-        let min = eig.iter().cloned().fold(f64::INFINITY, f64::min);
-        let scale = 1e-12 * (1.0 + ic.norm());
-        if min < -scale {
-            return Err(self.invalid(
-                el,
-                "inertia",
-                format!("eigenvalue {min:e}"),
-                "inertia tensor is not positive semi-definite",
-            ));
-        }
-        let sum: f64 = eig.iter().sum();
-        if let Some(e) = eig.iter().find(|&&e| e > sum - e + 1e-9 * (1.0 + sum)) {
-            return Err(self.invalid(
-                el,
-                "inertia",
-                format!("principal moment {e:e}"),
-                "principal moments violate the triangle inequality",
-            ));
+        if let Some(violation) = crate::inertia_policy::check(&ic) {
+            let link = link.name.clone();
+            let file = self.file.to_string();
+            match self.opts.inertia {
+                InertiaPolicy::Strict => {
+                    return Err(match violation {
+                        InertiaViolation::Negative { moment } => self.invalid(
+                            el,
+                            "inertia",
+                            format!("eigenvalue {moment:e}"),
+                            "inertia tensor is not positive semi-definite",
+                        ),
+                        InertiaViolation::Triangle { moment, .. } => self.invalid(
+                            el,
+                            "inertia",
+                            format!("principal moment {moment:e}"),
+                            "principal moments violate the triangle inequality",
+                        ),
+                    })
+                }
+                InertiaPolicy::Warn => warnings.push(LoadWarning::InertiaKept {
+                    file,
+                    link,
+                    violation,
+                }),
+                InertiaPolicy::Balance => {
+                    let b = crate::inertia_policy::balance(&ic);
+                    ic = b.inertia;
+                    warnings.push(LoadWarning::InertiaBalanced {
+                        file,
+                        link,
+                        violation,
+                        before: b.before,
+                        after: b.after,
+                        change: b.change,
+                    });
+                }
+            }
         }
         let origin = self.pose(&el, &i.origin)?;
         Ok(Inertia::new(

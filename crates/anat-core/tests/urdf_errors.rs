@@ -5,7 +5,8 @@
 mod common;
 use anat_core::model::BASE;
 use anat_core::{
-    crba, gravity_torque, rnea, Data, Error, Model, UrdfError, UrdfModel, UrdfOptions,
+    crba, gravity_torque, rnea, Data, Error, InertiaPolicy, MimicMode, Model, UrdfError, UrdfModel,
+    UrdfOptions,
 };
 use common::*;
 use nalgebra::{Matrix3, SVector, Vector3};
@@ -17,6 +18,10 @@ fn bad_dir() -> PathBuf {
 
 fn defaults() -> UrdfOptions {
     UrdfOptions::default()
+}
+
+fn strict() -> UrdfOptions {
+    UrdfOptions::default().inertia(InertiaPolicy::Strict)
 }
 
 /// One corpus entry: the file, the options it is loaded with, the variant it must
@@ -105,11 +110,12 @@ fn cases() -> Vec<Case> {
             U::InvalidValue { element, attribute: "inertia", value, .. }
                 if element == "link 'l1' <inertial>" && value == "NaN",
             ["link 'l1' <inertial>", "inertia", "NaN", "finite"]),
-        case!("non_psd_inertia.urdf", defaults,
+        // Inconsistent inertias load by default (with a warning); `strict` refuses.
+        case!("non_psd_inertia.urdf", strict,
             U::InvalidValue { element, attribute: "inertia", reason, .. }
                 if element == "link 'l2' <inertial>" && reason.contains("positive semi-definite"),
             ["link 'l2' <inertial>", "inertia", "eigenvalue -4", "not positive semi-definite"]),
-        case!("triangle_inertia.urdf", defaults,
+        case!("triangle_inertia.urdf", strict,
             U::InvalidValue { element, attribute: "inertia", reason, .. }
                 if element == "link 'l2' <inertial>" && reason.contains("triangle"),
             ["link 'l2' <inertial>", "inertia", "principal moment 5e-2", "triangle inequality"]),
@@ -126,9 +132,12 @@ fn cases() -> Vec<Case> {
         case!("planar_joint.urdf", defaults,
             U::UnsupportedJoint { joint, kind, .. } if joint == "j2" && kind == "planar",
             ["joint 'j2'", "`planar`"]),
-        case!("mimic_joint.urdf", || UrdfOptions::default().with_tip("tcp"),
-            U::Mimic { joint, mimicked, .. } if joint == "finger_right" && mimicked == "finger_left",
-            ["joint 'finger_right'", "mimics 'finger_left'", "lock it", "\"finger_right\""]),
+        case!("mimic_unknown_joint.urdf", || UrdfOptions::default().with_tip("tcp"),
+            U::Mimic { joint, mimicked, .. } if joint == "finger_right" && mimicked == "finger_ghost",
+            ["joint 'finger_right'", "mimics 'finger_ghost'", "does not exist"]),
+        case!("mimic_cycle.urdf", || UrdfOptions::default().with_tip("tcp").mimic(MimicMode::Coupled),
+            U::Mimic { reason, .. } if reason.contains("cycle"),
+            ["joint 'finger_", "mimics 'finger_", "cycle"]),
         case!("lower_above_upper.urdf", defaults,
             U::InvalidValue { element, attribute: "limit lower", value, .. }
                 if element == "joint 'j2'" && value == "1.5",
@@ -195,10 +204,6 @@ fn option_cases() -> Vec<Case> {
         case!("mimic_joint.urdf", || UrdfOptions::default().with_tip("tcp").lock("finger_right", f64::NAN),
             U::BadLock { joint, .. } if joint == "finger_right",
             ["cannot lock joint 'finger_right'", "not finite"]),
-        // Locking the mimicked joint does not excuse the free mimic joint.
-        case!("mimic_joint.urdf", || UrdfOptions::default().with_tip("tcp").lock("finger_left", 0.0),
-            U::Mimic { joint, .. } if joint == "finger_right",
-            ["joint 'finger_right'", "lock it"]),
         case!("mimic_joint.urdf", || {
                 let mut o = UrdfOptions::default().with_tip("tcp").lock("finger_right", 0.0);
                 o.gravity = [0.0, f64::INFINITY, 0.0];
@@ -271,7 +276,12 @@ fn corpus_and_case_table_agree() {
         .filter(|f| f.ends_with(".urdf"))
         .collect();
     on_disk.sort();
-    let mut listed: Vec<String> = cases().iter().map(|c| c.file.to_string()).collect();
+    // A file valid with default options is listed with the options that break it.
+    let mut listed: Vec<String> = cases()
+        .iter()
+        .chain(option_cases().iter())
+        .map(|c| c.file.to_string())
+        .collect();
     listed.sort();
     listed.dedup();
     assert_eq!(on_disk, listed, "every corpus file needs exactly one case");

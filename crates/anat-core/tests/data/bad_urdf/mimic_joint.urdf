@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- gripper: finger_right mimics finger_left; loads with finger_right locked -->
+<!-- gripper: finger_right mimics finger_left (q_right = -q_left) -->
 <robot name="mimic">
   <link name="base"/>
   <joint name="j1" type="revolute"><parent link="base"/><child link="palm"/><origin xyz="0 0 0.1" rpy="0 0 0"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="10" velocity="1"/></joint>
