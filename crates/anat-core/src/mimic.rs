@@ -185,16 +185,157 @@ impl Coupling {
             out[r] += k * t;
         }
     }
+
+    /// The model's joint positions `q = G q_r + c` \[rad or m\].
+    pub fn positions<const N: usize>(&self, q_r: &[f64]) -> Result<SVector<f64, N>> {
+        self.vector::<N>("q", q_r, true)
+    }
+    /// The model's joint rates (or accelerations) `G v_r`.
+    pub fn rates<const N: usize>(&self, v_r: &[f64]) -> Result<SVector<f64, N>> {
+        self.vector::<N>("v", v_r, false)
+    }
+    /// Generalized forces of the model's joints reduced to the independent
+    /// coordinates, `Gᵀ tau`, into `tau_r`.
+    pub fn reduce(&self, tau: &[f64], tau_r: &mut [f64]) -> Result<()> {
+        check_out("tau", tau.len(), self.full_dof())?;
+        check_out("tau_r", tau_r.len(), self.dof())?;
+        self.reduce_into(tau, tau_r);
+        Ok(())
+    }
+
+    fn vector<const N: usize>(
+        &self,
+        what: &'static str,
+        x_r: &[f64],
+        with_offset: bool,
+    ) -> Result<SVector<f64, N>> {
+        if self.full_dof() != N {
+            return Err(Error::DofMismatch {
+                expected: N,
+                got: self.full_dof(),
+            });
+        }
+        check_len(what, x_r, self.dof())?;
+        let mut x = SVector::<f64, N>::zeros();
+        if with_offset {
+            self.positions_into(x_r, x.as_mut_slice());
+        } else {
+            self.rates_into(x_r, x.as_mut_slice());
+        }
+        Ok(x)
+    }
+
+    /// Reduced inverse dynamics `τ_r = Gᵀ τ(q(q_r), G q̇_r, G q̈_r)` of `model`
+    /// (every joint) into `tau_r` \[N·m or N\] (no friction; armature included).
+    pub fn rnea<const N: usize>(
+        &self,
+        model: &Model<N>,
+        data: &mut Data<N>,
+        q_r: &[f64],
+        v_r: &[f64],
+        a_r: &[f64],
+        tau_r: &mut [f64],
+    ) -> Result<()> {
+        let q = self.positions::<N>(q_r)?;
+        let v = self.rates::<N>(v_r)?;
+        let a = self.vector::<N>("a", a_r, false)?;
+        check_out("tau", tau_r.len(), self.dof())?;
+        let tau = crate::rnea::rnea(model, data, &q, &v, &a);
+        self.reduce_into(tau.as_slice(), tau_r);
+        Ok(())
+    }
+
+    /// Reduced mass matrix `M_r = Gᵀ M(q(q_r)) G` (row-major, dof × dof, into `m_r`).
+    pub fn crba<const N: usize>(
+        &self,
+        model: &Model<N>,
+        data: &mut Data<N>,
+        q_r: &[f64],
+        m_r: &mut [f64],
+    ) -> Result<()> {
+        let n = self.dof();
+        check_out("mass matrix", m_r.len(), n * n)?;
+        let q = self.positions::<N>(q_r)?;
+        let m = crate::crba::crba(model, data, &q);
+        m_r.iter_mut().for_each(|x| *x = 0.0);
+        for i in 0..N {
+            let (ri, ki, _) = self.map[i];
+            for j in 0..N {
+                let (rj, kj, _) = self.map[j];
+                m_r[ri * n + rj] += ki * kj * m[(i, j)];
+            }
+        }
+        Ok(())
+    }
+
+    /// Reduced forward dynamics: `q̈_r` with `M_r q̈_r = τ_r − Gᵀ τ(q, G q̇_r, 0)`,
+    /// into `ddq_r`; `scratch` holds dof² numbers. Fails if `M_r` is not
+    /// positive definite.
+    #[allow(clippy::too_many_arguments)]
+    pub fn aba<const N: usize>(
+        &self,
+        model: &Model<N>,
+        data: &mut Data<N>,
+        q_r: &[f64],
+        v_r: &[f64],
+        tau_r: &[f64],
+        scratch: &mut [f64],
+        ddq_r: &mut [f64],
+    ) -> Result<()> {
+        let n = self.dof();
+        check_len("tau", tau_r, n)?;
+        check_out("ddq", ddq_r.len(), n)?;
+        check_out("scratch", scratch.len(), n * n)?;
+        let q = self.positions::<N>(q_r)?;
+        let v = self.rates::<N>(v_r)?;
+        let bias = crate::rnea::rnea(model, data, &q, &v, &SVector::zeros());
+        self.reduce_into(bias.as_slice(), ddq_r);
+        for (r, t) in ddq_r.iter_mut().zip(tau_r) {
+            *r = t - *r;
+        }
+        self.crba(model, data, q_r, scratch)?;
+        cholesky_in_place(scratch, n)?;
+        cholesky_solve(scratch, n, ddq_r);
+        Ok(())
+    }
+
+    /// Pose of the tip in the base frame at `q_r` (4×4 homogeneous).
+    pub fn tip_pose<const N: usize>(
+        &self,
+        model: &Model<N>,
+        data: &mut Data<N>,
+        q_r: &[f64],
+    ) -> Result<nalgebra::Matrix4<f64>> {
+        let q = self.positions::<N>(q_r)?;
+        Ok(crate::kinematics::tip_pose(model, data, &q))
+    }
+
+    /// Tip Jacobian in the independent coordinates, `J G` (6 × dof, row-major
+    /// into `out`; base axes at the tip, linear rows first).
+    pub fn jacobian<const N: usize>(
+        &self,
+        model: &Model<N>,
+        data: &mut Data<N>,
+        q_r: &[f64],
+        out: &mut [f64],
+    ) -> Result<()> {
+        let n = self.dof();
+        check_out("jacobian", out.len(), 6 * n)?;
+        let q = self.positions::<N>(q_r)?;
+        let j = crate::kinematics::jacobian(model, data, &q);
+        out.iter_mut().for_each(|x| *x = 0.0);
+        for i in 0..N {
+            let (r, k, _) = self.map[i];
+            for row in 0..6 {
+                out[row * n + r] += k * j[(row, i)];
+            }
+        }
+        Ok(())
+    }
 }
 
 fn check_len(what: &'static str, x: &[f64], n: usize) -> Result<()> {
-    if x.len() != n {
-        return Err(Error::DimensionMismatch {
-            what,
-            expected: n,
-            got: x.len(),
-        });
-    }
+    check_out(what, x.len(), n)?;
     crate::error::check_finite(what, x)
 }
 
@@ -210,17 +351,15 @@ fn check_out(what: &'static str, got: usize, expected: usize) -> Result<()> {
 }
 
 /// A model with its mimic joints coupled: dynamics and kinematics in the
-/// independent coordinates. Buffers are sized at construction; no call
-/// allocates.
+/// independent coordinates ([`Coupling`]'s methods with owned buffers, sized
+/// at construction; no call allocates).
 #[derive(Clone, Debug)]
 pub struct Coupled<const N: usize> {
     model: Model<N>,
     data: Data<N>,
     coupling: Coupling,
-    /// Reduced mass matrix, row-major, then its Cholesky factor in place.
-    m_r: Vec<f64>,
-    /// Scratch of length dof.
-    rhs: Vec<f64>,
+    /// dof² numbers for the reduced mass matrix.
+    scratch: Vec<f64>,
 }
 
 impl<const N: usize> Coupled<N> {
@@ -238,8 +377,7 @@ impl<const N: usize> Coupled<N> {
             model,
             data,
             coupling,
-            m_r: vec![0.0; n * n],
-            rhs: vec![0.0; n],
+            scratch: vec![0.0; n * n],
         })
     }
     /// Number of independent coordinates.
@@ -256,58 +394,18 @@ impl<const N: usize> Coupled<N> {
     }
     /// The model's joint positions `q = G q_r + c` \[rad or m\].
     pub fn full_positions(&self, q_r: &[f64]) -> Result<SVector<f64, N>> {
-        check_len("q", q_r, self.dof())?;
-        let mut q = SVector::<f64, N>::zeros();
-        self.coupling.positions_into(q_r, q.as_mut_slice());
-        Ok(q)
+        self.coupling.positions::<N>(q_r)
     }
-    /// The model's joint rates `G v_r`.
-    pub fn full_rates(&self, v_r: &[f64]) -> Result<SVector<f64, N>> {
-        check_len("v", v_r, self.dof())?;
-        let mut v = SVector::<f64, N>::zeros();
-        self.coupling.rates_into(v_r, v.as_mut_slice());
-        Ok(v)
-    }
-
-    /// Reduced inverse dynamics `τ_r = Gᵀ τ(q(q_r), G q̇_r, G q̈_r)` into `tau_r`
-    /// \[N·m or N\] (no friction; the armature included).
+    /// [`Coupling::rnea`].
     pub fn rnea(&mut self, q_r: &[f64], v_r: &[f64], a_r: &[f64], tau_r: &mut [f64]) -> Result<()> {
-        let q = self.full_positions(q_r)?;
-        let v = self.full_rates(v_r)?;
-        check_len("a", a_r, self.dof())?;
-        check_out("tau", tau_r.len(), self.dof())?;
-        let mut a = SVector::<f64, N>::zeros();
-        self.coupling.rates_into(a_r, a.as_mut_slice());
-        let tau = crate::rnea::rnea(&self.model, &mut self.data, &q, &v, &a);
-        self.coupling.reduce_into(tau.as_slice(), tau_r);
-        Ok(())
+        self.coupling
+            .rnea(&self.model, &mut self.data, q_r, v_r, a_r, tau_r)
     }
-
-    /// Reduced mass matrix `M_r = Gᵀ M G` (row-major, dof × dof, into `m_r`).
+    /// [`Coupling::crba`].
     pub fn crba(&mut self, q_r: &[f64], m_r: &mut [f64]) -> Result<()> {
-        check_out("mass matrix", m_r.len(), self.dof() * self.dof())?;
-        self.mass_into_scratch(q_r)?;
-        m_r.copy_from_slice(&self.m_r);
-        Ok(())
+        self.coupling.crba(&self.model, &mut self.data, q_r, m_r)
     }
-
-    fn mass_into_scratch(&mut self, q_r: &[f64]) -> Result<()> {
-        let q = self.full_positions(q_r)?;
-        let n = self.dof();
-        let m = crate::crba::crba(&self.model, &mut self.data, &q);
-        self.m_r.iter_mut().for_each(|x| *x = 0.0);
-        for i in 0..N {
-            let (ri, ki, _) = self.coupling.map[i];
-            for j in 0..N {
-                let (rj, kj, _) = self.coupling.map[j];
-                self.m_r[ri * n + rj] += ki * kj * m[(i, j)];
-            }
-        }
-        Ok(())
-    }
-
-    /// Reduced forward dynamics: `q̈_r` with `M_r q̈_r = τ_r − Gᵀ τ(q, G q̇_r, 0)`,
-    /// into `ddq_r`. Fails if `M_r` is not positive definite.
+    /// [`Coupling::aba`].
     pub fn aba(
         &mut self,
         q_r: &[f64],
@@ -315,45 +413,24 @@ impl<const N: usize> Coupled<N> {
         tau_r: &[f64],
         ddq_r: &mut [f64],
     ) -> Result<()> {
-        let n = self.dof();
-        check_len("tau", tau_r, n)?;
-        check_out("ddq", ddq_r.len(), n)?;
-        let q = self.full_positions(q_r)?;
-        let v = self.full_rates(v_r)?;
-        let zero = SVector::<f64, N>::zeros();
-        let bias = crate::rnea::rnea(&self.model, &mut self.data, &q, &v, &zero);
-        self.coupling.reduce_into(bias.as_slice(), &mut self.rhs);
-        for (r, t) in self.rhs.iter_mut().zip(tau_r) {
-            *r = t - *r;
-        }
-        self.mass_into_scratch(q_r)?;
-        cholesky_in_place(&mut self.m_r, n)?;
-        cholesky_solve(&self.m_r, n, &mut self.rhs);
-        ddq_r.copy_from_slice(&self.rhs);
-        Ok(())
+        self.coupling.aba(
+            &self.model,
+            &mut self.data,
+            q_r,
+            v_r,
+            tau_r,
+            &mut self.scratch,
+            ddq_r,
+        )
     }
-
-    /// Pose of the tip in the base frame at `q_r` (4×4 homogeneous).
+    /// [`Coupling::tip_pose`].
     pub fn tip_pose(&mut self, q_r: &[f64]) -> Result<nalgebra::Matrix4<f64>> {
-        let q = self.full_positions(q_r)?;
-        Ok(crate::kinematics::tip_pose(&self.model, &mut self.data, &q))
+        self.coupling.tip_pose(&self.model, &mut self.data, q_r)
     }
-
-    /// Tip Jacobian in the independent coordinates, `J G` (6 × dof, row-major
-    /// into `out`; base axes at the tip, linear rows first).
+    /// [`Coupling::jacobian`].
     pub fn jacobian(&mut self, q_r: &[f64], out: &mut [f64]) -> Result<()> {
-        let n = self.dof();
-        check_out("jacobian", out.len(), 6 * n)?;
-        let q = self.full_positions(q_r)?;
-        let j = crate::kinematics::jacobian(&self.model, &mut self.data, &q);
-        out.iter_mut().for_each(|x| *x = 0.0);
-        for i in 0..N {
-            let (r, k, _) = self.coupling.map[i];
-            for row in 0..6 {
-                out[row * n + r] += k * j[(row, i)];
-            }
-        }
-        Ok(())
+        self.coupling
+            .jacobian(&self.model, &mut self.data, q_r, out)
     }
 }
 

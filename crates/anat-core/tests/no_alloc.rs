@@ -224,6 +224,32 @@ fn random_12_dof_tree_allocates_nothing() {
     check("random tree", model);
 }
 
+/// The coupled-mimic kernels (the Panda with its fingers coupled, 9 joints → 8
+/// coordinates) allocate nothing once `Coupled` exists.
+#[test]
+fn coupled_mimic_kernels_allocate_nothing() {
+    let opts = anat_core::UrdfOptions::default()
+        .with_tip("panda_hand_tcp")
+        .mimic(anat_core::MimicMode::Coupled);
+    let u =
+        anat_core::UrdfModel::from_file(repo().join("tests/data/urdf/panda.urdf"), &opts).unwrap();
+    let mut cm: anat_core::Coupled<9> = u.build_coupled().unwrap();
+    let (q, v, a) = ([0.1; 8], [0.2; 8], [-0.3; 8]);
+    let (mut tau, mut m, mut ddq, mut j) = ([0.0; 8], [0.0; 64], [0.0; 8], [0.0; 48]);
+    let n = allocations(|| {
+        cm.rnea(&q, &v, &a, &mut tau).unwrap();
+        cm.crba(&q, &mut m).unwrap();
+        cm.aba(&q, &v, &tau, &mut ddq).unwrap();
+        cm.jacobian(&q, &mut j).unwrap();
+        black_box(cm.tip_pose(&q).unwrap());
+    });
+    assert_eq!(n, 0, "coupled kernels made {n} allocator calls");
+    assert!(
+        ddq.iter().zip(&a).all(|(x, y)| (x - y).abs() < 1e-9),
+        "{ddq:?}"
+    );
+}
+
 /// The counter really sees allocations in the measured region, through the same
 /// path the cases take.
 #[test]

@@ -313,3 +313,70 @@ fn what_anat_reads_is_still_checked_next_to_geometry() {
     let e = UrdfModel::from_str_labeled(&cut, "geo.urdf", &UrdfOptions::default()).unwrap_err();
     assert!(matches!(e, UrdfError::Parse { .. }), "{e:?}");
 }
+
+// ---------------------------------------------------------------------------
+// Coupled mimic joints against Pinocchio (`buildModelFromUrdf(..., mimic=True)`).
+
+fn floats(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|x| match x.as_array() {
+            Some(row) => row.iter().map(|y| y.as_f64().unwrap()).collect(),
+            None => vec![x.as_f64().unwrap()],
+        })
+        .collect()
+}
+
+/// max |a − b| ≤ 1e-10 (1 + max |b|).
+fn assert_close(what: &str, a: &[f64], b: &[f64]) {
+    assert_eq!(a.len(), b.len(), "{what}");
+    let scale = 1.0 + b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let err = a
+        .iter()
+        .zip(b)
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+    assert!(
+        err <= 1e-10 * scale,
+        "{what}: error {err:e} (scale {scale})"
+    );
+}
+
+#[test]
+fn the_coupled_panda_hand_matches_pinocchio_mimic() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let text = std::fs::read_to_string(root.join("tests/data/reference/mimic_panda.json")).unwrap();
+    let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let opts = UrdfOptions::default()
+        .with_tip(json["tip"].as_str().unwrap())
+        .mimic(MimicMode::Coupled);
+    let u = UrdfModel::from_file(root.join(json["urdf"].as_str().unwrap()), &opts).unwrap();
+    let c = u.coupling().unwrap();
+    assert_eq!((c.full_dof(), c.dof()), (9, 8));
+    assert_close(
+        "G",
+        c.matrix().transpose().as_slice(),
+        &floats(&json["coupling_matrix"]),
+    );
+    let mut cm: Coupled<9> = u.build_coupled().unwrap();
+    let samples = json["samples"].as_array().unwrap();
+    assert!(samples.len() >= 5);
+    for s in samples {
+        let (q, v, a) = (floats(&s["q"]), floats(&s["v"]), floats(&s["a"]));
+        let mut tau = [0.0; 8];
+        cm.rnea(&q, &v, &a, &mut tau).unwrap();
+        assert_close("rnea", &tau, &floats(&s["tau"]));
+        let mut m = [0.0; 64];
+        cm.crba(&q, &mut m).unwrap();
+        assert_close("crba", &m, &floats(&s["mass_matrix"]));
+        let mut ddq = [0.0; 8];
+        cm.aba(&q, &v, &floats(&s["tau_fd"]), &mut ddq).unwrap();
+        assert_close("aba", &ddq, &floats(&s["ddq"]));
+        let pose = cm.tip_pose(&q).unwrap();
+        assert_close(
+            "tip pose",
+            pose.transpose().as_slice(),
+            &floats(&s["tip_pose"]),
+        );
+    }
+}
