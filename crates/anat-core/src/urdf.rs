@@ -994,13 +994,18 @@ impl Loader<'_> {
                 reason,
             };
             let (k, c) = (m.multiplier.unwrap_or(1.0), m.offset.unwrap_or(0.0));
+            // An independent joint's <mimic> is not used (Pinocchio's default
+            // ignores it too, even naming a joint that does not exist).
+            if !coupled {
+                continue;
+            }
             if !(k.is_finite() && c.is_finite()) {
                 return Err(err("multiplier and offset must be finite"));
             }
             if !robot.joints.iter().any(|x| x.name == m.joint) {
                 return Err(err("the mimicked joint does not exist"));
             }
-            if coupled && !movable.contains(&m.joint.as_str()) {
+            if !movable.contains(&m.joint.as_str()) {
                 return Err(err(
                     "the mimicked joint is not a revolute, continuous or prismatic joint",
                 ));

@@ -132,7 +132,7 @@ fn cases() -> Vec<Case> {
         case!("planar_joint.urdf", defaults,
             U::UnsupportedJoint { joint, kind, .. } if joint == "j2" && kind == "planar",
             ["joint 'j2'", "`planar`"]),
-        case!("mimic_unknown_joint.urdf", || UrdfOptions::default().with_tip("tcp"),
+        case!("mimic_unknown_joint.urdf", || UrdfOptions::default().with_tip("tcp").mimic(MimicMode::Coupled),
             U::Mimic { joint, mimicked, .. } if joint == "finger_right" && mimicked == "finger_ghost",
             ["joint 'finger_right'", "mimics 'finger_ghost'", "does not exist"]),
         case!("mimic_cycle.urdf", || UrdfOptions::default().with_tip("tcp").mimic(MimicMode::Coupled),

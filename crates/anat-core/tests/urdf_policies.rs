@@ -172,6 +172,18 @@ fn by_default_a_mimic_joint_is_independent_and_named_in_a_warning() {
 }
 
 #[test]
+fn an_independent_mimic_of_a_missing_joint_loads_as_pinocchio_does() {
+    // (example-robot-data's alex_psyonic_hands.urdf has such a <mimic>.)
+    let u = load("mimic_unknown_joint.urdf", &gripper(MimicMode::Independent)).unwrap();
+    assert_eq!(u.dof(), 3);
+    assert!(
+        matches!(&u.warnings()[..], [LoadWarning::MimicIndependent { mimicked, .. }] if mimicked == "finger_ghost")
+    );
+    let e = load("mimic_unknown_joint.urdf", &gripper(MimicMode::Coupled)).unwrap_err();
+    assert!(matches!(e, UrdfError::Mimic { .. }), "{e:?}");
+}
+
+#[test]
 fn coupled_mimic_reduces_the_dynamics_by_the_coupling_matrix() {
     let u = load("mimic_joint.urdf", &gripper(MimicMode::Coupled)).unwrap();
     assert!(u.warnings().is_empty(), "{:?}", u.warnings());

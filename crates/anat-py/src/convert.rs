@@ -17,6 +17,24 @@ pyo3::create_exception!(
     "A URDF problem (parse error or invalid content); the message is the core's."
 );
 
+pyo3::create_exception!(
+    anat,
+    UrdfWarning,
+    pyo3::exceptions::PyUserWarning,
+    "Something a URDF loaded with (a mimic joint loaded as independent, an inconsistent inertia kept or balanced); the message is the core's."
+);
+
+/// Raise each load warning as `anat.UrdfWarning` (`warnings.warn`).
+pub fn warn_load(py: Python<'_>, warnings: &[anat_core::LoadWarning]) -> PyResult<()> {
+    let category = py.get_type::<UrdfWarning>();
+    for w in warnings {
+        let msg = std::ffi::CString::new(w.to_string().replace('\0', " "))
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        PyErr::warn(py, &category, &msg, 1)?;
+    }
+    Ok(())
+}
+
 /// A core error as a Python exception: URDF problems → `anat.UrdfError`,
 /// everything else (bad lengths, NaN, ranges, singular matrices) → `ValueError`.
 pub fn core_err(e: Error) -> PyErr {

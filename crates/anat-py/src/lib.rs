@@ -5,6 +5,7 @@
 
 mod control;
 mod convert;
+mod coupled;
 #[macro_use]
 mod model;
 mod ident;
@@ -17,8 +18,10 @@ use pyo3::prelude::*;
 fn _anat(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("UrdfError", m.py().get_type::<convert::UrdfError>())?;
+    m.add("UrdfWarning", m.py().get_type::<convert::UrdfWarning>())?;
     m.add("MAX_DOF", anat_core::MAX_DOF)?;
     m.add_class::<model::PyModel>()?;
+    m.add_class::<coupled::PyCoupledModel>()?;
     m.add_class::<control::PyController>()?;
     m.add_class::<control::PyHierarchical>()?;
     m.add_class::<control::PyPdGravity>()?;

@@ -211,11 +211,19 @@ fn options(
     lock: Option<&Bound<'_, PyDict>>,
     gravity: Option<&Bound<'_, PyAny>>,
     armature: Option<&Bound<'_, PyDict>>,
+    mimic: &str,
+    inertia: &str,
 ) -> PyResult<UrdfOptions> {
     let mut o = UrdfOptions {
         tip,
         lock: name_values("lock", lock)?,
         armature: name_values("armature", armature)?,
+        mimic: mimic
+            .parse()
+            .map_err(|e: anat_core::urdf::OptionValueError| PyValueError::new_err(e.to_string()))?,
+        inertia: inertia
+            .parse()
+            .map_err(|e: anat_core::urdf::OptionValueError| PyValueError::new_err(e.to_string()))?,
         ..UrdfOptions::default()
     };
     if let Some(g) = gravity {
@@ -223,6 +231,22 @@ fn options(
         o.gravity = [g[0], g[1], g[2]];
     }
     Ok(o)
+}
+
+/// A loaded URDF as `Model`, or as `CoupledModel` with `mimic = "coupled"`;
+/// its load warnings raised as `anat.UrdfWarning`.
+fn loaded<'py>(py: Python<'py>, urdf: &UrdfModel, opts: &UrdfOptions) -> PyResult<Bound<'py, PyAny>> {
+    crate::convert::warn_load(py, urdf.warnings())?;
+    if opts.mimic == anat_core::MimicMode::Coupled {
+        return Ok(Bound::new(py, crate::coupled::PyCoupledModel::from_urdf(urdf)?)?.into_any());
+    }
+    Ok(Bound::new(
+        py,
+        PyModel {
+            inner: AnyModel::from_urdf(urdf)?,
+        },
+    )?
+    .into_any())
 }
 
 /// A rigid-body tree with 1 to 12 one-DOF joints, loaded from URDF.
@@ -240,40 +264,50 @@ impl PyModel {
     /// Load a URDF file. `tip`: link name (default: the single leaf);
     /// `lock`: {joint_name: position} [rad or m] (the CLI's `--lock`);
     /// `gravity`: 3 floats [m/s²];
-    /// `armature`: {joint_name: reflected rotor inertia} (URDF has no field for it).
+    /// `armature`: {joint_name: reflected rotor inertia} (URDF has no field for it);
+    /// `mimic`: "independent" (default, as Pinocchio; a warning names each) or
+    /// "coupled" (returns a `CoupledModel` in the independent coordinates);
+    /// `inertia`: "warn" (default: load an inconsistent link inertia as written,
+    /// with a warning), "strict" (refuse it) or "balance" (repair it to the
+    /// nearest consistent one, with a warning saying by how much).
+    /// Warnings are `anat.UrdfWarning` (`warnings.warn`).
     #[staticmethod]
-    #[pyo3(signature = (path, tip=None, lock=None, gravity=None, armature=None))]
-    fn from_urdf(
+    #[pyo3(signature = (path, tip=None, lock=None, gravity=None, armature=None, mimic="independent", inertia="warn"))]
+    #[allow(clippy::too_many_arguments)]
+    fn from_urdf<'py>(
+        py: Python<'py>,
         path: PathBuf,
         tip: Option<String>,
         lock: Option<&Bound<'_, PyDict>>,
         gravity: Option<&Bound<'_, PyAny>>,
         armature: Option<&Bound<'_, PyDict>>,
-    ) -> PyResult<Self> {
-        let opts = options(tip, lock, gravity, armature)?;
+        mimic: &str,
+        inertia: &str,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let opts = options(tip, lock, gravity, armature, mimic, inertia)?;
         let text = std::fs::read_to_string(&path).map_err(|e| io_err(&path, e))?;
         let urdf = UrdfModel::from_str_labeled(&text, &path.display().to_string(), &opts)
             .map_err(urdf_err)?;
-        Ok(Self {
-            inner: AnyModel::from_urdf(&urdf)?,
-        })
+        loaded(py, &urdf, &opts)
     }
 
     /// Parse URDF text (same options as `from_urdf`).
     #[staticmethod]
-    #[pyo3(signature = (text, tip=None, lock=None, gravity=None, armature=None))]
-    fn from_urdf_string(
+    #[pyo3(signature = (text, tip=None, lock=None, gravity=None, armature=None, mimic="independent", inertia="warn"))]
+    #[allow(clippy::too_many_arguments)]
+    fn from_urdf_string<'py>(
+        py: Python<'py>,
         text: &str,
         tip: Option<String>,
         lock: Option<&Bound<'_, PyDict>>,
         gravity: Option<&Bound<'_, PyAny>>,
         armature: Option<&Bound<'_, PyDict>>,
-    ) -> PyResult<Self> {
-        let opts = options(tip, lock, gravity, armature)?;
+        mimic: &str,
+        inertia: &str,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let opts = options(tip, lock, gravity, armature, mimic, inertia)?;
         let urdf = UrdfModel::from_str_labeled(text, "<string>", &opts).map_err(urdf_err)?;
-        Ok(Self {
-            inner: AnyModel::from_urdf(&urdf)?,
-        })
+        loaded(py, &urdf, &opts)
     }
 
     /// The embedded 5-DOF experiment model: the ANAT with joints 6 and 7

@@ -12,7 +12,8 @@ thin layer over its bindings (``anat._anat``)::
 
 Inputs accept any float sequence or numpy array; outputs are new float64 numpy
 arrays. Bad input raises ``ValueError`` (``anat.UrdfError`` for URDF problems),
-a missing file ``FileNotFoundError``.
+a missing file ``FileNotFoundError``; what a URDF loads with (mimic joints
+loaded as independent, inconsistent inertias) is warned as ``anat.UrdfWarning``.
 """
 
 from __future__ import annotations
@@ -27,11 +28,13 @@ from ._anat import (
     MAX_DOF,
     ComputedTorqueController,
     Controller,
+    CoupledModel,
     HierarchicalController,
     Model,
     PdGravityController,
     SlotineLiController,
     UrdfError,
+    UrdfWarning,
     __version__,
     anat_urdf,
     base_parameters,
@@ -44,12 +47,14 @@ __all__ = [
     "MAX_DOF",
     "ComputedTorqueController",
     "Controller",
+    "CoupledModel",
     "HierarchicalController",
     "Model",
     "PdGravityController",
     "SimulationResult",
     "SlotineLiController",
     "UrdfError",
+    "UrdfWarning",
     "__version__",
     "anat_urdf",
     "base_parameters",

@@ -1,7 +1,7 @@
 # Type stubs of the compiled extension (crates/anat-py/src). Checked against
 # the runtime with `python -m mypy.stubtest anat` (tests/test_stubs.py).
 import os
-from typing import Any, Final, Mapping, Optional, Sequence, Union, final
+from typing import Any, Final, Literal, Mapping, Optional, Sequence, Union, final, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -10,12 +10,14 @@ from typing_extensions import disjoint_base
 __all__ = [
     "ComputedTorqueController",
     "Controller",
+    "CoupledModel",
     "HierarchicalController",
     "MAX_DOF",
     "Model",
     "PdGravityController",
     "SlotineLiController",
     "UrdfError",
+    "UrdfWarning",
     "__version__",
     "anat_urdf",
     "base_parameters",
@@ -33,10 +35,16 @@ _Vec = Union[Sequence[float], ArrayLike]
 class UrdfError(ValueError):
     """A URDF problem (parse error or invalid content); the message is the core's."""
 
+class UrdfWarning(UserWarning):
+    """Something a URDF loaded with (a mimic joint loaded as independent, an inconsistent inertia kept or balanced); the message is the core's."""
+
+_Inertia = Literal["warn", "strict", "balance"]
+
 @final
 class Model:
     """A rigid-body tree with 1 to 12 one-DOF joints, loaded from URDF."""
 
+    @overload
     @staticmethod
     def from_urdf(
         path: Union[str, os.PathLike[str]],
@@ -44,7 +52,22 @@ class Model:
         lock: Optional[Mapping[str, float]] = None,
         gravity: Optional[_Vec] = None,
         armature: Optional[Mapping[str, float]] = None,
+        mimic: Literal["independent"] = "independent",
+        inertia: _Inertia = "warn",
     ) -> Model: ...
+    @overload
+    @staticmethod
+    def from_urdf(
+        path: Union[str, os.PathLike[str]],
+        tip: Optional[str] = None,
+        lock: Optional[Mapping[str, float]] = None,
+        gravity: Optional[_Vec] = None,
+        armature: Optional[Mapping[str, float]] = None,
+        *,
+        mimic: Literal["coupled"],
+        inertia: _Inertia = "warn",
+    ) -> CoupledModel: ...
+    @overload
     @staticmethod
     def from_urdf_string(
         text: str,
@@ -52,7 +75,21 @@ class Model:
         lock: Optional[Mapping[str, float]] = None,
         gravity: Optional[_Vec] = None,
         armature: Optional[Mapping[str, float]] = None,
+        mimic: Literal["independent"] = "independent",
+        inertia: _Inertia = "warn",
     ) -> Model: ...
+    @overload
+    @staticmethod
+    def from_urdf_string(
+        text: str,
+        tip: Optional[str] = None,
+        lock: Optional[Mapping[str, float]] = None,
+        gravity: Optional[_Vec] = None,
+        armature: Optional[Mapping[str, float]] = None,
+        *,
+        mimic: Literal["coupled"],
+        inertia: _Inertia = "warn",
+    ) -> CoupledModel: ...
     @staticmethod
     def anat(q6: float = 0.0, q7: float = 0.0) -> Model: ...
     @property
@@ -188,3 +225,25 @@ def simulate_raw(
     seed: Optional[int] = None,
     check_plan: bool = True,
 ) -> dict[str, Any]: ...
+
+@final
+class CoupledModel:
+    """A model with its mimic joints coupled (``Model.from_urdf(path, mimic="coupled")``),
+    in the independent coordinates: ``q_full = G q + offset``."""
+
+    @property
+    def dof(self) -> int: ...
+    @property
+    def joint_names(self) -> list[str]: ...
+    @property
+    def model(self) -> Model: ...
+    @property
+    def coupling_matrix(self) -> _F64: ...
+    def full_positions(self, q: _Vec) -> _F64: ...
+    def rnea(self, q: _Vec, v: _Vec, a: _Vec) -> _F64: ...
+    def mass_matrix(self, q: _Vec) -> _F64: ...
+    def crba(self, q: _Vec) -> _F64: ...
+    def forward_dynamics(self, q: _Vec, v: _Vec, tau: _Vec) -> _F64: ...
+    def aba(self, q: _Vec, v: _Vec, tau: _Vec) -> _F64: ...
+    def tip_pose(self, q: _Vec) -> _F64: ...
+    def jacobian(self, q: _Vec) -> _F64: ...

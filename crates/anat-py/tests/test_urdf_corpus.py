@@ -1,0 +1,173 @@
+"""Every URDF of ``example-robot-data`` that Pinocchio loads also loads in anat
+with default options, and its dynamics agree with Pinocchio's.
+
+The files are found from the installed ``example-robot-data`` distribution
+(its ``.urdf`` files under ``share/example-robot-data/robots``). Pinocchio is
+the reference: ``buildModelFromUrdf(path)`` (fixed base, mimic joints
+independent, its default), gravity (0, 0, -9.81). At a few seeded random states
+RNEA, CRBA and ABA must agree to 1e-10 relative in the max norm:
+``max|anat - pin| <= 1e-10 (1 + max|pin|)``.
+
+Files whose DOF exceeds the bindings' ``MAX_DOF`` are skipped with a printed
+reason and counted separately (once the bindings take any DOF they are
+simply included); the loader must still get past everything but the DOF
+(their error is the DOF one). Files with no moving joint at all (fixed-base
+quadrotors: Pinocchio gives nv = 0) are counted apart: anat refuses a model
+without joints. A multi-leaf tree that the loader still refuses without a tip
+link is loaded with its first leaf as the tip, and counted.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata as md
+import math
+import warnings
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import anat
+
+pin = pytest.importorskip("pinocchio")
+
+TOL = 1e-10
+STATES = 3
+
+
+def corpus() -> list[Path]:
+    dist = md.distribution("example-robot-data")
+    files = [Path(str(dist.locate_file(f))) for f in dist.files or [] if str(f).endswith(".urdf")]
+    return sorted(f for f in files if "example-robot-data/robots" in f.as_posix())
+
+
+def rel_err(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.max(np.abs(a - b), initial=0.0) / (1.0 + np.max(np.abs(b), initial=0.0)))
+
+
+def leaves(path: Path) -> list[str]:
+    """Leaf links in file order (independently of the loader)."""
+    root = ET.parse(path).getroot()
+    parents = {j.find("parent").get("link") for j in root.iter("joint") if j.find("parent") is not None}
+    return [l.get("name") for l in root.findall("link") if l.get("name") not in parents]
+
+
+def load(path: Path) -> tuple[anat.Model, bool, list[str]]:
+    """anat's model with default options (or, if the loader still needs a tip
+    on a multi-leaf tree, with the first leaf); whether the tip was given; the
+    warnings raised."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            m = anat.Model.from_urdf(path)
+            tipped = False
+        except anat.UrdfError:
+            lv = leaves(path)
+            if len(lv) < 2:
+                raise
+            m = anat.Model.from_urdf(path, tip=lv[0])
+            tipped = True
+    for w in caught:
+        assert issubclass(w.category, anat.UrdfWarning), w
+    return m, tipped, [str(w.message) for w in caught]
+
+
+def pin_q(pm, names: list[str], q: np.ndarray) -> np.ndarray:
+    """anat's joint vector (one angle per joint) as Pinocchio's configuration."""
+    qp = pin.neutral(pm)
+    for name, x in zip(names, q):
+        j = pm.joints[pm.getJointId(name)]
+        if j.nq == 1:
+            qp[j.idx_q] = x
+        else:  # continuous: (cos, sin)
+            qp[j.idx_q], qp[j.idx_q + 1] = math.cos(x), math.sin(x)
+    return qp
+
+
+def test_every_urdf_pinocchio_loads_agrees_with_pinocchio() -> None:
+    files = corpus()
+    assert len(files) >= 60, f"example-robot-data has only {len(files)} URDF files"
+    rng = np.random.default_rng(17)
+    pin_loaded, loaded, tipped, too_big, no_joint = 0, 0, 0, [], []
+    worst = {"rnea": (0.0, ""), "crba": (0.0, ""), "aba": (0.0, "")}
+    failures: list[str] = []
+    warned = 0
+    for path in files:
+        try:
+            pm = pin.buildModelFromUrdf(str(path))
+        except Exception as e:  # noqa: BLE001 - Pinocchio's own refusal
+            print(f"pinocchio refuses {path.name}: {str(e).splitlines()[0][:80]}")
+            continue
+        pin_loaded += 1
+        label = path.relative_to(path.parents[2]).as_posix()
+        if pm.nv == 0:
+            no_joint.append(label)
+            continue
+        max_dof = getattr(anat, "MAX_DOF", None)
+        if max_dof is not None and pm.nv > max_dof:
+            too_big.append(f"{label} ({pm.nv} DOF)")
+            # Geometry, mimic joints and inertias must not be what stops it.
+            with pytest.raises(anat.UrdfError, match=f"{pm.nv} active joints; supported"):
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", anat.UrdfWarning)
+                    lv = leaves(path)
+                    anat.Model.from_urdf(path, tip=lv[0] if len(lv) > 1 else None)
+            continue
+        try:
+            m, tip_given, msgs = load(path)
+        except Exception as e:  # noqa: BLE001 - reported below
+            failures.append(f"{label}: not loaded: {e}")
+            continue
+        loaded += 1
+        tipped += tip_given
+        warned += bool(msgs)
+        pm.gravity = pin.Motion(np.array([0.0, 0.0, -9.81]), np.zeros(3))
+        d = pm.createData()
+        names = m.joint_names
+        if m.dof != pm.nv or sorted(names) != sorted(pm.names[1:]):
+            failures.append(f"{label}: joints {names} vs Pinocchio's {list(pm.names[1:])}")
+            continue
+        # Pinocchio's order of the same joints.
+        order = [pm.joints[pm.getJointId(n)].idx_v for n in names]
+        lim = m.position_limits
+        lo = np.where(np.isfinite(lim[0]), lim[0], -math.pi)
+        hi = np.where(np.isfinite(lim[1]), lim[1], math.pi)
+        for _ in range(STATES):
+            q = rng.uniform(lo, hi)
+            v, a, tau = (rng.standard_normal(m.dof) for _ in range(3))
+            qp = pin_q(pm, names, q)
+
+            def to_pin(x: np.ndarray) -> np.ndarray:
+                out = np.zeros(pm.nv)
+                out[order] = x
+                return out
+
+            ref_tau = pin.rnea(pm, d, qp, to_pin(v), to_pin(a))[order]
+            mp = pin.crba(pm, d, qp)
+            mp = (np.triu(mp) + np.triu(mp, 1).T)[np.ix_(order, order)]
+            ref_ddq = pin.aba(pm, d, qp, to_pin(v), to_pin(tau))[order]
+            for what, got, ref in (
+                ("rnea", m.rnea(q, v, a), ref_tau),
+                ("crba", m.mass_matrix(q), mp),
+                ("aba", m.forward_dynamics(q, v, tau), ref_ddq),
+            ):
+                e = rel_err(got, ref)
+                if e > worst[what][0]:
+                    worst[what] = (e, label)
+                if not e <= TOL:
+                    failures.append(f"{label}: {what} differs by {e:.2e} (relative, max norm)")
+    print(
+        f"\nexample-robot-data: {len(files)} URDF files, Pinocchio loads {pin_loaded}; "
+        f"anat loads {loaded} and agrees on RNEA/CRBA/ABA at {STATES} states each "
+        f"({tipped} of them given a tip, {warned} with warnings); "
+        f"{len(no_joint)} without a moving joint ({', '.join(no_joint)}); "
+        f"{len(too_big)} skipped for size (DOF > MAX_DOF = {getattr(anat, 'MAX_DOF', None)}): "
+        + ", ".join(too_big)
+    )
+    for what, (e, label) in worst.items():
+        print(f"  worst {what}: {e:.1e} ({label})")
+    assert not failures, "\n".join(failures)
+    assert loaded + len(too_big) + len(no_joint) == pin_loaded, (loaded, len(too_big), len(no_joint), pin_loaded)
+    assert len(no_joint) <= 2, no_joint
+    assert pin_loaded >= 68, pin_loaded
