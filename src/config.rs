@@ -10,7 +10,7 @@ use anat_core::control::registry::{
     DEFAULT_ROBUST_K_FACTOR, DEFAULT_ROBUST_PHI_PRISMATIC, DEFAULT_ROBUST_PHI_REVOLUTE, DEFAULT_WN,
 };
 use anat_core::plan::{DEFAULT_CONTROL_DT, DEFAULT_EDGE_TIME, DEFAULT_LAPS};
-use anat_core::{Law, SimConfig};
+use anat_core::{InertiaPolicy, Law, MimicMode, SimConfig, UrdfOptions};
 use clap::builder::PossibleValue;
 use clap::{Args, CommandFactory, Parser, ValueEnum};
 use serde::Deserialize;
@@ -101,6 +101,50 @@ impl Preset {
         match self {
             Self::Ideal => SimConfig::ideal(),
             Self::Realistic => SimConfig::realistic(),
+        }
+    }
+}
+
+/// How the `<mimic>` joints of --urdf load (`--mimic`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[value(rename_all = "snake_case")]
+pub enum MimicArg {
+    /// Each mimic joint is a joint of its own, as Pinocchio loads it (warned).
+    Independent,
+    /// Mimic joints follow their masters (the controllers need independent
+    /// joints: refused while a free mimic joint remains; lock it instead).
+    Coupled,
+}
+
+impl From<MimicArg> for MimicMode {
+    fn from(a: MimicArg) -> Self {
+        match a {
+            MimicArg::Independent => MimicMode::Independent,
+            MimicArg::Coupled => MimicMode::Coupled,
+        }
+    }
+}
+
+/// What an inconsistent link inertia of --urdf does (`--inertia`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[value(rename_all = "snake_case")]
+pub enum InertiaArg {
+    /// Load it as written, with a warning naming link and violation.
+    Warn,
+    /// Refuse the file.
+    Strict,
+    /// Repair it to the nearest consistent inertia, with a warning.
+    Balance,
+}
+
+impl From<InertiaArg> for InertiaPolicy {
+    fn from(a: InertiaArg) -> Self {
+        match a {
+            InertiaArg::Warn => InertiaPolicy::Warn,
+            InertiaArg::Strict => InertiaPolicy::Strict,
+            InertiaArg::Balance => InertiaPolicy::Balance,
         }
     }
 }
@@ -356,6 +400,17 @@ pub struct ModelArgs {
     )]
     pub lock: Option<Vec<String>>,
 
+    /// Mimic joints of --urdf: `independent` (as Pinocchio, warned) or
+    /// `coupled` [default: independent]
+    #[arg(long, value_enum, value_name = "MODE", help_heading = "Robot")]
+    pub mimic: Option<MimicArg>,
+
+    /// Inconsistent link inertias of --urdf: `warn` (load as written),
+    /// `strict` (refuse) or `balance` (repair to the nearest consistent one)
+    /// [default: warn]
+    #[arg(long, value_enum, value_name = "POLICY", help_heading = "Robot")]
+    pub inertia: Option<InertiaArg>,
+
     /// Rest posture: start of the built-in shapes and target of the IK's
     /// null-space term, one value per joint [m, rad]
     /// [default: ANAT 0,0.4,0.5,0.5,0.4; --urdf all zero]
@@ -371,7 +426,7 @@ pub struct ModelArgs {
 
 impl ModelArgs {
     fn or(self, other: Self) -> Self {
-        or_fields!(self, other; q6, q7, urdf, tip, lock, q_rest)
+        or_fields!(self, other; q6, q7, urdf, tip, lock, mimic, inertia, q_rest)
     }
 }
 
@@ -695,11 +750,19 @@ impl ModelArgs {
                     path: path.clone(),
                     tip: self.tip.clone(),
                     locks,
+                    mimic: self.mimic.map_or(MimicMode::default(), Into::into),
+                    inertia: self.inertia.map_or(InertiaPolicy::default(), Into::into),
                 }
             }
             None => {
-                if self.tip.is_some() || self.lock.is_some() {
-                    return Err(AppError::input("--tip and --lock need --urdf"));
+                if self.tip.is_some()
+                    || self.lock.is_some()
+                    || self.mimic.is_some()
+                    || self.inertia.is_some()
+                {
+                    return Err(AppError::input(
+                        "--tip, --lock, --mimic and --inertia need --urdf",
+                    ));
                 }
                 RobotSpec::Anat {
                     q6: finite("--q6", self.q6.unwrap_or(0.0))?,
@@ -879,6 +942,10 @@ pub enum RobotSpec {
         tip: Option<String>,
         /// Locked joints.
         locks: Vec<(String, f64)>,
+        /// Mimic joints.
+        mimic: MimicMode,
+        /// Inconsistent inertias.
+        inertia: InertiaPolicy,
     },
 }
 
@@ -891,6 +958,25 @@ impl RobotSpec {
             }
             Self::Urdf { path, .. } => format!("URDF {}", path.display()),
         }
+    }
+
+    /// The URDF options of a `Urdf` robot (tip, locks, mimic, inertia; no
+    /// armature); `None` for the embedded ANAT.
+    pub fn urdf_options(&self) -> Option<UrdfOptions> {
+        let Self::Urdf {
+            tip,
+            locks,
+            mimic,
+            inertia,
+            ..
+        } = self
+        else {
+            return None;
+        };
+        let mut o = UrdfOptions::default().mimic(*mimic).inertia(*inertia);
+        o.tip = tip.clone();
+        o.lock = locks.clone();
+        Some(o)
     }
 }
 
@@ -1016,6 +1102,8 @@ mod tests {
             "mismatch",
             "no-plot",
             "lock",
+            "mimic",
+            "inertia",
             "plant-urdf",
             "plant-lock",
         ] {

@@ -193,16 +193,9 @@ pub fn with_model<T: DofTask>(robot: &RobotSpec, task: T) -> AppResult<T::Output
                 .map_err(|e| AppError::input(format!("embedded ANAT model: {e}")))?;
             task.run(model)
         }
-        RobotSpec::Urdf { path, tip, locks } => {
-            let mut opts = UrdfOptions::default();
-            if let Some(t) = tip {
-                opts = opts.with_tip(t);
-            }
-            for (j, v) in locks {
-                opts = opts.lock(j, *v);
-            }
-            let urdf =
-                UrdfModel::from_file(path, &opts).map_err(|e| AppError::input(e.to_string()))?;
+        RobotSpec::Urdf { path, .. } => {
+            let opts = robot.urdf_options().unwrap_or_default();
+            let urdf = load_urdf(path, &opts, "")?;
             let n = urdf.dof();
             let built = with_dof!(n, N => {
                 let model = urdf
@@ -229,17 +222,32 @@ pub fn plant_options(robot: &RobotSpec) -> UrdfOptions {
             o.armature.clear();
             o
         }
-        RobotSpec::Urdf { tip, locks, .. } => {
-            let mut o = UrdfOptions::default();
-            if let Some(t) = tip {
-                o = o.with_tip(t);
-            }
-            for (j, v) in locks {
-                o = o.lock(j, *v);
-            }
-            o
-        }
+        RobotSpec::Urdf { .. } => robot.urdf_options().unwrap_or_default(),
     }
+}
+
+/// Load a URDF for the control stack: its load warnings go to stderr; a free
+/// coupled mimic joint is refused (the controllers act on independent joints).
+/// `flag` prefixes the messages (e.g. `--plant-urdf: `).
+pub fn load_urdf(path: &Path, opts: &UrdfOptions, flag: &str) -> AppResult<UrdfModel> {
+    let urdf =
+        UrdfModel::from_file(path, opts).map_err(|e| AppError::input(format!("{flag}{e}")))?;
+    for w in urdf.warnings() {
+        eprintln!("warning: {flag}{w}");
+    }
+    if let Some(c) = urdf.coupling() {
+        let names = urdf.joint_names();
+        let mimic: Vec<&str> = (0..c.full_dof())
+            .filter(|i| !c.independent_joints().contains(i))
+            .map(|i| names[i].as_str())
+            .collect();
+        return Err(AppError::input(format!(
+            "{flag}{}: --mimic coupled: the controllers act on independent joints; lock the mimic joints [{}] with --lock JOINT=VALUE, or use --mimic independent",
+            path.display(),
+            mimic.join(", ")
+        )));
+    }
+    Ok(urdf)
 }
 
 /// The simulated robot's own model: `path` loaded with [`plant_options`]
@@ -255,8 +263,7 @@ pub fn plant_model<const N: usize>(
     for (j, v) in locks {
         opts = opts.lock(j, *v);
     }
-    let urdf = UrdfModel::from_file(path, &opts)
-        .map_err(|e| AppError::input(format!("--plant-urdf: {e}")))?;
+    let urdf = load_urdf(path, &opts, "--plant-urdf: ")?;
     let theirs = urdf.joint_names();
     let ours: Vec<String> = model
         .joint_names()

@@ -2,8 +2,9 @@
 //!
 //! Fixed joints and locked joints are folded: the child link's inertia is merged
 //! into the body that carries it, and its child joints are re-anchored. Meshes
-//! and `package://` paths are never read; `<visual>` and `<collision>` elements
-//! are cut from the text before parsing, so geometry can never refuse a model.
+//! and `package://` paths are never read; `<visual>`, `<collision>` and
+//! `<material>` elements are cut from the text before parsing, so geometry can
+//! never refuse a model.
 //!
 //! What loads with a caveat is reported as a [`LoadWarning`]
 //! ([`UrdfModel::warnings`]): mimic joints loaded as independent joints
@@ -488,13 +489,13 @@ fn parse_robot(text: &str, file: &str) -> Result<urdf_rs::Robot, UrdfError> {
     }
 }
 
-/// `text` without its `<visual>` and `<collision>` elements (each replaced by
-/// its newlines, so positions keep their line). anat never reads geometry, and
-/// urdf-rs refuses some geometry that other parsers accept (a `<mesh>` without
-/// `filename`). Text this scanner cannot follow is returned whole, for the XML
+/// `text` without its `<visual>`, `<collision>` and `<material>` elements (each
+/// replaced by its newlines, so positions keep their line). anat never reads
+/// geometry or appearance, and urdf-rs refuses some that other parsers accept
+/// (a `<mesh>` or `<texture>` without `filename`). Text this scanner cannot follow is returned whole, for the XML
 /// parser to report.
 fn strip_geometry(text: &str) -> std::borrow::Cow<'_, str> {
-    const NAMES: [&str; 2] = ["visual", "collision"];
+    const NAMES: [&str; 3] = ["visual", "collision", "material"];
     if !NAMES.iter().any(|n| text.contains(&format!("<{n}"))) {
         return text.into();
     }

@@ -282,6 +282,7 @@ fn mimic_mode_names_parse() {
 
 const TWO_LINKS: &str = r#"<?xml version="1.0"?>
 <robot name="geo">
+  <material name="LightGrey"><texture /></material>
   <link name="base">GEOMETRY</link>
   <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
     <origin xyz="0 0 0.1" rpy="0 0 0"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
@@ -296,6 +297,8 @@ fn geometry_that_urdf_rs_refuses_does_not_refuse_the_model() {
         r#"<visual><geometry><mesh scale="1 1 1"/></geometry></visual>"#,
         r#"<collision name="c"><origin xyz="0 0 bad"/><geometry><box/></geometry></collision>"#,
         r#"<visual/><collision/>"#,
+        // romeo's: a top-level material whose texture has no `filename`.
+        r#"<visual><material name="grey"><texture/></material></visual>"#,
         // Nested, a comment and a quoted '>' inside.
         r#"<visual><!-- </visual> --><material name="a>b"><color rgba="x"/></material><visual></visual></visual>"#,
     ];
