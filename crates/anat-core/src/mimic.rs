@@ -441,7 +441,8 @@ fn cholesky_in_place(a: &mut [f64], n: usize) -> Result<()> {
         for k in 0..j {
             d -= a[j * n + k] * a[j * n + k];
         }
-        if !(d > 0.0) {
+        // Also catches NaN.
+        if d.is_nan() || d <= 0.0 {
             return Err(Error::Singular {
                 what: "coupled mass matrix",
                 value: d,

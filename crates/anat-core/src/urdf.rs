@@ -533,10 +533,9 @@ fn markup_len(s: &str) -> Option<usize> {
         ("<?", "?>"),
         ("<!", ">"),
     ] {
-        if s.starts_with(open) {
+        if let Some(rest) = s.strip_prefix(open) {
             return Some(
-                s[open.len()..]
-                    .find(close)
+                rest.find(close)
                     .map_or(s.len(), |e| open.len() + e + close.len()),
             );
         }

@@ -177,7 +177,7 @@ fn an_independent_mimic_of_a_missing_joint_loads_as_pinocchio_does() {
     let u = load("mimic_unknown_joint.urdf", &gripper(MimicMode::Independent)).unwrap();
     assert_eq!(u.dof(), 3);
     assert!(
-        matches!(&u.warnings()[..], [LoadWarning::MimicIndependent { mimicked, .. }] if mimicked == "finger_ghost")
+        matches!(u.warnings(), [LoadWarning::MimicIndependent { mimicked, .. }] if mimicked == "finger_ghost")
     );
     let e = load("mimic_unknown_joint.urdf", &gripper(MimicMode::Coupled)).unwrap_err();
     assert!(matches!(e, UrdfError::Mimic { .. }), "{e:?}");

@@ -235,7 +235,11 @@ fn options(
 
 /// A loaded URDF as `Model`, or as `CoupledModel` with `mimic = "coupled"`;
 /// its load warnings raised as `anat.UrdfWarning`.
-fn loaded<'py>(py: Python<'py>, urdf: &UrdfModel, opts: &UrdfOptions) -> PyResult<Bound<'py, PyAny>> {
+fn loaded<'py>(
+    py: Python<'py>,
+    urdf: &UrdfModel,
+    opts: &UrdfOptions,
+) -> PyResult<Bound<'py, PyAny>> {
     crate::convert::warn_load(py, urdf.warnings())?;
     if opts.mimic == anat_core::MimicMode::Coupled {
         return Ok(Bound::new(py, crate::coupled::PyCoupledModel::from_urdf(urdf)?)?.into_any());
