@@ -1131,8 +1131,15 @@ impl Loader<'_> {
             if links.is_empty() {
                 None
             } else {
-                Some(Coupling::new(bodies.len(), &links).map_err(|_| {
-                    let (f, m, ..) = mimics[0];
+                // Indices are valid and factors finite (checked above): the
+                // only failure left is a cycle, reported at the joint it names.
+                Some(Coupling::new(bodies.len(), &links).map_err(|e| {
+                    let on_cycle = match e {
+                        crate::Error::InvalidBody { body, .. } => body,
+                        _ => links[0].follower,
+                    };
+                    let f = bodies.get(on_cycle).map_or("?", |b| b.name.as_str());
+                    let m = mimics.iter().find(|x| x.0 == f).map_or("?", |x| x.1);
                     UrdfError::Mimic {
                         file: file.into(),
                         joint: f.into(),

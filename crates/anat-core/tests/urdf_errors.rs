@@ -136,8 +136,9 @@ fn cases() -> Vec<Case> {
             U::Mimic { joint, mimicked, .. } if joint == "finger_right" && mimicked == "finger_ghost",
             ["joint 'finger_right'", "mimics 'finger_ghost'", "does not exist"]),
         case!("mimic_cycle.urdf", || UrdfOptions::default().with_tip("tcp").mimic(MimicMode::Coupled),
-            U::Mimic { reason, .. } if reason.contains("cycle"),
-            ["joint 'finger_", "mimics 'finger_", "cycle"]),
+            U::Mimic { joint, mimicked, reason, .. }
+                if reason.contains("cycle") && joint == "finger_left" && mimicked == "finger_right",
+            ["joint 'finger_left'", "mimics 'finger_right'", "cycle"]),
         case!("lower_above_upper.urdf", defaults,
             U::InvalidValue { element, attribute: "limit lower", value, .. }
                 if element == "joint 'j2'" && value == "1.5",
