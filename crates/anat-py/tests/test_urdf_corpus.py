@@ -105,19 +105,15 @@ def test_every_urdf_pinocchio_loads_agrees_with_pinocchio() -> None:
             no_joint.append(label)
             continue
         max_dof = getattr(anat, "MAX_DOF", None)
-        if max_dof is not None and pm.nv > max_dof:
-            too_big.append(f"{label} ({pm.nv} DOF)")
-            # Geometry, mimic joints and inertias must not be what stops it.
-            with pytest.raises(anat.UrdfError, match=f"{pm.nv} active joints; supported"):
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", anat.UrdfWarning)
-                    lv = leaves(path)
-                    anat.Model.from_urdf(path, tip=lv[0] if len(lv) > 1 else None)
-            continue
         try:
             m, tip_given, msgs = load(path)
-        except Exception as e:  # noqa: BLE001 - reported below
-            failures.append(f"{label}: not loaded: {e}")
+        except anat.UrdfError as e:
+            # Refused for its size only (geometry, mimic joints, inertias must
+            # not be what stops it): skipped until the bindings take any DOF.
+            if max_dof is not None and pm.nv > max_dof and f"{pm.nv} active joints; supported" in str(e):
+                too_big.append(f"{label} ({pm.nv} DOF)")
+            else:
+                failures.append(f"{label}: not loaded: {e}")
             continue
         loaded += 1
         tipped += tip_given

@@ -113,3 +113,21 @@ def test_coupled_panda_hand_matches_pinocchio_mimic() -> None:
         assert close(c.jacobian(q), c.model.jacobian(c.full_positions(q)) @ g)
     with pytest.raises(ValueError, match="length 9, expected 8"):
         c.rnea(np.zeros(9), np.zeros(8), np.zeros(8))
+
+
+@pytest.mark.parametrize("file", ["triangle_inertia.urdf", "non_psd_inertia.urdf"])
+def test_inertias_kept_as_written_match_pinocchio(file: str) -> None:
+    """`warn` keeps the file's inertia on a moving link, as Pinocchio does."""
+    pin = pytest.importorskip("pinocchio")
+    with pytest.warns(anat.UrdfWarning, match="loaded as written"):
+        m = anat.Model.from_urdf(BAD / file)
+    pm = pin.buildModelFromUrdf(str(BAD / file))
+    pm.gravity = pin.Motion(np.array([0.0, 0.0, -9.81]), np.zeros(3))
+    d = pm.createData()
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q, v, a, tau = (rng.uniform(-1, 1, 2) for _ in range(4))
+        assert close(m.rnea(q, v, a), pin.rnea(pm, d, q, v, a))
+        mp = pin.crba(pm, d, q)
+        assert close(m.mass_matrix(q), np.triu(mp) + np.triu(mp, 1).T)
+        assert close(m.forward_dynamics(q, v, tau), pin.aba(pm, d, q, v, tau))
