@@ -145,7 +145,19 @@ where
         tip: impl Into<Option<Frame>>,
         gravity: [f64; 3],
     ) -> Result<Self> {
-        let tip = tip.into();
+        Self::from_bodies_checked(robot_name, bodies, tip.into(), gravity, true)
+    }
+
+    /// [`ModelOf::from_bodies`]; `physical_inertia = false` accepts inertias that
+    /// break positivity or the triangle inequality (the URDF loader's `warn`
+    /// policy, which has already reported them).
+    pub(crate) fn from_bodies_checked(
+        robot_name: &str,
+        bodies: &[BodySpec],
+        tip: Option<Frame>,
+        gravity: [f64; 3],
+        physical_inertia: bool,
+    ) -> Result<Self> {
         if let Some(n) = D::try_to_usize() {
             if bodies.len() != n {
                 return Err(Error::DofMismatch {
@@ -157,7 +169,7 @@ where
         let n = bodies.len();
         let dim = D::from_usize(n);
         for (i, b) in bodies.iter().enumerate() {
-            validate_body(i, b)?;
+            validate_body_with(i, b, physical_inertia)?;
         }
         crate::error::check_finite("gravity", &gravity)?;
         if let Some(tip) = &tip {
@@ -437,6 +449,10 @@ pub fn name(s: &str) -> Name {
 }
 
 pub(crate) fn validate_body(i: usize, b: &BodySpec) -> Result<()> {
+    validate_body_with(i, b, true)
+}
+
+fn validate_body_with(i: usize, b: &BodySpec, physical_inertia: bool) -> Result<()> {
     let bad = |reason: &'static str, value: f64| Error::InvalidBody {
         body: i,
         reason,
@@ -477,12 +493,12 @@ pub(crate) fn validate_body(i: usize, b: &BodySpec) -> Result<()> {
     }
     let eig = y.rot_inertia.symmetric_eigenvalues();
     let min = eig.iter().cloned().fold(f64::INFINITY, f64::min);
-    if min < -1e-12 * (1.0 + y.rot_inertia.norm()) {
+    if physical_inertia && min < -1e-12 * (1.0 + y.rot_inertia.norm()) {
         return Err(bad("inertia tensor is not positive semi-definite", min));
     }
     // Principal moments must satisfy the triangle inequality to be physical.
     let sum: f64 = eig.iter().sum();
-    for e in eig.iter() {
+    for e in eig.iter().filter(|_| physical_inertia) {
         if *e > sum - *e + 1e-9 * (1.0 + sum) {
             return Err(bad("inertia violates the triangle inequality", *e));
         }
