@@ -1113,6 +1113,47 @@ mod tests {
     }
 
     #[test]
+    fn mimic_and_inertia_come_from_flags_and_the_file() {
+        let dir = std::env::temp_dir().join(format!("anat-config-urdf-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("c.toml");
+        std::fs::write(
+            &f,
+            "urdf = \"r.urdf\"\nmimic = \"coupled\"\ninertia = \"balance\"\n",
+        )
+        .unwrap();
+        let (args, _) = read_config(&f).unwrap();
+        let spec = args.robot.resolve().unwrap();
+        let o = spec.urdf_options().unwrap();
+        assert_eq!(
+            (o.mimic, o.inertia),
+            (MimicMode::Coupled, InertiaPolicy::Balance)
+        );
+        // The flag overrides the file.
+        let flags = ModelArgs {
+            inertia: Some(InertiaArg::Strict),
+            ..Default::default()
+        };
+        let o = flags
+            .or(args.robot)
+            .resolve()
+            .unwrap()
+            .urdf_options()
+            .unwrap();
+        assert_eq!(
+            (o.mimic, o.inertia),
+            (MimicMode::Coupled, InertiaPolicy::Strict)
+        );
+        // Without --urdf they mean nothing: refused.
+        let bare = ModelArgs {
+            mimic: Some(MimicArg::Independent),
+            ..Default::default()
+        };
+        assert!(bare.resolve().unwrap_err().to_string().contains("--mimic"));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
     fn flags_override_the_file_and_all_expands() {
         let dir = std::env::temp_dir().join(format!("anat-config-test-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
