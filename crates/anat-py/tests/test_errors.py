@@ -174,12 +174,14 @@ def test_no_crash_on_hostile_input(tmp_path: Path) -> None:
         """
         import itertools, math, numpy as np, anat
         m = anat.Model.anat()
+        c = anat.Model.from_urdf_string(anat.anat_urdf(), tip="tool", mimic="coupled")
         junk = [None, 1, 1.5, "x", b"x", [], [1], [math.nan] * 5, [1e308] * 5, [-1e308] * 5,
                 np.zeros((5, 5)), np.zeros(5, dtype=complex), np.array(["a"] * 5), {}, object(),
                 [[1, 2]] * 5, np.full(5, np.inf), list(range(10**4))]
         calls = [m.rnea, m.mass_matrix, m.coriolis_matrix, m.gravity_torque, m.forward_dynamics,
                  m.tip_pose, m.jacobian, m.modified_rnea, m.with_gravity,
-                 anat.Model.from_urdf, anat.Model.from_urdf_string, anat.Model.anat]
+                 anat.Model.from_urdf, anat.Model.from_urdf_string, anat.Model.anat,
+                 c.rnea, c.mass_matrix, c.forward_dynamics, c.tip_pose, c.jacobian, c.full_positions]
         n = 0
         for f in calls:
             for k in range(0, 5):
