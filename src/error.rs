@@ -13,6 +13,14 @@ pub enum AppError {
     /// A fault while running: the plant diverged, a controller failed, an
     /// output file could not be written (exit code 1).
     Runtime(String),
+    /// The hardware loop stopped (`anat identify --port`): exit with the
+    /// loop's own code (those of `anat run --help`).
+    Hardware {
+        /// The loop's exit code.
+        code: u8,
+        /// What stopped it.
+        message: String,
+    },
 }
 
 impl AppError {
@@ -21,6 +29,7 @@ impl AppError {
         match self {
             Self::Input(_) | Self::Plan(_) => 2,
             Self::Runtime(_) => 1,
+            Self::Hardware { code, .. } => *code,
         }
     }
 
@@ -41,6 +50,7 @@ impl fmt::Display for AppError {
             Self::Input(m) => write!(f, "{m}"),
             Self::Plan(m) => write!(f, "plan rejected before running: {m}"),
             Self::Runtime(m) => write!(f, "runtime fault: {m}"),
+            Self::Hardware { message, .. } => write!(f, "{message}"),
         }
     }
 }

@@ -13,10 +13,11 @@ use anat_hw::drive::{anat_drives, channel_layout};
 use anat_hw::emulator::{Clock, Emulator, EmulatorConfig};
 use anat_hw::hwloop::{
     lock_memory, node_maps, set_realtime_priority, status_names, CycleRecord, HostConfig, HwLoop,
-    Pacing, StartupError, StopReason, EXIT_STARTUP,
+    Pacing, Reference, RunReport, StartupError, StopReason, Workspace, EXIT_STARTUP,
 };
 use anat_hw::transport::{SerialTransport, BAUD};
 use clap::Args;
+use nalgebra::SVector;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
@@ -89,9 +90,6 @@ pub struct RunArgs {
     /// `anat mcu-sim` prints); opened 8N1 without toggling DTR.
     #[arg(long, value_name = "PATH")]
     pub port: String,
-    /// Baud rate.
-    #[arg(long, default_value_t = BAUD)]
-    pub baud: u32,
     /// TOML file with `anat`'s option keys (model, trajectory, control;
     /// simulation and output keys are ignored here); flags override it.
     #[arg(long, value_name = "FILE")]
@@ -108,6 +106,21 @@ pub struct RunArgs {
     #[command(flatten)]
     #[allow(missing_docs)]
     pub robot: ModelArgs,
+    #[command(flatten)]
+    #[allow(missing_docs)]
+    pub link: LinkArgs,
+    /// Telemetry CSV, one row per cycle.
+    #[arg(long, value_name = "PATH", default_value = "out/hw_run.csv")]
+    pub telemetry: PathBuf,
+}
+
+/// The link to the motor nodes and the loop's timing and safety: the
+/// options `anat run` and `anat identify --port` share.
+#[derive(Args, Debug, Clone, PartialEq)]
+pub struct LinkArgs {
+    /// Baud rate.
+    #[arg(long, default_value_t = BAUD)]
+    pub baud: u32,
     /// Motor nodes on the line (3..=5 for the 5 joints).
     #[arg(long, default_value_t = 3)]
     pub nodes: usize,
@@ -132,9 +145,6 @@ pub struct RunArgs {
     /// No deadlines: each cycle waits for its replies (for `anat mcu-sim --lockstep`).
     #[arg(long)]
     pub free_run: bool,
-    /// Telemetry CSV, one row per cycle.
-    #[arg(long, value_name = "PATH", default_value = "out/hw_run.csv")]
-    pub telemetry: PathBuf,
     /// Wait this long after opening the port (a node that resets on open boots).
     #[arg(long, default_value_t = 0, value_name = "MS")]
     pub boot_wait_ms: u64,
@@ -242,7 +252,7 @@ impl RunArgs {
 
 const JOINT_UNITS: [&str; 5] = ["m", "rad", "rad", "rad", "rad"];
 
-fn csv_header(w: &mut impl Write) -> std::io::Result<()> {
+pub(crate) fn csv_header(w: &mut impl Write) -> std::io::Result<()> {
     let mut h = String::from("cycle,t_s,wall_s");
     for (name, unit) in [
         ("q", None),
@@ -267,7 +277,7 @@ fn csv_header(w: &mut impl Write) -> std::io::Result<()> {
     writeln!(w, "{h}")
 }
 
-fn csv_row(w: &mut impl Write, r: &CycleRecord<5>) -> std::io::Result<()> {
+pub(crate) fn csv_row(w: &mut impl Write, r: &CycleRecord<5>) -> std::io::Result<()> {
     write!(w, "{},{:.6},{:.6}", r.cycle, r.t, r.wall)?;
     for v in [&r.q, &r.v, &r.q_d, &r.tau] {
         for x in v.iter() {
@@ -329,81 +339,87 @@ impl DofTask for HwTask<'_> {
     }
 }
 
-fn run_plan(args: &RunArgs, law: Law, plan: &experiment::Plan<5>) -> ExitCode {
+/// A hardware-loop run's settings that are not options: what `anat run` and
+/// `anat identify --port` pass to [`drive`].
+pub struct Drive<'a> {
+    /// The serial port.
+    pub port: &'a str,
+    /// The link options.
+    pub link: &'a LinkArgs,
+    /// The model the loop drives (the ANAT's 5 joints).
+    pub model: &'a Model<5>,
+    /// Where the arm stands at start-up (and the homing posture).
+    pub q_start: SVector<f64, 5>,
+    /// Control period, s.
+    pub control_dt: f64,
+    /// Trajectory time to run, s.
+    pub duration: f64,
+    /// What the start line says is run (e.g. "8.000 s of the trajectory (1 lap(s))").
+    pub what: String,
+}
+
+/// What [`drive`] gives back: the loop's report, and the rows the consumer
+/// could not take in time (a queue of 4 s of cycles at 1 kHz).
+pub struct Driven {
+    /// The loop's report.
+    pub report: RunReport<5>,
+    /// Cycles dropped because the consumer fell behind.
+    pub dropped: u64,
+}
+
+/// Runs the hardware loop (port, --rt, Ctrl-C): `consume` sees every cycle
+/// on its own thread, so a slow consumer (a disk, a progress bar) never
+/// stalls the loop past its state-age bound. Prints the start line and,
+/// after the safe stop, the outcome (`print_outcome`). `Err` is the exit
+/// code of a run that could not start (bad options, no port).
+pub fn drive<F: FnMut(CycleRecord<5>) + Send>(
+    d: &Drive<'_>,
+    ctrl: &mut dyn Controller<5>,
+    reference: &mut dyn Reference<5>,
+    consume: F,
+) -> Result<Driven, ExitCode> {
     let usage = |msg: String| {
         eprintln!("error: {msg}");
         ExitCode::from(EXIT_USAGE)
     };
-    let Some(layout) = channel_layout(5, args.nodes) else {
-        return usage(format!(
+    let link = d.link;
+    let Some(layout) = channel_layout(5, link.nodes) else {
+        return Err(usage(format!(
             "--nodes {} cannot drive 5 joints (3..=5)",
-            args.nodes
-        ));
+            link.nodes
+        )));
     };
     let Some(nodes) = node_maps(&layout) else {
-        return usage("too many nodes".into());
+        return Err(usage("too many nodes".into()));
     };
-    let model = &plan.model;
-    let traj = &plan.traj;
-    let dt = plan.control_dt;
-    let period = Duration::from_secs_f64(dt);
-    let rest = plan.q0;
-    let duration = plan.duration;
-    let mut ctrl = match registry::build(law, model, &plan.params) {
-        Ok(c) => c,
-        Err(e) => return usage(format!("{law}: {e}")),
-    };
-    let mut ik = match Ik::new(model, rest, plan.ik_cfg) {
-        Ok(ik) => ik,
-        Err(e) => return usage(format!("IK: {e}")),
-    };
-    let mut cfg = if args.free_run {
-        HostConfig::free_run(duration)
+    let mut cfg = if link.free_run {
+        HostConfig::free_run(d.duration)
     } else {
-        HostConfig::realtime(duration)
+        HostConfig::realtime(d.duration)
     };
-    cfg.control_dt = period;
-    cfg.watchdog_ms = args.watchdog_ms;
-    if let Some(ms) = args.max_state_age_ms {
+    cfg.control_dt = Duration::from_secs_f64(d.control_dt);
+    cfg.watchdog_ms = link.watchdog_ms;
+    if let Some(ms) = link.max_state_age_ms {
         cfg.max_state_age = Duration::from_millis(u64::from(ms));
     }
-    cfg.retries = args.retries;
-    cfg.home_at_rest = args.home_at_rest;
-    cfg.shared_bus = args.shared_bus;
-    cfg.exchange_timeout = Duration::from_micros(u64::from(args.exchange_timeout_us));
+    cfg.retries = link.retries;
+    cfg.home_at_rest = link.home_at_rest;
+    cfg.shared_bus = link.shared_bus;
+    cfg.exchange_timeout = Duration::from_micros(u64::from(link.exchange_timeout_us));
 
-    if let Some(dir) = args
-        .telemetry
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-    {
-        if let Err(e) = std::fs::create_dir_all(dir) {
-            eprintln!("error: cannot create {}: {e}", dir.display());
-            return ExitCode::from(EXIT_TELEMETRY);
-        }
-    }
-    let mut csv = match File::create(&args.telemetry) {
-        Ok(f) => BufWriter::new(f),
-        Err(e) => {
-            eprintln!("error: cannot create {}: {e}", args.telemetry.display());
-            return ExitCode::from(EXIT_TELEMETRY);
-        }
-    };
-    let mut csv_error = csv_header(&mut csv).err();
-
-    let port = match SerialTransport::open(&args.port, args.baud) {
+    let port = match SerialTransport::open(d.port, link.baud) {
         Ok(p) => p,
         Err(e) => {
-            eprintln!("error: cannot open {}: {e}", args.port);
-            return ExitCode::from(EXIT_STARTUP);
+            eprintln!("error: cannot open {}: {e}", d.port);
+            return Err(ExitCode::from(EXIT_STARTUP));
         }
     };
-    if args.boot_wait_ms > 0 {
-        std::thread::sleep(Duration::from_millis(args.boot_wait_ms));
+    if link.boot_wait_ms > 0 {
+        std::thread::sleep(Duration::from_millis(link.boot_wait_ms));
     }
     let stop = stop_flag();
-    if args.rt {
-        match set_realtime_priority(args.rt_priority) {
+    if link.rt {
+        match set_realtime_priority(link.rt_priority) {
             Ok(()) => {
                 if let Err(e) = lock_memory() {
                     eprintln!("warning: --rt: mlockall failed ({e}); going on");
@@ -412,16 +428,15 @@ fn run_plan(args: &RunArgs, law: Law, plan: &experiment::Plan<5>) -> ExitCode {
             Err(e) => eprintln!("warning: --rt: SCHED_FIFO refused ({e}); going on without"),
         }
     }
-    let mut hw = match HwLoop::new(port, model, anat_drives(), nodes, cfg, rest) {
-        Ok(h) => h,
-        Err(e) => return usage(e.to_string()),
-    };
+    let mut hw = HwLoop::new(port, d.model, anat_drives(), nodes, cfg, d.q_start)
+        .map_err(|e| usage(e.to_string()))?;
+    let dt = d.control_dt;
     eprintln!(
-        "anat run: {} on {} ({} nodes, channels {:?}), control period {} s ({:.0} Hz){}, \
-         {:.3} s of the trajectory ({} lap(s)), watchdog {} ms, max state age {} ms{}{}",
+        "{} on {} ({} nodes, channels {:?}), control period {} s ({:.0} Hz){}, \
+         {}, watchdog {} ms, max state age {} ms{}{}",
         ctrl.name(),
-        args.port,
-        args.nodes,
+        d.port,
+        link.nodes,
         layout,
         dt,
         1.0 / dt,
@@ -430,55 +445,41 @@ fn run_plan(args: &RunArgs, law: Law, plan: &experiment::Plan<5>) -> ExitCode {
         } else {
             ""
         },
-        duration,
-        plan.laps,
-        args.watchdog_ms,
+        d.what,
+        link.watchdog_ms,
         cfg.max_state_age.as_millis(),
-        if args.shared_bus {
+        if link.shared_bus {
             ", shared bus: one request at a time"
         } else {
             ""
         },
-        if args.home_at_rest {
+        if link.home_at_rest {
             ", encoders homed at the rest posture"
         } else {
             ""
         }
     );
-    // The file is written by another thread: a write that blocks (a disk
-    // busy with other writers) must not stall the loop past its state-age
-    // bound. The queue holds 4 s of cycles at 1 kHz; rows that find it
-    // full are counted and reported, never waited for.
     let (tx, rx) = std::sync::mpsc::sync_channel::<CycleRecord<5>>(4096);
-    let writer = std::thread::spawn(move || {
-        for r in rx {
-            if csv_error.is_none() {
-                csv_error = csv_row(&mut csv, &r).err();
-            }
-        }
-        if csv_error.is_none() {
-            csv_error = csv.flush().err();
-        }
-        csv_error
-    });
+    let mut consume = consume;
     let mut dropped = 0u64;
-    let report = hw.run(&mut ctrl, &mut ik, traj, &stop, &mut |r| {
-        if tx.try_send(*r).is_err() {
-            dropped += 1;
-        }
+    let report = std::thread::scope(|s| {
+        s.spawn(move || rx.into_iter().for_each(&mut consume));
+        let r = hw.run_reference(ctrl, reference, &stop, &mut |r| {
+            if tx.try_send(*r).is_err() {
+                dropped += 1;
+            }
+        });
+        drop(tx);
+        r
     });
-    drop(tx);
-    let mut csv_error = writer
-        .join()
-        .unwrap_or_else(|_| Some(std::io::Error::other("the telemetry writer panicked")));
-    if csv_error.is_none() && dropped > 0 {
-        csv_error = Some(std::io::Error::other(format!(
-            "{dropped} rows dropped (the file could not be written fast enough)"
-        )));
-    }
-    let code = report.exit_code();
+    print_outcome(link, &report);
+    Ok(Driven { report, dropped })
+}
+
+/// After a run: the reason, the hints, homing, the safe stop, statistics.
+fn print_outcome(link: &LinkArgs, report: &RunReport<5>) {
     let st = &report.stats;
-    if code == 0 {
+    if report.exit_code() == 0 {
         eprintln!("run {}", report.reason);
     } else {
         eprintln!("error: {}", report.reason);
@@ -490,7 +491,7 @@ fn run_plan(args: &RunArgs, law: Law, plan: &experiment::Plan<5>) -> ExitCode {
                 "hint: the arm is not at the rest posture (a run that stopped leaves it where it \
                  stopped; nothing brings it back). Against `anat mcu-sim`: restart the emulator, \
                  its arm starts at rest. A real arm: move it to the rest posture{}",
-                if args.home_at_rest {
+                if link.home_at_rest {
                     ""
                 } else {
                     "; with incremental encoders parked there, --home-at-rest takes the present \
@@ -505,8 +506,8 @@ fn run_plan(args: &RunArgs, law: Law, plan: &experiment::Plan<5>) -> ExitCode {
             );
         }
         if matches!(report.reason, StopReason::LinkLost { .. })
-            && !args.shared_bus
-            && args.nodes > 1
+            && !link.shared_bus
+            && link.nodes > 1
         {
             eprintln!(
                 "hint: several nodes on one RS-485 line answer on a shared return line: \
@@ -548,7 +549,7 @@ fn run_plan(args: &RunArgs, law: Law, plan: &experiment::Plan<5>) -> ExitCode {
                 .as_ref()
                 .map(|e| format!(" ({e})"))
                 .unwrap_or_default(),
-            args.watchdog_ms
+            link.watchdog_ms
         );
     }
     eprintln!("{st}");
@@ -559,12 +560,89 @@ fn run_plan(args: &RunArgs, law: Law, plan: &experiment::Plan<5>) -> ExitCode {
             report.metrics.ws_max * 1e3
         );
     }
-    for (node, s) in &sd.node_stats {
+    for (node, s) in &report.shutdown.node_stats {
         eprintln!(
             "node {node}: rx {} crc {} framing {} rejected {} watchdog {}",
             s.rx_frames, s.crc_errors, s.framing_errors, s.rejected, s.watchdog_trips
         );
     }
+}
+
+fn run_plan(args: &RunArgs, law: Law, plan: &experiment::Plan<5>) -> ExitCode {
+    let usage = |msg: String| {
+        eprintln!("error: {msg}");
+        ExitCode::from(EXIT_USAGE)
+    };
+    let model = &plan.model;
+    let rest = plan.q0;
+    let mut ctrl = match registry::build(law, model, &plan.params) {
+        Ok(c) => c,
+        Err(e) => return usage(format!("{law}: {e}")),
+    };
+    let mut ik = match Ik::new(model, rest, plan.ik_cfg) {
+        Ok(ik) => ik,
+        Err(e) => return usage(format!("IK: {e}")),
+    };
+    if let Some(dir) = args
+        .telemetry
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+    {
+        if let Err(e) = std::fs::create_dir_all(dir) {
+            eprintln!("error: cannot create {}: {e}", dir.display());
+            return ExitCode::from(EXIT_TELEMETRY);
+        }
+    }
+    let mut csv = match File::create(&args.telemetry) {
+        Ok(f) => BufWriter::new(f),
+        Err(e) => {
+            eprintln!("error: cannot create {}: {e}", args.telemetry.display());
+            return ExitCode::from(EXIT_TELEMETRY);
+        }
+    };
+    let mut csv_error = csv_header(&mut csv).err();
+    let d = Drive {
+        port: &args.port,
+        link: &args.link,
+        model,
+        q_start: rest,
+        control_dt: plan.control_dt,
+        duration: plan.duration,
+        what: format!(
+            "{:.3} s of the trajectory ({} lap(s))",
+            plan.duration, plan.laps
+        ),
+    };
+    eprint!("anat run: ");
+    // The file is written off the loop thread (`drive`): a write that
+    // blocks must not stall the loop past its state-age bound.
+    let driven = drive(
+        &d,
+        &mut ctrl,
+        &mut Workspace {
+            ik: &mut ik,
+            traj: &plan.traj,
+        },
+        |r| {
+            if csv_error.is_none() {
+                csv_error = csv_row(&mut csv, &r).err();
+            }
+        },
+    );
+    let driven = match driven {
+        Ok(d) => d,
+        Err(code) => return code,
+    };
+    if csv_error.is_none() {
+        csv_error = csv.flush().err();
+    }
+    if csv_error.is_none() && driven.dropped > 0 {
+        csv_error = Some(std::io::Error::other(format!(
+            "{} rows dropped (the file could not be written fast enough)",
+            driven.dropped
+        )));
+    }
+    let code = driven.report.exit_code();
     match csv_error {
         Some(e) => {
             eprintln!("error: telemetry {}: {e}", args.telemetry.display());

@@ -11,6 +11,7 @@
 use crate::config::{parse_locks, ModelArgs, Preset, RobotSpec};
 use crate::error::{AppError, AppResult};
 use crate::experiment::{plant_model, with_model, DofTask};
+use crate::hw_cli::LinkArgs;
 use crate::output;
 use anat_core::{ComputedTorque, Controller, Model, Simulator};
 use anat_ident::{
@@ -26,6 +27,14 @@ use std::path::{Path, PathBuf};
 
 /// Default output folder of `anat identify`.
 pub const DEFAULT_OUT: &str = "identified";
+
+/// Natural frequency of the computed-torque law that tracks the excitation
+/// (simulated or through the hardware loop) \[rad/s\].
+const TRACKING_WN: f64 = 30.0;
+
+/// The file `anat identify --port` writes besides [`FILES`]: every cycle of
+/// the run, in the layout of `anat run --telemetry`.
+pub const TELEMETRY: &str = "telemetry.csv";
 
 /// Files `anat identify` writes.
 pub const FILES: [&str; 5] = [
@@ -74,6 +83,17 @@ pub struct IdentifyArgs {
     #[arg(long, value_name = "CSV", help_heading = "Data")]
     pub from: Option<PathBuf>,
 
+    /// Run the excitation through the hardware loop on this serial port
+    /// instead of simulating it: the pty `anat mcu-sim` prints, the simulated
+    /// firmware's, or the motor nodes' adapter. The arm must stand at the rest
+    /// posture (--q-rest; see --home-at-rest)
+    #[arg(long, value_name = "PATH", help_heading = "Data")]
+    pub port: Option<String>,
+
+    #[command(flatten, next_help_heading = "Hardware loop (with --port)")]
+    #[allow(missing_docs)]
+    pub link: LinkArgs,
+
     /// Held-out log for the validation with --from (same layout)
     /// [default: none; the report then shows the fit on the data only]
     #[arg(long, value_name = "CSV", help_heading = "Data")]
@@ -120,6 +140,15 @@ the parameters that cannot be identified; an inconsistent model is never written
 The excitation runs about the middle of the joint ranges, or about --q-rest if given;
 the plant tracks it with computed torque on the model (ωn = 30 rad/s).
 
+With --port the excitation runs through the hardware loop (`anat run`'s start-up
+check, stop rule and safe stop), at most half each drive's no-load speed (the
+back-EMF must leave voltage for the torque): one run from the rest posture (--q-rest; the arm
+must stand there), quintic moves to and between the two excitations and back to
+rest. Rows pair the torque sent in a cycle with the encoder positions measured
+when it arrived (the next cycle's state), as the simulated excitation does. Also
+writes telemetry.csv (every cycle, `anat run --telemetry`'s layout). If the loop
+stops, nothing is identified and the exit code is the loop's (`anat run --help`).
+
 Writes to --out: identified.urdf (load it with --urdf; the armature is in its
 <transmission> elements, drake:rotor_inertia with gear_ratio 1), base_params.csv,
 data.csv (t_s, q…, tau…: the layout --from reads), validation.csv (per joint: RMS of
@@ -130,7 +159,9 @@ validation.png/svg (both per joint; --no-plot: none).
 Examples:
   anat identify --plant-urdf tests/data/urdf/anat_perturbed.urdf --out id
   anat --urdf id/identified.urdf --plant-urdf tests/data/urdf/anat_perturbed.urdf
-  anat identify --from telemetry.csv --period 8 --out id";
+  anat identify --from telemetry.csv --period 8 --out id
+  anat mcu-sim --plant-urdf tests/data/urdf/anat_perturbed.urdf &   # prints `pty: PATH`
+  anat identify --port PATH --rt --out id-hw";
 
 struct Task<'a> {
     args: &'a IdentifyArgs,
@@ -143,6 +174,17 @@ pub fn main(args: IdentifyArgs) -> AppResult<()> {
     if args.from.is_some() && args.plant_urdf.is_some() {
         return Err(AppError::input(
             "--from identifies from a log; --plant-urdf only applies to a simulated run",
+        ));
+    }
+    if args.port.is_some() && args.from.is_some() {
+        return Err(AppError::input(
+            "--port runs the excitation on the robot; --from identifies from a log: give one",
+        ));
+    }
+    if args.port.is_some() && (args.plant_urdf.is_some() || args.plant_lock.is_some()) {
+        return Err(AppError::input(
+            "--plant-urdf and --plant-lock choose the simulated plant; with --port the plant \
+             is what answers on the port (`anat mcu-sim --plant-urdf` for a simulated one)",
         ));
     }
     if args.validate_from.is_some() && args.from.is_none() {
@@ -210,7 +252,7 @@ fn simulate_log<const N: usize>(
     let [q0, _, _] = traj.sample::<N>(0.0);
     let rt = |e: anat_core::Error| AppError::runtime(format!("excitation run: {e}"));
     let mut s = Simulator::with_plant(plant.clone(), sim, q0).map_err(rt)?;
-    let mut ctl = ComputedTorque::critically_damped(nominal, 30.0).map_err(rt)?;
+    let mut ctl = ComputedTorque::critically_damped(nominal, TRACKING_WN).map_err(rt)?;
     let dt = sim.control_dt;
     let steps = (periods as f64 * traj.period / dt).round() as usize;
     let mut q = DMatrix::zeros(steps, N);
@@ -396,7 +438,11 @@ fn identify_with<const N: usize>(
         .unwrap_or_else(|| PathBuf::from(DEFAULT_OUT));
     let mut planned: Vec<String> = FILES.iter().map(|s| s.to_string()).collect();
     planned.extend(crate::plot::validation_file_names());
+    if args.port.is_some() {
+        planned.push(TELEMETRY.into());
+    }
     output::check(&out, &planned)?;
+    let mut telemetry: Option<String> = None;
     let base_cfg = BaseConfig::default();
     let base = BaseParams::find(&nominal, &base_cfg).map_err(ident_err)?;
     let mut cfg = IdentConfig::default();
@@ -449,32 +495,57 @@ fn identify_with<const N: usize>(
                 }
                 xcfg.center = Some(c.clone());
             }
-            println!(
-                "anat identify: {}; plant {}; preset {}",
-                robot.describe(),
-                args.plant_urdf
-                    .as_ref()
-                    .map_or("= model".into(), |p| format!("URDF {}", p.display())),
-                args.preset.name()
-            );
-            let exc = optimise_excitation(&nominal, &base, &xcfg).map_err(ident_err)?;
+            match &args.port {
+                Some(port) => println!(
+                    "anat identify: {}; through the hardware loop on {port}",
+                    robot.describe()
+                ),
+                None => println!(
+                    "anat identify: {}; plant {}; preset {}",
+                    robot.describe(),
+                    args.plant_urdf
+                        .as_ref()
+                        .map_or("= model".into(), |p| format!("URDF {}", p.display())),
+                    args.preset.name()
+                ),
+            }
+            // Through the drives, the motors' back-EMF bounds the speed too.
+            let limited = match args.port {
+                Some(_) => drive_limited(&nominal),
+                None => nominal.clone(),
+            };
+            let exc = optimise_excitation(&limited, &base, &xcfg).map_err(ident_err)?;
             let mut hcfg = xcfg.clone();
             hcfg.seed = xcfg.seed + 88;
             hcfg.iterations = 0;
-            let hexc = optimise_excitation(&nominal, &base, &hcfg).map_err(ident_err)?;
+            let hexc = optimise_excitation(&limited, &base, &hcfg).map_err(ident_err)?;
             println!(
                 "excitation: {} harmonics, period {period} s, condition number {:.1}; {} periods + {} held out",
                 args.harmonics, exc.condition, args.periods, args.periods.max(3) - 1
             );
-            let mut sim = args.preset.config();
-            sim.seed = args.seed;
             let hp = args.periods.max(3) - 1;
-            let total = ((args.periods + hp) as f64 * period / sim.control_dt).round() as u64;
-            let pb = progress(total);
-            let log = simulate_log(&nominal, &plant, sim, &exc.trajectory, args.periods, &pb)?;
-            let held = simulate_log(&nominal, &plant, sim, &hexc.trajectory, hp, &pb)?;
-            pb.finish_and_clear();
-            (log, Some(held))
+            if let Some(port) = &args.port {
+                let (log, held, tele) = through_port(
+                    port,
+                    args,
+                    &nominal,
+                    &xcfg.accel_limit,
+                    &exc.trajectory,
+                    &hexc.trajectory,
+                    hp,
+                )?;
+                telemetry = Some(tele);
+                (log, Some(held))
+            } else {
+                let mut sim = args.preset.config();
+                sim.seed = args.seed;
+                let total = ((args.periods + hp) as f64 * period / sim.control_dt).round() as u64;
+                let pb = progress(total);
+                let log = simulate_log(&nominal, &plant, sim, &exc.trajectory, args.periods, &pb)?;
+                let held = simulate_log(&nominal, &plant, sim, &hexc.trajectory, hp, &pb)?;
+                pb.finish_and_clear();
+                (log, Some(held))
+            }
         }
     };
     let id: Identification<N> = anat_ident::identify(&nominal, &log, &cfg).map_err(ident_err)?;
@@ -498,9 +569,11 @@ fn identify_with<const N: usize>(
         &id.physical.model,
         &format!(
             "Identified by `anat identify` from {} ({} base parameters, condition number {:.1}).",
-            args.from
-                .as_ref()
-                .map_or("a simulated excitation".into(), |p| p.display().to_string()),
+            match (&args.from, &args.port) {
+                (Some(p), _) => p.display().to_string(),
+                (None, Some(port)) => format!("an excitation through the hardware loop on {port}"),
+                (None, None) => "a simulated excitation".into(),
+            },
             id.base.len(),
             id.estimate.condition
         ),
@@ -527,6 +600,9 @@ fn identify_with<const N: usize>(
     }
     write(&out, "base_params.csv", &csv, &mut files)?;
     write(&out, "data.csv", &log_csv(&nominal, &log), &mut files)?;
+    if let Some(t) = &telemetry {
+        write(&out, TELEMETRY, t, &mut files)?;
+    }
     println!(
         "\nfit on the identification data: {} % of RMS per joint",
         pcts(&id.fit.percent)
@@ -624,6 +700,70 @@ fn identify_with<const N: usize>(
         out.join("identified.urdf").display()
     );
     claim.finish(&files)
+}
+
+/// `model` with each joint's velocity limit at most half its drive's no-load
+/// speed (anat_hw::drive::anat_drives): faster, the back-EMF leaves the
+/// bridge too little voltage for the torque, the duty saturates and the
+/// torque logged is no longer the torque applied. (The lift's ball screw:
+/// 0.31 m/s no-load, against the URDF's 0.5 m/s.)
+fn drive_limited<const N: usize>(model: &Model<N>) -> Model<N> {
+    let drives = anat_hw::drive::anat_drives();
+    let mut limits = *model.limits();
+    for (l, d) in limits.iter_mut().zip(drives.iter()) {
+        l.velocity = l.velocity.min(0.5 * d.motor.no_load_speed());
+    }
+    model.with_limits(limits)
+}
+
+/// The excitation and the held-out one through the hardware loop on `port`
+/// ([`crate::identify_hw`]): the two logs and the telemetry CSV.
+#[allow(clippy::too_many_arguments)]
+fn through_port<const N: usize>(
+    port: &str,
+    args: &IdentifyArgs,
+    nominal: &Model<N>,
+    accel: &[f64],
+    exc: &Fourier,
+    held: &Fourier,
+    held_periods: usize,
+) -> AppResult<(Log, Log, String)> {
+    let any: &dyn std::any::Any = nominal;
+    let Some(model) = any.downcast_ref::<Model<5>>() else {
+        return Err(AppError::input(format!(
+            "the hardware loop drives the ANAT's 5 joints (its drives, anat_hw::drive::anat_drives); this model has {N} active joints"
+        )));
+    };
+    let rest: nalgebra::SVector<f64, 5> = match &args.robot.q_rest {
+        Some(c) => nalgebra::SVector::from_column_slice(c),
+        None => anat_core::plan::default_rest(model),
+    };
+    let dt = anat_core::plan::DEFAULT_CONTROL_DT;
+    let path = crate::identify_hw::ExcitationRun::new(
+        model,
+        accel,
+        rest,
+        exc,
+        args.periods,
+        held,
+        held_periods,
+        dt,
+    );
+    let pb = progress((anat_hw::hwloop::JointTrajectory::duration(&path) / dt).round() as u64);
+    let logs = crate::identify_hw::run_excitation(
+        port,
+        &args.link,
+        model,
+        rest,
+        &path,
+        dt,
+        TRACKING_WN,
+        &pb,
+    );
+    pb.finish_and_clear();
+    let logs = logs?;
+    println!("{}", logs.summary);
+    Ok((logs.log, logs.held, logs.telemetry))
 }
 
 fn pcts(v: &[f64]) -> String {

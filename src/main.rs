@@ -8,6 +8,7 @@ mod error;
 mod experiment;
 mod hw_cli;
 mod identify;
+mod identify_hw;
 mod layout;
 mod output;
 mod plot;
@@ -83,7 +84,8 @@ enum Command {
     /// pseudo-terminal (prints `pty: PATH` first).
     McuSim(hw_cli::McuSimArgs),
     /// Identify the robot's dynamic parameters from its own motion: run an
-    /// excitation on the simulated plant (or read a log with --from), write
+    /// excitation on the simulated plant or through the hardware loop
+    /// (--port), or read a log (--from); write
     /// the identified model as URDF, the base-parameter table, the data and
     /// a validation on a held-out run.
     #[command(after_help = identify::AFTER_HELP)]

@@ -30,7 +30,9 @@
 //!    the periods since the state's request was sent (1 but for a bridged state).
 //!    Before anything is computed, a measured position outside the joint
 //!    limits by more than [`HostConfig::position_margin`] stops the run.
-//! 3. **desired sample**: trajectory at `t = k · period`, closed-loop IK.
+//! 3. **desired sample**: the [`Reference`] at `t = k · period`: a workspace
+//!    path through the closed-loop IK ([`Workspace`], `anat run`) or a joint
+//!    path as it is ([`JointSpace`], `anat identify --port`).
 //! 4. **controller**; a non-finite torque stops the run (nothing is sent).
 //! 5. **torque limits**: clamped to the model's effort limits (counted).
 //! 6. **torque → duty** through the motor model with the estimated joint
@@ -81,12 +83,14 @@
 mod bus;
 mod config;
 mod error;
+mod reference;
 mod report;
 mod rt;
 mod run;
 
 pub use config::{node_maps, HostConfig, NodeMap, Pacing};
 pub use error::{BusError, ConfigError, RequestError, StartupError, TransportFailure};
+pub use reference::{Desired, JointSpace, JointTrajectory, Reference, Workspace};
 pub use report::{
     status_names, CycleRecord, Histogram, Homing, LoopStats, RunReport, SentCommand,
     ShutdownReport, StopReason, EXIT_CONTROL, EXIT_INTERRUPTED, EXIT_LINK, EXIT_NODE_FAULT,

@@ -3,6 +3,7 @@
 use super::bus::{unexpected, Read};
 use super::config::{HostConfig, NodeMap, Pacing};
 use super::error::{effort_unit, unit, ConfigError, RequestError, StartupError};
+use super::reference::{Reference, Workspace};
 use super::report::{
     CycleRecord, Homing, LoopStats, RunReport, SentCommand, ShutdownReport, StopReason,
 };
@@ -334,8 +335,9 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         }
     }
 
-    /// Runs: start-up, enable, the cycles, the safe stop. `telemetry` sees
-    /// every cycle after its send (keep it short: it runs inside the cycle).
+    /// Runs a workspace path through the closed-loop IK: start-up, enable,
+    /// the cycles, the safe stop. `telemetry` sees every cycle after its send
+    /// (keep it short: it runs inside the cycle).
     pub fn run<Tr: Trajectory + ?Sized>(
         &mut self,
         ctrl: &mut dyn Controller<N>,
@@ -344,12 +346,24 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         stop: &AtomicBool,
         telemetry: &mut dyn FnMut(&CycleRecord<N>),
     ) -> RunReport<N> {
+        self.run_reference(ctrl, &mut Workspace { ik, traj }, stop, telemetry)
+    }
+
+    /// [`HwLoop::run`] for any [`Reference`] (a joint-space path:
+    /// [`super::JointSpace`]). It must start at the start posture.
+    pub fn run_reference(
+        &mut self,
+        ctrl: &mut dyn Controller<N>,
+        reference: &mut dyn Reference<N>,
+        stop: &AtomicBool,
+        telemetry: &mut dyn FnMut(&CycleRecord<N>),
+    ) -> RunReport<N> {
         let mut acc = MetricsAcc::default();
         let reason = match self.startup() {
             Err(e) => StopReason::Startup(e),
             Ok(()) => match self.enable_all() {
                 Err(e) => StopReason::Startup(e.into()),
-                Ok(()) => self.cycles(ctrl, ik, traj, stop, telemetry, &mut acc),
+                Ok(()) => self.cycles(ctrl, reference, stop, telemetry, &mut acc),
             },
         };
         let shutdown = self.shutdown();
@@ -370,12 +384,10 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         Ok(())
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn cycles<Tr: Trajectory + ?Sized>(
+    fn cycles(
         &mut self,
         ctrl: &mut dyn Controller<N>,
-        ik: &mut Ik<N>,
-        traj: &Tr,
+        reference: &mut dyn Reference<N>,
         stop: &AtomicBool,
         telemetry: &mut dyn FnMut(&CycleRecord<N>),
         acc: &mut MetricsAcc<N>,
@@ -437,9 +449,9 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                         let skip = (late.as_nanos() / period.as_nanos()) as u64;
                         self.stats.deadline_misses += skip;
                         for s in 0..skip.min(1000) {
-                            // Keep the reference continuous (IK state only).
+                            // Keep the reference continuous (a stateful reference: the IK).
                             let t = (k + s) as f64 * dt;
-                            if let Err(error) = ik.step(self.model, &traj.sample(t), dt) {
+                            if let Err(error) = reference.step(self.model, t, dt) {
                                 return StopReason::Control { error, cycle: k };
                             }
                         }
@@ -553,9 +565,8 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             }
             // 3. Desired sample.
             let t = k as f64 * dt;
-            let xs = traj.sample(t);
-            let js = match ik.step(self.model, &xs, dt) {
-                Ok(js) => js,
+            let (js, x_d, ik_error) = match reference.step(self.model, t, dt) {
+                Ok(d) => (d.joint, d.x, d.ik_error),
                 Err(error) => return StopReason::Control { error, cycle: k },
             };
             // 4. Controller. A state is at least one period old when the
@@ -663,11 +674,11 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 v_d: js.v,
                 a_d: js.a,
                 x,
-                x_d: xs.x,
+                x_d,
                 tau,
                 sliding: out.sliding,
             };
-            acc.push(&rec, ik.status().position_error);
+            acc.push(&rec, ik_error);
             telemetry(&CycleRecord {
                 cycle: k,
                 t,
@@ -677,7 +688,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 q_d: js.q,
                 v_d: js.v,
                 x,
-                x_d: xs.x,
+                x_d,
                 tau,
                 duty,
                 sent,
