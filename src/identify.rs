@@ -743,23 +743,12 @@ fn through_port<const N: usize>(
         model,
         accel,
         rest,
-        exc,
-        args.periods,
-        held,
-        held_periods,
+        [(exc, args.periods), (held, held_periods)],
         dt,
     );
     let pb = progress((anat_hw::hwloop::JointTrajectory::duration(&path) / dt).round() as u64);
-    let logs = crate::identify_hw::run_excitation(
-        port,
-        &args.link,
-        model,
-        rest,
-        &path,
-        dt,
-        TRACKING_WN,
-        &pb,
-    );
+    let logs =
+        crate::identify_hw::run_excitation(port, &args.link, model, rest, &path, TRACKING_WN, &pb);
     pb.finish_and_clear();
     let logs = logs?;
     println!("{}", logs.summary);

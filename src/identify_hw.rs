@@ -45,6 +45,8 @@ pub struct ExcitationRun {
     pub excite: (usize, usize),
     /// Start cycle and cycle count of the held-out excitation.
     pub held: (usize, usize),
+    /// The control period the windows count in \[s\].
+    pub dt: f64,
 }
 
 /// A quintic move's duration: at most half of the velocity and acceleration
@@ -68,16 +70,13 @@ fn move_time(
 }
 
 impl ExcitationRun {
-    /// From `rest` to `exc` (`periods` periods), to `held` (`held_periods`),
-    /// back to `rest`; `dt` is the control period.
+    /// From `rest` to the excitation (its periods), to the held-out one
+    /// (its periods), back to `rest`; `dt` is the control period.
     pub fn new(
         model: &Model<DOF>,
         accel: &[f64],
         rest: SVector<f64, DOF>,
-        exc: &Fourier,
-        periods: usize,
-        held: &Fourier,
-        held_periods: usize,
+        [(exc, periods), (held, held_periods)]: [(&Fourier, usize); 2],
         dt: f64,
     ) -> Self {
         let start = |f: &Fourier| f.sample::<DOF>(0.0)[0];
@@ -105,6 +104,7 @@ impl ExcitationRun {
             pieces,
             excite: windows[0],
             held: windows[1],
+            dt,
         }
     }
 }
@@ -167,10 +167,10 @@ pub fn run_excitation(
     nominal: &Model<DOF>,
     rest: SVector<f64, DOF>,
     path: &ExcitationRun,
-    dt: f64,
     wn: f64,
     pb: &ProgressBar,
 ) -> AppResult<HwLogs> {
+    let dt = path.dt;
     let mut ctrl = ComputedTorque::critically_damped(nominal, wn)
         .map_err(|e| AppError::input(format!("computed torque: {e}")))?;
     let duration = path.duration();
@@ -192,7 +192,7 @@ pub fn run_excitation(
         &mut ctrl,
         &mut JointSpace::new(nominal, path),
         |r: CycleRecord<DOF>| {
-            if r.cycle % 100 == 0 {
+            if r.cycle.is_multiple_of(100) {
                 pb.set_position(r.cycle);
             }
             if let Ok(mut v) = records.lock() {
@@ -354,7 +354,7 @@ mod tests {
             }
         };
         let (e, h) = (f(1.0), f(-1.0));
-        let run = ExcitationRun::new(&m, &[5.0; DOF], rest, &e, 2, &h, 1, 1e-3);
+        let run = ExcitationRun::new(&m, &[5.0; DOF], rest, [(&e, 2), (&h, 1)], 1e-3);
         let total = run.duration();
         let s0 = run.sample(0.0);
         let s1 = run.sample(total + 1.0);

@@ -40,3 +40,47 @@ pub fn run(args: &[&str]) -> Output {
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
+
+/// A running `anat mcu-sim` (killed on drop) and the pty it prints first.
+pub struct McuSim {
+    child: std::process::Child,
+    /// The pseudo-terminal to point `--port` at.
+    pub path: String,
+}
+
+impl McuSim {
+    /// `anat mcu-sim args…`, once it has printed `pty: PATH`.
+    pub fn start(args: &[&str]) -> McuSim {
+        use std::io::BufRead;
+        let mut child = bin()
+            .arg("mcu-sim")
+            .args(args)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::inherit())
+            .spawn()
+            .expect("spawn anat mcu-sim");
+        let out = child.stdout.take().expect("stdout");
+        let (tx, rx) = std::sync::mpsc::channel();
+        // Keep reading, so that the emulator never blocks on a full pipe.
+        std::thread::spawn(move || {
+            for l in std::io::BufReader::new(out).lines().map_while(Result::ok) {
+                let _ = tx.send(l);
+            }
+        });
+        let first: String = rx
+            .recv_timeout(std::time::Duration::from_secs(10))
+            .expect("mcu-sim prints its first line");
+        let path = first
+            .strip_prefix("pty: ")
+            .unwrap_or_else(|| panic!("first line is `pty: PATH`, got {first:?}"))
+            .to_string();
+        McuSim { child, path }
+    }
+}
+
+impl Drop for McuSim {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}

@@ -5,15 +5,16 @@
 //! Seeds are fixed; lock-step runs are reproducible.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use anat_core::control::{ControlOutput, Controller, Gains, Hierarchical};
+use anat_core::control::{ComputedTorque, ControlOutput, Controller, Gains, Hierarchical};
 use anat_core::experiment::{anat_rectangle, anat_rest, Runner};
 use anat_core::kinematics::tip_position;
-use anat_core::{Data, Ik, IkConfig, Model, SimConfig, Simulator, Trajectory};
+use anat_core::{Data, Ik, IkConfig, JointSample, Model, SimConfig, Simulator, Trajectory};
 use anat_hw::drive::{anat_drives, channel_layout, Drive};
 use anat_hw::emulator::{Clock, Emulator, EmulatorConfig, Event, EventKind, Mute, NodeMode};
 use anat_hw::hwloop::{
-    node_maps, ConfigError, CycleRecord, HostConfig, HwLoop, RequestError, RunReport, SentCommand,
-    StartupError, StopReason, EXIT_LINK, EXIT_NODE_FAULT, EXIT_STARTUP, EXIT_UNSAFE,
+    node_maps, ConfigError, CycleRecord, HostConfig, HwLoop, JointSpace, JointTrajectory,
+    RequestError, RunReport, SentCommand, StartupError, StopReason, EXIT_LINK, EXIT_NODE_FAULT,
+    EXIT_STARTUP, EXIT_UNSAFE,
 };
 use anat_hw::transport::{memory_link, FaultConfig, SerialTransport, Transport, BAUD};
 use anat_hw::MsgType;
@@ -1037,4 +1038,94 @@ fn homing_takes_the_counts_read_as_the_start_posture() {
         homed.report.metrics.ws_rms < 5e-3,
         "tracks in the homed frame"
     );
+}
+
+/// A rest-to-rest quintic move of every joint from the rest posture, for
+/// [`JointSpace`] (the test's own path, not the identification's).
+struct Move;
+
+const MOVE_S: f64 = 2.0;
+const MOVE_BY: [f64; 5] = [0.03, 0.3, -0.3, 0.2, 0.3];
+
+impl JointTrajectory<5> for Move {
+    fn duration(&self) -> f64 {
+        MOVE_S
+    }
+    fn sample(&self, t: f64) -> JointSample<5> {
+        let (s, ds, dds) = anat_core::trajectory::quintic(t / MOVE_S);
+        let d = SVector::from(MOVE_BY);
+        JointSample {
+            q: anat_rest() + d * s,
+            v: d * (ds / MOVE_S),
+            a: d * (dds / (MOVE_S * MOVE_S)),
+        }
+    }
+}
+
+#[test]
+fn joint_space_reference_is_tracked_as_in_simulation() {
+    if skip_in_debug("joint_space_reference_is_tracked_as_in_simulation") {
+        return;
+    }
+    let _g = serial();
+    let (host_port, node_port) = memory_link();
+    let emu = spawn(emulator(Clock::LockStep, |_| {}), node_port);
+    let model = Model::anat();
+    let nodes = node_maps(&channel_layout(5, NODES).unwrap()).unwrap();
+    let mut hw = HwLoop::new(
+        host_port,
+        &model,
+        anat_drives(),
+        nodes,
+        HostConfig::free_run(MOVE_S),
+        anat_rest(),
+    )
+    .unwrap();
+    let mut ctrl = ComputedTorque::critically_damped(&model, 30.0).unwrap();
+    let stop = AtomicBool::new(false);
+    let mut records = Vec::new();
+    let report = hw.run_reference(
+        &mut ctrl,
+        &mut JointSpace::new(&model, &Move),
+        &stop,
+        &mut |r| records.push(*r),
+    );
+    let (emu, _) = emu.finish();
+    assert_eq!(report.reason, StopReason::Completed, "{}", report.stats);
+    all_disabled(&emu);
+    // The reference is the path as it is; its tool position is FK(q_d).
+    let mut data = Data::new(&model);
+    for r in &records {
+        assert!((r.q_d - Move.sample(r.t).q).norm() < 1e-12);
+        assert!((r.x_d - tip_position(&model, &mut data, &r.q_d)).norm() < 1e-12);
+    }
+    // The true plant follows it about as closely as the plant of a pure
+    // simulation with the same law, preset and seed (the loop adds one period
+    // of delay, encoder quantisation and the drives).
+    let plant = &emu.log().plant_q;
+    let rms = |e: &[SVector<f64, 5>]| {
+        (e.iter().map(|x| x.norm_squared()).sum::<f64>() / e.len() as f64).sqrt()
+    };
+    let hw_err: Vec<_> = records
+        .iter()
+        .enumerate()
+        .map(|(k, r)| plant[k] - r.q_d)
+        .collect();
+    let mut sim = Simulator::new(&model, sim_config(), anat_rest()).unwrap();
+    let mut ctrl = ComputedTorque::critically_damped(&model, 30.0).unwrap();
+    let dt = sim_config().control_dt;
+    let mut sim_err = Vec::new();
+    for k in 0..records.len() {
+        let d = Move.sample(k as f64 * dt);
+        sim_err.push(sim.q() - d.q);
+        let m = sim.measure();
+        let out = ctrl.update(&m.q, &m.v, &d.q, &d.v, &d.a).unwrap();
+        sim.step(&out.tau).unwrap();
+    }
+    let (h, s) = (rms(&hw_err), rms(&sim_err));
+    eprintln!("joint-space move: loop {h:.3e}, pure simulation {s:.3e} (joint RMS, m and rad)");
+    // Measured: loop 1.24e-3, simulation 1.16e-3.
+    assert!(h <= 1.5 * s, "loop {h} vs simulation {s}");
+    let end = plant[records.len() - 1] - Move.sample(MOVE_S).q;
+    assert!(end.amax() < 5e-3, "end error {end}");
 }
