@@ -371,16 +371,16 @@ pub struct Driven {
 /// on its own thread, so a slow consumer (a disk, a progress bar) never
 /// stalls the loop past its state-age bound. Prints the start line and,
 /// after the safe stop, the outcome (`print_outcome`). `Err` is the exit
-/// code of a run that could not start (bad options, no port).
+/// code of a run that could not start (2 bad options, 3 no port).
 pub fn drive<F: FnMut(CycleRecord<5>) + Send>(
     d: &Drive<'_>,
     ctrl: &mut dyn Controller<5>,
     reference: &mut dyn Reference<5>,
     consume: F,
-) -> Result<Driven, ExitCode> {
+) -> Result<Driven, u8> {
     let usage = |msg: String| {
         eprintln!("error: {msg}");
-        ExitCode::from(EXIT_USAGE)
+        EXIT_USAGE
     };
     let link = d.link;
     let Some(layout) = channel_layout(5, link.nodes) else {
@@ -411,7 +411,7 @@ pub fn drive<F: FnMut(CycleRecord<5>) + Send>(
         Ok(p) => p,
         Err(e) => {
             eprintln!("error: cannot open {}: {e}", d.port);
-            return Err(ExitCode::from(EXIT_STARTUP));
+            return Err(EXIT_STARTUP);
         }
     };
     if link.boot_wait_ms > 0 {
@@ -631,7 +631,7 @@ fn run_plan(args: &RunArgs, law: Law, plan: &experiment::Plan<5>) -> ExitCode {
     );
     let driven = match driven {
         Ok(d) => d,
-        Err(code) => return code,
+        Err(code) => return ExitCode::from(code),
     };
     if csv_error.is_none() {
         csv_error = csv.flush().err();

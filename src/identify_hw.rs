@@ -200,8 +200,8 @@ pub fn run_excitation(
             }
         },
     )
-    .map_err(|_| AppError::Hardware {
-        code: 2,
+    .map_err(|code| AppError::Hardware {
+        code,
         message: "the hardware loop did not start (see above)".into(),
     })?;
     let code = driven.report.exit_code();

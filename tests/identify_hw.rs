@@ -149,6 +149,20 @@ fn port_options_that_contradict_are_refused() {
         assert_eq!(o.status.code(), Some(2));
         assert!(stderr(&o).contains(want), "{}", stderr(&o));
     }
+    // A port that does not exist: the loop's start-up code, 3.
+    let o = run(&[
+        "identify",
+        "--port",
+        "/dev/anat-no-such-port",
+        "--period",
+        "2",
+        "--harmonics",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    assert!(stderr(&o).contains("cannot open /dev/anat-no-such-port"));
     let o = run(&["identify", "--help"]);
     let h = String::from_utf8_lossy(&o.stdout);
     for s in [
