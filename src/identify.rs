@@ -187,6 +187,16 @@ pub fn main(args: IdentifyArgs) -> AppResult<()> {
              is what answers on the port (`anat mcu-sim --plant-urdf` for a simulated one)",
         ));
     }
+    if let Some(port) = &args.port {
+        // Before the excitation is optimised (seconds): a port that is not
+        // there fails at once, with the loop's start-up code.
+        if !Path::new(port).exists() {
+            return Err(AppError::Hardware {
+                code: anat_hw::hwloop::EXIT_STARTUP,
+                message: format!("cannot open {port}: no such file"),
+            });
+        }
+    }
     if args.validate_from.is_some() && args.from.is_none() {
         return Err(AppError::input("--validate-from needs --from"));
     }
