@@ -209,7 +209,7 @@ fn robust_phi_help() -> String {
     )
 }
 
-fn control_dt_help() -> String {
+pub(crate) fn control_dt_help() -> String {
     format!(
         "Control period [s]; in simulation a whole multiple of --plant-dt [default: \
          {DEFAULT_CONTROL_DT}, {} Hz]",
@@ -853,7 +853,7 @@ fn finite(what: &str, v: f64) -> AppResult<f64> {
     }
 }
 
-fn positive(what: &str, v: f64) -> AppResult<f64> {
+pub(crate) fn positive(what: &str, v: f64) -> AppResult<f64> {
     if v.is_finite() && v > 0.0 {
         Ok(v)
     } else {

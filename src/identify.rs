@@ -112,6 +112,10 @@ pub struct IdentifyArgs {
     #[arg(long, default_value_t = 4, help_heading = "Excitation")]
     pub periods: usize,
 
+    #[arg(long, value_name = "SECONDS", help = crate::config::control_dt_help(), help_heading = "Excitation")]
+    #[allow(missing_docs)]
+    pub control_dt: Option<f64>,
+
     /// Low-pass cut-off of positions before differentiation [Hz]
     #[arg(long, default_value_t = 20.0, help_heading = "Processing")]
     pub cutoff: f64,
@@ -549,6 +553,16 @@ fn identify_with<const N: usize>(
             } else {
                 let mut sim = args.preset.config();
                 sim.seed = args.seed;
+                if let Some(dt) = args.control_dt {
+                    sim.control_dt = crate::config::positive("--control-dt", dt)?;
+                    let ratio = sim.control_dt / sim.plant_dt;
+                    if ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-9 * ratio {
+                        return Err(AppError::input(format!(
+                            "--control-dt ({dt} s) must be a whole multiple of the plant's step ({} s)",
+                            sim.plant_dt
+                        )));
+                    }
+                }
                 let total = ((args.periods + hp) as f64 * period / sim.control_dt).round() as u64;
                 let pb = progress(total);
                 let log = simulate_log(&nominal, &plant, sim, &exc.trajectory, args.periods, &pb)?;
@@ -748,7 +762,11 @@ fn through_port<const N: usize>(
         Some(c) => nalgebra::SVector::from_column_slice(c),
         None => anat_core::plan::default_rest(model),
     };
-    let dt = anat_core::plan::DEFAULT_CONTROL_DT;
+    let dt = crate::config::positive(
+        "--control-dt",
+        args.control_dt
+            .unwrap_or(anat_core::plan::DEFAULT_CONTROL_DT),
+    )?;
     let path = crate::identify_hw::ExcitationRun::new(
         model,
         accel,
