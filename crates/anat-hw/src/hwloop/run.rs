@@ -350,7 +350,8 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
     }
 
     /// [`HwLoop::run`] for any [`Reference`] (a joint-space path:
-    /// [`super::JointSpace`]). It must start at the start posture.
+    /// [`super::JointSpace`]). Its first sample should be the start posture:
+    /// start-up checks the arm against the start posture, not the reference.
     pub fn run_reference(
         &mut self,
         ctrl: &mut dyn Controller<N>,
