@@ -72,12 +72,12 @@ fn identifies_the_perturbed_plant_through_the_hardware_loop() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     // Held-out torque error per joint, % of the torque's RMS. Measured
-    // (2026-12-16, this command, 3 runs): identified 0.35–0.36 / 1.04–1.18 /
-    // 1.07–1.36 / 1.31–1.83 / 7.16–7.80 against nominal 5.2 / 5.0–5.3 / 8.4 /
-    // 19.6–19.9 / 35.3–36.1. The bounds are about 2× the worst run (1.8× on joint 3) (3× on
-    // joint 1, whose error is small in N); the identified model must also
-    // halve the nominal model's error on every joint.
-    let bound = [1.0, 2.5, 2.5, 4.0, 15.0];
+    // (2026-12-16, this command, 4 runs): identified 0.35–0.38 / 1.04–1.20 /
+    // 1.07–1.36 / 1.31–2.33 / 7.16–7.80 against nominal 5.2 / 5.0–5.4 / 8.3–8.4
+    // / 19.6–19.9 / 35.3–36.1. The bounds are about 2× the worst run (2.6× on
+    // joint 1, whose error is small in N); the identified model must also halve
+    // the nominal model's error on every joint.
+    let bound = [1.0, 2.5, 2.5, 5.0, 15.0];
     let v = validation(&out);
     assert_eq!(v.len(), 5);
     for (j, (&(p, n), b)) in v.iter().zip(bound).enumerate() {
