@@ -44,13 +44,13 @@ start-up are then taken as the rest posture (the offsets are printed at the
 end). Nodes: addresses 1..N, the first 5-N of them drive two joints, the others
 one, in joint order.
 
-One port is one line: with several nodes on it (an RS-485 bus) their replies
-share the return line and must not overlap (docs/protocol.md section 7):
---shared-bus sends one request at a time and awaits each reply before the next
-node's. An exchange with the reference firmware takes the request (130 us),
-its State reply (ends ~340 us after the request) and the adapter's turnaround:
-~0.65 ms per node on the simulated firmware, so 3 nodes fit --control-dt
-0.0025 (400 Hz), not 0.001.
+One port is one line (protocol version 2, 2 Mbaud). Each cycle the host sends
+one broadcast SyncDuty carrying every node's duties, and the nodes (addresses
+1..N) answer in fixed time slots, in address order, so their replies never
+overlap on a shared return line (an RS-485 bus; docs/protocol.md section 7):
+for 3 nodes the exchange takes 660 us of the 1 ms period. --shared-bus also
+polls the retries (one GetState in flight at a time); --per-node sends
+version 1's one SetDuty per node instead of the group command.
 
 Telemetry (--telemetry, one row per cycle, SI units): measured q, estimated v,
 desired q_d, tool position x (from q) and x_d, torque and duty sent, lost
@@ -150,6 +150,11 @@ pub struct RunArgs {
     /// (protocol section 7).
     #[arg(long)]
     pub shared_bus: bool,
+    /// One SetDuty per node (the exchange of protocol version 1) instead of
+    /// the group SyncDuty: for nodes on separate links; on a shared return
+    /// line only with --shared-bus (polled, ~400 Hz).
+    #[arg(long)]
+    pub per_node: bool,
     /// With --shared-bus: how long a reply is awaited before the next node is
     /// asked anyway, us.
     #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u32).range(100..=100_000))]
@@ -166,8 +171,8 @@ pub struct McuSimArgs {
     /// Baud rate of the emulated line (used with --byte-timing).
     #[arg(long, default_value_t = BAUD)]
     pub baud: u32,
-    /// Emulate the wire time of every byte (10 bit times at --baud: 10 us at
-    /// 1 Mbaud): a reply is sent when request and reply would have crossed the line.
+    /// Emulate the wire time of every byte (10 bit times at --baud: 5 us at
+    /// 2 Mbaud): a reply is sent when request and reply would have crossed the line.
     #[arg(long)]
     pub byte_timing: bool,
     /// Plant advances one period per round of set-points, not with the wall clock.
@@ -370,6 +375,7 @@ fn run_plan(args: &RunArgs, law: Law, plan: &experiment::Plan<5>) -> ExitCode {
     cfg.retries = args.retries;
     cfg.home_at_rest = args.home_at_rest;
     cfg.shared_bus = args.shared_bus;
+    cfg.group = !args.per_node;
     cfg.exchange_timeout = Duration::from_micros(u64::from(args.exchange_timeout_us));
 
     if let Some(dir) = args
@@ -434,10 +440,11 @@ fn run_plan(args: &RunArgs, law: Law, plan: &experiment::Plan<5>) -> ExitCode {
         plan.laps,
         args.watchdog_ms,
         cfg.max_state_age.as_millis(),
-        if args.shared_bus {
-            ", shared bus: one request at a time"
-        } else {
-            ""
+        match (args.per_node, args.shared_bus) {
+            (false, false) => ", group exchange (SyncDuty)",
+            (false, true) => ", group exchange (SyncDuty), retries polled",
+            (true, true) => ", per-node SetDuty, one request at a time",
+            (true, false) => ", per-node SetDuty",
         },
         if args.home_at_rest {
             ", encoders homed at the rest posture"
@@ -506,6 +513,7 @@ fn run_plan(args: &RunArgs, law: Law, plan: &experiment::Plan<5>) -> ExitCode {
         }
         if matches!(report.reason, StopReason::LinkLost { .. })
             && !args.shared_bus
+            && args.per_node
             && args.nodes > 1
         {
             eprintln!(

@@ -4,14 +4,14 @@
 //! `cargo bench -p anat-hw --bench protocol`
 
 use anat_hw::frame::MAX_WIRE;
+use anat_hw::message::PROTOCOL_VERSION;
+use anat_hw::protocol::line;
 use anat_hw::{Address, ChannelState, Decoder, Frame, Message, State, Status};
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use std::hint::black_box;
 
 /// Joints per node in the 5-joint, 3-node ANAT setup.
 const NODES: [u8; 3] = [2, 2, 1];
-/// The byte budget per 1 kHz cycle and direction (1 Mbaud 8N1 = 100 B per ms; docs/protocol.md §7).
-const BUDGET: usize = 100;
 
 fn node(i: usize) -> Address {
     Address::node(i as u8 + 1).unwrap_or(Address::BROADCAST)
@@ -67,23 +67,62 @@ fn wire(frames: &[Frame]) -> Vec<u8> {
     out
 }
 
+/// The version-2 group exchange of one 1 kHz cycle against the line's
+/// budget (docs/protocol.md §7): bytes from the frames the codec encodes,
+/// time from the slot schedule of `anat_protocol::line`.
 fn budget() {
-    let down = wire(&commands(1)).len();
-    let up = wire(&replies(1)).len();
     let joints: u8 = NODES.iter().sum();
-    println!(
-        "1 kHz cycle, {joints} joints on {} nodes: host->nodes {down} B ({:.0} us), \
-         nodes->host {up} B ({:.0} us); budget {BUDGET} B each way at 1 Mbaud",
-        NODES.len(),
-        down as f64 * 10.0,
-        up as f64 * 10.0
+    let n = NODES.len();
+    let duty: Vec<[i16; 2]> = NODES
+        .iter()
+        .map(|&c| [12000, if c == 2 { -8000 } else { 0 }])
+        .collect();
+    let sync = Frame::new(
+        Address::BROADCAST,
+        1,
+        Message::sync_duty(&duty).unwrap_or(Message::Ping),
     );
-    assert_eq!(down, 39);
-    assert_eq!(up, 81);
-    // With the leading 0x00 per burst (host) and per reply (nodes):
-    let (down_lead, up_lead) = (down + 1, up + NODES.len());
-    println!("with leading delimiters: {down_lead} B down, {up_lead} B up");
-    assert!(down_lead <= BUDGET && up_lead <= BUDGET);
+    // The command behind the host's leading 0x00; each State behind its node's.
+    let down = 1 + wire(&[sync]).len();
+    let up = wire(&replies(1)).len() + n;
+    let per_ms = line::BYTES_PER_MS as usize;
+    let exchange = line::group_exchange_bytes(sync.wire_len() as u64, n as u64);
+    let byte_us = line::BYTE_TIME_NS as f64 / 1e3;
+    println!(
+        "protocol v{PROTOCOL_VERSION}, 1 kHz cycle, {joints} joints on {n} nodes, {} baud \
+         ({byte_us} us a byte, budget {per_ms} B per ms each way):",
+        line::BAUD
+    );
+    println!(
+        "  host->nodes: 1 SyncDuty, {down} B ({:.0} % of the budget, {:.0} us)",
+        100.0 * down as f64 / per_ms as f64,
+        down as f64 * byte_us
+    );
+    println!(
+        "  nodes->host: {n} State in slots, {up} B ({:.0} % of the budget, {:.0} us)",
+        100.0 * up as f64 / per_ms as f64,
+        up as f64 * byte_us
+    );
+    println!(
+        "  exchange: command, {} B turnaround, {n} slots of {} B: {exchange} byte times = {:.0} us \
+         of the 1000 us period ({:.0} us left to the host)",
+        line::TURNAROUND_BYTES,
+        line::SLOT_BYTES,
+        exchange as f64 * byte_us,
+        1000.0 - exchange as f64 * byte_us
+    );
+    // Version 1 for comparison: one SetDuty and one State per node.
+    let v1_down = 1 + wire(&commands(1)).len();
+    println!(
+        "  (version 1: {v1_down} B down, {up} B up, at 1 Mbaud: {} and {} us, \
+         not a 1 kHz cycle on one shared return line)",
+        v1_down * 10,
+        up * 10
+    );
+    assert_eq!(down, 22);
+    assert_eq!(up, 84);
+    assert_eq!(exchange, 132);
+    assert!(down <= per_ms && up <= per_ms && (exchange as usize) < per_ms);
 }
 
 fn bench(c: &mut Criterion) {
@@ -144,7 +183,7 @@ fn bench(c: &mut Criterion) {
 }
 
 /// One control cycle's exchange through a real pseudo-terminal: the host
-/// writes `0x00` + 3 SetDuty in one write, the emulator (lock-step, so each
+/// writes `0x00` + one SyncDuty (protocol version 2's group exchange), the emulator (lock-step, so each
 /// round also integrates one plant period, ≈ 55 µs) answers 3 State, the host
 /// reads them all. serialport on both ends, as in `anat run` / `anat mcu-sim`.
 fn pty_loop(c: &mut Criterion) {
@@ -194,14 +233,15 @@ fn pty_loop(c: &mut Criterion) {
     let mut g = c.benchmark_group("loop");
     g.throughput(Throughput::Elements(1));
     g.bench_function(
-        "pty cycle: 3 SetDuty -> 3 State (lock-step emulator)",
+        "pty cycle: 1 SyncDuty -> 3 State (lock-step emulator)",
         |b| {
             b.iter(|| {
                 let mut n = 1;
                 buf[0] = 0;
-                for f in commands(seq) {
-                    if let Ok(m) = f.encode(&mut buf[n..]) {
-                        n += m;
+                let duty = [[12000, -8000], [12000, -8000], [12000, 0]];
+                if let Some(m) = Message::sync_duty(&duty) {
+                    if let Ok(k) = Frame::new(Address::BROADCAST, seq, m).encode(&mut buf[n..]) {
+                        n += k;
                     }
                 }
                 seq = seq.wrapping_add(1);

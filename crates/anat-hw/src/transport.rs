@@ -82,8 +82,9 @@ impl From<io::Error> for TransportError {
     }
 }
 
-/// The protocol's baud rate (exact on a 16 MHz ATmega16 with U2X, UBRR = 1).
-pub const BAUD: u32 = 1_000_000;
+/// The protocol's baud rate, 2 Mbaud in version 2 (exact on a 16 MHz
+/// ATmega16 with U2X, UBRR = 0).
+pub const BAUD: u32 = crate::protocol::line::BAUD;
 
 /// How long [`SerialTransport::write_all`] may wait for room in the OS
 /// buffer (the port has a single timeout, shared by reads and writes, so it

@@ -67,7 +67,7 @@ fn ping_reports_channels_and_protocol() {
     let mut e = emu(Clock::LockStep);
     for (n, ch) in [(1, 2), (2, 2), (3, 1)] {
         match one(&mut e, n, 7, Message::Ping, 0) {
-            Message::Pong(p) => assert_eq!((p.protocol_version, p.channels), (1, ch)),
+            Message::Pong(p) => assert_eq!((p.protocol_version, p.channels), (2, ch)),
             m => panic!("{m:?}"),
         }
     }
@@ -304,4 +304,68 @@ fn motors_drive_the_plant_and_encoders_count() {
         one(&mut e, 1, 200 + k, Message::Disable, 0);
     }
     assert_eq!(e.simulator().q()[0], z);
+}
+
+/// Protocol version 2's group exchange (§4 SyncDuty, §7): one broadcast
+/// carries every node's duties; each node of the group applies its own entry
+/// and answers with one State carrying the command's seq, in address order;
+/// a node past the group neither acts nor answers; a node not enabled
+/// answers in its slot with the Nack a SetDuty would get.
+#[test]
+fn sync_duty_answers_in_address_order() {
+    let mut e = emu(Clock::LockStep);
+    let sync = |d: &[[i16; 2]]| Message::sync_duty(d).unwrap();
+    // Node 2 not enabled yet: Nack NotEnabled in its slot.
+    for n in [1, 3] {
+        one(&mut e, n, 1, Message::Enable, 0);
+    }
+    let r = tx(
+        &mut e,
+        Address::BROADCAST,
+        40,
+        sync(&[[100, -100], [200, -200], [300, 0]]),
+        0,
+    );
+    let from: Vec<u8> = r.iter().map(|f| f.address.get()).collect();
+    assert_eq!(from, [1, 2, 3]);
+    assert!(r.iter().all(|f| f.seq == 40));
+    assert!(matches!(r[0].message, Message::State(_)));
+    assert_eq!(
+        r[1].message,
+        nack(MsgType::SyncDuty, NackCode::NotEnabled, 0)
+    );
+    assert!(matches!(r[2].message, Message::State(_)));
+    assert_eq!(e.nodes()[0].duty(), [100, -100]);
+    assert_eq!(e.nodes()[1].duty(), [0, 0]);
+    assert_eq!(e.nodes()[2].duty(), [300, 0]);
+    // A group of 2: node 3 is not in it (keeps its duty, stays silent).
+    one(&mut e, 2, 2, Message::Enable, 0);
+    let r = tx(&mut e, Address::BROADCAST, 41, sync(&[[-5, 5], [6, -6]]), 0);
+    let from: Vec<u8> = r.iter().map(|f| f.address.get()).collect();
+    assert_eq!(from, [1, 2]);
+    assert_eq!(e.nodes()[1].duty(), [6, -6]);
+    assert_eq!(e.nodes()[2].duty(), [300, 0]);
+    // One-channel node 3 refuses a duty on its missing channel, in its slot.
+    let r = tx(
+        &mut e,
+        Address::BROADCAST,
+        42,
+        sync(&[[0, 0], [0, 0], [7, 1]]),
+        0,
+    );
+    assert_eq!(r[2].message, nack(MsgType::SyncDuty, NackCode::BadValue, 2));
+    // Disabled again, the group gets Nacks, never a duty applied.
+    let r = tx(&mut e, Address::BROADCAST, 43, Message::Disable, 0);
+    assert!(r.is_empty(), "broadcast Disable: no reply");
+    let r = tx(
+        &mut e,
+        Address::BROADCAST,
+        44,
+        sync(&[[9, 9], [9, 9], [9, 0]]),
+        0,
+    );
+    assert_eq!(r.len(), 3);
+    assert!(r
+        .iter()
+        .all(|f| f.message == nack(MsgType::SyncDuty, NackCode::NotEnabled, 0)));
 }

@@ -924,7 +924,7 @@ impl<T: Transport> Transport for Writes<T> {
     }
 }
 
-fn lockstep_run(shared_bus: bool) -> (Host, Vec<usize>) {
+fn lockstep_run(group: bool, shared_bus: bool) -> (Host, Vec<usize>) {
     let (host_port, node_port) = memory_link();
     let emu = spawn(emulator(Clock::LockStep, |_| {}), node_port);
     let writes = Arc::new(std::sync::Mutex::new(Vec::new()));
@@ -933,6 +933,7 @@ fn lockstep_run(shared_bus: bool) -> (Host, Vec<usize>) {
         frames_per_write: Arc::clone(&writes),
     };
     let mut cfg = HostConfig::free_run(2.0);
+    cfg.group = group;
     cfg.shared_bus = shared_bus;
     let stop = AtomicBool::new(false);
     let host = run_host(port, cfg, &mut hierarchical(), &stop);
@@ -945,32 +946,84 @@ fn lockstep_run(shared_bus: bool) -> (Host, Vec<usize>) {
     (host, w)
 }
 
-/// On a shared return line the host polls: every write carries one request
-/// (never several replies in flight), and against a lock-step emulator the
-/// run is the very same as with every node's request in one write.
+/// The three exchanges of a cycle against a lock-step emulator: the group
+/// exchange of protocol version 2 (one SyncDuty per write, every node's
+/// State back with its seq), version 1's one SetDuty per node in one write,
+/// and the polled one (one request per write). All three give the very
+/// same run.
 #[test]
-fn shared_bus_polls_one_node_at_a_time() {
+fn group_exchange_equals_per_node_and_polled() {
     let _one = serial();
-    let (all, w_all) = lockstep_run(false);
-    let (polled, w_polled) = lockstep_run(true);
+    let (group, w_group) = lockstep_run(true, false);
+    let (all, w_all) = lockstep_run(false, false);
+    let (polled, w_polled) = lockstep_run(false, true);
+    assert_eq!(w_group.iter().max(), Some(&1), "one frame per write");
     assert_eq!(w_all.iter().max(), Some(&NODES), "one write per cycle");
     assert_eq!(w_polled.iter().max(), Some(&1), "one request per write");
     assert!(w_polled.len() >= NODES * polled.records.len());
-    assert_eq!(all.records.len(), polled.records.len());
-    for (a, p) in all.records.iter().zip(&polled.records) {
-        assert_eq!(
-            (a.q, a.tau, a.duty),
-            (p.q, p.tau, p.duty),
-            "cycle {}",
-            a.cycle
-        );
+    assert!(w_group.len() < w_polled.len() / 2, "one write a cycle");
+    for run in [&all, &polled] {
+        assert_eq!(group.records.len(), run.records.len());
+        for (a, p) in group.records.iter().zip(&run.records) {
+            assert_eq!(
+                (a.q, a.tau, a.duty),
+                (p.q, p.tau, p.duty),
+                "cycle {}",
+                a.cycle
+            );
+        }
+    }
+    // The group's seq is one value for every node of a cycle.
+    for r in &group.records {
+        let s = &r.sent[..r.sent_len];
+        assert!(s.iter().all(|c| c.seq == s[0].seq), "cycle {}", r.cycle);
     }
     eprintln!(
-        "2 s lock-step, {} cycles: identical with and without polling; {} writes vs {}",
-        all.records.len(),
-        w_polled.len(),
-        w_all.len()
+        "2 s lock-step, {} cycles: group, per-node and polled identical; {} / {} / {} writes",
+        group.records.len(),
+        w_group.len(),
+        w_all.len(),
+        w_polled.len()
     );
+}
+
+/// A node of protocol version 1 is refused at start-up with both versions
+/// named; nothing is enabled.
+#[test]
+fn version_1_node_is_refused() {
+    let _one = serial();
+    let (host_port, node_port) = memory_link();
+    let emu = spawn(
+        emulator(Clock::LockStep, |c| c.protocol_version = 1),
+        node_port,
+    );
+    let stop = AtomicBool::new(false);
+    let host = run_host(
+        host_port,
+        HostConfig::free_run(0.5),
+        &mut hierarchical(),
+        &stop,
+    );
+    let (emu, events) = emu.finish();
+    let StopReason::Startup(e) = &host.report.reason else {
+        panic!("{:?}", host.report.reason);
+    };
+    assert_eq!(
+        *e,
+        StartupError::ProtocolVersion {
+            node: 1,
+            version: 1,
+            expected: 2
+        }
+    );
+    let text = e.to_string();
+    assert!(
+        text.contains("version 1") && text.contains("version 2"),
+        "{text}"
+    );
+    assert_eq!(host.report.reason.exit_code(), EXIT_STARTUP);
+    assert!(!events.iter().any(|e| e.kind == EventKind::Enabled));
+    all_disabled(&emu);
 }
 
 /// Homing by placement: an arm parked away from the rest posture (its

@@ -9,7 +9,7 @@
 use crate::cobs;
 use crate::crc::crc32c;
 use crate::error::{EncodeError, FrameError};
-use crate::message::{Message, MsgType};
+use crate::message::{Message, MsgType, GROUP_ENTRY, MAX_GROUP};
 
 /// Header bytes: address, type, sequence number.
 pub const HEADER_LEN: usize = 3;
@@ -83,7 +83,11 @@ pub struct Frame {
 }
 
 fn address_ok(address: Address, t: MsgType) -> bool {
-    !address.is_broadcast() || t.broadcast_allowed()
+    if address.is_broadcast() {
+        t.broadcast_allowed()
+    } else {
+        !t.broadcast_only()
+    }
 }
 
 impl Frame {
@@ -98,7 +102,7 @@ impl Frame {
 
     /// Bytes this frame takes on the wire, delimiter included.
     pub const fn wire_len(&self) -> usize {
-        self.message.msg_type().wire_len()
+        self.message.wire_len()
     }
 
     fn check(&self) -> Result<MsgType, EncodeError> {
@@ -131,7 +135,7 @@ impl Frame {
     /// ```
     pub fn encode_raw(&self, out: &mut [u8]) -> Result<usize, EncodeError> {
         let t = self.check()?;
-        let needed = HEADER_LEN + t.payload_len() + CRC_LEN;
+        let needed = HEADER_LEN + self.message.payload_len() + CRC_LEN;
         if out.len() < needed {
             return Err(EncodeError::BufferTooSmall {
                 needed,
@@ -223,10 +227,17 @@ impl Frame {
                 address: addr,
                 msg_type: t,
             })?;
-        if payload.len() != t.payload_len() {
+        if !t.payload_len_ok(payload.len()) {
+            // For a SyncDuty: the nearest whole group (at least one node).
+            let expected = match t {
+                MsgType::SyncDuty => {
+                    (payload.len() / GROUP_ENTRY).clamp(1, MAX_GROUP) * GROUP_ENTRY
+                }
+                _ => t.payload_len(),
+            };
             return Err(FrameError::BadLength {
                 msg_type: t,
-                expected: t.payload_len(),
+                expected,
                 actual: payload.len(),
             });
         }

@@ -8,6 +8,7 @@ pub mod crc;
 pub mod decoder;
 pub mod error;
 pub mod frame;
+pub mod line;
 pub mod message;
 
 pub use decoder::{Decoder, DecoderStats};
@@ -15,5 +16,5 @@ pub use error::{EncodeError, ErrorKind, FrameError};
 pub use frame::{Address, Frame};
 pub use message::{
     ChannelConfig, ChannelState, Config, Message, MsgType, Nack, NackCode, Pong, State, Stats,
-    Status,
+    Status, GROUP_ENTRY, MAX_GROUP,
 };

@@ -6,8 +6,16 @@
 /// Joints (H-bridge channels) per motor node.
 pub const CHANNELS: usize = 2;
 
-/// Protocol version reported in [`Pong`].
-pub const PROTOCOL_VERSION: u8 = 1;
+/// Protocol version reported in [`Pong`]: version 2 adds the group exchange
+/// ([`MsgType::SyncDuty`]) and runs the line at 2 Mbaud.
+pub const PROTOCOL_VERSION: u8 = 2;
+
+/// Most nodes one [`MsgType::SyncDuty`] addresses (its payload is 4 bytes a
+/// node, at most [`MAX_PAYLOAD`](crate::frame::MAX_PAYLOAD) = 24).
+pub const MAX_GROUP: usize = 6;
+
+/// Payload bytes per node of a [`MsgType::SyncDuty`]: one `i16` duty per channel.
+pub const GROUP_ENTRY: usize = 2 * CHANNELS;
 
 /// Full-scale duty: `duty / DUTY_FULL` is the signed fraction of full PWM.
 pub const DUTY_FULL: i16 = 32767;
@@ -42,6 +50,10 @@ pub enum MsgType {
     Configure = 0x08,
     /// Host → node: request the node's error counters. Answered by Stats.
     GetStats = 0x09,
+    /// Host → every node (broadcast only): the group exchange of protocol
+    /// version 2. One duty pair per node, node `a` at entry `a − 1`; every
+    /// node of the group answers with a State in its time slot, in address order.
+    SyncDuty = 0x0A,
     /// Node → host: reply to Ping.
     Pong = 0x81,
     /// Node → host: encoder counts, currents, status flags, timestamp.
@@ -56,7 +68,7 @@ pub enum MsgType {
 
 impl MsgType {
     /// Every message type, commands first.
-    pub const ALL: [MsgType; 14] = [
+    pub const ALL: [MsgType; 15] = [
         MsgType::Ping,
         MsgType::Enable,
         MsgType::Disable,
@@ -66,6 +78,7 @@ impl MsgType {
         MsgType::GetState,
         MsgType::Configure,
         MsgType::GetStats,
+        MsgType::SyncDuty,
         MsgType::Pong,
         MsgType::State,
         MsgType::Ack,
@@ -91,6 +104,7 @@ impl MsgType {
             0x07 => MsgType::GetState,
             0x08 => MsgType::Configure,
             0x09 => MsgType::GetStats,
+            0x0A => MsgType::SyncDuty,
             0x81 => MsgType::Pong,
             0x82 => MsgType::State,
             0x83 => MsgType::Ack,
@@ -122,6 +136,7 @@ impl MsgType {
             MsgType::GetState => "GetState",
             MsgType::Configure => "Configure",
             MsgType::GetStats => "GetStats",
+            MsgType::SyncDuty => "SyncDuty",
             MsgType::Pong => "Pong",
             MsgType::State => "State",
             MsgType::Ack => "Ack",
@@ -130,7 +145,9 @@ impl MsgType {
         }
     }
 
-    /// Exact payload length in bytes (every type has a fixed length).
+    /// Payload length in bytes. Every type but [`MsgType::SyncDuty`] has this
+    /// fixed length; a SyncDuty carries [`GROUP_ENTRY`] bytes per node, and
+    /// this is its length for one node (see [`MsgType::payload_len_ok`]).
     pub const fn payload_len(self) -> usize {
         match self {
             MsgType::Ping
@@ -140,6 +157,7 @@ impl MsgType {
             | MsgType::GetState
             | MsgType::GetStats => 0,
             MsgType::SetDuty | MsgType::SetCurrent => 4,
+            MsgType::SyncDuty => GROUP_ENTRY,
             MsgType::Configure => 2 + CHANNELS * 8,
             MsgType::Pong => 4,
             MsgType::State => 6 + CHANNELS * 6,
@@ -149,10 +167,36 @@ impl MsgType {
         }
     }
 
+    /// `true` if a payload of `len` bytes is one this type can have: its
+    /// fixed length, or for [`MsgType::SyncDuty`] a whole number of
+    /// [`GROUP_ENTRY`]s for 1 to [`MAX_GROUP`] nodes.
+    ///
+    /// ```
+    /// use anat_protocol::MsgType;
+    /// assert!(MsgType::SyncDuty.payload_len_ok(12));
+    /// assert!(!MsgType::SyncDuty.payload_len_ok(10));
+    /// assert!(!MsgType::SyncDuty.payload_len_ok(0));
+    /// assert!(!MsgType::SetDuty.payload_len_ok(8));
+    /// ```
+    pub const fn payload_len_ok(self, len: usize) -> bool {
+        match self {
+            MsgType::SyncDuty => {
+                len.is_multiple_of(GROUP_ENTRY) && len >= GROUP_ENTRY && len <= MAX_GROUP * GROUP_ENTRY
+            }
+            _ => len == self.payload_len(),
+        }
+    }
+
     /// Bytes on the wire: header + payload + CRC, plus one COBS overhead byte
-    /// and the `0x00` delimiter.
+    /// and the `0x00` delimiter (a SyncDuty for one node; see [`Message::wire_len`]).
     pub const fn wire_len(self) -> usize {
         crate::frame::HEADER_LEN + self.payload_len() + crate::frame::CRC_LEN + 2
+    }
+
+    /// `true` if the type may only be sent to [`Address::BROADCAST`](crate::Address::BROADCAST)
+    /// ([`MsgType::SyncDuty`]).
+    pub const fn broadcast_only(self) -> bool {
+        matches!(self, MsgType::SyncDuty)
     }
 
     /// `true` for host → node commands.
@@ -161,9 +205,13 @@ impl MsgType {
     }
 
     /// `true` if the type may be sent to [`Address::BROADCAST`](crate::Address::BROADCAST).
-    /// Broadcast frames are never answered.
+    /// Broadcast frames are never answered, but for [`MsgType::SyncDuty`],
+    /// whose group answers in time slots.
     pub const fn broadcast_allowed(self) -> bool {
-        matches!(self, MsgType::Enable | MsgType::Disable | MsgType::EStop)
+        matches!(
+            self,
+            MsgType::Enable | MsgType::Disable | MsgType::EStop | MsgType::SyncDuty
+        )
     }
 }
 
@@ -391,6 +439,15 @@ pub enum Message {
     Configure(Config),
     /// See [`MsgType::GetStats`].
     GetStats,
+    /// The group exchange (protocol version 2): duty per channel of nodes
+    /// `1..=nodes`, node `a` at `duty[a − 1]`; entries from `nodes` on are zero.
+    /// Build it with [`Message::sync_duty`].
+    SyncDuty {
+        /// Nodes addressed, `1..=MAX_GROUP`.
+        nodes: u8,
+        /// Duty per node and channel, same scale as [`Message::SetDuty`].
+        duty: [[i16; CHANNELS]; MAX_GROUP],
+    },
     /// Reply to Ping.
     Pong(Pong),
     /// State reply.
@@ -432,12 +489,48 @@ impl Message {
             Message::GetState => MsgType::GetState,
             Message::Configure(_) => MsgType::Configure,
             Message::GetStats => MsgType::GetStats,
+            Message::SyncDuty { .. } => MsgType::SyncDuty,
             Message::Pong(_) => MsgType::Pong,
             Message::State(_) => MsgType::State,
             Message::Ack { .. } => MsgType::Ack,
             Message::Nack(_) => MsgType::Nack,
             Message::Stats(_) => MsgType::Stats,
         }
+    }
+
+    /// A [`Message::SyncDuty`] for nodes `1..=duty.len()` (node `a` gets
+    /// `duty[a − 1]`); `None` for no node or more than [`MAX_GROUP`].
+    ///
+    /// ```
+    /// use anat_protocol::Message;
+    /// let m = Message::sync_duty(&[[1, 2], [3, 4], [5, 0]]).unwrap();
+    /// assert_eq!(m.payload_len(), 12);
+    /// assert_eq!(m.wire_len(), 21);
+    /// assert!(Message::sync_duty(&[]).is_none());
+    /// ```
+    pub fn sync_duty(duty: &[[i16; CHANNELS]]) -> Option<Message> {
+        if duty.is_empty() || duty.len() > MAX_GROUP {
+            return None;
+        }
+        let mut d = [[0i16; CHANNELS]; MAX_GROUP];
+        d[..duty.len()].copy_from_slice(duty);
+        Some(Message::SyncDuty {
+            nodes: duty.len() as u8,
+            duty: d,
+        })
+    }
+
+    /// This message's payload length in bytes.
+    pub const fn payload_len(&self) -> usize {
+        match self {
+            Message::SyncDuty { nodes, .. } => *nodes as usize * GROUP_ENTRY,
+            m => m.msg_type().payload_len(),
+        }
+    }
+
+    /// Bytes this message takes on the wire in a frame, delimiter included.
+    pub const fn wire_len(&self) -> usize {
+        crate::frame::HEADER_LEN + self.payload_len() + crate::frame::CRC_LEN + 2
     }
 
     /// Range checks of every field (the same ones on encode and decode).
@@ -462,6 +555,23 @@ impl Message {
                 for (i, &c) in current_ma.iter().enumerate() {
                     if !duty_ok(c) {
                         return bad(if i == 0 { "cur0" } else { "cur1" }, 2 * i);
+                    }
+                }
+            }
+            Message::SyncDuty { nodes, duty } => {
+                let n = usize::from(*nodes);
+                if n == 0 || n > MAX_GROUP {
+                    return bad("nodes", 0);
+                }
+                for (a, entry) in duty.iter().enumerate() {
+                    for (i, &d) in entry.iter().enumerate() {
+                        // Entries past the group are zero (one value per message).
+                        if !duty_ok(d) || (a >= n && d != 0) {
+                            return bad(
+                                if i == 0 { "duty0" } else { "duty1" },
+                                GROUP_ENTRY * a + 2 * i,
+                            );
+                        }
                     }
                 }
             }
@@ -532,6 +642,13 @@ impl Message {
                     w.put(&x.to_le_bytes())?;
                 }
             }
+            Message::SyncDuty { nodes, duty } => {
+                for entry in duty.iter().take(usize::from(*nodes)) {
+                    for &x in entry {
+                        w.put(&x.to_le_bytes())?;
+                    }
+                }
+            }
             Message::Configure(c) => {
                 w.put(&c.watchdog_ms.to_le_bytes())?;
                 for ch in &c.channels {
@@ -569,8 +686,8 @@ impl Message {
         Some(w.at)
     }
 
-    /// Parses a payload whose length has already been checked against
-    /// `t.payload_len()`. Returns `Err` with the offending field for values
+    /// Parses a payload whose length has already been checked with
+    /// `t.payload_len_ok()`. Returns `Err` with the offending field for values
     /// that cannot even be represented (unknown Ack type, unknown Nack code);
     /// range checks are done by [`Message::validate`].
     pub(crate) fn read_payload(t: MsgType, p: &[u8]) -> Result<Message, BadField> {
@@ -593,6 +710,19 @@ impl Message {
                     Message::SetDuty { duty: [a, b] }
                 } else {
                     Message::SetCurrent { current_ma: [a, b] }
+                }
+            }
+            MsgType::SyncDuty => {
+                let n = p.len() / GROUP_ENTRY;
+                let mut duty = [[0i16; CHANNELS]; MAX_GROUP];
+                for entry in duty.iter_mut().take(n) {
+                    for x in entry.iter_mut() {
+                        *x = r.i16().ok_or(truncated)?;
+                    }
+                }
+                Message::SyncDuty {
+                    nodes: n as u8,
+                    duty,
                 }
             }
             MsgType::Configure => {

@@ -106,6 +106,10 @@ pub struct EmulatorConfig {
     pub mute: Option<Mute>,
     /// Keep an [`EmulatorLog`].
     pub record: bool,
+    /// Protocol version the nodes report in their Pong
+    /// ([`PROTOCOL_VERSION`](crate::message::PROTOCOL_VERSION); 1 emulates nodes of the
+    /// first version, which a host of this version refuses).
+    pub protocol_version: u8,
 }
 
 impl EmulatorConfig {
@@ -118,6 +122,7 @@ impl EmulatorConfig {
             absent: Vec::new(),
             mute: None,
             record: false,
+            protocol_version: crate::message::PROTOCOL_VERSION,
         }
     }
 
@@ -233,7 +238,7 @@ impl<const N: usize> Emulator<N> {
                     nodes: cfg.channels.len(),
                 },
             )?;
-            nodes.push(Node::new(addr, c));
+            nodes.push(Node::new(addr, c).with_protocol_version(cfg.protocol_version));
             let mut map = [None; CHANNELS];
             for (ch, slot) in map.iter_mut().enumerate().take(usize::from(c)) {
                 *slot = Some(j);
@@ -416,7 +421,10 @@ impl<const N: usize> Emulator<N> {
 
     pub(super) fn frame(&mut self, f: &Frame, now_us: u64) {
         let t = f.message.msg_type();
-        let setpoint = matches!(t, MsgType::SetDuty | MsgType::SetCurrent);
+        let setpoint = matches!(
+            t,
+            MsgType::SetDuty | MsgType::SetCurrent | MsgType::SyncDuty
+        );
         for k in 0..self.nodes.len() {
             if !self.present[k] {
                 continue;

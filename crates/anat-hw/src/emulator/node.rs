@@ -132,6 +132,7 @@ pub struct Node {
     rx_error: bool,
     stats: Stats,
     last_feed_us: u64,
+    protocol_version: u8,
 }
 
 fn bump(c: &mut u16) {
@@ -153,7 +154,21 @@ impl Node {
             rx_error: false,
             stats: Stats::default(),
             last_feed_us: 0,
+            protocol_version: PROTOCOL_VERSION,
         }
+    }
+
+    /// The same node reporting protocol `version` in its Pong (an older
+    /// node, for the version check). A node of version 1 does not know
+    /// [`MsgType::SyncDuty`]: it drops it as an unknown broadcast.
+    pub fn with_protocol_version(mut self, version: u8) -> Node {
+        self.protocol_version = version;
+        self
+    }
+
+    /// The protocol version this node reports.
+    pub const fn protocol_version(&self) -> u8 {
+        self.protocol_version
     }
 
     /// The node's address.
@@ -287,7 +302,7 @@ impl Node {
         let fault_arg = (self.status().0 & 0xFF) as u8;
         let reply = match frame.message {
             Message::Ping => Some(Message::Pong(Pong {
-                protocol_version: PROTOCOL_VERSION,
+                protocol_version: self.protocol_version,
                 channels: self.channels,
                 firmware_version: EMULATOR_FIRMWARE,
             })),
@@ -322,31 +337,23 @@ impl Node {
                 self.fault(Status::FAULT_ESTOP);
                 Some(Message::Ack { request: t })
             }
-            Message::SetDuty { duty } => {
-                if self.channels < 2 && duty[1] != 0 {
-                    // The firmware checks this before the state (protocol §4).
-                    self.stats.rx_frames = self.stats.rx_frames.wrapping_sub(1);
-                    bump(&mut self.stats.rejected);
-                    Self::nack(t, NackCode::BadValue, 2)
-                } else {
-                    match self.mode {
-                        NodeMode::Disabled => Self::nack(t, NackCode::NotEnabled, 0),
-                        NodeMode::Fault => Self::nack(t, NackCode::FaultLatched, fault_arg),
-                        NodeMode::Enabled => {
-                            let reply = self.state_reply(sample);
-                            let mut limited = false;
-                            for (i, d) in duty.iter().enumerate() {
-                                let lim = self.config.channels[i].duty_limit.min(32767) as i16;
-                                let c = (*d).clamp(-lim, lim);
-                                limited |= c != *d;
-                                self.duty[i] = c;
-                            }
-                            self.duty_limited = limited;
-                            self.last_feed_us = now_us;
-                            h.applied = Some(self.duty);
-                            reply
-                        }
+            Message::SetDuty { duty } => self.set_duty(t, duty, now_us, sample, &mut h),
+            Message::SyncDuty { .. } if self.protocol_version < 2 => {
+                bump(&mut self.stats.rejected);
+                self.rx_error = true;
+                None
+            }
+            Message::SyncDuty { nodes, duty } => {
+                // Node `a` of the group takes entry `a - 1`; a node past the
+                // group neither acts nor answers.
+                let a = usize::from(self.address.get());
+                match duty.get(a.wrapping_sub(1)) {
+                    Some(&d) if a <= usize::from(nodes) => {
+                        let r = self.set_duty(t, d, now_us, sample, &mut h);
+                        h.reply = r;
+                        return h;
                     }
+                    _ => None,
                 }
             }
             Message::SetCurrent { .. } => Self::nack(t, NackCode::Unsupported, t.code()),
@@ -367,6 +374,44 @@ impl Node {
             h.reply = reply;
         }
         h
+    }
+
+    /// A SetDuty, or this node's entry of a SyncDuty: the State (sampled
+    /// before the new duty applies) or a Nack.
+    fn set_duty(
+        &mut self,
+        t: MsgType,
+        duty: [i16; CHANNELS],
+        now_us: u64,
+        sample: &Sample,
+        h: &mut Handled,
+    ) -> Option<Message> {
+        let fault_arg = (self.status().0 & 0xFF) as u8;
+        if self.channels < 2 && duty[1] != 0 {
+            // The firmware checks this before the state (protocol §4).
+            self.stats.rx_frames = self.stats.rx_frames.wrapping_sub(1);
+            bump(&mut self.stats.rejected);
+            // The duty's offset in this node's payload entry.
+            return Self::nack(t, NackCode::BadValue, 2);
+        }
+        match self.mode {
+            NodeMode::Disabled => Self::nack(t, NackCode::NotEnabled, 0),
+            NodeMode::Fault => Self::nack(t, NackCode::FaultLatched, fault_arg),
+            NodeMode::Enabled => {
+                let reply = self.state_reply(sample);
+                let mut limited = false;
+                for (i, d) in duty.iter().enumerate() {
+                    let lim = self.config.channels[i].duty_limit.min(32767) as i16;
+                    let c = (*d).clamp(-lim, lim);
+                    limited |= c != *d;
+                    self.duty[i] = c;
+                }
+                self.duty_limited = limited;
+                self.last_feed_us = now_us;
+                h.applied = Some(self.duty);
+                reply
+            }
+        }
     }
 
     /// The watchdog at wall time `now_us`: trips (PWM off, fault latched,

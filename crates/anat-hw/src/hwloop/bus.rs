@@ -47,6 +47,24 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         *s
     }
 
+    /// The seq of a cycle's SyncDuty: one value for every node, one past the
+    /// largest node counter, taken by every node's counter (so each node's
+    /// seqs still advance by at most 5 a cycle and span ≥ 51 cycles).
+    pub(super) fn group_seq(&mut self) -> u8 {
+        let base = self.node_seqs.first().copied().unwrap_or(self.seq);
+        // The counter furthest ahead of node 1's (mod 256, all within a few steps).
+        let ahead = self
+            .node_seqs
+            .iter()
+            .map(|&s| s.wrapping_sub(base))
+            .filter(|&d| d < 128)
+            .max()
+            .unwrap_or(0);
+        let seq = base.wrapping_add(ahead).wrapping_add(1);
+        self.node_seqs.iter_mut().for_each(|s| *s = seq);
+        seq
+    }
+
     pub(super) fn read(&mut self, timeout: Duration) -> Result<Read, BusError> {
         let before = *self.link.decoder().stats();
         match self.link.recv_any(timeout) {

@@ -100,14 +100,22 @@ pub struct HostConfig {
     /// With [`HostConfig::shared_bus`]: how long a reply is awaited before
     /// the next node's request goes out anyway.
     pub exchange_timeout: Duration,
+    /// The group exchange of protocol version 2 (default): each cycle's
+    /// duties go out in one broadcast `SyncDuty`, and the nodes (addresses
+    /// `1..=n`) answer in fixed time slots in address order, which keeps a
+    /// shared return line free of collisions at 1 kHz (protocol §7). `false`:
+    /// one `SetDuty` per node (one write, or polled with
+    /// [`HostConfig::shared_bus`]). Retries are `GetState`s either way, polled
+    /// with `shared_bus`.
+    pub group: bool,
 }
 
 impl HostConfig {
     /// Real-time defaults: 1 kHz, watchdog 50 ms, state age at most 40 ms
     /// (module docs, "The stop rule"), 3 retry rounds,
     /// 200 µs reply grace, 300 µs per round within 700 µs, 100 Hz velocity
-    /// filter; no homing; requests in one write (a 2 ms exchange timeout
-    /// should [`HostConfig::shared_bus`] be set).
+    /// filter; no homing; the group exchange; retries in one write (a 2 ms
+    /// exchange timeout should [`HostConfig::shared_bus`] be set).
     pub fn realtime(duration: f64) -> HostConfig {
         HostConfig {
             control_dt: Duration::from_millis(1),
@@ -127,6 +135,7 @@ impl HostConfig {
             home_at_rest: false,
             shared_bus: false,
             exchange_timeout: Duration::from_millis(2),
+            group: true,
         }
     }
 

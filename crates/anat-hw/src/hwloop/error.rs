@@ -102,8 +102,8 @@ pub enum StartupError {
     /// A request failed (no answer, refused, wrong reply, the line).
     #[error(transparent)]
     Request(#[from] RequestError),
-    /// A node speaks another protocol version.
-    #[error("node {node} speaks protocol {version}, expected {expected}")]
+    /// A node speaks another protocol version (its `Pong`'s `protocol`).
+    #[error("node {node} speaks protocol version {version}; this host speaks version {expected}")]
     ProtocolVersion {
         /// Node address.
         node: u8,
@@ -209,6 +209,25 @@ pub enum ConfigError {
         /// The node watchdog timeout, ms.
         watchdog_ms: u16,
     },
+    /// The node map cannot form a group exchange.
+    #[error(transparent)]
+    Group(#[from] GroupError),
+}
+
+/// The group exchange ([`HostConfig::group`](super::HostConfig::group)) addresses nodes `1..=n`
+/// in order, at most [`MAX_GROUP`](crate::message::MAX_GROUP) of them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "group exchange: node {position} in the node map has address {address}; a group is nodes \
+     1..={max} in address order (or use the per-node exchange)"
+)]
+pub struct GroupError {
+    /// Position in the node map, counted from 1.
+    pub position: usize,
+    /// The node's address.
+    pub address: u8,
+    /// [`MAX_GROUP`](crate::message::MAX_GROUP).
+    pub max: usize,
 }
 
 /// `rad` for a revolute joint, `m` for a prismatic one.

@@ -4,7 +4,8 @@
 //!
 //! # Start-up
 //! A `0x00` flushes the line; each node is pinged (its `Pong` must report
-//! protocol 1 and the expected channel count), disabled (clearing a fault left
+//! protocol version 2, else [`StartupError::ProtocolVersion`] names both
+//! versions, and the expected channel count), disabled (clearing a fault left
 //! from before), configured (watchdog, duty and current limits, encoder
 //! counts per revolution from the [`Drive`](crate::drive::Drive)s), its state read (the measured
 //! posture must be within [`HostConfig::start_tolerance`] of the start
@@ -36,7 +37,11 @@
 //! 6. **torque → duty** through the motor model with the estimated joint
 //!    speed (back-EMF compensation), clamped to the duty limit: every duty
 //!    sent is within it, so no further check can fail.
-//! 7. **send**: one write, `0x00` then one `SetDuty` per node. On a shared
+//! 7. **send**: one write. By default ([`HostConfig::group`], protocol
+//!    version 2) `0x00` then one broadcast `SyncDuty` carrying every node's
+//!    duties; the nodes answer with their `State`s in fixed time slots, in
+//!    address order, so they never overlap even on one shared return line.
+//!    Without it (version 1's exchange), `0x00` then one `SetDuty` per node. On a shared
 //!    return line ([`HostConfig::shared_bus`]: several nodes answering on one
 //!    line, an RS-485 bus) the replies must not overlap (protocol §7), so the
 //!    host polls: `SetDuty` to a node, its `State` awaited (up to
@@ -86,7 +91,7 @@ mod rt;
 mod run;
 
 pub use config::{node_maps, HostConfig, NodeMap, Pacing};
-pub use error::{BusError, ConfigError, RequestError, StartupError, TransportFailure};
+pub use error::{BusError, ConfigError, GroupError, RequestError, StartupError, TransportFailure};
 pub use report::{
     status_names, CycleRecord, Histogram, Homing, LoopStats, RunReport, SentCommand,
     ShutdownReport, StopReason, EXIT_CONTROL, EXIT_INTERRUPTED, EXIT_LINK, EXIT_NODE_FAULT,

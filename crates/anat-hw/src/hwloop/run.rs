@@ -2,7 +2,7 @@
 
 use super::bus::{unexpected, Read};
 use super::config::{HostConfig, NodeMap, Pacing};
-use super::error::{effort_unit, unit, ConfigError, RequestError, StartupError};
+use super::error::{effort_unit, unit, ConfigError, GroupError, RequestError, StartupError};
 use super::report::{
     CycleRecord, Homing, LoopStats, RunReport, SentCommand, ShutdownReport, StopReason,
 };
@@ -10,7 +10,7 @@ use super::MAX_NODES;
 use crate::drive::Drive;
 use crate::frame::{Address, Frame};
 use crate::message::{
-    ChannelConfig, Config, Message, MsgType, State, Status, CHANNELS, PROTOCOL_VERSION,
+    ChannelConfig, Config, Message, MsgType, State, Status, CHANNELS, MAX_GROUP, PROTOCOL_VERSION,
 };
 use crate::transport::{Link, Transport};
 use anat_core::control::Controller;
@@ -172,6 +172,18 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             return Err(ConfigError::Duration {
                 duration_s: cfg.duration,
             });
+        }
+        if cfg.group {
+            for (i, m) in nodes.iter().enumerate() {
+                if usize::from(m.address.get()) != i + 1 || i >= MAX_GROUP {
+                    return Err(GroupError {
+                        position: i + 1,
+                        address: m.address.get(),
+                        max: MAX_GROUP,
+                    }
+                    .into());
+                }
+            }
         }
         let watchdog = Duration::from_millis(u64::from(cfg.watchdog_ms));
         if cfg.max_state_age <= cfg.control_dt || cfg.max_state_age >= watchdog {
@@ -605,7 +617,8 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                         d[ch] = duty[*j];
                     }
                 }
-                let seq = self.node_seq(i);
+                // The group's seq is taken below, once for every node.
+                let seq = if self.cfg.group { 0 } else { self.node_seq(i) };
                 let node = self.nodes[i].address;
                 frames[i] = Frame::new(node, seq, Message::SetDuty { duty: d });
                 sent[i] = SentCommand {
@@ -616,7 +629,34 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 self.outstanding[i] = Some(seq);
             }
             let n = self.nodes.len();
-            if self.cfg.shared_bus {
+            if self.cfg.group {
+                // One SyncDuty; the replies come in their slots (protocol §7).
+                let mut d = [[0i16; CHANNELS]; MAX_NODES];
+                for (i, f) in frames.iter().enumerate().take(n) {
+                    if let Message::SetDuty { duty } = f.message {
+                        d[i] = duty;
+                    }
+                }
+                let seq = self.group_seq();
+                let at = Instant::now();
+                for (i, c) in sent.iter_mut().enumerate().take(n) {
+                    c.seq = seq;
+                    self.outstanding[i] = Some(seq);
+                    self.recent[i].note(Sent { seq, at, cycle: k });
+                }
+                let Some(msg) = Message::sync_duty(d.get(..n).unwrap_or(&[])) else {
+                    // `new` checked 1..=MAX_GROUP nodes; nothing to send otherwise.
+                    return StopReason::Completed;
+                };
+                let frame = Frame::new(Address::BROADCAST, seq, msg);
+                if let Err(error) = self.send_frames(core::slice::from_ref(&frame)) {
+                    return StopReason::Transport {
+                        error,
+                        cycle: k,
+                        last_reply_cycle: last_all,
+                    };
+                }
+            } else if self.cfg.shared_bus {
                 // One request in flight at a time; the last reply is read at
                 // the next deadline.
                 for (i, f) in frames.iter().enumerate().take(n) {

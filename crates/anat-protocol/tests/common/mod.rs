@@ -45,6 +45,11 @@ pub fn random_frame_of<R: Rng>(rng: &mut R, t: MsgType) -> Frame {
         MsgType::SetCurrent => Message::SetCurrent {
             current_ma: [duty(rng), duty(rng)],
         },
+        MsgType::SyncDuty => {
+            let n = rng.random_range(1..=anat_protocol::MAX_GROUP);
+            let d: Vec<[i16; 2]> = (0..n).map(|_| [duty(rng), duty(rng)]).collect();
+            Message::sync_duty(&d).unwrap()
+        }
         MsgType::Configure => Message::Configure(Config {
             watchdog_ms: rng.random_range(1..=10_000),
             channels: [0, 1].map(|_| ChannelConfig {
@@ -83,7 +88,7 @@ pub fn random_frame_of<R: Rng>(rng: &mut R, t: MsgType) -> Frame {
         }),
         _ => unreachable!("new message type {t:?}: extend the generator"),
     };
-    let address = if t.broadcast_allowed() && rng.random_bool(0.2) {
+    let address = if t.broadcast_only() || (t.broadcast_allowed() && rng.random_bool(0.2)) {
         Address::BROADCAST
     } else {
         Address::node(rng.random_range(1..=254)).unwrap()

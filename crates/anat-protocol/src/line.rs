@@ -1,0 +1,49 @@
+//! The line and the group exchange's timing of protocol version 2
+//! (`docs/protocol.md` §1 and §7): 2 Mbaud 8N1, full duplex with a shared
+//! return line; the replies to a [`SyncDuty`](crate::MsgType::SyncDuty) in
+//! fixed time slots, in address order.
+
+/// Baud rate: exact on a 16 MHz ATmega16 with U2X = 1, UBRR = 0.
+pub const BAUD: u32 = 2_000_000;
+
+/// Bit times per byte (8N1: start, 8 data, stop).
+pub const BITS_PER_BYTE: u32 = 10;
+
+/// One byte on the line, ns (5 µs at 2 Mbaud).
+pub const BYTE_TIME_NS: u64 = 1_000_000_000 * BITS_PER_BYTE as u64 / BAUD as u64;
+
+/// Bytes each way per millisecond (200 at 2 Mbaud).
+pub const BYTES_PER_MS: u64 = 1_000_000 / BYTE_TIME_NS;
+
+/// Byte times from the end of a SyncDuty's delimiter (its stop bit) to the
+/// start of slot 0: the first node's turnaround (sampling, building its
+/// State, enabling its line driver).
+pub const TURNAROUND_BYTES: u64 = 20;
+
+/// Byte times per reply slot: a State (27 bytes on the wire) behind its
+/// leading `0x00`, then 2 byte times of guard in which the driver is released.
+pub const SLOT_BYTES: u64 = 30;
+
+/// When the node at group position `p` (address `p + 1`) starts its reply,
+/// ns after the end of the SyncDuty's delimiter.
+///
+/// ```
+/// use anat_protocol::line::slot_start_ns;
+/// assert_eq!(slot_start_ns(0), 100_000);
+/// assert_eq!(slot_start_ns(2), 400_000);
+/// ```
+pub const fn slot_start_ns(p: u8) -> u64 {
+    (TURNAROUND_BYTES + p as u64 * SLOT_BYTES) * BYTE_TIME_NS
+}
+
+/// Byte times from the start of a group exchange (the command's leading
+/// `0x00`) to the end of the last slot, for a command of `command_wire`
+/// bytes (delimiter included) and `nodes` replying nodes.
+///
+/// ```
+/// // 3 nodes: 1 + 21 command bytes, the turnaround, 3 slots: 132 byte times = 660 µs.
+/// assert_eq!(anat_protocol::line::group_exchange_bytes(21, 3), 132);
+/// ```
+pub const fn group_exchange_bytes(command_wire: u64, nodes: u64) -> u64 {
+    1 + command_wire + TURNAROUND_BYTES + nodes * SLOT_BYTES
+}
