@@ -48,7 +48,7 @@ One port is one line (protocol version 2, 2 Mbaud). Each cycle the host sends
 one broadcast SyncDuty carrying every node's duties, and the nodes (addresses
 1..N) answer in fixed time slots, in address order, so their replies never
 overlap on a shared return line (an RS-485 bus; docs/protocol.md section 7):
-for 3 nodes the exchange takes 660 us of the 1 ms period. --shared-bus also
+for 3 nodes the exchange takes 860 us of the 1 ms period. --shared-bus also
 polls the retries (one GetState in flight at a time); --per-node sends
 version 1's one SetDuty per node instead of the group command.
 

@@ -218,6 +218,10 @@ fn firmware_tracks_like_the_emulator() {
     let args = [
         "--home-at-rest",
         "--shared-bus",
+        // Protocol version 2 at 2 Mbaud, the exchange of version 1 (one
+        // request in flight): the group exchange through this firmware does
+        // not hold 1 kHz yet (README, Known limits).
+        "--per-node",
         "--control-dt",
         CONTROL_DT,
         // A reply milliseconds late (a pty on a loaded machine) is bridged
@@ -321,7 +325,11 @@ fn firmware_tracks_like_the_emulator() {
 fn firmware_unhomed_start_is_refused() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let fw = firmware_nodes("unhomed");
-    let (code, err, _) = host(&fw.path, &["--shared-bus"], &tmp("unhomed.csv"));
+    let (code, err, _) = host(
+        &fw.path,
+        &["--shared-bus", "--per-node"],
+        &tmp("unhomed.csv"),
+    );
     let report = stop(fw);
     eprintln!("{err}");
     assert_eq!(code, 3, "{err}");

@@ -9,7 +9,7 @@
  * duty from the Timer1 compare register (OCR1A / OCR1B over ICR1, with the COM bits,
  * DDR and the DIR / EN pins), advances, raises the quadrature edges it passed on the
  * encoder pins (spread in time, never two at once) and sets the current-sensor
- * voltage on the ADC input. Host bytes go onto the bus at the 1 Mbaud line rate; the
+ * voltage on the ADC input. Host bytes go onto the bus at the 2 Mbaud line rate; the
  * nodes' replies are forwarded frame by frame (up to each 0x00 delimiter) so two
  * nodes never interleave. Simulated time is paced to wall-clock (--speed).
  *
@@ -73,13 +73,13 @@
 
 #define F_CPU 16000000u
 #define PHYS_CYCLES 160u   /* 10 us physics step */
-/* One byte on the wire. 8N1 at 1 Mbaud is 10 bits = 160 cycles, but simavr 1.6's UART
- * counts a parity bit it does not use: it takes in and shifts out one byte per 11 bit
- * times (176 cycles). The host -> node wire runs at the same rate, so that a byte put on
- * the wire is in RXC exactly one byte time later, as on the chip. */
-#define BYTE_CYCLES 176u
+/* One byte on the wire. 8N1 at 2 Mbaud (protocol version 2) is 10 bits = 80 cycles, but
+ * simavr 1.6's UART counts a parity bit it does not use: it takes in and shifts out one
+ * byte per 11 bit times (88 cycles). The host -> node wire runs at the same rate, so
+ * that a byte put on the wire is in RXC exactly one byte time later, as on the chip. */
+#define BYTE_CYCLES 88u
 #define CHUNK_CYCLES 1600u /* 100 us between host I/O and pacing */
-#define LINE_BYTE_CYCLES 160u /* a byte on the real line: 10 bits at 1 Mbaud */
+#define LINE_BYTE_CYCLES 80u /* a byte on the real line: 10 bits at 2 Mbaud */
 #define MAX_NODES 8
 #define MAX_JOINTS (2 * MAX_NODES)
 #define WIRE_SIZE (1u << 16)
@@ -287,7 +287,7 @@ static void uart_out_hook(avr_irq_t *irq, uint32_t value, void *param)
     uint64_t now = n->avr->cycle;
     n->bytes_out++;
     /* The reply timing is measured on a model of the node's transmit line: 8N1 at
-     * 1 Mbaud is 10 bits = 160 cycles per byte, and a byte handed to the UART starts when
+     * 2 Mbaud is 10 bits = 80 cycles per byte, and a byte handed to the UART starts when
      * the line is free (the chip's UDR buffer). simavr's own UART paces its bytes
      * differently (11 bit times, no UDR buffer, sometimes two in flight), so its write
      * times are not line times. */

@@ -3,7 +3,7 @@
  *
  * Each node drives two sign-magnitude H-bridges (PWM + DIR + EN per bridge), reads
  * two quadrature encoders and two current sensors, and talks to the PC over a
- * half-duplex RS-485 bus at 1 Mbaud (DE pin drives the transceiver's driver enable).
+ * full-duplex RS-485 bus (a shared return line) at 2 Mbaud (DE pin drives the transceiver's driver enable).
  *
  *   PD0  RXD          UART receive (from RS-485 transceiver RO)
  *   PD1  TXD          UART transmit (to transceiver DI)
@@ -35,12 +35,13 @@
 #define F_CPU 16000000UL
 #endif
 
-/* UART: 1 Mbaud exact with U2X = 1, UBRR = 1 at 16 MHz. */
-#define UART_UBRR 1
+/* UART: 2 Mbaud exact with U2X = 1, UBRR = 0 at 16 MHz (protocol version 2). */
+#define UART_UBRR 0
 
-/* Timer1, mode 10 (phase-correct PWM, TOP = ICR1), no prescaler:
- * f_pwm = F_CPU / (2 * TOP) = 20 kHz, above hearing; 400 steps of duty. */
-#define PWM_TOP 400u
+/* Timer1, mode 14 (fast PWM, TOP = ICR1), no prescaler:
+ * f_pwm = F_CPU / (TOP + 1) = 15.98 kHz; 1000 steps of duty (0.1 %), so that the duty's
+ * quantisation (0.85 N on the lift) stays below the control's own error. */
+#define PWM_TOP 1000u
 
 /* Timer2 CTC tick: F_CPU / 64 / (OCR2 + 1) = 2 kHz (0.5 ms: the watchdog expires within
  * 0.5 ms after its timeout). */

@@ -13,11 +13,42 @@
 void hal_init(void);
 
 /* ---- UART ---- */
-/* Reception: the receive interrupt hands every byte to node_rx_isr() (defined by the node
- * logic), which COBS-decodes frames as they arrive. When it returns a buffer, the HAL
- * opens a transmission from it at once, as hal_tx_open(buf, fill) would, still inside
- * the interrupt: the node's reply starts within microseconds of the request's end. */
+/* Reception: the receive interrupt only queues each byte (and marks the time of each
+ * delimiter); the main loop takes them with hal_rx_get and hands them to node_rx_isr
+ * (defined by the node logic, named for where it ran in version 1), which COBS-decodes
+ * frames as they arrive. When it returns a buffer, the caller opens a transmission from
+ * it at once (hal_tx_open), or, with node_rx_slot set, arms it for its slot
+ * (hal_tx_arm). */
 const uint8_t *node_rx_isr(uint8_t b, uint8_t *fill);
+/* Set by node_rx_isr with a returned buffer: 0 = open the reply at once; else arm it to
+ * open this many 4 us ticks after the delimiter (a SyncDuty's slot, protocol section 7). */
+extern volatile uint8_t node_rx_slot;
+/* The next received byte into *b: 1, or 0 if none is waiting. On the chip an inline
+ * read of the interrupt's ring (it runs for every byte, 2 Mbaud: keep it short). */
+#if defined(__AVR__)
+#define HAL_RX_RING 64 /* bytes, a power of two: 320 us of line at 2 Mbaud */
+extern uint8_t hal_rx_ring[HAL_RX_RING];
+extern volatile uint8_t hal_rx_head;
+extern uint8_t hal_rx_tail, hal_rx_delims_taken;
+static inline __attribute__((always_inline)) uint8_t hal_rx_get(uint8_t *b)
+{
+    uint8_t t = hal_rx_tail;
+    if (t == hal_rx_head)
+        return 0;
+    uint8_t c = hal_rx_ring[t];
+    hal_rx_tail = (uint8_t)((t + 1) & (HAL_RX_RING - 1));
+    if (c == 0)
+        hal_rx_delims_taken++;
+    *b = c;
+    return 1;
+}
+#else
+uint8_t hal_rx_get(uint8_t *b);
+#endif
+/* As hal_tx_open, but the transmission starts `ticks` x 4 us after the last delimiter
+ * received, if that delimiter is the one just taken and the time has not passed yet;
+ * otherwise the reply is written and closed as usual but never sent. */
+void hal_tx_arm(const uint8_t *buf, uint8_t fill, uint8_t ticks);
 /* Transmission of one reply, straight from the caller's buffer (no copy). hal_tx_open
  * takes the bus (RS-485 driver on) and starts at once with a 0x00; then it sends buf[i]
  * for every i below the count given by hal_tx_avail (which only grows), and until the
@@ -36,7 +67,7 @@ uint16_t hal_uart_rx_errors(void);
 
 /* ---- H-bridges ---- */
 /* Signed duty in [-HAL_DUTY_MAX, HAL_DUTY_MAX] (clamped); enables the bridge. */
-#define HAL_DUTY_MAX 400
+#define HAL_DUTY_MAX 1000
 void hal_pwm_set(uint8_t ch, int16_t duty);
 /* Duty 0 and bridge enable low on every channel (coast). Safe from any context. */
 void hal_pwm_all_off(void);

@@ -33,29 +33,106 @@
 
 /* ------------------------------------------------------------------ UART */
 static volatile uint16_t rx_errors;
+volatile uint16_t hal_slot_misses; /* armed replies not complete at their slot */
+extern volatile uint8_t node_pending;
 static const uint8_t *volatile tx_ptr;
 static volatile uint8_t tx_avail, tx_sent;
 static volatile uint8_t tx_lead;  /* the 0x00 that starts a reply is still to go */
 static volatile uint8_t tx_fill;  /* idle-fill zeros allowed before the first byte */
-volatile uint8_t hal_tx_state; /* 0 idle, 1 open, 2 closed: drain, then release */
+volatile uint8_t hal_tx_state; /* 0 idle, 1 open, 2 closed: drain, then release;
+                                  3 armed (opens at its slot), 4 armed and closed,
+                                  5 a reply too late for its slot: discarded */
 #define tx_state hal_tx_state
 
-ISR(USART_RXC_vect)
+/* Receive: the interrupt only stores the byte in a ring and, at a delimiter (0x00),
+ * restarts Timer0 (clk/64, 4 us a tick, its prescaler reset) as the time reference of a
+ * SyncDuty's reply slot. ~30 cycles in all (2 us), so that at 2 Mbaud (a byte every
+ * 80 cycles) the CPU keeps up, frames for other nodes cost next to nothing, and the
+ * encoder interrupts wait at most this long behind it. The main loop decodes (hal_rx_get,
+ * node_rx_isr). Hand-written: avr-gcc would save ~15 registers. */
+#define RX_RING HAL_RX_RING
+uint8_t hal_rx_ring[RX_RING];
+volatile uint8_t hal_rx_head;     /* written by the interrupt */
+uint8_t hal_rx_tail;              /* main loop (hal_rx_get) */
+volatile uint8_t hal_rx_delims;   /* delimiters received (mod 256), by the interrupt */
+uint8_t hal_rx_delims_taken;      /* delimiters handed to the node */
+
+ISR(USART_RXC_vect, ISR_NAKED)
 {
-    uint8_t status = UCSRA;
-    uint8_t c = UDR;
-    if (status & ((1 << FE) | (1 << DOR)))
-        rx_errors++; /* the byte still goes on: the frame's CRC rejects it */
-    uint8_t fill;
-    const uint8_t *reply = node_rx_isr(c, &fill);
-    if (reply) { /* as hal_tx_open, interrupts are off here */
-        tx_ptr = reply;
+    __asm__ __volatile__(
+        "push r24\n\t"
+        "in r24, __SREG__\n\t"
+        "push r24\n\t"
+        "push r30\n\t"
+        "push r31\n\t"
+        "in r24, %[ucsra]\n\t" /* framing error / overrun: counted (the CRC rejects the frame) */
+        "andi r24, %[errmask]\n\t"
+        "breq 1f\n\t"
+        "lds r30, %[err]\n\t"
+        "lds r31, %[err]+1\n\t"
+        "adiw r30, 1\n\t"
+        "sts %[err], r30\n\t"
+        "sts %[err]+1, r31\n\t"
+        "1: in r24, %[udr]\n\t"
+        "lds r30, %[head]\n\t"
+        "ldi r31, 0\n\t"
+        "subi r30, lo8(-(%[ring]))\n\t"
+        "sbci r31, hi8(-(%[ring]))\n\t"
+        "st Z, r24\n\t"
+        "lds r30, %[head]\n\t"
+        "inc r30\n\t"
+        "andi r30, %[mask]\n\t"
+        "lds r31, %[tail]\n\t" /* the ring full (the main loop far behind): the byte is lost */
+        "cp r30, r31\n\t"
+        "breq 2f\n\t"
+        "sts %[head], r30\n\t"
+        "ldi r30, 1\n\t"
+        "sts %[pending], r30\n\t"
+        "tst r24\n\t"
+        "brne 2f\n\t"
+        "out %[tcnt0], r24\n\t" /* a delimiter: Timer0 from 0, its prescaler reset */
+        "ldi r30, %[tov0]\n\t"
+        "out %[tifr], r30\n\t"
+        "in r30, %[sfior]\n\t"
+        "ori r30, %[psr10]\n\t"
+        "out %[sfior], r30\n\t"
+        "lds r30, %[delims]\n\t"
+        "inc r30\n\t"
+        "sts %[delims], r30\n\t"
+        "2: pop r31\n\t"
+        "pop r30\n\t"
+        "pop r24\n\t"
+        "out __SREG__, r24\n\t"
+        "pop r24\n\t"
+        "reti\n\t"
+        :
+        : [ucsra] "I"(_SFR_IO_ADDR(UCSRA)), [udr] "I"(_SFR_IO_ADDR(UDR)),
+          [errmask] "M"((1 << FE) | (1 << DOR)), [err] "i"(&rx_errors),
+          [head] "i"(&hal_rx_head), [tail] "i"(&hal_rx_tail), [ring] "i"(hal_rx_ring), [mask] "M"(RX_RING - 1),
+          [pending] "i"(&node_pending), [tcnt0] "I"(_SFR_IO_ADDR(TCNT0)),
+          [sfior] "I"(_SFR_IO_ADDR(SFIOR)), [psr10] "M"(1 << PSR10), [delims] "i"(&hal_rx_delims),
+          [tov0] "M"(1 << TOV0), [tifr] "I"(_SFR_IO_ADDR(TIFR)));
+}
+
+void hal_tx_arm(const uint8_t *buf, uint8_t fill, uint8_t ticks)
+{
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        tx_ptr = buf;
         tx_avail = tx_sent = 0;
         tx_lead = 1;
         tx_fill = fill;
-        tx_state = 1;
-        PORTB |= (1 << DE_BIT);
-        UCSRB |= (1 << UDRIE); /* UDRIE was off: the UDRE interrupt comes at once */
+        /* Only if the delimiter just taken is the last one received (Timer0 counts from
+         * it) and its slot has not begun: a late reply could overlap the next node's. */
+        if (hal_rx_delims_taken == hal_rx_delims && TCNT0 < (uint8_t)(ticks - 1) &&
+            !(TIFR & (1 << TOV0))) {
+            tx_state = 3;
+            OCR0 = (uint8_t)(ticks - 1); /* the match comes at the end of that tick */
+            TIFR = (1 << OCF0);
+            TIMSK |= (1 << OCIE0);
+        } else {
+            tx_state = 5; /* written, never sent */
+        }
     }
 }
 
@@ -94,6 +171,24 @@ static inline __attribute__((always_inline)) void udre_service(void)
 
 ISR(USART_UDRE_vect) { udre_service(); }
 
+static inline __attribute__((always_inline)) void tx_kick(void);
+
+/* The armed reply's slot has come: take the bus and start (the leading 0x00 first). */
+ISR(TIMER0_COMP_vect)
+{
+    TIMSK &= (uint8_t)~(1 << OCIE0);
+    if (tx_state == 4) { /* complete: it goes out back to back within its slot */
+        tx_state = 2;
+        PORTB |= (1 << DE_BIT);
+        tx_kick();
+    } else if (tx_state == 3) {
+        /* Not complete at its slot: never sent (a frame stretched by the node's own work
+         * could overrun into the next node's slot). The host bridges the missing state. */
+        tx_state = 5;
+        hal_slot_misses++;
+    }
+}
+
 /* With interrupts off: (re)start pulling bytes. The UDRE interrupt is level-triggered on
  * the chip; simavr only raises it on some transitions, so when UDR is empty already the
  * byte is put in right here, which on the chip is just what the interrupt would do. */
@@ -130,7 +225,8 @@ void hal_tx_avail(uint8_t n)
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
         tx_avail = n;
-        tx_kick();
+        if (tx_state < 3) /* an armed reply waits for its slot */
+            tx_kick();
     }
 }
 
@@ -138,8 +234,14 @@ void hal_tx_close(void)
 {
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
-        tx_state = 2;
-        tx_kick(); /* the end is seen once all is sent */
+        if (tx_state == 3) {
+            tx_state = 4;
+        } else if (tx_state == 5) {
+            tx_state = 0;
+        } else {
+            tx_state = 2;
+            tx_kick(); /* the end is seen once all is sent */
+        }
     }
 }
 
@@ -152,13 +254,21 @@ uint16_t hal_uart_rx_errors(void)
     return v;
 }
 
+static void slot_timer_init(void)
+{
+    /* Timer0 free-running at clk/64 (4 us a tick); the receive interrupt restarts it at
+     * every delimiter, the compare match opens an armed reply. TOV0 marks a restart
+     * older than 1.02 ms. */
+    TCCR0 = (1 << CS01) | (1 << CS00);
+}
+
 static void uart_init(void)
 {
     /* UCSRC keeps its reset value 0x86 (async, 8N1): not written, because on the
      * ATmega16 it shares its address with UBRRH (URSEL selects). */
     UCSRA = (1 << U2X);
     UBRRH = 0;
-    UBRRL = UART_UBRR; /* 16 MHz / (8 * (1 + 1)) = 1 000 000 baud, 0 % error */
+    UBRRL = UART_UBRR; /* 16 MHz / (8 * (0 + 1)) = 2 000 000 baud, 0 % error */
     UCSRB = (1 << RXEN) | (1 << TXEN) | (1 << RXCIE); /* TXCIE: at the end of a reply */
 }
 
@@ -172,9 +282,9 @@ static void pwm_init(void)
     OCR1A = 0;
     OCR1B = 0;
     ICR1 = PWM_TOP;
-    /* mode 10: WGM13 = 1, WGM11 = 1; non-inverting on both outputs; clk/1 */
+    /* mode 14 (fast PWM, TOP = ICR1): WGM13..11 = 1; non-inverting on both outputs; clk/1 */
     TCCR1A = (1 << COM1A1) | (1 << COM1B1) | (1 << WGM11);
-    TCCR1B = (1 << WGM13) | (1 << CS10);
+    TCCR1B = (1 << WGM13) | (1 << WGM12) | (1 << CS10);
 }
 
 void hal_pwm_set(uint8_t ch, int16_t duty)
@@ -509,6 +619,7 @@ void hal_init(void)
     pwm_init();
     enc_init();
     adc_init();
+    slot_timer_init();
     uart_init();
     tick_init();
     set_sleep_mode(SLEEP_MODE_IDLE);

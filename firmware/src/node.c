@@ -1,5 +1,6 @@
 /*
- * node.c - see node.h. Implements docs/protocol.md, version 1.
+ * node.c - see node.h. Implements docs/protocol.md, version 2 (with the group exchange:
+ * a broadcast SyncDuty answered by each node of the group in its own time slot, section 7).
  *
  * Timing (section 7: the reply starts <= 40 us after the request's delimiter, its bytes
  * back to back). Building, CRC-ing and COBS-encoding a 27-byte State takes the ATmega16
@@ -141,6 +142,10 @@ static uint8_t tx_wire[PROTO_MAX_WIRE]; /* COBS(tx_raw) 0x00, sent straight from
 static uint8_t tx_wire_len;
 static proto_cobs_stream_t tx_cobs;
 static uint8_t tx_open; /* a reply has been started for the frame being handled */
+/* 0 while handling a SyncDuty whose slot was not armed at its delimiter (the main loop
+ * was still busy): it is acted on, but not answered, since a late reply could overlap
+ * the next node's slot. */
+static uint8_t reply_ok = 1;
 
 /* Take over a transmission just opened (by the receive interrupt or tx_begin). */
 static void tx_adopt(void)
@@ -201,6 +206,8 @@ static void begin_reply(uint8_t type, uint8_t seq)
 /* Send `reply` (in the reply already started for this request, or in a new one). */
 static void send_reply(void)
 {
+    if (!tx_open && !reply_ok)
+        return;
     if (!tx_open)
         tx_begin();
     tx_len = (uint8_t)(proto_write_body(&reply, tx_raw) + PROTO_CRC_LEN);
@@ -238,6 +245,8 @@ static void send_state_head(uint8_t seq)
         rx_error = 0;
         encoder_warn = 0;
     }
+    if (!tx_open && !reply_ok)
+        return;
     if (!tx_open)
         tx_begin();
     uint8_t *payload = tx_raw + PROTO_HEADER_LEN;
@@ -270,9 +279,9 @@ static struct {
     int16_t pwm[PROTO_CHANNELS];
 } prep;
 
-/* |duty| * 400 / 32767, rounded, without a division or a long shift: the high word of
+/* |duty| * HAL_DUTY_MAX / 32767, rounded, without a division or a long shift: the high word of
  * |d| * 800 + 32768 (a 16 x 16 -> 32 multiply) is within half a count of it and maps
- * 0 -> 0 and 32767 -> 400 exactly. */
+ * 0 -> 0 and 32767 -> HAL_DUTY_MAX exactly. */
 static int16_t duty_to_pwm(int16_t d)
 {
     uint8_t neg = d < 0;
@@ -318,8 +327,10 @@ static void set_duty_enabled(uint8_t seq, const int16_t *duty)
     }
     duty_limited = duty_exceeds(duty);
     current_mode = 0;
-    send_state_head(seq);
-    tx_finish(); /* the CRC first: the reply must not wait for it */
+    if (tx_open || reply_ok) {
+        send_state_head(seq);
+        tx_finish(); /* the CRC first: the reply must not wait for it */
+    }
     prepare(duty);
     CRITICAL
     {
@@ -396,6 +407,20 @@ static void handle(const proto_msg_t *m, uint8_t unicast)
             send_ack(t, seq);
         return;
 
+    case PROTO_SYNC_DUTY:
+        if (my_addr > m->u.sync.nodes)
+            return; /* not in the group: no action, no reply */
+        if (st == NODE_DISABLED) {
+            send_nack(t, seq, PROTO_NACK_NOT_ENABLED, 0);
+            return;
+        }
+        if (st == NODE_FAULT) {
+            send_nack(t, seq, PROTO_NACK_FAULT_LATCHED, (uint8_t)status_of(st, fc));
+            return;
+        }
+        set_duty_enabled(seq, m->u.sync.duty[my_addr - 1]);
+        return;
+
     case PROTO_SET_DUTY:
         if (st == NODE_DISABLED) {
             send_nack(t, seq, PROTO_NACK_NOT_ENABLED, 0);
@@ -459,54 +484,38 @@ static volatile uint8_t rx_head; /* the interrupt fills rx_bufs[rx_head] */
 static volatile uint8_t rx_tail; /* the main loop works on rx_bufs[rx_tail] until it moves on */
 static volatile uint8_t rx_framing, rx_crcbad, rx_lost; /* counted here, added up by main */
 static uint8_t enc_len, code_left, last_code, overflow;
+static uint8_t rx_skip; /* the frame's address is another node's: wait for its delimiter */
 volatile uint8_t node_pending;
+volatile uint8_t node_rx_slot;
 
-#if defined(__AVR__)
-static uint8_t rx_crc_b[4]; /* the CRC register, little-endian */
-static ALWAYS_INLINE void rx_crc_reset(void)
+/* The CRC is checked once the frame is in, over the whole raw frame (its own CRC
+ * included: the residue), not byte by byte as the bytes come: at 2 Mbaud the per-byte
+ * path must stay well under the 80 cycles a byte takes (COBS and the store only). */
+static ALWAYS_INLINE void rx_crc_reset(void) {}
+static uint8_t rx_crc_good(const uint8_t *raw, uint8_t n)
 {
-    rx_crc_b[0] = rx_crc_b[1] = rx_crc_b[2] = rx_crc_b[3] = 0xFF;
+    uint32_t reg = 0xFFFFFFFFUL;
+    for (uint8_t i = 0; i < n; i++)
+        reg = proto_crc32c_update(reg, raw[i]);
+    return reg == PROTO_CRC_RESIDUE;
 }
-/* reg = (reg >> 8) ^ table[(reg ^ x) & 0xFF], byte-wise in RAM: 4 registers, ~35 cycles */
-static ALWAYS_INLINE void rx_crc_step(uint8_t x)
-{
-    const uint32_t *p = &proto_crc_table[(uint8_t)(rx_crc_b[0] ^ x)];
-    uint8_t t0, t1;
-    __asm__ __volatile__("lpm %[t0], Z+\n\t"
-                         "lds %[t1], %[c]+1\n\t"
-                         "eor %[t0], %[t1]\n\t"
-                         "sts %[c]+0, %[t0]\n\t"
-                         "lpm %[t0], Z+\n\t"
-                         "lds %[t1], %[c]+2\n\t"
-                         "eor %[t0], %[t1]\n\t"
-                         "sts %[c]+1, %[t0]\n\t"
-                         "lpm %[t0], Z+\n\t"
-                         "lds %[t1], %[c]+3\n\t"
-                         "eor %[t0], %[t1]\n\t"
-                         "sts %[c]+2, %[t0]\n\t"
-                         "lpm %[t0], Z\n\t"
-                         "sts %[c]+3, %[t0]\n\t"
-                         : [t0] "=&r"(t0), [t1] "=&r"(t1), "+z"(p)
-                         : [c] "i"(rx_crc_b)
-                         : "memory");
-}
-static ALWAYS_INLINE uint8_t rx_crc_good(void)
-{
-    return rx_crc_b[0] == (uint8_t)PROTO_CRC_RESIDUE &&
-           rx_crc_b[1] == (uint8_t)(PROTO_CRC_RESIDUE >> 8) &&
-           rx_crc_b[2] == (uint8_t)(PROTO_CRC_RESIDUE >> 16) &&
-           rx_crc_b[3] == (uint8_t)(PROTO_CRC_RESIDUE >> 24);
-}
-#else
-static uint32_t rx_crc_reg = 0xFFFFFFFFUL;
-static void rx_crc_reset(void) { rx_crc_reg = 0xFFFFFFFFUL; }
-static void rx_crc_step(uint8_t x) { rx_crc_reg = proto_crc32c_update(rx_crc_reg, x); }
-static uint8_t rx_crc_good(void) { return rx_crc_reg == PROTO_CRC_RESIDUE; }
-#endif
 
-const uint8_t *node_rx_isr(uint8_t b, uint8_t *fill)
+/* Slot start of group position p in 4 us ticks after the delimiter: (60 + 30 p) byte
+ * times of 5 us (docs/protocol.md section 7), rounded to the tick. */
+#define SLOT_TICKS(p) ((uint8_t)((300u + 150u * (p) + 2u) / 4u))
+
+static ALWAYS_INLINE const uint8_t *rx_byte(uint8_t b, uint8_t *fill)
 {
     rx_buf_t *r = &rx_bufs[rx_head];
+    if (rx_skip) { /* another node's frame: nothing to do but find its end */
+        if (b != PROTO_DELIMITER)
+            return 0;
+        rx_skip = 0;
+        r->len = 0;
+        enc_len = code_left = overflow = 0;
+        rx_crc_reset();
+        return 0;
+    }
     if (b != PROTO_DELIMITER) {
         if (enc_len >= PROTO_MAX_ENCODED) {
             overflow = 1;
@@ -516,14 +525,16 @@ const uint8_t *node_rx_isr(uint8_t b, uint8_t *fill)
         if (code_left == 0) { /* a code byte */
             if (enc_len > 1 && last_code != 0xFF) {
                 r->b[r->len++] = 0; /* the zero that ended the previous block */
-                rx_crc_step(0);
             }
             last_code = b;
             code_left = (uint8_t)(b - 1);
         } else {
             r->b[r->len++] = b; /* enc_len <= PROTO_MAX_ENCODED bounds len */
-            rx_crc_step(b);
             code_left--;
+            /* The address is the first raw byte: a frame for another node costs nothing
+             * from here on (a corrupted one is not counted: it is not ours either). */
+            if (r->len == 1 && b != my_addr && b != PROTO_BROADCAST)
+                rx_skip = 1;
         }
         return 0;
     }
@@ -532,7 +543,7 @@ const uint8_t *node_rx_isr(uint8_t b, uint8_t *fill)
         uint8_t head = rx_head, next = (uint8_t)((head + 1) & (RX_QUEUE - 1));
         if (overflow || code_left != 0 || r->len < PROTO_MIN_RAW) {
             rx_framing++; /* Overflow, Cobs, TooShort */
-        } else if (!rx_crc_good()) {
+        } else if (!rx_crc_good(r->b, r->len)) {
             rx_crcbad++;
         } else if (r->b[0] != my_addr && r->b[0] != PROTO_BROADCAST && r->b[0] != 0) {
             /* a good frame for another node: not ours, not an error */
@@ -541,11 +552,18 @@ const uint8_t *node_rx_isr(uint8_t b, uint8_t *fill)
         } else {
             r->started = 0;
             /* A command for this node, and the main loop has nothing else to do: open the
-             * reply now. Otherwise it waits its turn (the main loop opens it). */
-            if (r->b[0] == my_addr && !(r->b[1] & 0x80) && hal_tx_state == 0 &&
-                head == rx_tail) {
+             * reply now. Otherwise it waits its turn (the main loop opens it). A SyncDuty of
+             * a group this node is in: arm the reply for its slot (the HAL's timer). */
+            uint8_t plen = (uint8_t)(r->len - PROTO_MIN_RAW);
+            uint8_t slot = r->b[0] == PROTO_BROADCAST && r->b[1] == PROTO_SYNC_DUTY &&
+                           plen % PROTO_GROUP_ENTRY == 0 &&
+                           plen <= PROTO_MAX_GROUP * PROTO_GROUP_ENTRY &&
+                           my_addr <= plen / PROTO_GROUP_ENTRY;
+            uint8_t cmd = r->b[0] == my_addr && !(r->b[1] & 0x80) && r->b[1] != PROTO_SYNC_DUTY;
+            if ((slot || cmd) && hal_tx_state == 0 && head == rx_tail) {
                 r->started = 1;
                 *fill = TX_FILL_MAX;
+                node_rx_slot = slot ? SLOT_TICKS(my_addr - 1) : 0;
                 reply = tx_wire;
             }
             rx_head = next;
@@ -574,6 +592,23 @@ static int16_t get_i16(const uint8_t *p) { return (int16_t)(p[0] | ((uint16_t)p[
  * Returns 0 if the frame is not one of them (or fails a check): the generic path does it. */
 static uint8_t fast_path(const uint8_t *raw, uint8_t len)
 {
+    if (raw[0] == PROTO_BROADCAST && raw[1] == PROTO_SYNC_DUTY && state == NODE_ENABLED &&
+        len >= PROTO_MIN_RAW + PROTO_GROUP_ENTRY * my_addr &&
+        proto_payload_len_ok(PROTO_SYNC_DUTY, (uint8_t)(len - PROTO_MIN_RAW))) {
+        const uint8_t *e = raw + PROTO_HEADER_LEN + PROTO_GROUP_ENTRY * (my_addr - 1);
+        int16_t duty[PROTO_CHANNELS];
+        duty[0] = get_i16(e);
+        duty[1] = get_i16(e + 2);
+        /* any -32768 in the frame refuses it whole (the generic path) */
+        for (uint8_t i = PROTO_HEADER_LEN; i + 1 < len - PROTO_CRC_LEN; i += 2)
+            if (raw[i] == 0x00 && raw[i + 1] == 0x80)
+                return 0;
+        if (n_channels < 2 && duty[1] != 0)
+            return 0;
+        CRITICAL { stats.rx_frames++; }
+        set_duty_enabled(raw[2], duty);
+        return 1;
+    }
     if (raw[0] != my_addr)
         return 0;
     if (raw[1] == PROTO_GET_STATE && len == PROTO_MIN_RAW) {
@@ -604,8 +639,9 @@ static void generic_path(const uint8_t *raw, uint8_t len)
     if (e != PROTO_OK) {
         count_rejected();
         uint8_t t = info.type;
-        if (!unicast || (t & 0x80))
-            return; /* never answer a broadcast, address 0 or a reply code */
+        if (!unicast || (t & 0x80) || e == PROTO_ERR_BAD_ADDRESS)
+            return; /* never answer a broadcast (a bad SyncDuty included), address 0, a
+                     * reply code or a SyncDuty sent unicast (check 6: no reply) */
         if (e == PROTO_ERR_UNKNOWN_TYPE)
             /* an undefined command code with a good CRC (section 4, Nack Unsupported) */
             send_nack(t, info.seq, PROTO_NACK_UNSUPPORTED, t);
@@ -619,6 +655,12 @@ static void generic_path(const uint8_t *raw, uint8_t len)
         count_rejected();
         return;
     }
+    if (m.type == PROTO_SYNC_DUTY && my_addr <= m.u.sync.nodes && n_channels < 2 &&
+        m.u.sync.duty[my_addr - 1][1] != 0) {
+        count_rejected();
+        send_nack(m.type, m.seq, PROTO_NACK_BAD_VALUE, 2); /* offset within the entry */
+        return;
+    }
     if (m.type == PROTO_SET_DUTY && n_channels < 2 && m.u.duty[1] != 0) {
         /* section 4: a one-channel node requires duty1 = 0 */
         count_rejected();
@@ -629,12 +671,43 @@ static void generic_path(const uint8_t *raw, uint8_t len)
     handle(&m, unicast);
 }
 
+const uint8_t *node_rx_isr(uint8_t b, uint8_t *fill) { return rx_byte(b, fill); }
+
+/* Decode what the receive interrupt queued, opening (or arming) replies as frames end.
+ * One pass per byte, inlined: at 2 Mbaud a byte comes every 80 cycles. */
+static void rx_drain(void)
+{
+    uint8_t b;
+    /* Inside a frame the next byte is at most a byte time away: wait for it here rather
+     * than going round the main loop and to sleep (~100 cycles more a byte, more than
+     * the 80 a byte takes at 2 Mbaud). The wait is bounded (~4 byte times) so that a
+     * frame cut off on the line cannot hold the main loop. */
+    uint8_t spin = 0, budget = 64; /* then back to the main loop (its watchdog kick) */
+    while (budget--) {
+        if (!hal_rx_get(&b)) {
+            if ((enc_len == 0 && !rx_skip) || ++spin == 0)
+                return;
+            continue;
+        }
+        spin = 192;
+        uint8_t fill = 0;
+        const uint8_t *reply = rx_byte(b, &fill);
+        if (reply) {
+            if (node_rx_slot)
+                hal_tx_arm(reply, fill, node_rx_slot);
+            else
+                hal_tx_open(reply, fill);
+        }
+    }
+}
+
 void node_poll(void)
 {
     uint8_t framing, crcbad, lost;
+    CRITICAL { node_pending = 0; }
+    rx_drain();
     CRITICAL
     {
-        node_pending = 0;
         framing = rx_framing;
         crcbad = rx_crcbad;
         lost = rx_lost;
@@ -649,15 +722,19 @@ void node_poll(void)
     while (rx_tail != rx_head) {
         const rx_buf_t *r = &rx_bufs[rx_tail];
         tx_open = 0;
+        reply_ok = 1;
         if (r->started)
-            tx_adopt(); /* the interrupt opened the reply: write it */
-        else if (r->b[0] == my_addr && !(r->b[1] & 0x80))
+            tx_adopt(); /* the interrupt opened (or armed) the reply: write it */
+        else if (r->b[0] == my_addr && !(r->b[1] & 0x80) && r->b[1] != PROTO_SYNC_DUTY)
             tx_begin(); /* its turn came later: open it now */
+        else if (r->b[1] == PROTO_SYNC_DUTY)
+            reply_ok = 0; /* its slot was not armed: act, but do not answer */
         if (!fast_path(r->b, r->len))
             generic_path(r->b, r->len);
         if (tx_open) /* every path replied; never leave the line hanging */
             send_nack(r->b[1], r->b[2], PROTO_NACK_UNSUPPORTED, r->b[1]);
         rx_tail = (uint8_t)((rx_tail + 1) & (RX_QUEUE - 1));
+        rx_drain(); /* what came in meanwhile (a frame's verdict is wanted at its end) */
     }
     hal_fault_led(state == NODE_FAULT);
 }
@@ -690,7 +767,7 @@ void node_init(void)
         rx_bufs[0].len = 0;
         rx_head = rx_tail = 0;
         rx_framing = rx_crcbad = rx_lost = 0;
-        enc_len = code_left = overflow = 0;
+        enc_len = code_left = overflow = rx_skip = 0;
         node_pending = 0;
         rx_crc_reset();
     }

@@ -10,7 +10,7 @@
 
 #include <stdint.h>
 
-#define NODE_FW_VERSION 0x0100 /* major << 8 | minor */
+#define NODE_FW_VERSION 0x0200 /* major << 8 | minor: 2.0 speaks protocol version 2 */
 
 /* EEPROM layout of the node identity (written by a configuration tool or the simulator):
  *   0: address (1..254)        1: ~address

@@ -43,6 +43,8 @@ int8_t proto_payload_len(uint8_t type)
     case PROTO_SET_DUTY:
     case PROTO_SET_CURRENT:
         return 4;
+    case PROTO_SYNC_DUTY:
+        return PROTO_GROUP_ENTRY; /* per node; see proto_payload_len_ok */
     case PROTO_CONFIGURE:
         return 2 + PROTO_CHANNELS * 8;
     case PROTO_PONG:
@@ -60,9 +62,25 @@ int8_t proto_payload_len(uint8_t type)
     }
 }
 
+uint8_t proto_payload_len_ok(uint8_t type, uint8_t len)
+{
+    if (type == PROTO_SYNC_DUTY)
+        return len % PROTO_GROUP_ENTRY == 0 && len >= PROTO_GROUP_ENTRY &&
+               len <= PROTO_MAX_GROUP * PROTO_GROUP_ENTRY;
+    return (int8_t)len == proto_payload_len(type);
+}
+
+uint8_t proto_msg_payload_len(const proto_msg_t *m)
+{
+    if (m->type == PROTO_SYNC_DUTY)
+        return (uint8_t)(m->u.sync.nodes * PROTO_GROUP_ENTRY);
+    return (uint8_t)proto_payload_len(m->type);
+}
+
 uint8_t proto_broadcast_allowed(uint8_t type)
 {
-    return type == PROTO_ENABLE || type == PROTO_DISABLE || type == PROTO_ESTOP;
+    return type == PROTO_ENABLE || type == PROTO_DISABLE || type == PROTO_ESTOP ||
+           type == PROTO_SYNC_DUTY;
 }
 
 static uint8_t is_command(uint8_t type) { return (type & 0x80) == 0; }
@@ -78,7 +96,9 @@ static uint8_t address_ok(uint8_t addr, uint8_t type)
 {
     if (addr == 0)
         return 0;
-    return addr != PROTO_BROADCAST || proto_broadcast_allowed(type);
+    if (addr == PROTO_BROADCAST)
+        return proto_broadcast_allowed(type);
+    return type != PROTO_SYNC_DUTY; /* a SyncDuty goes to every node or none */
 }
 
 /* ---------------------------------------------------------------- COBS */
@@ -168,6 +188,16 @@ proto_err_t proto_validate(const proto_msg_t *m, uint8_t *bad_offset)
                 goto bad;
             }
         break;
+    case PROTO_SYNC_DUTY:
+        if (m->u.sync.nodes == 0 || m->u.sync.nodes > PROTO_MAX_GROUP)
+            goto bad; /* offset 0 */
+        for (uint8_t a = 0; a < m->u.sync.nodes; a++)
+            for (uint8_t i = 0; i < PROTO_CHANNELS; i++)
+                if (m->u.sync.duty[a][i] == INT16_MIN) {
+                    off = (uint8_t)(PROTO_GROUP_ENTRY * a + 2 * i);
+                    goto bad;
+                }
+        break;
     case PROTO_CONFIGURE:
         if (m->u.config.watchdog_ms < PROTO_WATCHDOG_MIN_MS ||
             m->u.config.watchdog_ms > PROTO_WATCHDOG_MAX_MS)
@@ -221,6 +251,11 @@ static uint8_t write_payload(const proto_msg_t *m, uint8_t *p)
         put16(p, (uint16_t)m->u.duty[0]);
         put16(p + 2, (uint16_t)m->u.duty[1]);
         return 4;
+    case PROTO_SYNC_DUTY:
+        for (uint8_t a = 0; a < m->u.sync.nodes; a++)
+            for (uint8_t i = 0; i < PROTO_CHANNELS; i++)
+                put16(p + PROTO_GROUP_ENTRY * a + 2 * i, (uint16_t)m->u.sync.duty[a][i]);
+        return (uint8_t)(PROTO_GROUP_ENTRY * m->u.sync.nodes);
     case PROTO_CONFIGURE:
         put16(p, m->u.config.watchdog_ms);
         for (uint8_t i = 0; i < PROTO_CHANNELS; i++) {
@@ -290,9 +325,16 @@ uint8_t proto_encode(const proto_msg_t *m, uint8_t *out)
 }
 
 /* ---------------------------------------------------------------- decode */
-static void read_payload(proto_msg_t *m, const uint8_t *p)
+static void read_payload(proto_msg_t *m, const uint8_t *p, uint8_t len)
 {
     switch (m->type) {
+    case PROTO_SYNC_DUTY:
+        m->u.sync.nodes = (uint8_t)(len / PROTO_GROUP_ENTRY);
+        for (uint8_t a = 0; a < PROTO_MAX_GROUP; a++)
+            for (uint8_t i = 0; i < PROTO_CHANNELS; i++)
+                m->u.sync.duty[a][i] =
+                    a < m->u.sync.nodes ? (int16_t)get16(p + PROTO_GROUP_ENTRY * a + 2 * i) : 0;
+        break;
     case PROTO_SET_DUTY:
     case PROTO_SET_CURRENT:
         m->u.duty[0] = (int16_t)get16(p);
@@ -354,12 +396,18 @@ proto_err_t proto_parse_raw(const uint8_t *raw, uint8_t n, proto_msg_t *m, proto
     info->expected_len = (uint8_t)want;
     if (!address_ok(raw[0], raw[1]))
         return PROTO_ERR_BAD_ADDRESS;
-    if (info->payload_len != (uint8_t)want)
+    if (!proto_payload_len_ok(raw[1], info->payload_len)) {
+        if (raw[1] == PROTO_SYNC_DUTY) { /* the nearest whole group */
+            uint8_t g = (uint8_t)(info->payload_len / PROTO_GROUP_ENTRY);
+            g = g < 1 ? 1 : g > PROTO_MAX_GROUP ? PROTO_MAX_GROUP : g;
+            info->expected_len = (uint8_t)(g * PROTO_GROUP_ENTRY);
+        }
         return PROTO_ERR_BAD_LENGTH;
+    }
     m->addr = raw[0];
     m->type = raw[1];
     m->seq = raw[2];
-    read_payload(m, raw + PROTO_HEADER_LEN);
+    read_payload(m, raw + PROTO_HEADER_LEN, info->payload_len);
     return proto_validate(m, &info->bad_offset);
 }
 
@@ -503,6 +551,7 @@ const char *proto_type_name(uint8_t type)
     case PROTO_GET_STATE: return "GetState";
     case PROTO_CONFIGURE: return "Configure";
     case PROTO_GET_STATS: return "GetStats";
+    case PROTO_SYNC_DUTY: return "SyncDuty";
     case PROTO_PONG: return "Pong";
     case PROTO_STATE: return "State";
     case PROTO_ACK: return "Ack";

@@ -13,8 +13,10 @@
 
 #include <stdint.h>
 
-#define PROTO_VERSION 1
+#define PROTO_VERSION 2
 #define PROTO_CHANNELS 2
+#define PROTO_MAX_GROUP 6 /* nodes one SyncDuty addresses: 4 payload bytes each, at most 24 */
+#define PROTO_GROUP_ENTRY (2 * PROTO_CHANNELS)
 #define PROTO_HEADER_LEN 3
 #define PROTO_CRC_LEN 4
 #define PROTO_MAX_PAYLOAD 24
@@ -40,6 +42,7 @@ enum {
     PROTO_GET_STATE = 0x07,
     PROTO_CONFIGURE = 0x08,
     PROTO_GET_STATS = 0x09,
+    PROTO_SYNC_DUTY = 0x0A, /* version 2: broadcast only, every node answers in its slot */
     PROTO_PONG = 0x81,
     PROTO_STATE = 0x82,
     PROTO_ACK = 0x83,
@@ -119,6 +122,10 @@ typedef struct {
     uint8_t seq;
     union {
         int16_t duty[PROTO_CHANNELS];       /* SetDuty */
+        struct {
+            uint8_t nodes; /* 1..PROTO_MAX_GROUP: the payload is 4 * nodes bytes */
+            int16_t duty[PROTO_MAX_GROUP][PROTO_CHANNELS]; /* node a at [a - 1] */
+        } sync;                             /* SyncDuty */
         int16_t current_ma[PROTO_CHANNELS]; /* SetCurrent */
         proto_config_t config;              /* Configure */
         struct {
@@ -168,6 +175,10 @@ static inline uint32_t proto_crc32c_update(uint32_t reg, uint8_t b)
 
 /* Payload length of a type, or -1 for an unknown code. */
 int8_t proto_payload_len(uint8_t type);
+/* The payload length of this message (a SyncDuty: 4 bytes a node). */
+uint8_t proto_msg_payload_len(const proto_msg_t *m);
+/* Is a payload of len bytes one the type can have (SyncDuty: 4 * n, n = 1..6)? */
+uint8_t proto_payload_len_ok(uint8_t type, uint8_t len);
 /* 1 if the type may be sent to the broadcast address (Enable, Disable, EStop). */
 uint8_t proto_broadcast_allowed(uint8_t type);
 /* 1 if status is self-consistent (no reserved bit, not Enabled+Fault, causes only with Fault). */

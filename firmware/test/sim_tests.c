@@ -232,9 +232,9 @@ static void test_vectors(void)
 #define SEND(name) (got = xfer_raw(&s, vec(v, nv, name)->frame, vec(v, nv, name)->frame_len, &r, 20))
 
     SEND("ping_n1");
-    CHECK(got && is_reply(&r, 1, PROTO_PONG, 0) && r.u.pong.protocol_version == 1 &&
-              r.u.pong.channels == 2 && r.u.pong.firmware_version == 0x0100,
-          "ping_n1: expected Pong(1, 2, 0x0100) from node 1");
+    CHECK(got && is_reply(&r, 1, PROTO_PONG, 0) && r.u.pong.protocol_version == 2 &&
+              r.u.pong.channels == 2 && r.u.pong.firmware_version == 0x0200,
+          "ping_n1: expected Pong(2, 2, 0x0200) from node 1");
     SEND("get_state_n2");
     EXPECT_STATE(&r, got, 2, 7, 0x0000);
     SEND("set_duty_zero");
@@ -334,13 +334,20 @@ static void test_vectors(void)
               proto_err_name(e), k);
         int unicast1 = info.addr == 1;
         int expect_nack = 0, code = 0, arg = 0;
-        if (!strcmp(k, "BadCrc"))
+        /* The address is the first decoded byte (0 when the first code byte is 1): a
+         * candidate that names another node is skipped from there on, neither answered
+         * nor counted (docs/protocol.md section 3, firmware/README.md). */
+        int first = v[i].frame_len > 1 && v[i].frame[0] > 1 ? v[i].frame[1] : 0;
+        int skipped = v[i].frame_len > 1 && v[i].frame[0] > 1 && first != 1 && first != 0xFF;
+        if (skipped)
+            ;
+        else if (!strcmp(k, "BadCrc"))
             crc++;
         else if (!strcmp(k, "Cobs") || !strcmp(k, "TooShort") || !strcmp(k, "Overflow"))
             framing++;
         else if (info.addr == 1 || info.addr == 0 || info.addr == 0xFF) {
             rejected++;
-            if (unicast1 && !(info.type & 0x80)) {
+            if (unicast1 && !(info.type & 0x80) && e != PROTO_ERR_BAD_ADDRESS) {
                 expect_nack = 1;
                 if (e == PROTO_ERR_UNKNOWN_TYPE)
                     code = PROTO_NACK_UNSUPPORTED, arg = info.type;
@@ -408,12 +415,15 @@ static void test_vectors(void)
         printf("  node %d reply start after request delimiter: mean %.1f us, max %.1f us; "
                "line idle inside a frame <= %.1f us\n",
                node + 1, mean, max, gap);
-        CHECK(max >= 0 && max <= 40.0, "node %d: reply started %.1f us after the request "
-                                       "(protocol.md section 7: <= 40 us)",
+        /* version 2: the node decodes in its main loop (the receive interrupt only queues
+         * the byte), so a unicast reply starts later than in version 1 (section 7) */
+        CHECK(max >= 0 && max <= 250.0, "node %d: reply started %.1f us after the request "
+                                        "(protocol.md section 7: <= 250 us)",
               node + 1, max);
-        /* measured on the simulator's model of the 1 Mbaud line (10 us a byte, one byte
-         * buffered in UDR): idle time between two bytes of a reply frame */
-        CHECK(gap >= 0 && gap < 20.0, "node %d: the line idled %.1f us inside a reply frame",
+        /* measured on the simulator's model of the 2 Mbaud line (5 us a byte, one byte
+         * buffered in UDR): idle time between two bytes of a unicast reply frame, which
+         * is published in steps while it goes out (a slot reply goes out whole) */
+        CHECK(gap >= 0 && gap < 100.0, "node %d: the line idled %.1f us inside a reply frame",
               node + 1, gap);
     }
     {
@@ -774,7 +784,7 @@ static void test_closed_loop(void)
         printf("  State frames: start %.1f us (mean) %.1f (max), end %.1f us (mean) %.1f (max) "
                "after the request\n",
                start, start_max, end, end_max);
-        CHECK(end > 0 && end <= 360.0, "State replies end %.1f us after the request (> 360)",
+        CHECK(end > 0 && end <= 450.0, "State replies end %.1f us after the request (> 450)",
               end);
     }
     if (failed == failed_before)

@@ -67,6 +67,17 @@ void hal_tx_open(const uint8_t *buf, uint8_t fill)
     hal_tx_state = 1;
 }
 void hal_tx_avail(uint8_t n) { tx_avail = n; }
+/* the node's bytes come through feed() here, not through the HAL's ring */
+uint8_t hal_rx_get(uint8_t *b)
+{
+    (void)b;
+    return 0;
+}
+void hal_tx_arm(const uint8_t *buf, uint8_t fill, uint8_t ticks)
+{
+    (void)ticks;
+    hal_tx_open(buf, fill);
+}
 void hal_tx_close(void) { hal_tx_state = 2; }
 uint8_t hal_tx_busy(void)
 {
@@ -219,7 +230,7 @@ static void test_identity(void)
     proto_msg_t r;
     proto_msg_t m = req(A, PROTO_PING, 3);
     int k = xfer(&m, &r);
-    CHECK(k == 1 && r.type == PROTO_PONG && r.seq == 3 && r.u.pong.protocol_version == 1 &&
+    CHECK(k == 1 && r.type == PROTO_PONG && r.seq == 3 && r.u.pong.protocol_version == 2 &&
               r.u.pong.channels == 2 && r.u.pong.firmware_version == NODE_FW_VERSION,
           "Ping -> Pong");
     m = req(A + 1, PROTO_PING, 4);
@@ -278,14 +289,15 @@ static void test_state_machine(void)
     m.u.duty[1] = -16384;
     k = xfer(&m, &r);
     CHECK(state_is(&r, k, s, PROTO_ST_ENABLED | PROTO_ST_DUTY_LIMITED), "SetDuty clamped");
-    CHECK(pwm[0] == 195 && pwm[1] == -200 && bridge_on[0] && bridge_on[1],
-          "PWM 16000/32767 -> 195, -16384 -> -200: %d %d", pwm[0], pwm[1]);
+    /* 1000 steps: 16000 / 32767 * 1000 = 488.3, -16384 / 32767 * 1000 = -500.0 */
+    CHECK(pwm[0] == 488 && pwm[1] == -500 && bridge_on[0] && bridge_on[1],
+          "PWM 16000/32767 -> 488, -16384 -> -500: %d %d", pwm[0], pwm[1]);
     s++;
     m = req(A, PROTO_SET_DUTY, s);
     m.u.duty[0] = 100;
     m.u.duty[1] = 0;
     k = xfer(&m, &r);
-    CHECK(state_is(&r, k, s, PROTO_ST_ENABLED) && pwm[0] == 1, "SetDuty within limits");
+    CHECK(state_is(&r, k, s, PROTO_ST_ENABLED) && pwm[0] == 3, "SetDuty within limits"); /* 3.05 */
     s++;
     m = req(A, PROTO_CONFIGURE, s);
     m.u.config.watchdog_ms = 30;
@@ -294,7 +306,7 @@ static void test_state_machine(void)
     s++;
     m = req(A, PROTO_ENABLE, s);
     k = xfer(&m, &r);
-    CHECK(ack(&r, k, s, PROTO_ENABLE) && pwm[0] == 1, "Enable in Enabled: stays, keeps duty");
+    CHECK(ack(&r, k, s, PROTO_ENABLE) && pwm[0] == 3, "Enable in Enabled: stays, keeps duty");
     /* EStop */
     s++;
     m = req(A, PROTO_ESTOP, s);
@@ -436,10 +448,21 @@ static void test_errors(void)
     /* too long, too short */
     uint8_t longf[40];
     memset(longf, 0x55, sizeof longf);
+    longf[1] = A; /* addressed to this node: counted (another node's would be skipped) */
     longf[39] = 0;
+    const uint8_t flush = 0; /* ends whatever the garbage left open */
+    feed(&flush, 1);
     feed(longf, sizeof longf);
-    uint8_t shortf[] = {0x03, 0x01, 0x01, 0x00};
+    uint8_t shortf[] = {0x03, A, 0x01, 0x00};
     feed(shortf, sizeof shortf);
+    /* a frame for this node with a broken CRC (garbage that does not start with this
+     * node's address or the broadcast address is skipped, not counted) */
+    m = req(A, PROTO_GET_STATE, 1);
+    n = proto_encode(&m, w + 1);
+    w[0] = 0;
+    w[n - 2] ^= 0x10; /* a CRC byte (the last before the delimiter) */
+    feed(w, n + 1);
+    CHECK(replies(&r, 1) == 0, "bad CRC: no reply");
     m = req(A, PROTO_GET_STATE, 2);
     k = xfer(&m, &r);
     CHECK(state_is(&r, k, 2, PROTO_ST_RX_ERROR), "RX_ERROR reported");
@@ -519,6 +542,88 @@ static void test_one_channel(void)
           "unpopulated channel reports zeros");
 }
 
+
+/* Protocol version 2's group exchange: a SyncDuty broadcast, node 3 of the group. */
+static void test_sync_duty(void)
+{
+    boot(2);
+    ee[0] = 3; /* this node: address 3 */
+    ee[1] = (uint8_t)~3;
+    node_init();
+    CHECK(node_address() == 3, "address 3: %d", node_address());
+    proto_msg_t r[4], m;
+    int k;
+    m = req(PROTO_BROADCAST, PROTO_SYNC_DUTY, 20);
+    m.u.sync.nodes = 3;
+    m.u.sync.duty[2][0] = 16000;
+    m.u.sync.duty[2][1] = -16384;
+    /* Disabled: the Nack a SetDuty would get, in the slot */
+    uint8_t w[PROTO_MAX_WIRE + 1];
+    w[0] = 0;
+    uint8_t n = proto_encode(&m, w + 1);
+    CHECK(n == 21, "SyncDuty for 3 nodes: 21 bytes on the wire, %d", n);
+    feed(w, n + 1);
+    /* slot of position 2: (60 + 30 * 2) byte times of 5 us = 600 us = 150 ticks of 4 us */
+    CHECK(node_rx_slot == 150, "slot armed at 150 ticks: %d", node_rx_slot);
+    k = replies(r, 4);
+    CHECK(k == 1 && r[0].type == PROTO_NACK && r[0].addr == 3 && r[0].seq == 20 &&
+              r[0].u.nack.request == PROTO_SYNC_DUTY &&
+              r[0].u.nack.code == PROTO_NACK_NOT_ENABLED,
+          "SyncDuty while Disabled: Nack NotEnabled");
+    proto_msg_t e = req(3, PROTO_ENABLE, 21);
+    n = proto_encode(&e, w + 1);
+    feed(w, n + 1);
+    replies(r, 4);
+    /* Enabled: entry 3 applies, one State with the command's seq */
+    enc[0] = 1234;
+    m.seq = 22;
+    n = proto_encode(&m, w + 1);
+    feed(w, n + 1);
+    k = replies(r, 4);
+    CHECK(k == 1 && r[0].type == PROTO_STATE && r[0].addr == 3 && r[0].seq == 22 &&
+              r[0].u.state.ch[0].encoder == 1234 && pwm[0] == 488 && pwm[1] == -500,
+          "SyncDuty: node 3 applies its entry (pwm %d %d) and answers once", pwm[0], pwm[1]);
+    /* a group of 2: node 3 is not in it, keeps its duty, stays silent */
+    m.u.sync.nodes = 2;
+    m.u.sync.duty[2][0] = m.u.sync.duty[2][1] = 0;
+    m.u.sync.duty[0][0] = 5;
+    m.seq = 23;
+    n = proto_encode(&m, w + 1);
+    feed(w, n + 1);
+    CHECK(replies(r, 4) == 0 && pwm[0] == 488, "not in the group: no action, no reply");
+    /* a bad SyncDuty (unicast) is dropped without a reply */
+    m.addr = 3;
+    n = proto_encode(&m, w + 1);
+    CHECK(n == 0, "a unicast SyncDuty does not encode");
+    /* another node's unicast frame is skipped from its address byte: no reply, no count */
+    proto_msg_t g = req(2, PROTO_GET_STATE, 24);
+    n = proto_encode(&g, w + 1);
+    w[n - 2] ^= 0x01; /* even with a broken CRC */
+    feed(w, n + 1);
+    CHECK(replies(r, 4) == 0, "another node's frame: no reply");
+    g = req(3, PROTO_GET_STATS, 25);
+    n = proto_encode(&g, w + 1);
+    feed(w, n + 1);
+    k = replies(r, 4);
+    CHECK(k == 1 && r[0].type == PROTO_STATS && r[0].u.stats.crc_errors == 0 &&
+              r[0].u.stats.rx_frames == 5, /* 4 SyncDuty/Enable, this GetStats */
+          "another node's frames are not counted: rx %d crc %d", r[0].u.stats.rx_frames,
+          r[0].u.stats.crc_errors);
+    /* watchdog fed by the group command */
+    m.addr = PROTO_BROADCAST;
+    m.u.sync.nodes = 3;
+    m.seq = 26;
+    n = proto_encode(&m, w + 1);
+    for (int i = 0; i < 10; i++) {
+        tick(40);
+        feed(w, n + 1);
+        replies(r, 4);
+    }
+    CHECK(node_state() == NODE_ENABLED, "SyncDuty every 40 ms feeds the 50 ms watchdog");
+    tick(60);
+    CHECK(node_state() == NODE_FAULT, "without it the watchdog trips");
+}
+
 static void test_sustained(void)
 {
     /* 5000 SetDuty in a row, each answered once, nothing lost */
@@ -548,6 +653,7 @@ int main(void)
     test_watchdog();
     test_errors();
     test_one_channel();
+    test_sync_duty();
     test_sustained();
     printf("test_node: %d passed, %d failed\n", passed, failed);
     return failed ? 1 : 0;

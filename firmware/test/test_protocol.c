@@ -72,6 +72,16 @@ static int set_field(proto_msg_t *m, const char *key, const char *val)
 {
     long long v = strtoll(val, NULL, 0);
     switch (m->type) {
+    case PROTO_SYNC_DUTY: {
+        int a = 0, c = 0;
+        if (sscanf(key, "node%d_duty%d", &a, &c) != 2 || a < 1 || a > PROTO_MAX_GROUP || c < 0 ||
+            c >= PROTO_CHANNELS)
+            return 0;
+        m->u.sync.duty[a - 1][c] = (int16_t)v;
+        if (m->u.sync.nodes < a)
+            m->u.sync.nodes = (uint8_t)a;
+        return 1;
+    }
     case PROTO_SET_DUTY:
         if (!strcmp(key, "duty0")) m->u.duty[0] = (int16_t)v;
         else if (!strcmp(key, "duty1")) m->u.duty[1] = (int16_t)v;
@@ -280,7 +290,7 @@ int main(int argc, char **argv)
         hex(frame, frame_n, wh);
         CHECK(gn == frame_n && memcmp(got, frame, gn) == 0, "%s: frame %s, want %s", name, gh,
               wh);
-        CHECK(gn == proto_payload_len(want.type) + PROTO_HEADER_LEN + PROTO_CRC_LEN + 2,
+        CHECK(gn == proto_msg_payload_len(&want) + PROTO_HEADER_LEN + PROTO_CRC_LEN + 2,
               "%s: wire length %d", name, gn);
 
         proto_msg_t m;

@@ -16,9 +16,11 @@ pub const BYTE_TIME_NS: u64 = 1_000_000_000 * BITS_PER_BYTE as u64 / BAUD as u64
 pub const BYTES_PER_MS: u64 = 1_000_000 / BYTE_TIME_NS;
 
 /// Byte times from the end of a SyncDuty's delimiter (its stop bit) to the
-/// start of slot 0: the first node's turnaround (sampling, building its
-/// State, enabling its line driver).
-pub const TURNAROUND_BYTES: u64 = 20;
+/// start of slot 0: the first node's turnaround (decoding, sampling, building
+/// and COBS-encoding its whole State: the reference firmware, which decodes
+/// in its main loop at ~150 cycles a byte, has it ready ~200–300 µs after the
+/// delimiter on the simulated chips).
+pub const TURNAROUND_BYTES: u64 = 60;
 
 /// Byte times per reply slot: a State (27 bytes on the wire) behind its
 /// leading `0x00`, then 2 byte times of guard in which the driver is released.
@@ -29,8 +31,8 @@ pub const SLOT_BYTES: u64 = 30;
 ///
 /// ```
 /// use anat_protocol::line::slot_start_ns;
-/// assert_eq!(slot_start_ns(0), 100_000);
-/// assert_eq!(slot_start_ns(2), 400_000);
+/// assert_eq!(slot_start_ns(0), 300_000);
+/// assert_eq!(slot_start_ns(2), 600_000);
 /// ```
 pub const fn slot_start_ns(p: u8) -> u64 {
     (TURNAROUND_BYTES + p as u64 * SLOT_BYTES) * BYTE_TIME_NS
@@ -41,8 +43,8 @@ pub const fn slot_start_ns(p: u8) -> u64 {
 /// bytes (delimiter included) and `nodes` replying nodes.
 ///
 /// ```
-/// // 3 nodes: 1 + 21 command bytes, the turnaround, 3 slots: 132 byte times = 660 µs.
-/// assert_eq!(anat_protocol::line::group_exchange_bytes(21, 3), 132);
+/// // 3 nodes: 1 + 21 command bytes, the turnaround, 3 slots: 172 byte times = 860 µs.
+/// assert_eq!(anat_protocol::line::group_exchange_bytes(21, 3), 172);
 /// ```
 pub const fn group_exchange_bytes(command_wire: u64, nodes: u64) -> u64 {
     1 + command_wire + TURNAROUND_BYTES + nodes * SLOT_BYTES

@@ -181,7 +181,9 @@ impl MsgType {
     pub const fn payload_len_ok(self, len: usize) -> bool {
         match self {
             MsgType::SyncDuty => {
-                len.is_multiple_of(GROUP_ENTRY) && len >= GROUP_ENTRY && len <= MAX_GROUP * GROUP_ENTRY
+                len.is_multiple_of(GROUP_ENTRY)
+                    && len >= GROUP_ENTRY
+                    && len <= MAX_GROUP * GROUP_ENTRY
             }
             _ => len == self.payload_len(),
         }

@@ -368,8 +368,15 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         let budget_end = grace_end + self.cfg.retry_budget.saturating_sub(self.cfg.reply_grace);
         let missing = self.outstanding.iter().filter(|o| o.is_some()).count() as u64;
         self.stats.timeouts += missing;
+        // The group exchange on a shared line: a GetState now could overlap a
+        // slot still running; the missing state comes late or is bridged.
+        let rounds = if self.cfg.group && self.cfg.shared_bus {
+            0
+        } else {
+            self.cfg.retries
+        };
         // Rounds of GetState to every node still missing, in one write each.
-        for _ in 0..self.cfg.retries {
+        for _ in 0..rounds {
             let now = Instant::now();
             if now >= budget_end || self.outstanding.iter().all(Option::is_none) {
                 break;

@@ -105,8 +105,9 @@ pub struct HostConfig {
     /// `1..=n`) answer in fixed time slots in address order, which keeps a
     /// shared return line free of collisions at 1 kHz (protocol §7). `false`:
     /// one `SetDuty` per node (one write, or polled with
-    /// [`HostConfig::shared_bus`]). Retries are `GetState`s either way, polled
-    /// with `shared_bus`.
+    /// [`HostConfig::shared_bus`]). With `shared_bus` too, a missing reply
+    /// is not asked for again within the cycle (a GetState could overlap a
+    /// slot still running): it comes late or is bridged by the stop rule.
     pub group: bool,
 }
 
