@@ -86,10 +86,10 @@ ISR(USART_RXC_vect, ISR_NAKED)
         "cp r30, r31\n\t"
         "breq 2f\n\t"
         "sts %[head], r30\n\t"
-        "ldi r30, 1\n\t"
-        "sts %[pending], r30\n\t"
         "tst r24\n\t"
         "brne 2f\n\t"
+        "ldi r30, 1\n\t" /* a delimiter: wake the main loop (a frame to decode) */
+        "sts %[pending], r30\n\t"
         "out %[tcnt0], r24\n\t" /* a delimiter: Timer0 from 0, its prescaler reset */
         "ldi r30, %[tov0]\n\t"
         "out %[tifr], r30\n\t"

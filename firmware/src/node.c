@@ -483,8 +483,8 @@ static rx_buf_t rx_bufs[RX_QUEUE];
 static volatile uint8_t rx_head; /* the interrupt fills rx_bufs[rx_head] */
 static volatile uint8_t rx_tail; /* the main loop works on rx_bufs[rx_tail] until it moves on */
 static volatile uint8_t rx_framing, rx_crcbad, rx_lost; /* counted here, added up by main */
-static uint8_t enc_len, code_left, last_code, overflow;
-static uint8_t rx_skip; /* the frame's address is another node's: wait for its delimiter */
+static uint8_t rx_enc[PROTO_MAX_ENCODED]; /* the candidate as it came (COBS-encoded) */
+static uint8_t enc_len, overflow;
 volatile uint8_t node_pending;
 volatile uint8_t node_rx_slot;
 
@@ -506,74 +506,57 @@ static uint8_t rx_crc_good(const uint8_t *raw, uint8_t n)
 
 static ALWAYS_INLINE const uint8_t *rx_byte(uint8_t b, uint8_t *fill)
 {
-    rx_buf_t *r = &rx_bufs[rx_head];
-    if (rx_skip) { /* another node's frame: nothing to do but find its end */
-        if (b != PROTO_DELIMITER)
-            return 0;
-        rx_skip = 0;
-        r->len = 0;
-        enc_len = code_left = overflow = 0;
-        rx_crc_reset();
-        return 0;
-    }
-    if (b != PROTO_DELIMITER) {
-        if (enc_len >= PROTO_MAX_ENCODED) {
+    if (b != PROTO_DELIMITER) { /* the byte is only kept: ~15 cycles */
+        if (enc_len < PROTO_MAX_ENCODED)
+            rx_enc[enc_len++] = b;
+        else
             overflow = 1;
-            return 0;
-        }
-        enc_len++;
-        if (code_left == 0) { /* a code byte */
-            if (enc_len > 1 && last_code != 0xFF) {
-                r->b[r->len++] = 0; /* the zero that ended the previous block */
-            }
-            last_code = b;
-            code_left = (uint8_t)(b - 1);
-        } else {
-            r->b[r->len++] = b; /* enc_len <= PROTO_MAX_ENCODED bounds len */
-            code_left--;
-            /* The address is the first raw byte: a frame for another node costs nothing
-             * from here on (a corrupted one is not counted: it is not ours either). */
-            if (r->len == 1 && b != my_addr && b != PROTO_BROADCAST)
-                rx_skip = 1;
-        }
         return 0;
     }
     const uint8_t *reply = 0;
-    if (enc_len) {
-        uint8_t head = rx_head, next = (uint8_t)((head + 1) & (RX_QUEUE - 1));
-        if (overflow || code_left != 0 || r->len < PROTO_MIN_RAW) {
-            rx_framing++; /* Overflow, Cobs, TooShort */
-        } else if (!rx_crc_good(r->b, r->len)) {
-            rx_crcbad++;
-        } else if (r->b[0] != my_addr && r->b[0] != PROTO_BROADCAST && r->b[0] != 0) {
-            /* a good frame for another node: not ours, not an error */
-        } else if (next == rx_tail) {
-            rx_lost++; /* the queue is full (a host far off the section 7 schedule) */
-        } else {
-            r->started = 0;
-            /* A command for this node, and the main loop has nothing else to do: open the
-             * reply now. Otherwise it waits its turn (the main loop opens it). A SyncDuty of
-             * a group this node is in: arm the reply for its slot (the HAL's timer). */
-            uint8_t plen = (uint8_t)(r->len - PROTO_MIN_RAW);
-            uint8_t slot = r->b[0] == PROTO_BROADCAST && r->b[1] == PROTO_SYNC_DUTY &&
-                           plen % PROTO_GROUP_ENTRY == 0 &&
-                           plen <= PROTO_MAX_GROUP * PROTO_GROUP_ENTRY &&
-                           my_addr <= plen / PROTO_GROUP_ENTRY;
-            uint8_t cmd = r->b[0] == my_addr && !(r->b[1] & 0x80) && r->b[1] != PROTO_SYNC_DUTY;
-            if ((slot || cmd) && hal_tx_state == 0 && head == rx_tail) {
-                r->started = 1;
-                *fill = TX_FILL_MAX;
-                node_rx_slot = slot ? SLOT_TICKS(my_addr - 1) : 0;
-                reply = tx_wire;
-            }
-            rx_head = next;
-            node_pending = 1;
-            r = &rx_bufs[next];
+    uint8_t n = enc_len;
+    enc_len = 0;
+    if (n == 0)
+        return 0; /* idle fill */
+    uint8_t over = overflow;
+    overflow = 0;
+    /* The address is the first raw byte (0 when the first code byte is 1): another
+     * node's frame costs no more than its bytes' interrupts (a corrupted one is not
+     * counted either: it names another node). */
+    if (n > 1 && rx_enc[0] > 1 && rx_enc[1] != my_addr && rx_enc[1] != PROTO_BROADCAST)
+        return 0;
+    rx_buf_t *r = &rx_bufs[rx_head];
+    int16_t len = over ? -1 : proto_cobs_decode(rx_enc, n, r->b, PROTO_MAX_RAW);
+    uint8_t head = rx_head, next = (uint8_t)((head + 1) & (RX_QUEUE - 1));
+    if (len < PROTO_MIN_RAW) {
+        rx_framing++; /* Overflow, Cobs, TooShort */
+    } else if (!rx_crc_good(r->b, (uint8_t)len)) {
+        rx_crcbad++;
+    } else if (r->b[0] != my_addr && r->b[0] != PROTO_BROADCAST && r->b[0] != 0) {
+        /* a good frame for another node: not ours, not an error */
+    } else if (next == rx_tail) {
+        rx_lost++; /* the queue is full (a host far off the section 7 schedule) */
+    } else {
+        r->len = (uint8_t)len;
+        r->started = 0;
+        /* A command for this node, and the main loop has nothing else to do: open the
+         * reply now. Otherwise it waits its turn (the main loop opens it). A SyncDuty of
+         * a group this node is in: arm the reply for its slot (the HAL's timer). */
+        uint8_t plen = (uint8_t)(r->len - PROTO_MIN_RAW);
+        uint8_t slot = r->b[0] == PROTO_BROADCAST && r->b[1] == PROTO_SYNC_DUTY &&
+                       plen % PROTO_GROUP_ENTRY == 0 &&
+                       plen <= PROTO_MAX_GROUP * PROTO_GROUP_ENTRY &&
+                       my_addr <= plen / PROTO_GROUP_ENTRY;
+        uint8_t cmd = r->b[0] == my_addr && !(r->b[1] & 0x80) && r->b[1] != PROTO_SYNC_DUTY;
+        if ((slot || cmd) && hal_tx_state == 0 && head == rx_tail) {
+            r->started = 1;
+            *fill = TX_FILL_MAX;
+            node_rx_slot = slot ? SLOT_TICKS(my_addr - 1) : 0;
+            reply = tx_wire;
         }
+        rx_head = next;
+        node_pending = 1;
     }
-    r->len = 0;
-    enc_len = code_left = overflow = 0;
-    rx_crc_reset();
     return reply;
 }
 
@@ -673,23 +656,13 @@ static void generic_path(const uint8_t *raw, uint8_t len)
 
 const uint8_t *node_rx_isr(uint8_t b, uint8_t *fill) { return rx_byte(b, fill); }
 
-/* Decode what the receive interrupt queued, opening (or arming) replies as frames end.
- * One pass per byte, inlined: at 2 Mbaud a byte comes every 80 cycles. */
+/* Take what the receive interrupt queued (it wakes the main loop at delimiters only),
+ * opening (or arming) replies as frames end. A byte costs ~15 cycles here; a frame is
+ * decoded and checked at its delimiter. */
 static void rx_drain(void)
 {
-    uint8_t b;
-    /* Inside a frame the next byte is at most a byte time away: wait for it here rather
-     * than going round the main loop and to sleep (~100 cycles more a byte, more than
-     * the 80 a byte takes at 2 Mbaud). The wait is bounded (~4 byte times) so that a
-     * frame cut off on the line cannot hold the main loop. */
-    uint8_t spin = 0, budget = 64; /* then back to the main loop (its watchdog kick) */
-    while (budget--) {
-        if (!hal_rx_get(&b)) {
-            if ((enc_len == 0 && !rx_skip) || ++spin == 0)
-                return;
-            continue;
-        }
-        spin = 192;
+    uint8_t b, budget = 96; /* then back to the main loop (its watchdog kick) */
+    while (budget-- && hal_rx_get(&b)) {
         uint8_t fill = 0;
         const uint8_t *reply = rx_byte(b, &fill);
         if (reply) {
@@ -699,6 +672,8 @@ static void rx_drain(void)
                 hal_tx_open(reply, fill);
         }
     }
+    if (budget == 0xFF)
+        node_pending = 1; /* the budget ran out: come back without sleeping */
 }
 
 void node_poll(void)
@@ -767,7 +742,7 @@ void node_init(void)
         rx_bufs[0].len = 0;
         rx_head = rx_tail = 0;
         rx_framing = rx_crcbad = rx_lost = 0;
-        enc_len = code_left = overflow = rx_skip = 0;
+        enc_len = overflow = 0;
         node_pending = 0;
         rx_crc_reset();
     }
