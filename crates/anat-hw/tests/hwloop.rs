@@ -932,7 +932,8 @@ fn lockstep_run(group: bool, shared_bus: bool) -> (Host, Vec<usize>) {
         inner: host_port,
         frames_per_write: Arc::clone(&writes),
     };
-    let mut cfg = HostConfig::free_run(2.0);
+    // 1 s of trajectory: three of these run, also in a debug build.
+    let mut cfg = HostConfig::free_run(1.0);
     cfg.group = group;
     cfg.shared_bus = shared_bus;
     let stop = AtomicBool::new(false);
@@ -979,7 +980,7 @@ fn group_exchange_equals_per_node_and_polled() {
         assert!(s.iter().all(|c| c.seq == s[0].seq), "cycle {}", r.cycle);
     }
     eprintln!(
-        "2 s lock-step, {} cycles: group, per-node and polled identical; {} / {} / {} writes",
+        "1 s lock-step, {} cycles: group, per-node and polled identical; {} / {} / {} writes",
         group.records.len(),
         w_group.len(),
         w_all.len(),
