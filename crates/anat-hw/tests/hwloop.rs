@@ -1151,7 +1151,7 @@ fn joint_space_reference_is_tracked_as_in_simulation() {
     let mut data = Data::new(&model);
     for r in &records {
         assert!((r.q_d - Move.sample(r.t).q).norm() < 1e-12);
-        assert!((r.x_d - tip_position(&model, &mut data, &r.q_d)).norm() < 1e-12);
+        assert!((r.x_d - tip_position(&model, &mut data, &r.q_d).unwrap()).norm() < 1e-12);
     }
     // The true plant follows it about as closely as the plant of a pure
     // simulation with the same law, preset and seed (the loop adds one period
