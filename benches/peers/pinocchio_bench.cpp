@@ -158,14 +158,19 @@ int main(int argc, char ** argv)
       return 1;
     }
 
-    // sanity check against the Python reference values
+    // sanity check against the Python reference values, relative to 1 + |ref|
+    // (random torques on a 36-DOF human's light hands give |ddq| up to 1e8)
     double err_rnea = 0.0, err_aba = 0.0;
     for (int k = 0; k < s.n; ++k)
     {
       pin::rnea(model, data, s.q[k], s.v[k], s.a[k]);
-      err_rnea = std::max(err_rnea, (data.tau - s.rnea_ref[k]).lpNorm<Eigen::Infinity>());
+      err_rnea = std::max(
+        err_rnea, (data.tau - s.rnea_ref[k]).lpNorm<Eigen::Infinity>()
+                    / (1.0 + s.rnea_ref[k].lpNorm<Eigen::Infinity>()));
       pin::aba(model, data, s.q[k], s.v[k], s.tau[k]);
-      err_aba = std::max(err_aba, (data.ddq - s.aba_ref[k]).lpNorm<Eigen::Infinity>());
+      err_aba = std::max(
+        err_aba, (data.ddq - s.aba_ref[k]).lpNorm<Eigen::Infinity>()
+                   / (1.0 + s.aba_ref[k].lpNorm<Eigen::Infinity>()));
     }
     if (!(err_rnea < 1e-9 && err_aba < 1e-9))
     {
@@ -175,7 +180,7 @@ int main(int argc, char ** argv)
       return 1;
     }
     std::fprintf(
-      stderr, "# %s: nq=%d nv=%d states=%d tip=%s  max |rnea-ref|=%.1e |aba-ref|=%.1e\n",
+      stderr, "# %s: nq=%d nv=%d states=%d tip=%s  max rel. |rnea-ref|=%.1e |aba-ref|=%.1e\n",
       robot.c_str(), s.nq, s.nv, s.n, model.frames[s.tip].name.c_str(), err_rnea, err_aba);
 
     pin::Data::Matrix6x J(6, model.nv);
