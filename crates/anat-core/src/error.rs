@@ -130,6 +130,14 @@ pub enum Error {
         /// SI unit (m or rad).
         unit: &'static str,
     },
+    /// An iterative algorithm did not converge.
+    #[error("{what} did not converge in {iterations} iterations")]
+    NoConvergence {
+        /// Which computation.
+        what: &'static str,
+        /// Iterations spent.
+        iterations: usize,
+    },
     /// A URDF problem (parse error or invalid content).
     #[cfg(feature = "std")]
     #[error(transparent)]

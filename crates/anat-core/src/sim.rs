@@ -206,6 +206,13 @@ impl<const N: usize> Simulator<N> {
         self.v_filt = v;
     }
 
+    /// Set the velocity estimator's state: the last position reading and the
+    /// filter's output (what [`Simulator::set_state`] resets to `q`, `v`).
+    pub fn set_estimator(&mut self, q_prev: SVector<f64, N>, v_filt: SVector<f64, N>) {
+        self.q_meas_prev = q_prev;
+        self.v_filt = v_filt;
+    }
+
     /// True positions.
     pub fn q(&self) -> &SVector<f64, N> {
         &self.q

@@ -14,6 +14,8 @@ mod common;
 use anat_core::control::{Controller, Gains, Hierarchical, Robust};
 use anat_core::derivatives::{aba_derivatives, rnea_derivatives, DerivativesData, Friction};
 use anat_core::kinematics::jacobian_from_poses;
+use anat_core::linearize::Linearizer;
+use anat_core::sim::SimConfig;
 use anat_core::solve::MassFactor;
 use anat_core::{
     aba, coriolis_matrix, crba, forward_kinematics, gravity_torque, jacobian, jdot_qdot,
@@ -98,6 +100,8 @@ struct Ctx<const N: usize> {
     hier: Hierarchical<N>,
     /// Buffers of the dynamics derivatives.
     dd: DerivativesData<N>,
+    /// The closed loop's linearisation (velocity filter on: 4N states).
+    lin: Box<Linearizer<N>>,
 }
 
 impl<const N: usize> Ctx<N> {
@@ -113,6 +117,12 @@ impl<const N: usize> Ctx<N> {
         };
         let hier = Hierarchical::new(&m, gains).with_robust(robust).unwrap();
         let dd = DerivativesData::new(&m);
+        let lin_cfg = SimConfig {
+            velocity_cutoff_hz: Some(100.0),
+            coulomb: true,
+            ..SimConfig::ideal()
+        };
+        let lin = Box::new(Linearizer::new(&m, lin_cfg).unwrap());
         let mut c = Self {
             m,
             d,
@@ -126,6 +136,7 @@ impl<const N: usize> Ctx<N> {
             reg: Regressor::new(),
             hier,
             dd,
+            lin,
         };
         c.set_state(0);
         c
@@ -159,6 +170,7 @@ fn cases<const N: usize>() -> Vec<Case<N>> {
         ("regressor", |c| { black_box(regressor(&c.m, &mut c.d, &mut c.reg, &c.q, &c.v, &c.a, 1e-3)); }),
         ("Hierarchical::update", |c| { black_box(c.hier.update(&c.q, &c.v, &c.a, &c.w, &c.tau).unwrap()); }),
         ("rnea_derivatives", |c| rnea_derivatives(&c.m, &mut c.d, &mut c.dd, &c.q, &c.v, &c.a, Friction::ViscousCoulomb { v_eps: 1e-3 })),
+        ("Linearizer::linearize", |c| { black_box(c.lin.linearize(&mut c.hier, &c.q, &c.v, &c.a).unwrap()); }),
         ("aba_derivatives", |c| aba_derivatives(&c.m, &mut c.d, &mut c.dd, &c.q, &c.v, &c.tau, Friction::ViscousCoulomb { v_eps: 1e-3 }).unwrap()),
     ]
 }
