@@ -1,5 +1,6 @@
 //! `anat`: the control binary. Without a subcommand it runs `simulate`, the
-//! paper's experiment on the simulated ANAT; `sweep` varies the model mismatch.
+//! paper's experiment on the simulated ANAT; `sweep` varies the model mismatch;
+//! `stability` linearises the sampled closed loop along the trajectory.
 //! Each subcommand lives in its own module; new ones (the hardware loop, the
 //! MCU emulator) add a variant to [`Command`] and a file next to these.
 
@@ -14,6 +15,7 @@ mod plot;
 mod png;
 mod report;
 mod simulate;
+mod stability;
 mod sweep;
 
 use clap::{Parser, Subcommand};
@@ -88,6 +90,12 @@ enum Command {
     /// a validation on a held-out run.
     #[command(after_help = identify::AFTER_HELP)]
     Identify(identify::IdentifyArgs),
+    /// Linearise the sampled closed loop along the trajectory for each law
+    /// and mismatch level: spectral radius and continuous poles over time,
+    /// the worst point, the largest stable control period and gain scaling;
+    /// writes stability.csv, stability_summary.csv (and stability.png/svg).
+    #[command(after_help = stability::AFTER_HELP)]
+    Stability(stability::StabilityArgs),
 }
 
 fn main() -> ExitCode {
@@ -99,6 +107,7 @@ fn main() -> ExitCode {
         Some(Command::Run(args)) => return hw_cli::run_hardware(args),
         Some(Command::McuSim(args)) => return hw_cli::run_mcu_sim(args),
         Some(Command::Identify(args)) => identify::main(args),
+        Some(Command::Stability(args)) => stability::main(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

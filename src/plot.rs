@@ -1243,3 +1243,118 @@ mod tests {
         assert_eq!(hl - hs, long.row());
     }
 }
+
+/// One law at one mismatch level along the trajectory, for [`plot_stability`].
+pub struct StabilitySeries {
+    /// Controller name.
+    pub controller: &'static str,
+    /// Time of each linearised point [s].
+    pub t: Vec<f64>,
+    /// Spectral radius of the transition Jacobian.
+    pub rho: Vec<f64>,
+    /// Largest real part of the continuous poles [1/s].
+    pub slowest_re: Vec<f64>,
+    /// Largest modulus of the continuous poles [1/s].
+    pub fastest_abs: Vec<f64>,
+}
+
+struct Stability<'a> {
+    series: &'a [StabilitySeries],
+    title: &'a str,
+}
+
+impl Figure for Stability<'_> {
+    fn size(&self) -> (u32, u32) {
+        (1200, 80 + 3 * 330)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+        let root = root.titled(self.title, font(24))?;
+        let cells = root.split_evenly((3, 1));
+        let t1 = self
+            .series
+            .iter()
+            .filter_map(|s| s.t.last().copied())
+            .fold(1e-9, f64::max);
+        // Earlier series wider, so lines that coincide stay visible.
+        let n = self.series.len();
+        let width = |k: usize| 1 + 2 * (n - k) as u32;
+        type Pick = fn(&StabilitySeries) -> &Vec<f64>;
+        let panels: [(&str, &str, Pick, bool); 3] = [
+            (
+                "spectral radius of the sampled loop (< 1: locally stable)",
+                "ρ(Φ)",
+                |s| &s.rho,
+                false,
+            ),
+            (
+                "slowest continuous pole (largest real part; < 0: stable)",
+                "max Re λ [1/s]",
+                |s| &s.slowest_re,
+                true,
+            ),
+            (
+                "fastest continuous pole (what the zero-order hold must tolerate)",
+                "max |λ| [1/s]",
+                |s| &s.fastest_abs,
+                false,
+            ),
+        ];
+        for (p, (caption, y_desc, pick, zero)) in panels.into_iter().enumerate() {
+            let mut lines: Vec<Line> = self
+                .series
+                .iter()
+                .enumerate()
+                .map(|(k, s)| Line {
+                    pts: minmax(&s.t, |i| pick(s)[i], 800),
+                    style: controller_color(s.controller, k).stroke_width(width(k)),
+                    label: s.controller.to_string(),
+                })
+                .collect();
+            if p == 0 {
+                lines.push(Line {
+                    pts: vec![(0.0, 1.0), (t1, 1.0)],
+                    style: BLACK.mix(0.6).stroke_width(1),
+                    label: "ρ = 1 (stability limit)".into(),
+                });
+            }
+            let mut y = range(lines.iter().flat_map(|l| l.pts.iter().map(|q| q.1)));
+            if zero {
+                y = (y.0.min(0.0), y.1.max(0.0));
+            }
+            Panel {
+                caption: Some((caption.to_string(), 18)),
+                margin: PANEL_MARGIN,
+                y_desc: y_desc.to_string(),
+                lines,
+                t1,
+                y,
+                grow_down: false,
+                zero_line: zero,
+                label_size: 15,
+                legend_size: 14,
+            }
+            .draw(&cells[p])?;
+        }
+        Ok(())
+    }
+}
+
+/// The file names [`plot_stability`] writes for `stem`.
+pub fn stability_file_names(stem: &str) -> Vec<String> {
+    both(stem).to_vec()
+}
+
+/// `stem.png/svg`: spectral radius, slowest and fastest continuous pole over
+/// the trajectory, one line per law.
+pub fn plot_stability(
+    series: &[StabilitySeries],
+    dir: &Path,
+    stem: &str,
+    title: &str,
+) -> AppResult<Vec<PathBuf>> {
+    if series.iter().all(|s| s.t.len() < 2) {
+        return Ok(Vec::new());
+    }
+    save(&Stability { series, title }, dir, stem)
+}

@@ -44,7 +44,7 @@ pub struct SweepArgs {
     pub exp: ExperimentArgs,
 }
 
-fn levels_from_toml(v: &toml::Value) -> AppResult<Vec<f64>> {
+pub(crate) fn levels_from_toml(v: &toml::Value) -> AppResult<Vec<f64>> {
     let bad = || AppError::input("config key `levels` must be an array of numbers [fraction]");
     v.as_array()
         .ok_or_else(bad)?

@@ -15,8 +15,11 @@ use crate::model::MAX_DOF;
 /// the velocity filter's two) for [`MAX_DOF`] joints.
 pub const MAX_STATE: usize = 4 * MAX_DOF;
 
-/// QR sweeps allowed per eigenvalue before [`Error::NoConvergence`].
-const MAX_SWEEPS: usize = 60;
+/// QR sweeps allowed for the whole matrix, per unit of `max(10, n)`, before
+/// [`Error::NoConvergence`] (LAPACK's `dlahqr` budget: clustered eigenvalues,
+/// such as the near-double poles of a critically damped loop, may take tens
+/// of sweeps each).
+const SWEEPS_PER_DIM: usize = 30;
 
 /// A real `n × n` matrix (`n ≤` [`MAX_STATE`]) in a fixed row-major buffer.
 #[derive(Clone, Debug, PartialEq)]
@@ -304,6 +307,8 @@ fn hqr(a: &mut SquareMatrix, out: &mut Spectrum) -> Result<()> {
     // `nn` is the last row of the active block; signed so it can pass 0.
     let mut nn = n as isize - 1;
     let mut t = 0.0;
+    let budget = SWEEPS_PER_DIM * n.max(10);
+    let mut total = 0usize;
     while nn >= 0 {
         let mut its = 0usize;
         loop {
@@ -352,10 +357,10 @@ fn hqr(a: &mut SquareMatrix, out: &mut Spectrum) -> Result<()> {
                 nn -= 2;
                 break;
             }
-            if its >= MAX_SWEEPS {
+            if total >= budget {
                 return Err(Error::NoConvergence {
                     what: "eigenvalues (QR iteration)",
-                    iterations: its,
+                    iterations: total,
                 });
             }
             if its > 0 && its.is_multiple_of(10) {
@@ -371,6 +376,7 @@ fn hqr(a: &mut SquareMatrix, out: &mut Spectrum) -> Result<()> {
                 w = -0.4375 * s * s;
             }
             its += 1;
+            total += 1;
             // Two consecutive small subdiagonal entries: start the sweep at m.
             let mut m = nu - 2;
             let (mut p, mut q, mut r, mut z);
