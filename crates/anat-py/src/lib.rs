@@ -8,6 +8,7 @@ mod convert;
 #[macro_use]
 mod model;
 mod ident;
+mod linearize;
 mod sim;
 
 use pyo3::prelude::*;
@@ -26,6 +27,7 @@ fn _anat(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<control::PySlotineLi>()?;
     m.add_function(wrap_pyfunction!(model::anat_urdf, m)?)?;
     m.add_function(wrap_pyfunction!(sim::simulate_raw, m)?)?;
+    m.add_function(wrap_pyfunction!(linearize::linearize_raw, m)?)?;
     m.add_function(wrap_pyfunction!(ident::excitation_raw, m)?)?;
     m.add_function(wrap_pyfunction!(ident::identify_raw, m)?)?;
     m.add_function(wrap_pyfunction!(ident::base_parameters, m)?)?;

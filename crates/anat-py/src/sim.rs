@@ -212,7 +212,7 @@ fn as_same<const N: usize>(m: &AnyModel) -> Option<&Model<N>> {
 /// model's defaults (the paper's on the ANAT), computed torque critically
 /// damped at `wn` (its default from the registry), the robust term given or
 /// the registry's default.
-fn named_spec(
+pub(crate) fn named_spec(
     plant: &AnyModel,
     law: Law,
     given: Option<(Vec<f64>, Vec<f64>)>,

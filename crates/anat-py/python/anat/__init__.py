@@ -37,6 +37,7 @@ from ._anat import (
     base_parameters,
     excitation_raw,
     identify_raw,
+    linearize_raw,
     simulate_raw,
 )
 
@@ -55,6 +56,8 @@ __all__ = [
     "base_parameters",
     "excitation",
     "identify",
+    "linearize",
+    "LINEARIZE_OPTIONS",
     "simulate",
     "simulate_many",
     "SIMULATE_OPTIONS",
@@ -69,6 +72,19 @@ SIMULATE_OPTIONS = frozenset(
         "saturate", "torque_noise", "mismatch", "seed", "check_plan",
     }
 )
+
+
+#: Keyword options ``linearize`` passes to the core (the rest go to ``simulate``
+#: for the desired trajectory).
+LINEARIZE_OPTIONS = frozenset(
+    {
+        "kp", "kd", "wn", "robust_k", "robust_phi", "plant_dt", "control_dt",
+        "velocity_cutoff_hz", "coulomb", "mismatch",
+    }
+)
+
+#: Options that only shape the desired trajectory.
+_TRAJECTORY_OPTIONS = frozenset({"laps", "duration", "q0", "q_rest", "durations", "edge_time"})
 
 
 class SimulationResult:
@@ -177,6 +193,83 @@ def simulate(
         raise ValueError(f"unknown option(s) {unknown} (known: {sorted(SIMULATE_OPTIONS)})")
     raw = simulate_raw(model, controller, trajectory, preset, **options)
     return SimulationResult(raw)
+
+
+def linearize(
+    model: Optional[Model] = None,
+    controller: Union[str, Controller] = "hierarchical",
+    trajectory: Union[str, ArrayLike] = "rectangle",
+    preset: str = "realistic",
+    *,
+    q_d: Optional[ArrayLike] = None,
+    v_d: Optional[ArrayLike] = None,
+    a_d: Optional[ArrayLike] = None,
+    every: int = 1,
+    **options: Any,
+) -> dict[str, Any]:
+    """Linearise the sampled closed loop (plant + law + zero-order hold at the
+    control period + the preset's velocity filter) around the desired
+    trajectory, as ``anat stability`` does; numpy arrays, one entry per point.
+
+    The points: ``q_d``, ``v_d``, ``a_d`` ((k, n) or (n,); ``v_d``, ``a_d``
+    default to zero), or else the desired trajectory of ``simulate`` with the
+    same ``model``, ``trajectory`` and trajectory options (``laps``,
+    ``duration``, ``edge_time``, ``durations``, ``q0``, ``q_rest``,
+    ``control_dt``), every ``every``-th control period. ``controller``,
+    ``preset`` and the options ``kp``, ``kd``, ``wn``, ``robust_k``,
+    ``robust_phi``, ``plant_dt``, ``control_dt``, ``velocity_cutoff_hz``
+    (0 = the true velocity), ``coulomb``, ``mismatch`` are ``simulate``'s.
+
+    Returns a dict: ``t`` (k,) [s] (None for given points), ``q_d``, ``v_d``,
+    ``a_d`` (k, n); ``transition`` (k, s, s): the Jacobian of one control
+    period, state ``state`` = ``["q", "v"]`` or, with the velocity filter,
+    ``["q", "v", "q_prev", "v_filt"]`` (s = 2n or 4n); ``spectral_radius``
+    (k,) (< 1: locally stable); ``eigenvalues`` (k, s) complex;
+    ``continuous`` (k, 2n, 2n): the Jacobian of (q', q'') w.r.t. (q, q') with
+    the law on the true state, no hold; ``poles`` (k, 2n) complex [1/s], its
+    eigenvalues; ``law_dq``, ``law_dv`` (k, n, n): the law's Jacobian
+    (central differences of the law); ``tau`` (k, n): the feed-forward torque;
+    and the settings used.
+
+    Releases the GIL while it runs.
+    """
+    unknown = sorted(set(options) - LINEARIZE_OPTIONS - _TRAJECTORY_OPTIONS)
+    if unknown:
+        known = sorted(LINEARIZE_OPTIONS | _TRAJECTORY_OPTIONS)
+        raise ValueError(f"unknown option(s) {unknown} (known: {known})")
+    if every < 1:
+        raise ValueError(f"`every` = {every} must be at least 1")
+    core = {k: v for k, v in options.items() if k in LINEARIZE_OPTIONS}
+    t: Optional[NDArray[np.float64]] = None
+    if q_d is None:
+        if v_d is not None or a_d is not None:
+            raise ValueError("`v_d` and `a_d` need `q_d`")
+        traj = {k: v for k, v in options.items() if k in _TRAJECTORY_OPTIONS}
+        if "control_dt" in options:
+            traj["control_dt"] = options["control_dt"]
+        # The desired trajectory is the IK's, whatever the law and plant.
+        run = simulate(model, "computed_torque", trajectory, "ideal", **traj)
+        t = run.t[::every]
+        qd, vd, ad = run.q_d[::every], run.v_d[::every], run.a_d[::every]
+    else:
+        qd = np.atleast_2d(np.asarray(q_d, dtype=np.float64))
+        zero = np.zeros_like(qd)
+        vd = zero if v_d is None else np.atleast_2d(np.asarray(v_d, dtype=np.float64))
+        ad = zero if a_d is None else np.atleast_2d(np.asarray(a_d, dtype=np.float64))
+    raw = linearize_raw(
+        np.ascontiguousarray(qd), np.ascontiguousarray(vd), np.ascontiguousarray(ad),
+        model, controller, preset, **core,
+    )
+    out: dict[str, Any] = {
+        "t": t,
+        "q_d": qd,
+        "v_d": vd,
+        "a_d": ad,
+        "eigenvalues": raw.pop("eigenvalues_re") + 1j * raw.pop("eigenvalues_im"),
+        "poles": raw.pop("poles_re") + 1j * raw.pop("poles_im"),
+    }
+    out.update(raw)
+    return out
 
 
 def simulate_many(

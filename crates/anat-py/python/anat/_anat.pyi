@@ -21,6 +21,7 @@ __all__ = [
     "base_parameters",
     "excitation_raw",
     "identify_raw",
+    "linearize_raw",
     "simulate_raw",
 ]
 
@@ -187,4 +188,23 @@ def simulate_raw(
     mismatch: Optional[float] = None,
     seed: Optional[int] = None,
     check_plan: bool = True,
+) -> dict[str, Any]: ...
+def linearize_raw(
+    q_d: NDArray[np.float64],
+    v_d: NDArray[np.float64],
+    a_d: NDArray[np.float64],
+    model: Optional[Model] = None,
+    controller: Union[str, Controller, None] = None,
+    preset: str = "realistic",
+    *,
+    kp: Optional[_Vec] = None,
+    kd: Optional[_Vec] = None,
+    wn: Optional[float] = None,
+    robust_k: Optional[_Vec] = None,
+    robust_phi: Optional[_Vec] = None,
+    plant_dt: Optional[float] = None,
+    control_dt: Optional[float] = None,
+    velocity_cutoff_hz: Optional[float] = None,
+    coulomb: Optional[bool] = None,
+    mismatch: Optional[float] = None,
 ) -> dict[str, Any]: ...
