@@ -531,6 +531,11 @@ fn summary_table(cells: &[Cell]) -> String {
     out
 }
 
+/// A time [s] without the float noise of `k · dt` (to the nanosecond).
+fn secs(t: f64) -> String {
+    format!("{}", (t * 1e9).round() / 1e9)
+}
+
 fn write(path: &Path, text: &str) -> AppResult<PathBuf> {
     std::fs::write(path, text)
         .map_err(|e| AppError::runtime(format!("cannot write `{}`: {e}", path.display())))?;
@@ -549,7 +554,7 @@ fn write_series_csv(cells: &[Cell], dir: &Path) -> AppResult<PathBuf> {
                     "{},{},{},{:e},{:e},{:e},{:e},{:e}",
                     j.law.name(),
                     pct(j.level),
-                    j.t[k],
+                    secs(j.t[k]),
                     j.rho[k],
                     j.slowest[k].0,
                     j.slowest[k].1,
@@ -600,7 +605,7 @@ fn write_summary_csv(cells: &[Cell], dir: &Path) -> AppResult<PathBuf> {
                     pct(*level),
                     "ok".into(),
                     format!("{:e}", j.rho[w]),
-                    format!("{}", j.t[w]),
+                    secs(j.t[w]),
                     format!("{:e}", unstable as f64 / j.rho.len() as f64),
                     format!("{:e}", j.slowest[w].0),
                     format!("{:e}", j.fastest[w].0),
