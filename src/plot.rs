@@ -1175,75 +1175,6 @@ pub fn plot_validation(
     save(&TorqueValidation { t, joints, title }, dir, "validation")
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn decimation_keeps_extremes_and_ends() {
-        let t: Vec<f64> = (0..10_000).map(|k| k as f64).collect();
-        let y = |k: usize| if k == 4321 { 5.0 } else { (k % 7) as f64 * 0.1 };
-        let p = minmax(&t, y, 100);
-        assert!(p.len() <= 202);
-        assert!(p.iter().any(|q| q.1 == 5.0));
-        let s = stride(10_000, 1500);
-        assert!(s.len() <= 1501 && *s.last().unwrap() == 9_999);
-    }
-
-    #[test]
-    fn ranges_are_never_empty() {
-        let (a, b) = range([1.0, 1.0].into_iter());
-        assert!(b > a);
-        let (a, b) = range(std::iter::empty());
-        assert!(b > a);
-        assert_eq!(tick_fmt(0.0, 0.01)(&0.005), "0.005");
-    }
-
-    #[test]
-    fn titles_have_three_significant_digits() {
-        assert_eq!(
-            rms_max(10.187_24, 15.728_3, "mm"),
-            "RMS 10.2 mm, max 15.7 mm"
-        );
-        assert_eq!(
-            rms_max(0.489_3, 0.000_787_6, "mrad"),
-            "RMS 0.489 mrad, max 0.000788 mrad"
-        );
-        assert_eq!(rms_max(1.0, 123.456, "µm"), "RMS 1.00 µm, max 123 µm");
-    }
-
-    #[test]
-    fn log_axis_labels_every_decade_of_the_comparison_range() {
-        // The default run's errors span 1e-4 … 15.7 mm.
-        let (lo, hi) = decade_range(1e-4, 15.7);
-        let f = decade_fmt(lo, hi);
-        let labels: Vec<String> = decades(lo, hi).iter().map(&f).collect();
-        assert_eq!(
-            labels,
-            ["0.0001", "0.001", "0.01", "0.1", "1", "10", "100"].map(String::from)
-        );
-    }
-
-    #[test]
-    fn legend_size_grows_with_its_text() {
-        let short = Legend {
-            entries: vec![Entry::line("a", BLACK.stroke_width(1))],
-            size: 15,
-        };
-        let long = Legend {
-            entries: vec![
-                Entry::line("a much longer label", BLACK.stroke_width(1)),
-                Entry::line("b", BLACK.stroke_width(1)),
-            ],
-            size: 15,
-        };
-        let (ws, hs) = short.dim();
-        let (wl, hl) = long.dim();
-        assert!(wl > ws + 100.0, "{ws} {wl}");
-        assert_eq!(hl - hs, long.row());
-    }
-}
-
 /// One law at one mismatch level along the trajectory, for [`plot_stability`].
 pub struct StabilitySeries {
     /// Controller name.
@@ -1357,4 +1288,73 @@ pub fn plot_stability(
         return Ok(Vec::new());
     }
     save(&Stability { series, title }, dir, stem)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn decimation_keeps_extremes_and_ends() {
+        let t: Vec<f64> = (0..10_000).map(|k| k as f64).collect();
+        let y = |k: usize| if k == 4321 { 5.0 } else { (k % 7) as f64 * 0.1 };
+        let p = minmax(&t, y, 100);
+        assert!(p.len() <= 202);
+        assert!(p.iter().any(|q| q.1 == 5.0));
+        let s = stride(10_000, 1500);
+        assert!(s.len() <= 1501 && *s.last().unwrap() == 9_999);
+    }
+
+    #[test]
+    fn ranges_are_never_empty() {
+        let (a, b) = range([1.0, 1.0].into_iter());
+        assert!(b > a);
+        let (a, b) = range(std::iter::empty());
+        assert!(b > a);
+        assert_eq!(tick_fmt(0.0, 0.01)(&0.005), "0.005");
+    }
+
+    #[test]
+    fn titles_have_three_significant_digits() {
+        assert_eq!(
+            rms_max(10.187_24, 15.728_3, "mm"),
+            "RMS 10.2 mm, max 15.7 mm"
+        );
+        assert_eq!(
+            rms_max(0.489_3, 0.000_787_6, "mrad"),
+            "RMS 0.489 mrad, max 0.000788 mrad"
+        );
+        assert_eq!(rms_max(1.0, 123.456, "µm"), "RMS 1.00 µm, max 123 µm");
+    }
+
+    #[test]
+    fn log_axis_labels_every_decade_of_the_comparison_range() {
+        // The default run's errors span 1e-4 … 15.7 mm.
+        let (lo, hi) = decade_range(1e-4, 15.7);
+        let f = decade_fmt(lo, hi);
+        let labels: Vec<String> = decades(lo, hi).iter().map(&f).collect();
+        assert_eq!(
+            labels,
+            ["0.0001", "0.001", "0.01", "0.1", "1", "10", "100"].map(String::from)
+        );
+    }
+
+    #[test]
+    fn legend_size_grows_with_its_text() {
+        let short = Legend {
+            entries: vec![Entry::line("a", BLACK.stroke_width(1))],
+            size: 15,
+        };
+        let long = Legend {
+            entries: vec![
+                Entry::line("a much longer label", BLACK.stroke_width(1)),
+                Entry::line("b", BLACK.stroke_width(1)),
+            ],
+            size: 15,
+        };
+        let (ws, hs) = short.dim();
+        let (wl, hl) = long.dim();
+        assert!(wl > ws + 100.0, "{ws} {wl}");
+        assert_eq!(hl - hs, long.row());
+    }
 }
