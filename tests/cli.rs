@@ -404,3 +404,115 @@ fn a_diverging_plant_is_a_runtime_fault_exit_1() {
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("runtime fault"), "{}", stderr(&o));
 }
+
+/// `stability_summary.csv` rows by controller and level: column → value.
+fn stability_summary(dir: &Path) -> Vec<Vec<(String, String)>> {
+    let text = std::fs::read_to_string(dir.join("stability_summary.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    lines
+        .map(|l| {
+            header
+                .iter()
+                .zip(l.split(','))
+                .map(|(h, c)| (h.to_string(), c.to_string()))
+                .collect()
+        })
+        .collect()
+}
+
+fn cell<'a>(row: &'a [(String, String)], col: &str) -> &'a str {
+    &row.iter().find(|(h, _)| h == col).unwrap().1
+}
+
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "linearises hundreds of points; run `cargo test --release`"
+)]
+fn stability_finds_the_armature_case() {
+    // With the drives' armature the paper's gains are stable at 1 kHz; from
+    // the bare URDF (no armature) every point is unstable at 1 kHz and the
+    // largest stable period is below 1 ms (README, armature paragraph; the
+    // simulation agrees: crates/anat-core/tests/linearize.rs).
+    let urdf = Path::new(env!("CARGO_MANIFEST_DIR")).join("crates/anat-core/models/anat.urdf");
+    for (armature, extra) in [
+        (true, vec![]),
+        (
+            false,
+            vec![
+                "--urdf",
+                urdf.to_str().unwrap(),
+                "--lock",
+                "joint6=0,joint7=0",
+            ],
+        ),
+    ] {
+        let dir = tmp("cli", if armature { "stab_arm" } else { "stab_noarm" });
+        let mut args = vec![
+            "stability",
+            "-c",
+            "hierarchical,computed_torque",
+            "--preset",
+            "ideal",
+            "--duration",
+            "1",
+            "--every",
+            "100",
+            "--search-points",
+            "3",
+            "--levels",
+            "0,0.3",
+            "--out",
+            dir.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        let o = run(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert!(
+            !stderr(&o).contains('\r'),
+            "progress bar drawn off terminal"
+        );
+        let rows = stability_summary(&dir);
+        assert_eq!(rows.len(), 4);
+        for r in &rows {
+            assert_eq!(cell(r, "status"), "ok", "{r:?}");
+            let rho: f64 = cell(r, "max_spectral_radius").parse().unwrap();
+            let unstable: f64 = cell(r, "unstable_fraction").parse().unwrap();
+            let dt: f64 = cell(r, "control_dt_stable_s").parse().unwrap();
+            assert!(cell(r, "max_slowest_re_per_s").parse::<f64>().unwrap() < 0.0);
+            if armature || cell(r, "controller") == "computed_torque" {
+                assert!(rho < 1.0 && unstable == 0.0 && dt > 1e-3, "{r:?}");
+            } else {
+                assert!(rho > 1.0 && unstable == 1.0 && dt < 1e-3, "{r:?}");
+            }
+        }
+        let series = read_csv_labelled(&dir.join("stability.csv"));
+        assert_eq!(series, 2 * 2 * 11, "points per law and level");
+        for l in ["0", "30"] {
+            for ext in ["png", "svg"] {
+                assert!(dir.join(format!("stability_{l}pct.{ext}")).exists());
+            }
+        }
+    }
+    let o = run(&["stability", "--mismatch", "0.1"]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = run(&["stability", "--every", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+}
+
+/// Rows of a CSV whose first two columns are labels (law, level).
+fn read_csv_labelled(path: &Path) -> usize {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let width = lines.next().unwrap().split(',').count();
+    lines
+        .map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            assert_eq!(cells.len(), width, "{l}");
+            for c in &cells[2..] {
+                assert!(c.parse::<f64>().unwrap().is_finite(), "{l}");
+            }
+        })
+        .count()
+}
