@@ -311,7 +311,7 @@ fn progress_bar(total: u64) -> ProgressBar {
     let pb = ProgressBar::new(total);
     pb.set_style(
         ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {wide_bar} {percent:>3}% points linearised, ETA {eta}",
+            "{spinner} [{elapsed_precise}] {wide_bar} {percent:>3}% points linearised {msg}",
         )
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
@@ -394,6 +394,7 @@ fn analyse<const N: usize>(
     if !o.limits || n == 0 {
         return Ok(job);
     }
+    pb.set_message("(then the stability limits: doubling and bisection)");
     // The worst point first: most searches are decided there.
     let mut points = vec![job.worst];
     let m = o.search_points.min(n);
