@@ -303,8 +303,9 @@ fn transition_matches_finite_differences_of_the_simulator() {
                     worst = worst.max((phi.get(i, j) - c).abs() / scale);
                 }
             }
+            eprintln!("{law}, filter {filter}: worst column-relative error {worst:.1e}");
             assert!(
-                worst < 1e-6,
+                worst < 1e-8,
                 "{law}, filter {filter}: worst column-relative error {worst:e}"
             );
         }
