@@ -138,6 +138,14 @@ pub enum Error {
         /// Robot name (cut to 48 bytes).
         robot: heapless::String<48>,
     },
+    /// An iterative algorithm did not converge.
+    #[error("{what} did not converge in {iterations} iterations")]
+    NoConvergence {
+        /// Which computation.
+        what: &'static str,
+        /// Iterations spent.
+        iterations: usize,
+    },
     /// A URDF problem (parse error or invalid content).
     #[cfg(feature = "std")]
     #[error(transparent)]

@@ -20,6 +20,7 @@ pub mod crba;
 pub mod data;
 pub mod derivatives;
 pub mod dof;
+pub mod eigen;
 pub mod error;
 pub mod experiment;
 pub mod friction;
@@ -28,6 +29,7 @@ pub mod ik;
 pub mod inertia_policy;
 pub mod joint;
 pub mod kinematics;
+pub mod linearize;
 mod math;
 #[cfg(feature = "std")]
 pub mod mimic;

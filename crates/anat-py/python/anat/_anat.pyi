@@ -23,6 +23,7 @@ __all__ = [
     "base_parameters",
     "excitation_raw",
     "identify_raw",
+    "linearize_raw",
     "simulate_raw",
 ]
 
@@ -249,3 +250,22 @@ class CoupledModel:
     def aba(self, q: _Vec, v: _Vec, tau: _Vec) -> _F64: ...
     def tip_pose(self, q: _Vec) -> _F64: ...
     def jacobian(self, q: _Vec) -> _F64: ...
+def linearize_raw(
+    q_d: NDArray[np.float64],
+    v_d: NDArray[np.float64],
+    a_d: NDArray[np.float64],
+    model: Optional[Model] = None,
+    controller: Union[str, Controller, None] = None,
+    preset: str = "realistic",
+    *,
+    kp: Optional[_Vec] = None,
+    kd: Optional[_Vec] = None,
+    wn: Optional[float] = None,
+    robust_k: Optional[_Vec] = None,
+    robust_phi: Optional[_Vec] = None,
+    plant_dt: Optional[float] = None,
+    control_dt: Optional[float] = None,
+    velocity_cutoff_hz: Optional[float] = None,
+    coulomb: Optional[bool] = None,
+    mismatch: Optional[float] = None,
+) -> dict[str, Any]: ...
