@@ -248,6 +248,28 @@ impl<const N: usize> Model<N> {
         m.armature = armature;
         Ok(m)
     }
+    /// A copy with the given viscous (`damping`) and Coulomb friction of each
+    /// joint (each ≥ 0, finite).
+    pub fn with_friction(
+        &self,
+        damping: SVector<f64, N>,
+        coulomb: SVector<f64, N>,
+    ) -> Result<Self> {
+        for (what, f) in [("damping", &damping), ("coulomb", &coulomb)] {
+            crate::error::check_finite(what, f.as_slice())?;
+            if let Some(x) = f.iter().find(|x| **x < 0.0) {
+                return Err(Error::OutOfRange {
+                    what,
+                    value: *x,
+                    expected: ">= 0",
+                });
+            }
+        }
+        let mut m = self.clone();
+        m.damping = damping;
+        m.coulomb = coulomb;
+        Ok(m)
+    }
     /// Gravity in the base frame \[m/s²\].
     pub fn gravity(&self) -> &Vector3<f64> {
         &self.gravity

@@ -28,7 +28,8 @@ pub struct SimConfig {
     /// Cut-off of the first-order filter on differentiated position \[Hz\];
     /// `None` = the controller sees the true velocity.
     pub velocity_cutoff_hz: Option<f64>,
-    /// Coulomb friction in the plant (the controllers do not model it).
+    /// Coulomb friction in the plant (`false`: the plant has none, whatever
+    /// the model says; the model-based laws compensate the model's).
     pub coulomb: bool,
     /// Velocity scale of the smooth Coulomb model \[rad/s or m/s\].
     pub coulomb_v_eps: f64,
@@ -44,8 +45,9 @@ pub struct SimConfig {
 }
 
 impl SimConfig {
-    /// Exact sensing, no Coulomb friction, no saturation, no noise, no mismatch:
-    /// the plant is the controller's model.
+    /// Exact sensing, no saturation, no noise, no mismatch: the plant is the
+    /// controller's model, friction included (viscous and smooth Coulomb,
+    /// which the model-based laws compensate).
     pub fn ideal() -> Self {
         Self {
             plant_dt: 1e-4,
@@ -53,8 +55,8 @@ impl SimConfig {
             counts_per_rev: None,
             counts_per_m: None,
             velocity_cutoff_hz: None,
-            coulomb: false,
-            coulomb_v_eps: 1e-3,
+            coulomb: true,
+            coulomb_v_eps: friction::COULOMB_V_EPS,
             saturate: false,
             torque_noise: 0.0,
             mismatch: 0.0,
@@ -64,14 +66,13 @@ impl SimConfig {
 
     /// What a bench setup looks like: 40 000 counts/rev at the joint (10 000-line
     /// encoder ×4), 1 µm on the lift, velocity by differentiation filtered at
-    /// 100 Hz, Coulomb friction from the URDF, saturation at the effort limits,
+    /// 100 Hz, saturation at the effort limits,
     /// 0.005 N·m torque noise (0.05 N on the lift is scaled by the same factor).
     pub fn realistic() -> Self {
         Self {
             counts_per_rev: Some(40_000.0),
             counts_per_m: Some(1e6),
             velocity_cutoff_hz: Some(100.0),
-            coulomb: true,
             saturate: true,
             torque_noise: 0.005,
             ..Self::ideal()

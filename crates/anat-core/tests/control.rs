@@ -42,7 +42,10 @@ fn eq24_reference<const N: usize>(
         let c: SMatrix<f64, N, N> = *coriolis_matrix(model, &mut d, &qb, &vb);
         let gg = *gravity_torque(model, &mut d, &qb);
         let row = b * as_ + c * vs + gg;
-        tau[i] = row[i] + model.damping()[i] * v[i] + gains.kd[i] * s;
+        // The model's friction: viscous on the measured velocity, Coulomb as
+        // tanh(q̇_d / 1 mm/s) on the desired one.
+        let friction = model.damping()[i] * v[i] + model.coulomb()[i] * (v_d[i] / 1e-3).tanh();
+        tau[i] = row[i] + friction + gains.kd[i] * s;
     }
     tau
 }
@@ -55,14 +58,18 @@ fn check_eq24<const N: usize>(model: &Model<N>, seed: u64) {
     )
     .unwrap();
     let mut ctl = Hierarchical::new(model, gains);
-    for _ in 0..100 {
-        let (q, v, qd, vd, ad) = (
+    for k in 0..100 {
+        let (q, v, qd, mut vd, ad) = (
             randn::<N>(&mut r),
             randn::<N>(&mut r),
             randn::<N>(&mut r),
             randn::<N>(&mut r),
             randn::<N>(&mut r),
         );
+        if k % 2 == 1 {
+            // Desired velocities inside the Coulomb term's smooth transition.
+            vd *= 1e-3;
+        }
         let out = ctl.update(&q, &v, &qd, &vd, &ad).unwrap();
         let reference = eq24_reference(model, &gains, &q, &v, &qd, &vd, &ad);
         let err = (out.tau - reference).norm() / reference.norm().max(1.0);
@@ -348,9 +355,16 @@ fn single_joint_offset_lyapunov_function_decays() {
     }
 }
 
+/// With every joint off at once the paper's claim holds for its friction
+/// model, eq. (1): viscous only. With the ANAT's Coulomb friction the start is
+/// at rest with q̇_d = 0, where the compensation on q̇_d is zero and the plant's
+/// friction holds the joints (measured: max |S_i| after 2 s = 8.6e-3).
 #[test]
 fn all_joints_off_sliding_variables_converge_within_two_seconds() {
-    let m = Model::<5>::anat();
+    let anat = Model::<5>::anat();
+    let m = anat
+        .with_friction(*anat.damping(), SVector::zeros())
+        .unwrap();
     let traj = anat_rectangle(&m, 1).unwrap();
     let mut ik = Ik::new(&m, anat_rest(), IkConfig::new(anat_rest())).unwrap();
     let q0 = anat_rest() + SVector::from([0.01, 0.087, -0.087, 0.087, -0.087]);

@@ -1,8 +1,10 @@
-//! Centralised computed torque: `τ = B(q)(q̈_d + Kd q̃̇ + Kp q̃) + C(q, q̇)q̇ + G(q) + F q̇`.
+//! Centralised computed torque: `τ = B(q)(q̈_d + Kd q̃̇ + Kp q̃) + C(q, q̇)q̇ + G(q) + F q̇ + F_c tanh(q̇_d / v_eps)`
+//! (the model's friction, [`crate::friction::compensation`]).
 
 use super::{check_inputs, ControlOutput, Controller, Gains};
 use crate::data::Data;
 use crate::error::Result;
+use crate::friction;
 use crate::model::Model;
 use crate::rnea::rnea;
 use nalgebra::SVector;
@@ -50,10 +52,9 @@ impl<const N: usize> Controller<N> for ComputedTorque<N> {
         let e = q_d - q;
         let ed = v_d - v;
         let fb_acc = self.gains.kp.component_mul(&e) + self.gains.kd.component_mul(&ed);
-        let tau = *rnea(&self.model, &mut self.data, q, v, &(a_d + fb_acc))
-            + self.model.damping.component_mul(v);
-        let eq =
-            *rnea(&self.model, &mut self.data, q, v, a_d) + self.model.damping.component_mul(v);
+        let f = friction::compensation_all(&self.model, v, v_d);
+        let tau = *rnea(&self.model, &mut self.data, q, v, &(a_d + fb_acc)) + f;
+        let eq = *rnea(&self.model, &mut self.data, q, v, a_d) + f;
         let s = ed + self.gains.gamma().component_mul(&e);
         Ok(ControlOutput {
             tau,

@@ -4,6 +4,7 @@
 use super::{check_inputs, ControlOutput, Controller, Gains};
 use crate::data::Data;
 use crate::error::{check_finite, Error, Result};
+use crate::friction;
 use crate::joint::JointKind;
 use crate::model::Model;
 use crate::model::BASE;
@@ -24,7 +25,10 @@ pub struct Robust<const N: usize> {
 
 /// Eq. (24) for every joint i, with every other joint at its desired value:
 ///
-/// `τ_i = [B(q̄_i) a*_i + C(q̄_i, q̄̇_i) v*_i + G(q̄_i)]_i + F_i q̇_i + Kd_i S_i`
+/// `τ_i = [B(q̄_i) a*_i + C(q̄_i, q̄̇_i) v*_i + G(q̄_i)]_i + F_i q̇_i + F_c,i tanh(q̇_d,i / v_eps) + Kd_i S_i`
+///
+/// The friction is the model's, viscous and Coulomb ([`friction::compensation`]:
+/// the Coulomb part on the desired velocity, so it cannot chatter).
 ///
 /// Each bracket is one modified Newton-Euler pass on the model at `q̄_i`, which
 /// differs from `q_d` only in joint i. By default ([`Evaluation::Linear`]) all N
@@ -63,7 +67,8 @@ pub struct Hierarchical<const N: usize> {
 }
 
 impl<const N: usize> Hierarchical<N> {
-    /// The law on `model` (F = the model's viscous damping) with `gains`.
+    /// The law on `model` (friction: the model's viscous and Coulomb, see
+    /// [`friction::compensation`]) with `gains`.
     pub fn new(model: &Model<N>, gains: Gains<N>) -> Self {
         Self {
             model: model.clone(),
@@ -212,7 +217,9 @@ impl<const N: usize> Hierarchical<N> {
             };
             let law = &self.law[i];
             let t = law.axis_terms(jk);
-            eq[i] = law.torque(&t, jk, &vi, &wi, &ai) + m.armature[i] * ar + m.damping[i] * v[i];
+            eq[i] = law.torque(&t, jk, &vi, &wi, &ai)
+                + m.armature[i] * ar
+                + friction::compensation(m, i, v[i], v_d[i]);
             if p != BASE {
                 let up = law.seen_from_parent(&t, jk, v_d[i], a_d[i], &d.li_m_i[i]);
                 self.law[p].add(&up);
@@ -263,7 +270,9 @@ impl<const N: usize> Hierarchical<N> {
             }
             backward(m, d, i, end);
             // Row i of diag(armature)·a*_i: only joint i's own reference acceleration.
-            eq[i] = d.tau[i] + m.armature[i] * (a_d[i] + g * ed[i]) + m.damping[i] * v[i];
+            eq[i] = d.tau[i]
+                + m.armature[i] * (a_d[i] + g * ed[i])
+                + friction::compensation(m, i, v[i], v_d[i]);
         }
         eq
     }

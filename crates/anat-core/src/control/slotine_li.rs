@@ -1,10 +1,12 @@
 //! Slotine-Li: the centralised sliding/passivity law the hierarchical one
-//! decentralises: `τ = B(q) q̈_r + C(q, q̇) q̇_r + G(q) + F q̇ + Kd s`,
+//! decentralises: `τ = B(q) q̈_r + C(q, q̇) q̇_r + G(q) + F q̇ + F_c tanh(q̇_d / v_eps) + Kd s`
+//! (the model's friction, [`crate::friction::compensation`]),
 //! `q̇_r = q̇_d + Λ q̃`, `s = q̃̇ + Λ q̃`, `Λ = Kp/Kd`.
 
 use super::{check_inputs, ControlOutput, Controller, Gains};
 use crate::data::Data;
 use crate::error::Result;
+use crate::friction;
 use crate::model::Model;
 use crate::rnea::modified_rnea;
 use nalgebra::SVector;
@@ -50,7 +52,7 @@ impl<const N: usize> Controller<N> for SlotineLi<N> {
         let ar = a_d + self.lambda.component_mul(&ed);
         let s = ed + self.lambda.component_mul(&e);
         let eq = *modified_rnea(&self.model, &mut self.data, q, v, &vr, &ar)
-            + self.model.damping.component_mul(v);
+            + friction::compensation_all(&self.model, v, v_d);
         let sw = self.gains.kd.component_mul(&s);
         Ok(ControlOutput {
             tau: eq + sw,
