@@ -242,9 +242,10 @@ pub fn plant_options(robot: &RobotSpec) -> UrdfOptions {
     }
 }
 
-/// The simulated robot's own model: `path` loaded with [`plant_options`]
-/// and the plant's own `locks`; it must have the controllers' active joints,
-/// by number and name.
+/// The simulated robot's own model: `path` loaded with [`plant_options`],
+/// the plant's own `locks` and the joints the controllers' model has locked
+/// (`Setup::locked`); it must have the controllers' active joints, by number
+/// and name.
 pub fn plant_model<const N: usize>(
     robot: &RobotSpec,
     path: &Path,
@@ -254,6 +255,13 @@ pub fn plant_model<const N: usize>(
     let mut opts = plant_options(robot);
     for (j, v) in locks {
         opts = opts.lock(j, *v);
+    }
+    // Joints the controllers' model has folded in (its own locks, or those an
+    // identified URDF records as lumped) are locked in the plant too.
+    for (j, v) in &model.setup().locked {
+        if !opts.lock.iter().any(|(o, _)| o == j.as_str()) {
+            opts = opts.lock(j, *v);
+        }
     }
     let urdf = UrdfModel::from_file(path, &opts)
         .map_err(|e| AppError::input(format!("--plant-urdf: {e}")))?;

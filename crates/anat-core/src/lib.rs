@@ -30,12 +30,15 @@ pub mod rnea;
 pub mod rng;
 #[cfg(feature = "std")]
 pub mod robots;
+pub mod setup;
 pub mod sim;
 pub mod solve;
 pub mod spatial;
 pub mod trajectory;
 #[cfg(feature = "std")]
 pub mod urdf;
+#[cfg(feature = "std")]
+pub mod urdf_experiment;
 
 pub use aba::aba;
 pub use control::{
@@ -56,6 +59,7 @@ pub use model::{BodySpec, JointLimits, Model, TipSpec, BASE, MAX_DOF};
 pub use plan::{Plan, PlanSpec, Shape};
 pub use regressor::{regressor, Params, Regressor};
 pub use rnea::{coriolis_matrix, gravity_torque, modified_rnea, rnea};
+pub use setup::Setup;
 pub use sim::{SimConfig, Simulator};
 pub use spatial::{Force, Inertia, Motion, Se3};
 pub use trajectory::{Circle, Polyline, Trajectory, WorkspaceSample, WorkspaceTrajectory};

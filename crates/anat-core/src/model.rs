@@ -95,6 +95,8 @@ pub struct Model<const N: usize> {
     pub(crate) gravity: Vector3<f64>,
     pub(crate) tip: TipSpec,
     pub(crate) robot_name: Name,
+    /// The experiment it carries (locked joints, rest posture, gains).
+    pub(crate) setup: crate::setup::Setup<N>,
 }
 
 /// Standard gravity along −z \[m/s²\].
@@ -178,6 +180,7 @@ impl<const N: usize> Model<N> {
             gravity: Vector3::from(gravity),
             tip,
             robot_name: Name::try_from(truncate(robot_name)).unwrap_or_default(),
+            setup: crate::setup::Setup::default(),
         })
     }
 

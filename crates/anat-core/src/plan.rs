@@ -50,10 +50,13 @@ pub fn is_anat<const N: usize>(model: &Model<N>) -> bool {
     N == 5 && model.robot_name() == "anat"
 }
 
-/// The default rest posture of `model`: [`ANAT_REST`] for the ANAT, all zero
-/// for any other model.
+/// The default rest posture of `model`: the one it carries
+/// ([`crate::setup::Setup::rest`], e.g. from a URDF's `<anat:experiment>`),
+/// else [`ANAT_REST`] for the ANAT, else all zero.
 pub fn default_rest<const N: usize>(model: &Model<N>) -> SVector<f64, N> {
-    if is_anat(model) {
+    if let Some(r) = model.setup().rest {
+        r
+    } else if is_anat(model) {
         SVector::from_column_slice(&ANAT_REST)
     } else {
         SVector::zeros()

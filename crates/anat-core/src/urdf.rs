@@ -7,6 +7,7 @@
 use crate::joint::JointKind;
 use crate::model::{self, BodySpec, JointLimits, Model, TipSpec, BASE, DEFAULT_GRAVITY, MAX_DOF};
 use crate::spatial::{Inertia, Se3};
+use crate::urdf_experiment::UrdfExperiment;
 use nalgebra::{Matrix3, Vector3};
 use std::collections::HashMap;
 use std::format;
@@ -233,6 +234,9 @@ pub struct UrdfModel {
     pub links: Vec<(String, usize, Se3)>,
     /// Armature per body.
     pub armature: Vec<f64>,
+    /// The experiment it carries: its `<anat:experiment>`, with every lock
+    /// the loader applied ([`crate::urdf_experiment`]).
+    pub experiment: UrdfExperiment,
 }
 
 impl UrdfModel {
@@ -265,13 +269,19 @@ impl UrdfModel {
     ) -> Result<Self, UrdfError> {
         let robot = parse_robot(text, file)?;
         let drives = transmissions(text, file)?;
-        Loader {
+        // The file's <anat:experiment> gives defaults for the caller's options.
+        let exp = UrdfExperiment::read(text, file)?.unwrap_or_default();
+        let opts = &exp.options(opts, file)?;
+        let mut m = Loader {
             file,
             opts,
             drives: &drives,
             max_dof,
         }
-        .load(&robot)
+        .load(&robot)?;
+        exp.check_dof(file, m.dof())?;
+        m.experiment = exp.applied(opts);
+        Ok(m)
     }
 
     /// Number of active joints.
@@ -289,7 +299,8 @@ impl UrdfModel {
 
     /// The model with its DOF fixed at compile time.
     pub fn build<const N: usize>(&self) -> crate::Result<Model<N>> {
-        let m = Model::from_bodies(&self.name, &self.bodies, self.tip.clone(), self.gravity)?;
+        let m = Model::from_bodies(&self.name, &self.bodies, self.tip.clone(), self.gravity)?
+            .with_setup(self.experiment.setup::<N>()?)?;
         if self.armature.iter().all(|a| *a == 0.0) {
             return Ok(m);
         }
@@ -888,6 +899,7 @@ impl Loader<'_> {
             gravity: self.opts.gravity,
             links,
             armature,
+            experiment: UrdfExperiment::default(),
         })
     }
 

@@ -9,7 +9,11 @@
 //! `<transmission>` declaring the armature as Drake writes drives:
 //! `<drake:rotor_inertia value="armature"/>` behind `<drake:gear_ratio
 //! value="1"/>` (armature = N² J with N = 1). The tip becomes a fixed joint
-//! to an inertia-free link named after it. Numbers are written in Rust's
+//! to an inertia-free link named after it. The experiment the model carries
+//! (tip, rest posture, gains, and the locked joints, folded into the links
+//! and so written `lumped="true"`) goes into an `<anat:experiment>` element
+//! (`anat_core::urdf_experiment`), so `anat --urdf` on the file runs the same
+//! experiment as on the model. Numbers are written in Rust's
 //! shortest round-trip form, so reading the file back gives the model's
 //! values to the last bit but for the rotation of placements (written as
 //! roll-pitch-yaw).
@@ -69,9 +73,11 @@ pub fn to_urdf<const N: usize>(model: &Model<N>, comment: &str) -> String {
     let _ = writeln!(s, "<!-- {} -->", comment.replace("--", "- -"));
     let _ = writeln!(
         s,
-        "<robot name=\"{}\" xmlns:drake=\"http://drake.mit.edu\">",
-        model.robot_name()
+        "<robot name=\"{}\" xmlns:drake=\"http://drake.mit.edu\" xmlns:anat=\"{}\">",
+        model.robot_name(),
+        anat_core::urdf_experiment::NAMESPACE
     );
+    s.push_str(&anat_core::urdf_experiment::element(model));
     let _ = writeln!(s, "  <link name=\"{base}\"/>");
     let parent_link = |p: usize| {
         if p == BASE {

@@ -81,3 +81,44 @@ fn the_panda_round_trips() {
         .unwrap();
     check(&m);
 }
+
+#[test]
+fn the_written_urdf_carries_the_experiment() {
+    // The embedded ANAT (joints 6, 7 locked at 0.3 and -0.2, the paper's rest
+    // and gains by its name), written and read back with no option: the same
+    // tip, locks, rest posture and gains, now stated in the file.
+    let m = Model::<5>::anat_locked(0.3, -0.2).unwrap();
+    let text = to_urdf(&m, "experiment");
+    assert!(text.contains("<anat:experiment tip=\"tool\""), "{text}");
+    let b: Model<5> = UrdfModel::from_str_labeled(&text, "written.urdf", &UrdfOptions::default())
+        .unwrap()
+        .build()
+        .unwrap();
+    assert_eq!(b.tip().name.as_str(), "tool");
+    assert_eq!(b.locked_position("joint6"), Some(0.3));
+    assert_eq!(b.locked_position("joint7"), Some(-0.2));
+    assert_eq!(
+        b.setup().rest.unwrap().as_slice(),
+        &[0.0, 0.4, 0.5, 0.5, 0.4]
+    );
+    let g = b.setup().gains.unwrap();
+    assert_eq!(g.kp.as_slice(), &[100.0, 35.0, 20.0, 25.0, 20.0]);
+    assert_eq!(g.kd.as_slice(), &[100.0, 1.85, 2.0, 4.0, 4.0]);
+    // Written again from what was read: the same element.
+    let again = to_urdf(&b, "experiment");
+    let el = |t: &str| {
+        let a = t.find("<anat:experiment").unwrap();
+        t[a..t.find("</anat:experiment>").unwrap()].to_string()
+    };
+    assert_eq!(el(&text), el(&again));
+    // The whole robot's URDF as a plant: locking the recorded joints gives the
+    // written model's inertias back (the writer lumped exactly those).
+    let mut opts = UrdfOptions::default().with_tip("tool");
+    for (j, p) in &b.setup().locked {
+        opts = opts.lock(j, *p);
+    }
+    let whole: Model<5> = Model::from_urdf_str(anat_core::robots::ANAT_URDF, &opts).unwrap();
+    for (x, y) in pi(&whole).iter().zip(pi(&b).iter()).take(50) {
+        assert!((x - y).abs() <= 1e-12 * x.abs().max(1.0), "{x} vs {y}");
+    }
+}

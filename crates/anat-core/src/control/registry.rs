@@ -133,9 +133,14 @@ impl<const N: usize> Gains<N> {
         Self::new(SVector::repeat(wn * wn), SVector::repeat(2.0 * wn))
     }
 
-    /// The default gains of `model`: the paper's for the 5-DOF ANAT (a model
-    /// named `anat` with 5 active joints), none for any other model.
+    /// The default gains of `model`: those it carries
+    /// ([`crate::setup::Setup::gains`], e.g. from a URDF's `<anat:experiment>`),
+    /// else the paper's for the 5-DOF ANAT (a model named `anat` with 5 active
+    /// joints), else none.
     pub fn default_for(model: &Model<N>) -> Option<Self> {
+        if let Some(g) = model.setup().gains {
+            return Some(g);
+        }
         if N != 5 || model.robot_name() != "anat" {
             return None;
         }
