@@ -5,7 +5,9 @@ edits: joints 6 and 7 become fixed (the 5-DOF experiment), visuals and
 collisions are removed (no meshes, no contacts), and a ``<mujoco><compiler>``
 tag keeps the URDF inertias exactly (no fusing, no balancing). Options: RK4,
 timestep 1e-4 s, no contacts, no joint limits, damping and armature equal to
-anat's model, gravity (0, 0, -9.81).
+anat's model, gravity (0, 0, -9.81); the model's Coulomb friction as anat's
+plant has it, ``coulomb * tanh(v / 1e-3)``, added as a passive force in every
+RK4 stage (MuJoCo's own ``frictionloss`` is a constraint, another model).
 """
 
 from __future__ import annotations
@@ -82,9 +84,25 @@ def closed_loop(model: anat.Model, ctl: anat.Controller, ref: anat.SimulationRes
     """Run ``ctl`` on the MuJoCo plant along ``ref``'s desired trajectory
     (q_d, v_d, a_d per control period), torque held over each period, exact
     sensing (the ``ideal`` preset). Returns t, q, v, x (tool), tau."""
-    import mujoco
+    import mujoco as _mujoco
 
     mj, d = build(model)
+    coulomb = np.asarray(model.coulomb)
+
+    def smooth_coulomb(m: Any, data: Any) -> None:
+        data.qfrc_passive[:] -= coulomb * np.tanh(data.qvel / 1e-3)
+
+    _mujoco.set_mjcb_passive(smooth_coulomb)
+    try:
+        return _closed_loop(mj, d, ctl, ref, control_dt)
+    finally:
+        _mujoco.set_mjcb_passive(None)
+
+
+def _closed_loop(mj: Any, d: Any, ctl: anat.Controller, ref: anat.SimulationResult,
+                 control_dt: float) -> dict[str, np.ndarray]:
+    import mujoco
+
     sub = int(round(control_dt / mj.opt.timestep))
     tool = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_BODY, "tool")
     assert tool >= 0

@@ -12,10 +12,17 @@ from conftest import Case, close
 
 PAPER_KP = [100.0, 35.0, 20.0, 25.0, 20.0]
 PAPER_KD = [100.0, 1.85, 2.0, 4.0, 4.0]
+V_EPS = 1e-3  # m/s or rad/s: the Coulomb term's tanh(q̇_d / V_EPS)
+
+
+def friction(m: anat.Model, v, v_d) -> np.ndarray:
+    """The model's friction as the laws compensate it: viscous on the measured
+    velocity, Coulomb smoothed on the desired one."""
+    return m.damping * v + m.coulomb * np.tanh(np.asarray(v_d) / V_EPS)
 
 
 def eq24(m: anat.Model, kp, kd, q, v, q_d, v_d, a_d, robust=None) -> np.ndarray:
-    """τ_i = [B(q̄_i) a*_i + C(q̄_i, q̄̇_i) v*_i + G(q̄_i)]_i + F_i q̇_i + Kd_i S_i."""
+    """τ_i = [B(q̄_i) a*_i + C(q̄_i, q̄̇_i) v*_i + G(q̄_i)]_i + F_i q̇_i + F_c,i tanh(q̇_d,i / v_eps) + Kd_i S_i."""
     kp, kd = np.asarray(kp), np.asarray(kd)
     gamma = kp / kd
     e, ed = q_d - q, v_d - v
@@ -27,7 +34,7 @@ def eq24(m: anat.Model, kp, kd, q, v, q_d, v_d, a_d, robust=None) -> np.ndarray:
         vs[i] = v_d[i] + gamma[i] * e[i]
         as_[i] = a_d[i] + gamma[i] * ed[i]
         full = m.mass_matrix(qb) @ as_ + m.coriolis_matrix(qb, vb) @ vs + m.gravity_torque(qb)
-        tau[i] = full[i] + m.damping[i] * v[i] + kd[i] * s[i]
+        tau[i] = full[i] + friction(m, v, v_d)[i] + kd[i] * s[i]
         if robust is not None:
             k, phi = robust
             tau[i] += k[i] * np.clip(s[i] / phi[i], -1.0, 1.0)
@@ -92,7 +99,7 @@ def test_at_the_desired_state_the_law_is_inverse_dynamics(case: Case, rng: np.ra
     kp, kd = gains(m.dof, rng)
     q_d, v_d, a_d = rng.uniform(-1, 1, m.dof), rng.standard_normal(m.dof), rng.standard_normal(m.dof)
     tau = anat.HierarchicalController(m, kp, kd).torque(q_d, v_d, q_d, v_d, a_d)
-    assert close(tau, m.rnea(q_d, v_d, a_d) + m.damping * v_d)
+    assert close(tau, m.rnea(q_d, v_d, a_d) + friction(m, v_d, v_d))
 
 
 def test_baselines(rng: np.random.Generator) -> None:
@@ -107,11 +114,11 @@ def test_baselines(rng: np.random.Generator) -> None:
         assert isinstance(c, anat.Controller)
     for q, v, q_d, v_d, a_d in states(5, rng):
         e, ed = q_d - q, v_d - v
-        b, c, g, f = m.mass_matrix(q), m.coriolis_matrix(q, v), m.gravity_torque(q), m.damping
+        b, c, g, f = m.mass_matrix(q), m.coriolis_matrix(q, v), m.gravity_torque(q), friction(m, v, v_d)
         assert close(pd.torque(q, v, q_d, v_d, a_d), g + kp * e + kd * ed)
-        assert close(ct.torque(q, v, q_d, v_d, a_d), b @ (a_d + kd * ed + kp * e) + c @ v + g + f * v)
+        assert close(ct.torque(q, v, q_d, v_d, a_d), b @ (a_d + kd * ed + kp * e) + c @ v + g + f)
         s = ed + lam * e
-        ref = b @ (a_d + lam * ed) + c @ (v_d + lam * e) + g + f * v + kd * s
+        ref = b @ (a_d + lam * ed) + c @ (v_d + lam * e) + g + f + kd * s
         assert close(sl.torque(q, v, q_d, v_d, a_d), ref)
 
 

@@ -86,7 +86,7 @@ def test_presets_and_determinism() -> None:
     assert np.array_equal(a.q, b.q) and not np.array_equal(a.q, c.q)
     assert a.info["counts_per_rev"] == 40000.0 and a.info["coulomb"] is True
     d = anat.simulate(preset="realistic", counts_per_rev=0, counts_per_m=0, velocity_cutoff_hz=0,
-                      coulomb=False, saturate=False, torque_noise=0.0)
+                      coulomb=True, saturate=False, torque_noise=0.0)
     e = anat.simulate(preset="ideal")
     assert d.info["counts_per_rev"] is None
     assert np.array_equal(d.q, e.q)
