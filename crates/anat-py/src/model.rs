@@ -343,6 +343,37 @@ impl PyModel {
         dispatch!(&self.inner, s, N => array1(py, s.model.coulomb().as_slice()))
     }
 
+    /// The experiment's rest posture [m, rad]: the model's own (a URDF's
+    /// `<anat:experiment rest>`), else the paper's for the ANAT, else zeros.
+    #[getter]
+    fn q_rest<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        dispatch!(&self.inner, s, N => array1(py, anat_core::plan::default_rest(&s.model).as_slice()))
+    }
+
+    /// The experiment's gains `(kp, kd)`: the model's own (a URDF's
+    /// `<anat:gains>`), else the paper's for the ANAT, else None.
+    #[getter]
+    fn gains<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> Option<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+        dispatch!(&self.inner, s, N => anat_core::Gains::default_for(&s.model)
+            .map(|g| (array1(py, g.kp.as_slice()), array1(py, g.kd.as_slice()))))
+    }
+
+    /// Joints of the description folded into this model, `{name: position}`
+    /// [rad or m]: locked when loading, or recorded as lumped by the file.
+    #[getter]
+    fn locked<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        dispatch!(&self.inner, s, N => {
+            for (j, p) in &s.model.setup().locked {
+                d.set_item(j.as_str(), *p)?;
+            }
+        });
+        Ok(d)
+    }
+
     /// Position limits, shape (2, dof): lower row, upper row (±inf when unbounded).
     #[getter]
     fn position_limits<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
