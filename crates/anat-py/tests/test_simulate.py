@@ -65,7 +65,10 @@ def test_ideal_tracking_is_tight(ideal_run: anat.SimulationResult) -> None:
 def test_named_controllers(name: str) -> None:
     r = anat.simulate(controller=name, preset="ideal")
     assert r.info["controller"] == name
-    assert r.metrics["ws_max"] < 5e-3
+    # PD + gravity has no friction term: on the ideal plant (the model, its
+    # friction included) the lift's 2 N against Kp1 = 100 N/m leaves up to
+    # 20 mm (measured 15.9 mm); the model-based laws stay under 5 µm.
+    assert r.metrics["ws_max"] < (2e-2 if name == "pd_gravity" else 5e-6)
 
 
 def test_controller_object_and_model_mismatch() -> None:
