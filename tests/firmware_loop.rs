@@ -35,8 +35,15 @@ const CONTROL_DT: &str = "0.0025";
 /// Stated in the README: workspace RMS and max error through the firmware.
 const WS_RMS_BOUND: f64 = 0.020;
 const WS_MAX_BOUND: f64 = 0.030;
-/// Through the firmware within this factor of the same run against the emulator.
+/// Through the firmware within this factor of the same run against the
+/// emulator, plus [`FIRMWARE_EXCESS`].
 const RATIO_BOUND: f64 = 1.5;
+/// What the firmware adds that the emulator has not [m]: its 400-step PWM
+/// (2.1 N per step on the lift) and its lift encoder's miscounts (README,
+/// "Known limits"). Measured 0.34 mm (firmware 0.476 mm, emulator 0.139 mm)
+/// once the laws compensate the model's Coulomb friction; before, both runs
+/// were dominated by the same 10 mm friction error and the ratio alone held.
+const FIRMWARE_EXCESS: f64 = 1e-3;
 /// The firmware's lift count against the plant (1 count = 1 µm): the ×2
 /// decoding reads channel B up to ~17 µs after an A edge (README).
 const LIFT_COUNT_BOUND: i64 = 500;
@@ -279,7 +286,7 @@ fn firmware_tracks_like_the_emulator() {
     assert!(f.rms <= WS_RMS_BOUND, "firmware RMS {} m", f.rms);
     assert!(f.max <= WS_MAX_BOUND, "firmware max {} m", f.max);
     assert!(
-        f.rms <= RATIO_BOUND * e.rms,
+        f.rms <= RATIO_BOUND * e.rms + FIRMWARE_EXCESS,
         "firmware {} m vs emulator {} m",
         f.rms,
         e.rms

@@ -593,7 +593,12 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 }
                 let d = &self.drives[j];
                 let lim = d.duty_limit.min(32767) as i16;
-                duty[j] = d.motor.duty_for_torque(tau[j], self.v[j]).clamp(-lim, lim);
+                // Back-EMF compensated at the desired velocity: on the measured
+                // one the filter's lag and the encoder quantisation reach the
+                // joint as torque K·(q̇_meas − q̇) (1.18 mm on the rectangle over
+                // the emulator, against 0.114 mm); at q̇_d the remainder
+                // K·(q̇_d − q̇) damps the velocity error.
+                duty[j] = d.motor.duty_for_torque(tau[j], js.v[j]).clamp(-lim, lim);
             }
             // 8. Send.
             let mut frames = [Frame::new(Address::BROADCAST, 0, Message::Ping); MAX_NODES];
