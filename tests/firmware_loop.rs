@@ -40,13 +40,18 @@ const WS_MAX_BOUND: f64 = 0.030;
 const RATIO_BOUND: f64 = 1.5;
 /// What the firmware adds that the emulator has not [m]: its 400-step PWM
 /// (2.1 N per step on the lift) and its lift encoder's miscounts (README,
-/// "Known limits"). Measured 0.34 mm (firmware 0.476 mm, emulator 0.139 mm)
+/// "Known limits"). Measured 0.34–0.36 mm (firmware 0.476–0.506 mm, emulator
+/// 0.139–0.148 mm)
 /// once the laws compensate the model's Coulomb friction; before, both runs
 /// were dominated by the same 10 mm friction error and the ratio alone held.
 const FIRMWARE_EXCESS: f64 = 1e-3;
 /// The firmware's lift count against the plant (1 count = 1 µm): the ×2
-/// decoding reads channel B up to ~17 µs after an A edge (README).
-const LIFT_COUNT_BOUND: i64 = 500;
+/// decoding reads channel B up to ~17 µs after an A edge and miscounts above
+/// ~0.029 m/s (README, "Known limits"). The rectangle asks 0.0375 m/s, which
+/// the hierarchical law reaches since it compensates the model's Coulomb
+/// friction: measured 722–762 counts (810 wrong-direction reads); 2–34 while the
+/// lift lagged at 0.026 m/s.
+const LIFT_COUNT_BOUND: i64 = 1500;
 /// The revolute joints move slowly enough never to miscount.
 const REVOLUTE_COUNT_BOUND: i64 = 0;
 
