@@ -18,8 +18,11 @@ fn data(name: &str) -> PathBuf {
         .join(name)
 }
 
+/// Per controller, its metric columns of `summary.csv`.
+type Metrics = Vec<(String, Vec<f64>)>;
+
 /// Every metric column of `summary.csv` (up to the timing), per controller.
-fn metrics(dir: &Path) -> Vec<(String, Vec<f64>)> {
+fn metrics(dir: &Path) -> Metrics {
     let text = std::fs::read_to_string(dir.join("summary.csv")).unwrap();
     let mut lines = text.lines();
     let h: Vec<&str> = lines.next().unwrap().split(',').collect();
@@ -34,11 +37,11 @@ fn metrics(dir: &Path) -> Vec<(String, Vec<f64>)> {
 }
 
 /// Workspace RMS [m] of `law` (column 2 of summary.csv: ws_rms_m).
-fn ws_rms(m: &[(String, Vec<f64>)], law: &str) -> f64 {
+fn ws_rms(m: &Metrics, law: &str) -> f64 {
     m.iter().find(|(n, _)| n == law).unwrap().1[1]
 }
 
-fn simulate(dir: &Path, args: &[&str]) -> Vec<(String, Vec<f64>)> {
+fn simulate(dir: &Path, args: &[&str]) -> Metrics {
     let mut a = args.to_vec();
     a.extend(["--no-plot", "--out", dir.to_str().unwrap()]);
     let o = run(&a);
@@ -48,10 +51,7 @@ fn simulate(dir: &Path, args: &[&str]) -> Vec<(String, Vec<f64>)> {
 
 /// Identify on `plant`, run the experiment with the nominal and the
 /// identified model on it; (nominal, identified) workspace RMS per law.
-fn nominal_and_identified(
-    name: &str,
-    plant: &Path,
-) -> (Vec<(String, Vec<f64>)>, Vec<(String, Vec<f64>)>) {
+fn nominal_and_identified(name: &str, plant: &Path) -> (Metrics, Metrics) {
     let dir = tmp("identified_law", name);
     let id = dir.join("id");
     let p = plant.to_str().unwrap();

@@ -71,6 +71,9 @@ type Matrices3<'py> = (
     Bound<'py, PyArray2<f64>>,
 );
 
+/// Two numpy vectors (e.g. Kp and Kd).
+type ArrayPair<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
+
 /// `dispatch!(any, slot, N => body)`: run `body` with `slot` bound to the
 /// `Box<Slot<N>>` of the variant and `N` a `const usize`.
 #[macro_export]
@@ -353,10 +356,7 @@ impl PyModel {
     /// The experiment's gains `(kp, kd)`: the model's own (a URDF's
     /// `<anat:gains>`), else the paper's for the ANAT, else None.
     #[getter]
-    fn gains<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> Option<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+    fn gains<'py>(&self, py: Python<'py>) -> Option<ArrayPair<'py>> {
         dispatch!(&self.inner, s, N => anat_core::Gains::default_for(&s.model)
             .map(|g| (array1(py, g.kp.as_slice()), array1(py, g.kd.as_slice()))))
     }
