@@ -834,13 +834,15 @@ fn bad_loop_configuration_is_refused() {
     );
 }
 
-/// A node fault (over-current: node 2's trip set to 50 mA) stops the run
+/// A node fault (over-current: node 2's trip set to 10 mA, below joint 3's
+/// current on the rectangle; 50 mA tripped only on velocity noise while the
+/// back-EMF was compensated at the measured velocity) stops the run
 /// with the node's status; exit code 6.
 #[test]
 fn node_fault_stops_the_run() {
     let _one = serial();
     let mut drives = anat_drives();
-    drives[2].current_limit_ma = 50;
+    drives[2].current_limit_ma = 10;
     let (host_port, node_port) = memory_link();
     let emu = spawn(emulator_with(Clock::LockStep, drives, |_| {}), node_port);
     let model = Model::anat();
