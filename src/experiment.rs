@@ -250,9 +250,10 @@ pub fn load_urdf(path: &Path, opts: &UrdfOptions, flag: &str) -> AppResult<UrdfM
     Ok(urdf)
 }
 
-/// The simulated robot's own model: `path` loaded with [`plant_options`]
-/// and the plant's own `locks`; it must have the controllers' active joints,
-/// by number and name.
+/// The simulated robot's own model: `path` loaded with [`plant_options`],
+/// the plant's own `locks` and the joints the controllers' model has locked
+/// (`Setup::locked`); it must have the controllers' active joints, by number
+/// and name.
 pub fn plant_model<const N: usize>(
     robot: &RobotSpec,
     path: &Path,
@@ -262,6 +263,13 @@ pub fn plant_model<const N: usize>(
     let mut opts = plant_options(robot);
     for (j, v) in locks {
         opts = opts.lock(j, *v);
+    }
+    // Joints the controllers' model has folded in (its own locks, or those an
+    // identified URDF records as lumped) are locked in the plant too.
+    for (j, v) in &model.setup().locked {
+        if !opts.lock.iter().any(|(o, _)| o == j.as_str()) {
+            opts = opts.lock(j, *v);
+        }
     }
     let urdf = load_urdf(path, &opts, "--plant-urdf: ")?;
     let theirs = urdf.joint_names();

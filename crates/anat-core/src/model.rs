@@ -109,6 +109,8 @@ where
     pub(crate) gravity: Vector3<f64>,
     pub(crate) tip: Option<Frame>,
     pub(crate) robot_name: Name,
+    /// The experiment it carries (locked joints, rest posture, gains).
+    pub(crate) setup: crate::setup::Setup<D>,
 }
 
 /// A model with `N` joints fixed at compile time (no heap, the control loop's).
@@ -230,6 +232,7 @@ where
             gravity: Vector3::from(gravity),
             tip,
             robot_name: Name::try_from(truncate(robot_name)).unwrap_or_default(),
+            setup: crate::setup::Setup::default(),
         })
     }
 
@@ -315,6 +318,29 @@ where
         }
         let mut m = self.clone();
         m.armature = armature;
+        Ok(m)
+    }
+    /// A copy with the given viscous (`damping`) and Coulomb friction of each
+    /// joint (each ≥ 0, finite).
+    pub fn with_friction(
+        &self,
+        damping: VecD<D>,
+        coulomb: VecD<D>,
+    ) -> Result<Self> {
+        for (what, f) in [("damping", &damping), ("coulomb", &coulomb)] {
+            self.check_len(what, f.len())?;
+            crate::error::check_finite(what, f.as_slice())?;
+            if let Some(x) = f.iter().find(|x| **x < 0.0) {
+                return Err(Error::OutOfRange {
+                    what,
+                    value: *x,
+                    expected: ">= 0",
+                });
+            }
+        }
+        let mut m = self.clone();
+        m.damping = damping;
+        m.coulomb = coulomb;
         Ok(m)
     }
     /// Gravity in the base frame \[m/s²\].

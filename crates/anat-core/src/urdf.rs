@@ -19,6 +19,7 @@ use crate::model::{
     self, BodySpec, Frame, JointLimits, Model, ModelOf, TipSpec, BASE, DEFAULT_GRAVITY,
 };
 use crate::spatial::{Inertia, Se3};
+use crate::urdf_experiment::UrdfExperiment;
 use nalgebra::{Matrix3, Vector3};
 use std::collections::HashMap;
 use std::format;
@@ -347,6 +348,9 @@ pub struct UrdfModel {
     pub warnings: Vec<LoadWarning>,
     /// The mimic coupling ([`MimicMode::Coupled`] and at least one free mimic joint).
     pub coupling: Option<Coupling>,
+    /// The experiment it carries: its `<anat:experiment>`, with every lock
+    /// the loader applied ([`crate::urdf_experiment`]).
+    pub experiment: UrdfExperiment,
 }
 
 impl UrdfModel {
@@ -379,13 +383,19 @@ impl UrdfModel {
     ) -> Result<Self, UrdfError> {
         let robot = parse_robot(text, file)?;
         let drives = transmissions(text, file)?;
-        Loader {
+        // The file's <anat:experiment> gives defaults for the caller's options.
+        let exp = UrdfExperiment::read(text, file)?.unwrap_or_default();
+        let opts = &exp.options(opts, file)?;
+        let mut m = Loader {
             file,
             opts,
             drives: &drives,
             max_dof,
         }
-        .load(&robot)
+        .load(&robot)?;
+        exp.check_dof(file, m.dof())?;
+        m.experiment = exp.applied(opts);
+        Ok(m)
     }
 
     /// Number of active joints.
@@ -451,7 +461,8 @@ impl UrdfModel {
             self.tip.clone(),
             self.gravity,
             physical,
-        )?;
+        )?
+        .with_setup(self.experiment.setup::<D>(self.dof())?)?;
         if self.armature.iter().all(|a| *a == 0.0) {
             return Ok(m);
         }
@@ -1290,6 +1301,7 @@ impl Loader<'_> {
             armature,
             warnings,
             coupling,
+            experiment: UrdfExperiment::default(),
         })
     }
 

@@ -189,6 +189,9 @@ macro_rules! dispatch_all {
     }};
 }
 
+/// Two numpy vectors (e.g. Kp and Kd).
+type ArrayPair<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
+
 /// `dispatch!(any, slot, N => body)`: run `body` with `slot` bound to the
 /// `Box<Slot<N>>` of the variant and `N` a `const usize`. A dynamically sized
 /// model returns [`TooLarge::too_large`] from the enclosing function.
@@ -529,6 +532,34 @@ impl PyModel {
     #[getter]
     fn coulomb<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         dispatch_all!(&self.inner, s => array1(py, s.model.coulomb().as_slice()))
+    }
+
+    /// The experiment's rest posture [m, rad]: the model's own (a URDF's
+    /// `<anat:experiment rest>`), else the paper's for the ANAT, else zeros.
+    #[getter]
+    fn q_rest<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        dispatch!(&self.inner, s, N => Ok(array1(py, anat_core::plan::default_rest(&s.model).as_slice())))
+    }
+
+    /// The experiment's gains `(kp, kd)`: the model's own (a URDF's
+    /// `<anat:gains>`), else the paper's for the ANAT, else None.
+    #[getter]
+    fn gains<'py>(&self, py: Python<'py>) -> Option<ArrayPair<'py>> {
+        dispatch!(&self.inner, s, N => anat_core::Gains::default_for(&s.model)
+            .map(|g| (array1(py, g.kp.as_slice()), array1(py, g.kd.as_slice()))))
+    }
+
+    /// Joints of the description folded into this model, `{name: position}`
+    /// [rad or m]: locked when loading, or recorded as lumped by the file.
+    #[getter]
+    fn locked<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        dispatch!(&self.inner, s, N => {
+            for (j, p) in &s.model.setup().locked {
+                d.set_item(j.as_str(), *p)?;
+            }
+        });
+        Ok(d)
     }
 
     /// Position limits, shape (2, dof): lower row, upper row (±inf when unbounded).

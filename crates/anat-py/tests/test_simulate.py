@@ -65,7 +65,10 @@ def test_ideal_tracking_is_tight(ideal_run: anat.SimulationResult) -> None:
 def test_named_controllers(name: str) -> None:
     r = anat.simulate(controller=name, preset="ideal")
     assert r.info["controller"] == name
-    assert r.metrics["ws_max"] < 5e-3
+    # PD + gravity has no friction term: on the ideal plant (the model, its
+    # friction included) the lift's 2 N against Kp1 = 100 N/m leaves up to
+    # 20 mm (measured 15.9 mm); the model-based laws stay under 5 µm.
+    assert r.metrics["ws_max"] < (2e-2 if name == "pd_gravity" else 5e-6)
 
 
 def test_controller_object_and_model_mismatch() -> None:
@@ -86,7 +89,7 @@ def test_presets_and_determinism() -> None:
     assert np.array_equal(a.q, b.q) and not np.array_equal(a.q, c.q)
     assert a.info["counts_per_rev"] == 40000.0 and a.info["coulomb"] is True
     d = anat.simulate(preset="realistic", counts_per_rev=0, counts_per_m=0, velocity_cutoff_hz=0,
-                      coulomb=False, saturate=False, torque_noise=0.0)
+                      coulomb=True, saturate=False, torque_noise=0.0)
     e = anat.simulate(preset="ideal")
     assert d.info["counts_per_rev"] is None
     assert np.array_equal(d.q, e.q)
