@@ -76,7 +76,12 @@ pub struct SweepArgs {
     pub exp: ExperimentArgs,
 }
 
-fn floats_from_toml(key: &str, v: &toml::Value) -> AppResult<Vec<f64>> {
+/// The `levels` key of a config file (fractions).
+pub(crate) fn levels_from_toml(v: &toml::Value) -> AppResult<Vec<f64>> {
+    floats_from_toml("levels", v)
+}
+
+pub(crate) fn floats_from_toml(key: &str, v: &toml::Value) -> AppResult<Vec<f64>> {
     let bad = || AppError::input(format!("config key `{key}` must be an array of numbers"));
     v.as_array()
         .ok_or_else(bad)?

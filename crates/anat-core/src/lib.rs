@@ -11,18 +11,28 @@
 #[cfg(feature = "std")]
 extern crate std;
 
+#[cfg(feature = "alloc")]
+extern crate alloc;
+
 pub mod aba;
 pub mod control;
 pub mod crba;
 pub mod data;
 pub mod derivatives;
+pub mod dof;
+pub mod eigen;
 pub mod error;
 pub mod experiment;
 pub mod friction;
 pub mod ik;
+#[cfg(feature = "std")]
+pub mod inertia_policy;
 pub mod joint;
 pub mod kinematics;
+pub mod linearize;
 mod math;
+#[cfg(feature = "std")]
+pub mod mimic;
 pub mod model;
 pub mod plan;
 pub mod regressor;
@@ -30,12 +40,15 @@ pub mod rnea;
 pub mod rng;
 #[cfg(feature = "std")]
 pub mod robots;
+pub mod setup;
 pub mod sim;
 pub mod solve;
 pub mod spatial;
 pub mod trajectory;
 #[cfg(feature = "std")]
 pub mod urdf;
+#[cfg(feature = "std")]
+pub mod urdf_experiment;
 
 pub use aba::aba;
 pub use control::{
@@ -43,8 +56,11 @@ pub use control::{
     PdGravity, Robust, SlotineLi,
 };
 pub use crba::crba;
-pub use data::Data;
+#[cfg(feature = "alloc")]
+pub use data::DynData;
+pub use data::{Data, DataOf};
 pub use derivatives::{aba_derivatives, rnea_derivatives, DerivativesData, Friction};
+pub use dof::Dof;
 pub use error::{Error, Result};
 pub use experiment::{Metrics, Record, Runner};
 pub use ik::{Ik, IkConfig, JointSample};
@@ -52,15 +68,20 @@ pub use joint::JointKind;
 pub use kinematics::{
     forward_kinematics, jacobian, jdot_qdot, position_jacobian, tip_pose, tip_position,
 };
-pub use model::{BodySpec, JointLimits, Model, TipSpec, BASE, MAX_DOF};
+#[cfg(feature = "alloc")]
+pub use model::DynModel;
+pub use model::{BodySpec, Frame, JointLimits, Model, ModelOf, TipSpec, BASE, MAX_DOF};
 pub use plan::{Plan, PlanSpec, Shape};
 pub use regressor::{regressor, Params, Regressor};
 pub use rnea::{coriolis_matrix, gravity_torque, modified_rnea, rnea};
+pub use setup::Setup;
 pub use sim::{SimConfig, Simulator};
 pub use spatial::{Force, Inertia, Motion, Se3};
 pub use trajectory::{Circle, Polyline, Trajectory, WorkspaceSample, WorkspaceTrajectory};
 #[cfg(feature = "std")]
-pub use urdf::{UrdfError, UrdfModel, UrdfOptions};
+pub use urdf::{
+    Coupled, Coupling, InertiaPolicy, LoadWarning, MimicMode, UrdfError, UrdfModel, UrdfOptions,
+};
 
 /// Run an expression with a compile-time DOF chosen from a run-time one
 /// (1 ≤ n ≤ [`MAX_DOF`]): inside, `$N` is a `const usize`. Evaluates to

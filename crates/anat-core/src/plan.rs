@@ -50,10 +50,13 @@ pub fn is_anat<const N: usize>(model: &Model<N>) -> bool {
     N == 5 && model.robot_name() == "anat"
 }
 
-/// The default rest posture of `model`: [`ANAT_REST`] for the ANAT, all zero
-/// for any other model.
+/// The default rest posture of `model`: the one it carries
+/// ([`crate::setup::Setup::rest`], e.g. from a URDF's `<anat:experiment>`),
+/// else [`ANAT_REST`] for the ANAT, else all zero.
 pub fn default_rest<const N: usize>(model: &Model<N>) -> SVector<f64, N> {
-    if is_anat(model) {
+    if let Some(r) = &model.setup().rest {
+        *r
+    } else if is_anat(model) {
         SVector::from_column_slice(&ANAT_REST)
     } else {
         SVector::zeros()
@@ -175,7 +178,7 @@ pub fn rectangle<const N: usize>(
     edge_time: f64,
     laps: u32,
 ) -> Result<Polyline> {
-    let start = tip_position(model, &mut Data::new(model), q_rest);
+    let start = tip_position(model, &mut Data::new(model), q_rest)?;
     let (e1, e2) = rectangle_edges();
     Polyline::rectangle(start, e1, e2, (edge_time, edge_time), laps)
 }
@@ -187,7 +190,7 @@ fn trajectory<const N: usize>(
     edge_time: f64,
     laps: u32,
 ) -> Result<WorkspaceTrajectory> {
-    let start = tip_position(model, &mut Data::new(model), q_rest);
+    let start = tip_position(model, &mut Data::new(model), q_rest)?;
     let e = edge_time;
     Ok(match shape {
         Shape::Rectangle => WorkspaceTrajectory::Polyline(rectangle(model, q_rest, e, laps)?),

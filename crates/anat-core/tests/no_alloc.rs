@@ -14,14 +14,17 @@ mod common;
 use anat_core::control::{Controller, Gains, Hierarchical, Robust};
 use anat_core::derivatives::{aba_derivatives, rnea_derivatives, DerivativesData, Friction};
 use anat_core::kinematics::jacobian_from_poses;
+use anat_core::kinematics::{frame_jacobian, frame_jdot_qdot, frame_pose};
+use anat_core::linearize::Linearizer;
+use anat_core::sim::SimConfig;
 use anat_core::solve::MassFactor;
 use anat_core::{
     aba, coriolis_matrix, crba, forward_kinematics, gravity_torque, jacobian, jdot_qdot,
-    modified_rnea, position_jacobian, regressor, rnea, tip_pose, tip_position, Data, Model,
-    Regressor,
+    modified_rnea, position_jacobian, regressor, rnea, tip_pose, tip_position, Data, DynData,
+    DynModel, Model, Regressor,
 };
 use common::*;
-use nalgebra::SVector;
+use nalgebra::{DVector, SVector};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::hint::black_box;
@@ -98,6 +101,8 @@ struct Ctx<const N: usize> {
     hier: Hierarchical<N>,
     /// Buffers of the dynamics derivatives.
     dd: DerivativesData<N>,
+    /// The closed loop's linearisation (velocity filter on: 4N states).
+    lin: Box<Linearizer<N>>,
 }
 
 impl<const N: usize> Ctx<N> {
@@ -113,6 +118,12 @@ impl<const N: usize> Ctx<N> {
         };
         let hier = Hierarchical::new(&m, gains).with_robust(robust).unwrap();
         let dd = DerivativesData::new(&m);
+        let lin_cfg = SimConfig {
+            velocity_cutoff_hz: Some(100.0),
+            coulomb: true,
+            ..SimConfig::ideal()
+        };
+        let lin = Box::new(Linearizer::new(&m, lin_cfg).unwrap());
         let mut c = Self {
             m,
             d,
@@ -126,6 +137,7 @@ impl<const N: usize> Ctx<N> {
             reg: Regressor::new(),
             hier,
             dd,
+            lin,
         };
         c.set_state(0);
         c
@@ -142,12 +154,12 @@ type Case<const N: usize> = (&'static str, fn(&mut Ctx<N>));
 fn cases<const N: usize>() -> Vec<Case<N>> {
     vec![
         ("forward_kinematics", |c| forward_kinematics(&c.m, &mut c.d, &c.q)),
-        ("tip_pose", |c| { black_box(tip_pose(&c.m, &mut c.d, &c.q)); }),
-        ("tip_position", |c| { black_box(tip_position(&c.m, &mut c.d, &c.q)); }),
-        ("jacobian", |c| { black_box(jacobian(&c.m, &mut c.d, &c.q)); }),
-        ("jacobian_from_poses", |c| jacobian_from_poses(&c.m, &mut c.d)),
-        ("position_jacobian", |c| { black_box(position_jacobian(&c.m, &mut c.d, &c.q)); }),
-        ("jdot_qdot", |c| { black_box(jdot_qdot(&c.m, &mut c.d, &c.q, &c.v)); }),
+        ("tip_pose", |c| { black_box(tip_pose(&c.m, &mut c.d, &c.q).unwrap()); }),
+        ("tip_position", |c| { black_box(tip_position(&c.m, &mut c.d, &c.q).unwrap()); }),
+        ("jacobian", |c| { black_box(jacobian(&c.m, &mut c.d, &c.q).unwrap()); }),
+        ("jacobian_from_poses", |c| jacobian_from_poses(&c.m, &mut c.d).unwrap()),
+        ("position_jacobian", |c| { black_box(position_jacobian(&c.m, &mut c.d, &c.q).unwrap()); }),
+        ("jdot_qdot", |c| { black_box(jdot_qdot(&c.m, &mut c.d, &c.q, &c.v).unwrap()); }),
         ("rnea", |c| { black_box(rnea(&c.m, &mut c.d, &c.q, &c.v, &c.a)); }),
         ("modified_rnea", |c| { black_box(modified_rnea(&c.m, &mut c.d, &c.q, &c.v, &c.w, &c.a)); }),
         ("gravity_torque", |c| { black_box(gravity_torque(&c.m, &mut c.d, &c.q)); }),
@@ -159,6 +171,7 @@ fn cases<const N: usize>() -> Vec<Case<N>> {
         ("regressor", |c| { black_box(regressor(&c.m, &mut c.d, &mut c.reg, &c.q, &c.v, &c.a, 1e-3)); }),
         ("Hierarchical::update", |c| { black_box(c.hier.update(&c.q, &c.v, &c.a, &c.w, &c.tau).unwrap()); }),
         ("rnea_derivatives", |c| rnea_derivatives(&c.m, &mut c.d, &mut c.dd, &c.q, &c.v, &c.a, Friction::ViscousCoulomb { v_eps: 1e-3 })),
+        ("Linearizer::linearize", |c| { black_box(c.lin.linearize(&mut c.hier, &c.q, &c.v, &c.a).unwrap()); }),
         ("aba_derivatives", |c| aba_derivatives(&c.m, &mut c.d, &mut c.dd, &c.q, &c.v, &c.tau, Friction::ViscousCoulomb { v_eps: 1e-3 }).unwrap()),
     ]
 }
@@ -193,6 +206,113 @@ fn check<const N: usize>(robot: &str, model: Model<N>) {
     );
 }
 
+/// The dynamically sized path: a `DynModel`'s kernels allocate nothing once
+/// its `DynData` exists (the vectors of the state are allocated beforehand).
+struct DynCtx {
+    m: DynModel,
+    d: DynData,
+    frame: anat_core::Frame,
+    q: DVector<f64>,
+    v: DVector<f64>,
+    a: DVector<f64>,
+    w: DVector<f64>,
+    tau: DVector<f64>,
+    states: Vec<[DVector<f64>; 5]>,
+}
+
+impl DynCtx {
+    fn new(m: DynModel, seed: u64) -> Self {
+        let n = m.dof();
+        let mut r = rng(seed);
+        let states = (0..STATES)
+            .map(|_| std::array::from_fn(|_| randn_dyn(&mut r, n)))
+            .collect();
+        let d = DynData::new(&m);
+        // A frame on a middle body, off the tip's path in a tree.
+        let frame = anat_core::Frame {
+            name: anat_core::model::name("mid"),
+            body: n / 2,
+            placement: anat_core::Se3::IDENTITY,
+        };
+        let z = m.zero_vector();
+        let mut c = Self {
+            m,
+            d,
+            frame,
+            q: z.clone(),
+            v: z.clone(),
+            a: z.clone(),
+            w: z.clone(),
+            tau: z,
+            states,
+        };
+        c.set_state(0);
+        c
+    }
+    fn set_state(&mut self, k: usize) {
+        let s = &self.states[k];
+        self.q.copy_from(&s[0]);
+        self.v.copy_from(&s[1]);
+        self.a.copy_from(&s[2]);
+        self.w.copy_from(&s[3]);
+        self.tau.copy_from(&s[4]);
+    }
+}
+
+type DynCase = (&'static str, fn(&mut DynCtx));
+
+#[rustfmt::skip]
+fn dyn_cases() -> Vec<DynCase> {
+    vec![
+        ("forward_kinematics", |c| forward_kinematics(&c.m, &mut c.d, &c.q)),
+        ("tip_pose", |c| { black_box(tip_pose(&c.m, &mut c.d, &c.q).unwrap()); }),
+        ("tip_position", |c| { black_box(tip_position(&c.m, &mut c.d, &c.q).unwrap()); }),
+        ("frame_pose", |c| { black_box(frame_pose(&c.m, &mut c.d, &c.q, &c.frame).unwrap()); }),
+        ("jacobian", |c| { black_box(jacobian(&c.m, &mut c.d, &c.q).unwrap()); }),
+        ("frame_jacobian", |c| { black_box(frame_jacobian(&c.m, &mut c.d, &c.q, &c.frame).unwrap()); }),
+        ("jacobian_from_poses", |c| jacobian_from_poses(&c.m, &mut c.d).unwrap()),
+        ("jdot_qdot", |c| { black_box(jdot_qdot(&c.m, &mut c.d, &c.q, &c.v).unwrap()); }),
+        ("frame_jdot_qdot", |c| { black_box(frame_jdot_qdot(&c.m, &mut c.d, &c.q, &c.v, &c.frame).unwrap()); }),
+        ("rnea", |c| { black_box(rnea(&c.m, &mut c.d, &c.q, &c.v, &c.a)); }),
+        ("modified_rnea", |c| { black_box(modified_rnea(&c.m, &mut c.d, &c.q, &c.v, &c.w, &c.a)); }),
+        ("gravity_torque", |c| { black_box(gravity_torque(&c.m, &mut c.d, &c.q)); }),
+        ("coriolis_matrix", |c| { black_box(coriolis_matrix(&c.m, &mut c.d, &c.q, &c.v)); }),
+        ("crba", |c| { black_box(crba(&c.m, &mut c.d, &c.q)); }),
+        ("aba", |c| { black_box(aba(&c.m, &mut c.d, &c.q, &c.v, &c.tau)); }),
+    ]
+}
+
+fn check_dyn(robot: &str, model: DynModel) {
+    let n = model.dof();
+    let mut ctx = DynCtx::new(model, 7);
+    let mut bad = Vec::new();
+    for (name, f) in dyn_cases() {
+        ctx.set_state(0);
+        f(&mut ctx); // warm-up
+        let count = allocations(|| {
+            for k in 0..STATES {
+                ctx.set_state(k);
+                f(black_box(&mut ctx));
+            }
+        });
+        if count != 0 {
+            bad.push(format!("{name}: {count} allocator calls"));
+        }
+    }
+    assert!(
+        bad.is_empty(),
+        "{robot} (dynamic, {n} DOF) allocates:\n  {}",
+        bad.join("\n  ")
+    );
+}
+
+#[test]
+fn dyn_models_allocate_nothing_per_call() {
+    check_dyn("random 40-DOF tree", random_dyn_model(40, 3, false));
+    check_dyn("random 33-DOF chain", random_dyn_model(33, 4, true));
+    check_dyn("panda", fixture("panda").urdf.build_dyn().unwrap());
+}
+
 #[test]
 fn anat_allocates_nothing() {
     check("anat", Model::<5>::anat());
@@ -222,6 +342,32 @@ fn random_12_dof_tree_allocates_nothing() {
         "the random model should be a tree, not a chain"
     );
     check("random tree", model);
+}
+
+/// The coupled-mimic kernels (the Panda with its fingers coupled, 9 joints → 8
+/// coordinates) allocate nothing once `Coupled` exists.
+#[test]
+fn coupled_mimic_kernels_allocate_nothing() {
+    let opts = anat_core::UrdfOptions::default()
+        .with_tip("panda_hand_tcp")
+        .mimic(anat_core::MimicMode::Coupled);
+    let u =
+        anat_core::UrdfModel::from_file(repo().join("tests/data/urdf/panda.urdf"), &opts).unwrap();
+    let mut cm: anat_core::Coupled<9> = u.build_coupled().unwrap();
+    let (q, v, a) = ([0.1; 8], [0.2; 8], [-0.3; 8]);
+    let (mut tau, mut m, mut ddq, mut j) = ([0.0; 8], [0.0; 64], [0.0; 8], [0.0; 48]);
+    let n = allocations(|| {
+        cm.rnea(&q, &v, &a, &mut tau).unwrap();
+        cm.crba(&q, &mut m).unwrap();
+        cm.aba(&q, &v, &tau, &mut ddq).unwrap();
+        cm.jacobian(&q, &mut j).unwrap();
+        black_box(cm.tip_pose(&q).unwrap());
+    });
+    assert_eq!(n, 0, "coupled kernels made {n} allocator calls");
+    assert!(
+        ddq.iter().zip(&a).all(|(x, y)| (x - y).abs() < 1e-9),
+        "{ddq:?}"
+    );
 }
 
 /// The counter really sees allocations in the measured region, through the same

@@ -5,15 +5,16 @@
 //! Seeds are fixed; lock-step runs are reproducible.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use anat_core::control::{ControlOutput, Controller, Gains, Hierarchical};
+use anat_core::control::{ComputedTorque, ControlOutput, Controller, Gains, Hierarchical};
 use anat_core::experiment::{anat_rectangle, anat_rest, Runner};
 use anat_core::kinematics::tip_position;
-use anat_core::{Data, Ik, IkConfig, Model, SimConfig, Simulator, Trajectory};
+use anat_core::{Data, Ik, IkConfig, JointSample, Model, SimConfig, Simulator, Trajectory};
 use anat_hw::drive::{anat_drives, channel_layout, Drive};
 use anat_hw::emulator::{Clock, Emulator, EmulatorConfig, Event, EventKind, Mute, NodeMode};
 use anat_hw::hwloop::{
-    node_maps, ConfigError, CycleRecord, HostConfig, HwLoop, RequestError, RunReport, SentCommand,
-    StartupError, StopReason, EXIT_LINK, EXIT_NODE_FAULT, EXIT_STARTUP, EXIT_UNSAFE,
+    node_maps, ConfigError, CycleRecord, HostConfig, HwLoop, JointSpace, JointTrajectory,
+    RequestError, RunReport, SentCommand, StartupError, StopReason, EXIT_LINK, EXIT_NODE_FAULT,
+    EXIT_STARTUP, EXIT_UNSAFE,
 };
 use anat_hw::transport::{memory_link, FaultConfig, SerialTransport, Transport, BAUD};
 use anat_hw::MsgType;
@@ -169,7 +170,7 @@ fn true_ws_rms(emu: &Emulator<5>, records: &[CycleRecord<5>]) -> f64 {
     let mut sq = 0.0;
     for (k, r) in records.iter().enumerate() {
         assert_eq!(r.cycle, k as u64, "free run: no skipped cycle");
-        let x = tip_position(&model, &mut data, &plant[k]);
+        let x = tip_position(&model, &mut data, &plant[k]).unwrap();
         sq += (x - r.x_d).norm_squared();
     }
     (sq / records.len() as f64).sqrt()
@@ -834,13 +835,15 @@ fn bad_loop_configuration_is_refused() {
     );
 }
 
-/// A node fault (over-current: node 2's trip set to 50 mA) stops the run
+/// A node fault (over-current: node 2's trip set to 10 mA, below joint 3's
+/// current on the rectangle; 50 mA tripped only on velocity noise while the
+/// back-EMF was compensated at the measured velocity) stops the run
 /// with the node's status; exit code 6.
 #[test]
 fn node_fault_stops_the_run() {
     let _one = serial();
     let mut drives = anat_drives();
-    drives[2].current_limit_ma = 50;
+    drives[2].current_limit_ma = 10;
     let (host_port, node_port) = memory_link();
     let emu = spawn(emulator_with(Clock::LockStep, drives, |_| {}), node_port);
     let model = Model::anat();
@@ -924,7 +927,7 @@ impl<T: Transport> Transport for Writes<T> {
     }
 }
 
-fn lockstep_run(shared_bus: bool) -> (Host, Vec<usize>) {
+fn lockstep_run(group: bool, shared_bus: bool) -> (Host, Vec<usize>) {
     let (host_port, node_port) = memory_link();
     let emu = spawn(emulator(Clock::LockStep, |_| {}), node_port);
     let writes = Arc::new(std::sync::Mutex::new(Vec::new()));
@@ -932,7 +935,9 @@ fn lockstep_run(shared_bus: bool) -> (Host, Vec<usize>) {
         inner: host_port,
         frames_per_write: Arc::clone(&writes),
     };
-    let mut cfg = HostConfig::free_run(2.0);
+    // 1 s of trajectory: three of these run, also in a debug build.
+    let mut cfg = HostConfig::free_run(1.0);
+    cfg.group = group;
     cfg.shared_bus = shared_bus;
     let stop = AtomicBool::new(false);
     let host = run_host(port, cfg, &mut hierarchical(), &stop);
@@ -945,32 +950,84 @@ fn lockstep_run(shared_bus: bool) -> (Host, Vec<usize>) {
     (host, w)
 }
 
-/// On a shared return line the host polls: every write carries one request
-/// (never several replies in flight), and against a lock-step emulator the
-/// run is the very same as with every node's request in one write.
+/// The three exchanges of a cycle against a lock-step emulator: the group
+/// exchange of protocol version 2 (one SyncDuty per write, every node's
+/// State back with its seq), version 1's one SetDuty per node in one write,
+/// and the polled one (one request per write). All three give the very
+/// same run.
 #[test]
-fn shared_bus_polls_one_node_at_a_time() {
+fn group_exchange_equals_per_node_and_polled() {
     let _one = serial();
-    let (all, w_all) = lockstep_run(false);
-    let (polled, w_polled) = lockstep_run(true);
+    let (group, w_group) = lockstep_run(true, false);
+    let (all, w_all) = lockstep_run(false, false);
+    let (polled, w_polled) = lockstep_run(false, true);
+    assert_eq!(w_group.iter().max(), Some(&1), "one frame per write");
     assert_eq!(w_all.iter().max(), Some(&NODES), "one write per cycle");
     assert_eq!(w_polled.iter().max(), Some(&1), "one request per write");
     assert!(w_polled.len() >= NODES * polled.records.len());
-    assert_eq!(all.records.len(), polled.records.len());
-    for (a, p) in all.records.iter().zip(&polled.records) {
-        assert_eq!(
-            (a.q, a.tau, a.duty),
-            (p.q, p.tau, p.duty),
-            "cycle {}",
-            a.cycle
-        );
+    assert!(w_group.len() < w_polled.len() / 2, "one write a cycle");
+    for run in [&all, &polled] {
+        assert_eq!(group.records.len(), run.records.len());
+        for (a, p) in group.records.iter().zip(&run.records) {
+            assert_eq!(
+                (a.q, a.tau, a.duty),
+                (p.q, p.tau, p.duty),
+                "cycle {}",
+                a.cycle
+            );
+        }
+    }
+    // The group's seq is one value for every node of a cycle.
+    for r in &group.records {
+        let s = &r.sent[..r.sent_len];
+        assert!(s.iter().all(|c| c.seq == s[0].seq), "cycle {}", r.cycle);
     }
     eprintln!(
-        "2 s lock-step, {} cycles: identical with and without polling; {} writes vs {}",
-        all.records.len(),
-        w_polled.len(),
-        w_all.len()
+        "1 s lock-step, {} cycles: group, per-node and polled identical; {} / {} / {} writes",
+        group.records.len(),
+        w_group.len(),
+        w_all.len(),
+        w_polled.len()
     );
+}
+
+/// A node of protocol version 1 is refused at start-up with both versions
+/// named; nothing is enabled.
+#[test]
+fn version_1_node_is_refused() {
+    let _one = serial();
+    let (host_port, node_port) = memory_link();
+    let emu = spawn(
+        emulator(Clock::LockStep, |c| c.protocol_version = 1),
+        node_port,
+    );
+    let stop = AtomicBool::new(false);
+    let host = run_host(
+        host_port,
+        HostConfig::free_run(0.5),
+        &mut hierarchical(),
+        &stop,
+    );
+    let (emu, events) = emu.finish();
+    let StopReason::Startup(e) = &host.report.reason else {
+        panic!("{:?}", host.report.reason);
+    };
+    assert_eq!(
+        *e,
+        StartupError::ProtocolVersion {
+            node: 1,
+            version: 1,
+            expected: 2
+        }
+    );
+    let text = e.to_string();
+    assert!(
+        text.contains("version 1") && text.contains("version 2"),
+        "{text}"
+    );
+    assert_eq!(host.report.reason.exit_code(), EXIT_STARTUP);
+    assert!(!events.iter().any(|e| e.kind == EventKind::Enabled));
+    all_disabled(&emu);
 }
 
 /// Homing by placement: an arm parked away from the rest posture (its
@@ -1037,4 +1094,94 @@ fn homing_takes_the_counts_read_as_the_start_posture() {
         homed.report.metrics.ws_rms < 5e-3,
         "tracks in the homed frame"
     );
+}
+
+/// A rest-to-rest quintic move of every joint from the rest posture, for
+/// [`JointSpace`] (the test's own path, not the identification's).
+struct Move;
+
+const MOVE_S: f64 = 2.0;
+const MOVE_BY: [f64; 5] = [0.03, 0.3, -0.3, 0.2, 0.3];
+
+impl JointTrajectory<5> for Move {
+    fn duration(&self) -> f64 {
+        MOVE_S
+    }
+    fn sample(&self, t: f64) -> JointSample<5> {
+        let (s, ds, dds) = anat_core::trajectory::quintic(t / MOVE_S);
+        let d = SVector::from(MOVE_BY);
+        JointSample {
+            q: anat_rest() + d * s,
+            v: d * (ds / MOVE_S),
+            a: d * (dds / (MOVE_S * MOVE_S)),
+        }
+    }
+}
+
+#[test]
+fn joint_space_reference_is_tracked_as_in_simulation() {
+    if skip_in_debug("joint_space_reference_is_tracked_as_in_simulation") {
+        return;
+    }
+    let _g = serial();
+    let (host_port, node_port) = memory_link();
+    let emu = spawn(emulator(Clock::LockStep, |_| {}), node_port);
+    let model = Model::anat();
+    let nodes = node_maps(&channel_layout(5, NODES).unwrap()).unwrap();
+    let mut hw = HwLoop::new(
+        host_port,
+        &model,
+        anat_drives(),
+        nodes,
+        HostConfig::free_run(MOVE_S),
+        anat_rest(),
+    )
+    .unwrap();
+    let mut ctrl = ComputedTorque::critically_damped(&model, 30.0).unwrap();
+    let stop = AtomicBool::new(false);
+    let mut records = Vec::new();
+    let report = hw.run_reference(
+        &mut ctrl,
+        &mut JointSpace::new(&model, &Move),
+        &stop,
+        &mut |r| records.push(*r),
+    );
+    let (emu, _) = emu.finish();
+    assert_eq!(report.reason, StopReason::Completed, "{}", report.stats);
+    all_disabled(&emu);
+    // The reference is the path as it is; its tool position is FK(q_d).
+    let mut data = Data::new(&model);
+    for r in &records {
+        assert!((r.q_d - Move.sample(r.t).q).norm() < 1e-12);
+        assert!((r.x_d - tip_position(&model, &mut data, &r.q_d).unwrap()).norm() < 1e-12);
+    }
+    // The true plant follows it about as closely as the plant of a pure
+    // simulation with the same law, preset and seed (the loop adds one period
+    // of delay, encoder quantisation and the drives).
+    let plant = &emu.log().plant_q;
+    let rms = |e: &[SVector<f64, 5>]| {
+        (e.iter().map(|x| x.norm_squared()).sum::<f64>() / e.len() as f64).sqrt()
+    };
+    let hw_err: Vec<_> = records
+        .iter()
+        .enumerate()
+        .map(|(k, r)| plant[k] - r.q_d)
+        .collect();
+    let mut sim = Simulator::new(&model, sim_config(), anat_rest()).unwrap();
+    let mut ctrl = ComputedTorque::critically_damped(&model, 30.0).unwrap();
+    let dt = sim_config().control_dt;
+    let mut sim_err = Vec::new();
+    for k in 0..records.len() {
+        let d = Move.sample(k as f64 * dt);
+        sim_err.push(sim.q() - d.q);
+        let m = sim.measure();
+        let out = ctrl.update(&m.q, &m.v, &d.q, &d.v, &d.a).unwrap();
+        sim.step(&out.tau).unwrap();
+    }
+    let (h, s) = (rms(&hw_err), rms(&sim_err));
+    eprintln!("joint-space move: loop {h:.3e}, pure simulation {s:.3e} (joint RMS, m and rad)");
+    // Measured: loop 1.24e-3, simulation 1.16e-3.
+    assert!(h <= 1.5 * s, "loop {h} vs simulation {s}");
+    let end = plant[records.len() - 1] - Move.sample(MOVE_S).q;
+    assert!(end.amax() < 5e-3, "end error {end}");
 }

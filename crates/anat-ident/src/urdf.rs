@@ -9,7 +9,11 @@
 //! `<transmission>` declaring the armature as Drake writes drives:
 //! `<drake:rotor_inertia value="armature"/>` behind `<drake:gear_ratio
 //! value="1"/>` (armature = N² J with N = 1). The tip becomes a fixed joint
-//! to an inertia-free link named after it. Numbers are written in Rust's
+//! to an inertia-free link named after it. The experiment the model carries
+//! (tip, rest posture, gains, and the locked joints, folded into the links
+//! and so written `lumped="true"`) goes into an `<anat:experiment>` element
+//! (`anat_core::urdf_experiment`), so `anat --urdf` on the file runs the same
+//! experiment as on the model. Numbers are written in Rust's
 //! shortest round-trip form, so reading the file back gives the model's
 //! values to the last bit but for the rotation of placements (written as
 //! roll-pitch-yaw).
@@ -53,7 +57,7 @@ fn finite_or_zero(v: f64) -> f64 {
 /// The link name of body `i`: `<joint>_link`, unless the tip has that name.
 fn link_name<const N: usize>(model: &Model<N>, i: usize) -> String {
     let name = format!("{}_link", model.joint_names()[i].as_str());
-    if name == model.tip().name.as_str() {
+    if model.tip().is_some_and(|t| name == t.name.as_str()) {
         format!("{name}_body")
     } else {
         name
@@ -69,9 +73,11 @@ pub fn to_urdf<const N: usize>(model: &Model<N>, comment: &str) -> String {
     let _ = writeln!(s, "<!-- {} -->", comment.replace("--", "- -"));
     let _ = writeln!(
         s,
-        "<robot name=\"{}\" xmlns:drake=\"http://drake.mit.edu\">",
-        model.robot_name()
+        "<robot name=\"{}\" xmlns:drake=\"http://drake.mit.edu\" xmlns:anat=\"{}\">",
+        model.robot_name(),
+        anat_core::urdf_experiment::NAMESPACE
     );
+    s.push_str(&anat_core::urdf_experiment::element(model));
     let _ = writeln!(s, "  <link name=\"{base}\"/>");
     let parent_link = |p: usize| {
         if p == BASE {
@@ -144,14 +150,16 @@ pub fn to_urdf<const N: usize>(model: &Model<N>, comment: &str) -> String {
         }
         let _ = writeln!(s, "  </link>");
     }
-    let tip = model.tip();
-    let tn = tip.name.as_str();
-    let _ = writeln!(s, "  <joint name=\"{tn}_fixed\" type=\"fixed\">");
-    let _ = writeln!(s, "    <parent link=\"{}\"/>", parent_link(tip.body));
-    let _ = writeln!(s, "    <child link=\"{tn}\"/>");
-    let _ = writeln!(s, "    {}", origin(&tip.placement));
-    let _ = writeln!(s, "  </joint>");
-    let _ = writeln!(s, "  <link name=\"{tn}\"/>");
+    // A tipless model is written without a tip link.
+    if let Some(tip) = model.tip() {
+        let tn = tip.name.as_str();
+        let _ = writeln!(s, "  <joint name=\"{tn}_fixed\" type=\"fixed\">");
+        let _ = writeln!(s, "    <parent link=\"{}\"/>", parent_link(tip.body));
+        let _ = writeln!(s, "    <child link=\"{tn}\"/>");
+        let _ = writeln!(s, "    {}", origin(&tip.placement));
+        let _ = writeln!(s, "  </joint>");
+        let _ = writeln!(s, "  <link name=\"{tn}\"/>");
+    }
     for i in 0..N {
         let jn = model.joint_names()[i].as_str();
         let _ = writeln!(

@@ -482,13 +482,14 @@ where
 }
 
 /// Write a column-major nalgebra matrix row-major (numpy's order).
-pub fn put_matrix<const R: usize, const C: usize>(
+pub fn put_matrix<R: nalgebra::Dim, C: nalgebra::Dim, S: nalgebra::RawStorage<f64, R, C>>(
     out: &mut [f64],
-    m: &nalgebra::SMatrix<f64, R, C>,
+    m: &nalgebra::Matrix<f64, R, C, S>,
 ) {
-    for i in 0..R {
-        for j in 0..C {
-            out[i * C + j] = m[(i, j)];
+    let (rows, cols) = m.shape();
+    for i in 0..rows {
+        for j in 0..cols {
+            out[i * cols + j] = m[(i, j)];
         }
     }
 }

@@ -2,6 +2,7 @@
 //! the mapping of core errors onto Python exceptions.
 
 use anat_core::Error;
+use nalgebra::{Dim, Matrix, RawStorage};
 use numpy::ndarray::Array2;
 use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods,
@@ -15,6 +16,24 @@ pyo3::create_exception!(
     PyValueError,
     "A URDF problem (parse error or invalid content); the message is the core's."
 );
+
+pyo3::create_exception!(
+    anat,
+    UrdfWarning,
+    pyo3::exceptions::PyUserWarning,
+    "Something a URDF loaded with (a mimic joint loaded as independent, an inconsistent inertia kept or balanced); the message is the core's."
+);
+
+/// Raise each load warning as `anat.UrdfWarning` (`warnings.warn`).
+pub fn warn_load(py: Python<'_>, warnings: &[anat_core::LoadWarning]) -> PyResult<()> {
+    let category = py.get_type::<UrdfWarning>();
+    for w in warnings {
+        let msg = std::ffi::CString::new(w.to_string().replace('\0', " "))
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        PyErr::warn(py, &category, &msg, 1)?;
+    }
+    Ok(())
+}
 
 /// A core error as a Python exception: URDF problems → `anat.UrdfError`,
 /// everything else (bad lengths, NaN, ranges, singular matrices) → `ValueError`.
@@ -101,6 +120,15 @@ pub fn floats_n(obj: &Bound<'_, PyAny>, what: &str, n: usize) -> PyResult<Vec<f6
 /// A new 1-D float64 array.
 pub fn array1<'py>(py: Python<'py>, x: &[f64]) -> Bound<'py, PyArray1<f64>> {
     PyArray1::from_slice(py, x)
+}
+
+/// A new 2-D float64 array (row-major copy of a column-major matrix, fixed
+/// or dynamically sized).
+pub fn array2<'py, R: Dim, C: Dim, S: RawStorage<f64, R, C>>(
+    py: Python<'py>,
+    m: &Matrix<f64, R, C, S>,
+) -> Bound<'py, PyArray2<f64>> {
+    Array2::from_shape_fn(m.shape(), |(i, j)| m[(i, j)]).into_pyarray(py)
 }
 
 /// A new 2-D float64 array of `rows` rows of `cols` values taken row by row.

@@ -6,9 +6,11 @@
 mod batch;
 mod control;
 mod convert;
+mod coupled;
 #[macro_use]
 mod model;
 mod ident;
+mod linearize;
 mod pickle;
 mod sim;
 
@@ -19,8 +21,10 @@ use pyo3::prelude::*;
 fn _anat(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("UrdfError", m.py().get_type::<convert::UrdfError>())?;
+    m.add("UrdfWarning", m.py().get_type::<convert::UrdfWarning>())?;
     m.add("MAX_DOF", anat_core::MAX_DOF)?;
     m.add_class::<model::PyModel>()?;
+    m.add_class::<coupled::PyCoupledModel>()?;
     m.add_class::<control::PyController>()?;
     m.add_class::<control::PyHierarchical>()?;
     m.add_class::<control::PyPdGravity>()?;
@@ -31,6 +35,7 @@ fn _anat(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sim::law_gains, m)?)?;
     let laws: Vec<&str> = anat_core::Law::ALL.iter().map(|l| l.name()).collect();
     m.add("LAWS", laws)?;
+    m.add_function(wrap_pyfunction!(linearize::linearize_raw, m)?)?;
     m.add_function(wrap_pyfunction!(ident::excitation_raw, m)?)?;
     m.add_function(wrap_pyfunction!(ident::identify_raw, m)?)?;
     m.add_function(wrap_pyfunction!(ident::base_parameters, m)?)?;

@@ -1,10 +1,12 @@
-//! `anat.Model`: a rigid-body model whose DOF (1 to 12) is known only at run
-//! time, dispatched onto the core's const-generic `Model<N>`.
+//! `anat.Model`: a rigid-body model whose DOF is known only at run time,
+//! dispatched onto the core's const-generic `Model<N>` (1 to 12 joints: every
+//! method) or its dynamically sized `DynModel` (more joints: the dynamics and
+//! kinematics; controllers, simulation and identification refuse it).
 
 use crate::batch::{self, arg, Fault, Scratch};
-use crate::convert::{array1, check_finite, core_err, floats_n, urdf_err};
+use crate::convert::{array1, array2, check_finite, core_err, floats_n, urdf_err};
 use anat_core::derivatives::{aba_derivatives, rnea_derivatives, DerivativesData, Friction};
-use anat_core::{robots, Data, Model, UrdfModel, UrdfOptions};
+use anat_core::{robots, Data, DynData, DynModel, Model, UrdfModel, UrdfOptions};
 use nalgebra::SVector;
 use numpy::{PyArray1, PyArray2};
 use pyo3::exceptions::{
@@ -14,7 +16,7 @@ use pyo3::exceptions::{
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
 /// A model and its scratch buffers, for one compile-time DOF. The buffers
 /// are locked per call, so calls from several Python threads (the GIL is
@@ -22,12 +24,31 @@ use std::sync::Mutex;
 pub struct Slot<const N: usize> {
     pub model: Model<N>,
     pub data: Mutex<Data<N>>,
+    /// The URDF it came from (its links resolve frame names), if any.
+    pub urdf: Option<Arc<UrdfModel>>,
 }
 
 impl<const N: usize> Slot<N> {
+    /// One state of `N` values (the batch helper gives rows of exactly `N`).
+    pub fn sv(&self, x: &[f64]) -> SVector<f64, N> {
+        sv::<N>(x)
+    }
     pub fn new(model: Model<N>) -> Box<Self> {
         let data = Mutex::new(Data::new(&model));
-        Box::new(Self { model, data })
+        Box::new(Self {
+            model,
+            data,
+            urdf: None,
+        })
+    }
+    /// A finite joint vector of this model's size.
+    pub fn vector(
+        &self,
+        obj: &Bound<'_, PyAny>,
+        what: &str,
+    ) -> PyResult<nalgebra::SVector<f64, N>> {
+        let v = floats_n(obj, what, N)?;
+        Ok(nalgebra::SVector::from_column_slice(&v))
     }
 
     /// Scratch buffers for one thread of one call.
@@ -42,6 +63,7 @@ impl<const N: usize> Clone for Slot<N> {
         Self {
             model: self.model.clone(),
             data: Mutex::new(Data::new(&self.model)),
+            urdf: self.urdf.clone(),
         }
     }
 }
@@ -51,14 +73,91 @@ fn sv<const N: usize>(x: &[f64]) -> SVector<f64, N> {
     SVector::from_column_slice(x)
 }
 
+/// A model past [`anat_core::MAX_DOF`] joints and its scratch buffers, sized
+/// at load.
+pub struct DynSlot {
+    pub model: DynModel,
+    pub data: Mutex<DynData>,
+    /// The URDF it came from (its links resolve frame names), if any.
+    pub urdf: Option<Arc<UrdfModel>>,
+}
+
+impl DynSlot {
+    pub fn new(model: DynModel) -> Box<Self> {
+        let data = Mutex::new(DynData::new(&model));
+        Box::new(Self {
+            model,
+            data,
+            urdf: None,
+        })
+    }
+    /// A finite joint vector of this model's size.
+    pub fn vector(&self, obj: &Bound<'_, PyAny>, what: &str) -> PyResult<nalgebra::DVector<f64>> {
+        let v = floats_n(obj, what, self.model.dof())?;
+        Ok(nalgebra::DVector::from_column_slice(&v))
+    }
+    /// Scratch buffers for one thread of one call.
+    pub fn scratch(&self) -> Scratch<'_, DynData> {
+        batch::scratch(&self.data, || DynData::new(&self.model))
+    }
+    /// One state of this model's size (the batch helper gives rows of exactly dof).
+    pub fn sv(&self, x: &[f64]) -> nalgebra::DVector<f64> {
+        nalgebra::DVector::from_column_slice(x)
+    }
+}
+
+impl Clone for DynSlot {
+    /// The same model with fresh scratch buffers.
+    fn clone(&self) -> Self {
+        Self {
+            model: self.model.clone(),
+            data: Mutex::new(DynData::new(&self.model)),
+            urdf: self.urdf.clone(),
+        }
+    }
+}
+
+/// What a const-only [`dispatch!`] returns for a dynamically sized model: an
+/// error naming the DOF and the limit, in the caller's error type.
+pub trait TooLarge {
+    fn too_large(dof: usize) -> Self;
+}
+
+impl<T> TooLarge for PyResult<T> {
+    fn too_large(dof: usize) -> Self {
+        Err(PyValueError::new_err(format!(
+            "the model has {dof} active joints: controllers, simulation, identification and derivatives support 1 to {} (the dynamics and kinematics methods of Model take any DOF)",
+            anat_core::MAX_DOF
+        )))
+    }
+}
+
+impl<T> TooLarge for Result<T, anat_core::Error> {
+    fn too_large(dof: usize) -> Self {
+        Err(anat_core::Error::DofMismatch {
+            expected: anat_core::MAX_DOF,
+            got: dof,
+        })
+    }
+}
+
+impl<T> TooLarge for Option<T> {
+    fn too_large(_dof: usize) -> Self {
+        None
+    }
+}
+
 macro_rules! any_model {
     ($($V:ident = $n:literal),* $(,)?) => {
-        /// A model of any supported DOF.
+        /// A model of any DOF: const-generic up to MAX_DOF, else dynamic.
         #[derive(Clone)]
-        pub enum AnyModel { $($V(Box<Slot<$n>>)),* }
+        pub enum AnyModel { $($V(Box<Slot<$n>>),)* Dyn(Box<DynSlot>) }
         $(
             impl From<Box<Slot<$n>>> for AnyModel {
                 fn from(s: Box<Slot<$n>>) -> Self { AnyModel::$V(s) }
+            }
+            impl From<Model<$n>> for AnyModel {
+                fn from(m: Model<$n>) -> Self { AnyModel::$V(Slot::new(m)) }
             }
         )*
     };
@@ -79,6 +178,12 @@ any_model!(
     D12 = 12
 );
 
+impl From<DynModel> for AnyModel {
+    fn from(m: DynModel) -> Self {
+        AnyModel::Dyn(DynSlot::new(m))
+    }
+}
+
 /// Three (dof, dof) matrices (or three stacks of them): what the derivative
 /// functions return.
 type Matrices3<'py> = (Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>);
@@ -93,13 +198,45 @@ fn three(v: Vec<Bound<'_, PyAny>>) -> PyResult<Matrices3<'_>> {
     }
 }
 
+/// `dispatch_all!(any, slot => body)`: run `body` with `slot` bound to the
+/// `Box<Slot<N>>` or the `Box<DynSlot>` of the variant; `body` uses only
+/// what both have (`s.model`, `s.data`, `s.vector(..)`, the generic core).
+#[macro_export]
+macro_rules! dispatch_all {
+    ($any:expr, $s:ident => $body:expr) => {{
+        use $crate::model::AnyModel as A;
+        match $any {
+            A::D1($s) => $body,
+            A::D2($s) => $body,
+            A::D3($s) => $body,
+            A::D4($s) => $body,
+            A::D5($s) => $body,
+            A::D6($s) => $body,
+            A::D7($s) => $body,
+            A::D8($s) => $body,
+            A::D9($s) => $body,
+            A::D10($s) => $body,
+            A::D11($s) => $body,
+            A::D12($s) => $body,
+            A::Dyn($s) => $body,
+        }
+    }};
+}
+
+/// Two numpy vectors (e.g. Kp and Kd).
+type ArrayPair<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
+
 /// `dispatch!(any, slot, N => body)`: run `body` with `slot` bound to the
-/// `Box<Slot<N>>` of the variant and `N` a `const usize`.
+/// `Box<Slot<N>>` of the variant and `N` a `const usize`. A dynamically sized
+/// model returns [`TooLarge::too_large`] from the enclosing function.
 #[macro_export]
 macro_rules! dispatch {
     ($any:expr, $s:ident, $N:ident => $body:expr) => {{
         use $crate::model::AnyModel as A;
         match $any {
+            A::Dyn($s) => {
+                return $crate::model::TooLarge::too_large($s.model.dof());
+            }
             A::D1($s) => {
                 #[allow(dead_code)]
                 const $N: usize = 1;
@@ -172,25 +309,34 @@ impl AnyModel {
             .build::<N>()
             .map(|m| AnyModel::from(Slot::new(m)))
             .map_err(core_err));
-        built.unwrap_or_else(|| {
-            Err(crate::convert::UrdfError::new_err(format!(
-                "{}: {n} active joints; supported: 1 to {}",
-                urdf.file,
-                anat_core::MAX_DOF
-            )))
-        })
+        let built = built.unwrap_or_else(|| {
+            // Past the compile-time list: sized at load.
+            Ok(AnyModel::from(urdf.build_dyn().map_err(core_err)?))
+        })?;
+        Ok(built.with_urdf(Some(Arc::new(urdf.clone()))))
+    }
+
+    /// The URDF the model came from, if any.
+    pub fn urdf(&self) -> Option<Arc<UrdfModel>> {
+        dispatch_all!(self, s => s.urdf.clone())
+    }
+
+    /// The same model remembering the URDF it came from.
+    pub fn with_urdf(mut self, urdf: Option<Arc<UrdfModel>>) -> Self {
+        dispatch_all!(&mut self, s => s.urdf = urdf);
+        self
     }
 
     /// "revolute" or "prismatic" per active joint.
     pub fn joint_types(&self) -> Vec<&'static str> {
-        dispatch!(self, s, N => s.model.joints().iter()
+        dispatch_all!(self, s => s.model.joints().iter()
             .map(|j| if j.is_revolute() { "revolute" } else { "prismatic" })
             .collect())
     }
 
     /// Number of active joints.
     pub fn dof(&self) -> usize {
-        dispatch!(self, s, N => { let _ = s; N })
+        dispatch_all!(self, s => s.model.dof())
     }
 }
 
@@ -233,11 +379,19 @@ fn options(
     lock: Option<&Bound<'_, PyDict>>,
     gravity: Option<&Bound<'_, PyAny>>,
     armature: Option<&Bound<'_, PyDict>>,
+    mimic: &str,
+    inertia: &str,
 ) -> PyResult<UrdfOptions> {
     let mut o = UrdfOptions {
         tip,
         lock: name_values("lock", lock)?,
         armature: name_values("armature", armature)?,
+        mimic: mimic
+            .parse()
+            .map_err(|e: anat_core::urdf::OptionValueError| PyValueError::new_err(e.to_string()))?,
+        inertia: inertia
+            .parse()
+            .map_err(|e: anat_core::urdf::OptionValueError| PyValueError::new_err(e.to_string()))?,
         ..UrdfOptions::default()
     };
     if let Some(g) = gravity {
@@ -245,6 +399,26 @@ fn options(
         o.gravity = [g[0], g[1], g[2]];
     }
     Ok(o)
+}
+
+/// A loaded URDF as `Model`, or as `CoupledModel` with `mimic = "coupled"`;
+/// its load warnings raised as `anat.UrdfWarning`.
+fn loaded<'py>(
+    py: Python<'py>,
+    urdf: &UrdfModel,
+    opts: &UrdfOptions,
+) -> PyResult<Bound<'py, PyAny>> {
+    crate::convert::warn_load(py, urdf.warnings())?;
+    if opts.mimic == anat_core::MimicMode::Coupled {
+        return Ok(Bound::new(py, crate::coupled::PyCoupledModel::from_urdf(urdf)?)?.into_any());
+    }
+    Ok(Bound::new(
+        py,
+        PyModel {
+            inner: AnyModel::from_urdf(urdf)?,
+        },
+    )?
+    .into_any())
 }
 
 /// A rigid-body tree with 1 to 12 one-DOF joints, loaded from URDF.
@@ -263,45 +437,68 @@ pub struct PyModel {
     pub inner: AnyModel,
 }
 
+impl PyModel {
+    /// The frame of the link `name`, resolved through the model's URDF.
+    fn frame(&self, name: &str) -> PyResult<anat_core::Frame> {
+        let Some(u) = self.inner.urdf() else {
+            return Err(crate::convert::UrdfError::new_err(format!(
+                "model `{}` was not loaded from a URDF: no link named '{name}' to resolve",
+                self.name()
+            )));
+        };
+        u.frame(name).map_err(urdf_err)
+    }
+}
+
 #[pymethods]
 impl PyModel {
     /// Load a URDF file. `tip`: link name (default: the single leaf);
     /// `lock`: {joint_name: position} [rad or m] (the CLI's `--lock`);
     /// `gravity`: 3 floats [m/s²];
-    /// `armature`: {joint_name: reflected rotor inertia} (URDF has no field for it).
+    /// `armature`: {joint_name: reflected rotor inertia} (URDF has no field for it);
+    /// `mimic`: "independent" (default, as Pinocchio; a warning names each) or
+    /// "coupled" (returns a `CoupledModel` in the independent coordinates);
+    /// `inertia`: "warn" (default: load an inconsistent link inertia as written,
+    /// with a warning), "strict" (refuse it) or "balance" (repair it to the
+    /// nearest consistent one, with a warning saying by how much).
+    /// Warnings are `anat.UrdfWarning` (`warnings.warn`).
     #[staticmethod]
-    #[pyo3(signature = (path, tip=None, lock=None, gravity=None, armature=None))]
-    fn from_urdf(
+    #[pyo3(signature = (path, tip=None, lock=None, gravity=None, armature=None, mimic="independent", inertia="warn"))]
+    #[allow(clippy::too_many_arguments)]
+    fn from_urdf<'py>(
+        py: Python<'py>,
         path: PathBuf,
         tip: Option<String>,
         lock: Option<&Bound<'_, PyDict>>,
         gravity: Option<&Bound<'_, PyAny>>,
         armature: Option<&Bound<'_, PyDict>>,
-    ) -> PyResult<Self> {
-        let opts = options(tip, lock, gravity, armature)?;
+        mimic: &str,
+        inertia: &str,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let opts = options(tip, lock, gravity, armature, mimic, inertia)?;
         let text = std::fs::read_to_string(&path).map_err(|e| io_err(&path, e))?;
         let urdf = UrdfModel::from_str_labeled(&text, &path.display().to_string(), &opts)
             .map_err(urdf_err)?;
-        Ok(Self {
-            inner: AnyModel::from_urdf(&urdf)?,
-        })
+        loaded(py, &urdf, &opts)
     }
 
     /// Parse URDF text (same options as `from_urdf`).
     #[staticmethod]
-    #[pyo3(signature = (text, tip=None, lock=None, gravity=None, armature=None))]
-    fn from_urdf_string(
+    #[pyo3(signature = (text, tip=None, lock=None, gravity=None, armature=None, mimic="independent", inertia="warn"))]
+    #[allow(clippy::too_many_arguments)]
+    fn from_urdf_string<'py>(
+        py: Python<'py>,
         text: &str,
         tip: Option<String>,
         lock: Option<&Bound<'_, PyDict>>,
         gravity: Option<&Bound<'_, PyAny>>,
         armature: Option<&Bound<'_, PyDict>>,
-    ) -> PyResult<Self> {
-        let opts = options(tip, lock, gravity, armature)?;
+        mimic: &str,
+        inertia: &str,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let opts = options(tip, lock, gravity, armature, mimic, inertia)?;
         let urdf = UrdfModel::from_str_labeled(text, "<string>", &opts).map_err(urdf_err)?;
-        Ok(Self {
-            inner: AnyModel::from_urdf(&urdf)?,
-        })
+        loaded(py, &urdf, &opts)
     }
 
     /// The embedded 5-DOF experiment model: the ANAT with joints 6 and 7
@@ -311,9 +508,15 @@ impl PyModel {
     fn anat(q6: f64, q7: f64) -> PyResult<Self> {
         check_finite("q6", &[q6])?;
         check_finite("q7", &[q7])?;
-        let m = Model::<5>::anat_locked(q6, q7).map_err(core_err)?;
+        // `Model::anat_locked`'s path, keeping the link table for the frames.
+        let u = UrdfModel::from_str_labeled(
+            robots::ANAT_URDF,
+            "anat.urdf (embedded)",
+            &robots::anat_options(q6, q7),
+        )
+        .map_err(urdf_err)?;
         Ok(Self {
-            inner: AnyModel::from(Slot::new(m)),
+            inner: AnyModel::from_urdf(&u)?,
         })
     }
 
@@ -326,7 +529,7 @@ impl PyModel {
     /// Active joint names, in model order.
     #[getter]
     fn joint_names(&self) -> Vec<String> {
-        dispatch!(&self.inner, s, N => s.model.joint_names().iter().map(|n| n.to_string()).collect())
+        dispatch_all!(&self.inner, s => s.model.joint_names().iter().map(|n| n.to_string()).collect())
     }
 
     /// Kind of each active joint: "revolute" (continuous too) or "prismatic".
@@ -338,54 +541,82 @@ impl PyModel {
     /// Robot name from the URDF.
     #[getter]
     fn name(&self) -> String {
-        dispatch!(&self.inner, s, N => s.model.robot_name().to_string())
+        dispatch_all!(&self.inner, s => s.model.robot_name().to_string())
     }
 
-    /// Tip link name.
+    /// Tip link name (None for a model loaded without a tip).
     #[getter]
-    fn tip(&self) -> String {
-        dispatch!(&self.inner, s, N => s.model.tip().name.to_string())
+    fn tip(&self) -> Option<String> {
+        dispatch_all!(&self.inner, s => s.model.tip().map(|t| t.name.to_string()))
     }
 
     /// Gravity in the base frame [m/s²].
     #[getter]
     fn gravity<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        dispatch!(&self.inner, s, N => array1(py, s.model.gravity().as_slice()))
+        dispatch_all!(&self.inner, s => array1(py, s.model.gravity().as_slice()))
     }
 
     /// Viscous friction coefficients F (URDF `<dynamics damping>`).
     #[getter]
     fn damping<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        dispatch!(&self.inner, s, N => array1(py, s.model.damping().as_slice()))
+        dispatch_all!(&self.inner, s => array1(py, s.model.damping().as_slice()))
     }
 
     /// Reflected rotor inertia per joint (added to the mass matrix diagonal).
     #[getter]
     fn armature<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        dispatch!(&self.inner, s, N => array1(py, s.model.armature().as_slice()))
+        dispatch_all!(&self.inner, s => array1(py, s.model.armature().as_slice()))
     }
 
     /// Coulomb friction levels (URDF `<dynamics friction>`).
     #[getter]
     fn coulomb<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        dispatch!(&self.inner, s, N => array1(py, s.model.coulomb().as_slice()))
+        dispatch_all!(&self.inner, s => array1(py, s.model.coulomb().as_slice()))
+    }
+
+    /// The experiment's rest posture [m, rad]: the model's own (a URDF's
+    /// `<anat:experiment rest>`), else the paper's for the ANAT, else zeros.
+    #[getter]
+    fn q_rest<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        dispatch!(&self.inner, s, N => Ok(array1(py, anat_core::plan::default_rest(&s.model).as_slice())))
+    }
+
+    /// The experiment's gains `(kp, kd)`: the model's own (a URDF's
+    /// `<anat:gains>`), else the paper's for the ANAT, else None.
+    #[getter]
+    fn gains<'py>(&self, py: Python<'py>) -> Option<ArrayPair<'py>> {
+        dispatch!(&self.inner, s, N => anat_core::Gains::default_for(&s.model)
+            .map(|g| (array1(py, g.kp.as_slice()), array1(py, g.kd.as_slice()))))
+    }
+
+    /// Joints of the description folded into this model, `{name: position}`
+    /// [rad or m]: locked when loading, or recorded as lumped by the file.
+    #[getter]
+    fn locked<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        dispatch!(&self.inner, s, N => {
+            for (j, p) in &s.model.setup().locked {
+                d.set_item(j.as_str(), *p)?;
+            }
+        });
+        Ok(d)
     }
 
     /// Position limits, shape (2, dof): lower row, upper row (±inf when unbounded).
     #[getter]
     fn position_limits<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        dispatch!(&self.inner, s, N => {
+        dispatch_all!(&self.inner, s => {
             let l = s.model.limits();
             let mut flat: Vec<f64> = l.iter().map(|x| x.lower).collect();
             flat.extend(l.iter().map(|x| x.upper));
-            crate::convert::array2_rows(py, 2, N, flat)
+            crate::convert::array2_rows(py, 2, s.model.dof(), flat)
         })
     }
 
     /// Velocity limits (inf when unknown).
     #[getter]
     fn velocity_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        dispatch!(&self.inner, s, N => {
+        dispatch_all!(&self.inner, s => {
             let v: Vec<f64> = s.model.limits().iter().map(|x| x.velocity).collect();
             array1(py, &v)
         })
@@ -394,7 +625,7 @@ impl PyModel {
     /// Effort limits (inf when unknown).
     #[getter]
     fn effort_limits<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        dispatch!(&self.inner, s, N => {
+        dispatch_all!(&self.inner, s => {
             let v: Vec<f64> = s.model.limits().iter().map(|x| x.effort).collect();
             array1(py, &v)
         })
@@ -403,15 +634,17 @@ impl PyModel {
     /// Total mass of the moving bodies [kg].
     #[getter]
     fn total_mass(&self) -> f64 {
-        dispatch!(&self.inner, s, N => s.model.total_mass())
+        dispatch_all!(&self.inner, s => s.model.total_mass())
     }
 
     /// A copy with another gravity vector.
     fn with_gravity(&self, gravity: &Bound<'_, PyAny>) -> PyResult<Self> {
         let g = floats_n(gravity, "gravity", 3)?;
-        let inner = dispatch!(&self.inner, s, N => AnyModel::from(Slot::new(
-            s.model.with_gravity([g[0], g[1], g[2]]).map_err(core_err)?)));
-        Ok(Self { inner })
+        let inner = dispatch_all!(&self.inner, s => AnyModel::from(
+            s.model.with_gravity([g[0], g[1], g[2]]).map_err(core_err)?));
+        Ok(Self {
+            inner: inner.with_urdf(self.inner.urdf()),
+        })
     }
 
     /// Inverse dynamics `B(q) a + C(q, v) v + G(q)` (no friction).
@@ -427,8 +660,8 @@ impl PyModel {
     ) -> PyResult<Bound<'py, PyAny>> {
         let n = self.inner.dof();
         let args = [arg(q, "q", n)?, arg(v, "v", n)?, arg(a, "a", n)?];
-        dispatch!(&self.inner, s, N => batch::run1(py, &args, &[N], threads, || s.scratch(), |d, x, o| {
-            let tau = anat_core::rnea(&s.model, d, &sv::<N>(x[0]), &sv::<N>(x[1]), &sv::<N>(x[2]));
+        dispatch_all!(&self.inner, s => batch::run1(py, &args, &[s.model.dof()], threads, || s.scratch(), |d, x, o| {
+            let tau = anat_core::rnea(&s.model, d, &s.sv(x[0]), &s.sv(x[1]), &s.sv(x[2]));
             o.copy_from_slice(tau.as_slice());
             Ok(())
         }))
@@ -500,8 +733,8 @@ impl PyModel {
             arg(w, "w", n)?,
             arg(a, "a", n)?,
         ];
-        dispatch!(&self.inner, s, N => batch::run1(py, &args, &[N], threads, || s.scratch(), |d, x, o| {
-            let tau = anat_core::modified_rnea(&s.model, d, &sv::<N>(x[0]), &sv::<N>(x[1]), &sv::<N>(x[2]), &sv::<N>(x[3]));
+        dispatch_all!(&self.inner, s => batch::run1(py, &args, &[s.model.dof()], threads, || s.scratch(), |d, x, o| {
+            let tau = anat_core::modified_rnea(&s.model, d, &s.sv(x[0]), &s.sv(x[1]), &s.sv(x[2]), &s.sv(x[3]));
             o.copy_from_slice(tau.as_slice());
             Ok(())
         }))
@@ -516,8 +749,8 @@ impl PyModel {
         threads: Option<usize>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let args = [arg(q, "q", self.inner.dof())?];
-        dispatch!(&self.inner, s, N => batch::run1(py, &args, &[N, N], threads, || s.scratch(), |d, x, o| {
-            batch::put_matrix(o, anat_core::crba(&s.model, d, &sv::<N>(x[0])));
+        dispatch_all!(&self.inner, s => batch::run1(py, &args, &[s.model.dof(), s.model.dof()], threads, || s.scratch(), |d, x, o| {
+            batch::put_matrix(o, anat_core::crba(&s.model, d, &s.sv(x[0])));
             Ok(())
         }))
     }
@@ -545,8 +778,8 @@ impl PyModel {
     ) -> PyResult<Bound<'py, PyAny>> {
         let n = self.inner.dof();
         let args = [arg(q, "q", n)?, arg(v, "v", n)?];
-        dispatch!(&self.inner, s, N => batch::run1(py, &args, &[N, N], threads, || s.scratch(), |d, x, o| {
-            batch::put_matrix(o, anat_core::coriolis_matrix(&s.model, d, &sv::<N>(x[0]), &sv::<N>(x[1])));
+        dispatch_all!(&self.inner, s => batch::run1(py, &args, &[s.model.dof(), s.model.dof()], threads, || s.scratch(), |d, x, o| {
+            batch::put_matrix(o, anat_core::coriolis_matrix(&s.model, d, &s.sv(x[0]), &s.sv(x[1])));
             Ok(())
         }))
     }
@@ -560,8 +793,8 @@ impl PyModel {
         threads: Option<usize>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let args = [arg(q, "q", self.inner.dof())?];
-        dispatch!(&self.inner, s, N => batch::run1(py, &args, &[N], threads, || s.scratch(), |d, x, o| {
-            o.copy_from_slice(anat_core::gravity_torque(&s.model, d, &sv::<N>(x[0])).as_slice());
+        dispatch_all!(&self.inner, s => batch::run1(py, &args, &[s.model.dof()], threads, || s.scratch(), |d, x, o| {
+            o.copy_from_slice(anat_core::gravity_torque(&s.model, d, &s.sv(x[0])).as_slice());
             Ok(())
         }))
     }
@@ -579,8 +812,8 @@ impl PyModel {
     ) -> PyResult<Bound<'py, PyAny>> {
         let n = self.inner.dof();
         let args = [arg(q, "q", n)?, arg(v, "v", n)?, arg(tau, "tau", n)?];
-        dispatch!(&self.inner, s, N => batch::run1(py, &args, &[N], threads, || s.scratch(), |d, x, o| {
-            let ddq = anat_core::aba(&s.model, d, &sv::<N>(x[0]), &sv::<N>(x[1]), &sv::<N>(x[2]));
+        dispatch_all!(&self.inner, s => batch::run1(py, &args, &[s.model.dof()], threads, || s.scratch(), |d, x, o| {
+            let ddq = anat_core::aba(&s.model, d, &s.sv(x[0]), &s.sv(x[1]), &s.sv(x[2]));
             if ddq.iter().any(|x| !x.is_finite()) {
                 return Err(Fault::Msg(
                     "forward dynamics: the mass matrix is singular at this configuration (a joint carries no inertia)",
@@ -669,8 +902,8 @@ impl PyModel {
         threads: Option<usize>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let args = [arg(q, "q", self.inner.dof())?];
-        dispatch!(&self.inner, s, N => batch::run1(py, &args, &[4, 4], threads, || s.scratch(), |d, x, o| {
-            batch::put_matrix(o, &anat_core::tip_pose(&s.model, d, &sv::<N>(x[0])));
+        dispatch_all!(&self.inner, s => batch::run1(py, &args, &[4, 4], threads, || s.scratch(), |d, x, o| {
+            batch::put_matrix(o, &anat_core::tip_pose(&s.model, d, &s.sv(x[0]))?);
             Ok(())
         }))
     }
@@ -684,8 +917,8 @@ impl PyModel {
         threads: Option<usize>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let args = [arg(q, "q", self.inner.dof())?];
-        dispatch!(&self.inner, s, N => batch::run1(py, &args, &[3], threads, || s.scratch(), |d, x, o| {
-            o.copy_from_slice(anat_core::tip_position(&s.model, d, &sv::<N>(x[0])).as_slice());
+        dispatch_all!(&self.inner, s => batch::run1(py, &args, &[3], threads, || s.scratch(), |d, x, o| {
+            o.copy_from_slice(anat_core::tip_position(&s.model, d, &s.sv(x[0]))?.as_slice());
             Ok(())
         }))
     }
@@ -700,18 +933,48 @@ impl PyModel {
         threads: Option<usize>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let args = [arg(q, "q", self.inner.dof())?];
-        dispatch!(&self.inner, s, N => batch::run1(py, &args, &[6, N], threads, || s.scratch(), |d, x, o| {
-            batch::put_matrix(o, anat_core::jacobian(&s.model, d, &sv::<N>(x[0])));
+        dispatch_all!(&self.inner, s => batch::run1(py, &args, &[6, s.model.dof()], threads, || s.scratch(), |d, x, o| {
+            batch::put_matrix(o, anat_core::jacobian(&s.model, d, &s.sv(x[0]))?);
             Ok(())
         }))
     }
 
+    /// Pose of the link `frame` in the base frame, 4×4 homogeneous matrix
+    /// (`tip_pose` for any link).
+    fn frame_pose<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        frame: &str,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let f = self.frame(frame)?;
+        dispatch_all!(&self.inner, s => {
+            let q = s.vector(q, "q")?;
+            Ok(array2(py, &anat_core::kinematics::frame_pose(&s.model, &mut s.scratch(), &q, &f).map_err(core_err)?))
+        })
+    }
+
+    /// Jacobian of the link `frame`, shape (6, dof), as `jacobian` for the tip
+    /// (zero columns for the joints that do not move it).
+    fn frame_jacobian<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        frame: &str,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let f = self.frame(frame)?;
+        dispatch_all!(&self.inner, s => {
+            let q = s.vector(q, "q")?;
+            Ok(array2(py, anat_core::kinematics::frame_jacobian(&s.model, &mut s.scratch(), &q, &f).map_err(core_err)?))
+        })
+    }
+
     fn __repr__(&self) -> String {
         format!(
-            "anat.Model(name={:?}, dof={}, tip={:?}, joints={:?})",
+            "anat.Model(name={:?}, dof={}, tip={}, joints={:?})",
             self.name(),
             self.dof(),
-            self.tip(),
+            self.tip().map_or("None".into(), |t| format!("{t:?}")),
             self.joint_names()
         )
     }

@@ -10,9 +10,12 @@
 
 use crate::convert::core_err;
 use crate::model::{AnyModel, Slot};
+use anat_core::dof::{Dof, DofAlloc};
 use anat_core::model::name;
-use anat_core::{BodySpec, Inertia, JointKind, JointLimits, Model, Se3, TipSpec, BASE};
-use nalgebra::{Matrix3, SVector, Vector3};
+use anat_core::{
+    BodySpec, DynModel, Inertia, JointKind, JointLimits, Model, ModelOf, Se3, TipSpec, BASE,
+};
+use nalgebra::{DefaultAllocator, Matrix3, SVector, Vector3};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
@@ -34,7 +37,7 @@ type Body = (
 );
 type Tip = (String, i64, [f64; 9], [f64; 3]);
 /// The whole state.
-pub type State = (u32, String, Vec<Body>, Tip, [f64; 3], Vec<f64>);
+pub type State = (u32, String, Vec<Body>, Option<Tip>, [f64; 3], Vec<f64>);
 
 fn idx(i: usize) -> i64 {
     if i == BASE {
@@ -100,8 +103,11 @@ fn se3(rot: [f64; 9], trans: [f64; 3]) -> Se3 {
 }
 
 /// The state of `model`.
-pub fn state<const N: usize>(model: &Model<N>) -> State {
-    let bodies = (0..N)
+pub fn state<D: Dof>(model: &ModelOf<D>) -> State
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    let bodies = (0..model.dof())
         .map(|i| {
             let (k, axis) = kind(&model.joints()[i]);
             let p = &model.placements()[i];
@@ -123,22 +129,23 @@ pub fn state<const N: usize>(model: &Model<N>) -> State {
             )
         })
         .collect();
-    let t = model.tip();
     let g = model.gravity();
     (
         VERSION,
         model.robot_name().to_string(),
         bodies,
-        (
-            t.name.to_string(),
-            idx(t.body),
-            m9(&t.placement.rot),
-            [
-                t.placement.trans.x,
-                t.placement.trans.y,
-                t.placement.trans.z,
-            ],
-        ),
+        model.tip().map(|t| {
+            (
+                t.name.to_string(),
+                idx(t.body),
+                m9(&t.placement.rot),
+                [
+                    t.placement.trans.x,
+                    t.placement.trans.y,
+                    t.placement.trans.z,
+                ],
+            )
+        }),
         [g.x, g.y, g.z],
         model.armature().as_slice().to_vec(),
     )
@@ -147,7 +154,7 @@ pub fn state<const N: usize>(model: &Model<N>) -> State {
 impl AnyModel {
     /// The model's state (see the module doc); equal states, equal models.
     pub fn state(&self) -> State {
-        crate::dispatch!(self, s, N => state(&s.model))
+        crate::dispatch_all!(self, s => state(&s.model))
     }
 }
 
@@ -181,10 +188,13 @@ pub fn from_state(st: State) -> PyResult<AnyModel> {
             coulomb,
         });
     }
-    let tip = TipSpec {
-        name: name(&tip.0),
-        body: parent(tip.1, "tip body")?,
-        placement: se3(tip.2, tip.3),
+    let tip = match tip {
+        Some(t) => Some(TipSpec {
+            name: name(&t.0),
+            body: parent(t.1, "tip body")?,
+            placement: se3(t.2, t.3),
+        }),
+        None => None,
     };
     let n = specs.len();
     anat_core::error::check_len("armature", &armature, n).map_err(core_err)?;
@@ -194,9 +204,12 @@ pub fn from_state(st: State) -> PyResult<AnyModel> {
             .map(|m| AnyModel::from(Slot::new(m)))
             .map_err(core_err));
     built.unwrap_or_else(|| {
-        Err(PyValueError::new_err(format!(
-            "model state: {n} joints; supported: 1 to {}",
-            anat_core::MAX_DOF
-        )))
+        DynModel::from_bodies(&robot, &specs, tip, gravity)
+            .and_then(|m| {
+                let a = m.vector(&armature)?;
+                m.with_armature(a)
+            })
+            .map(AnyModel::from)
+            .map_err(core_err)
     })
 }

@@ -2,7 +2,8 @@
 
 use super::bus::{unexpected, Read};
 use super::config::{HostConfig, NodeMap, Pacing};
-use super::error::{effort_unit, unit, ConfigError, RequestError, StartupError};
+use super::error::{effort_unit, unit, ConfigError, GroupError, RequestError, StartupError};
+use super::reference::{Reference, Workspace};
 use super::report::{
     CycleRecord, Homing, LoopStats, RunReport, SentCommand, ShutdownReport, StopReason,
 };
@@ -10,7 +11,7 @@ use super::MAX_NODES;
 use crate::drive::Drive;
 use crate::frame::{Address, Frame};
 use crate::message::{
-    ChannelConfig, Config, Message, MsgType, State, Status, CHANNELS, PROTOCOL_VERSION,
+    ChannelConfig, Config, Message, MsgType, State, Status, CHANNELS, MAX_GROUP, PROTOCOL_VERSION,
 };
 use crate::transport::{Link, Transport};
 use anat_core::control::Controller;
@@ -173,6 +174,18 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 duration_s: cfg.duration,
             });
         }
+        if cfg.group {
+            for (i, m) in nodes.iter().enumerate() {
+                if usize::from(m.address.get()) != i + 1 || i >= MAX_GROUP {
+                    return Err(GroupError {
+                        position: i + 1,
+                        address: m.address.get(),
+                        max: MAX_GROUP,
+                    }
+                    .into());
+                }
+            }
+        }
         let watchdog = Duration::from_millis(u64::from(cfg.watchdog_ms));
         if cfg.max_state_age <= cfg.control_dt || cfg.max_state_age >= watchdog {
             return Err(ConfigError::MaxStateAge {
@@ -334,8 +347,9 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         }
     }
 
-    /// Runs: start-up, enable, the cycles, the safe stop. `telemetry` sees
-    /// every cycle after its send (keep it short: it runs inside the cycle).
+    /// Runs a workspace path through the closed-loop IK: start-up, enable,
+    /// the cycles, the safe stop. `telemetry` sees every cycle after its send
+    /// (keep it short: it runs inside the cycle).
     pub fn run<Tr: Trajectory + ?Sized>(
         &mut self,
         ctrl: &mut dyn Controller<N>,
@@ -344,12 +358,25 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         stop: &AtomicBool,
         telemetry: &mut dyn FnMut(&CycleRecord<N>),
     ) -> RunReport<N> {
+        self.run_reference(ctrl, &mut Workspace { ik, traj }, stop, telemetry)
+    }
+
+    /// [`HwLoop::run`] for any [`Reference`] (a joint-space path:
+    /// [`super::JointSpace`]). Its first sample should be the start posture:
+    /// start-up checks the arm against the start posture, not the reference.
+    pub fn run_reference(
+        &mut self,
+        ctrl: &mut dyn Controller<N>,
+        reference: &mut dyn Reference<N>,
+        stop: &AtomicBool,
+        telemetry: &mut dyn FnMut(&CycleRecord<N>),
+    ) -> RunReport<N> {
         let mut acc = MetricsAcc::default();
         let reason = match self.startup() {
             Err(e) => StopReason::Startup(e),
             Ok(()) => match self.enable_all() {
                 Err(e) => StopReason::Startup(e.into()),
-                Ok(()) => self.cycles(ctrl, ik, traj, stop, telemetry, &mut acc),
+                Ok(()) => self.cycles(ctrl, reference, stop, telemetry, &mut acc),
             },
         };
         let shutdown = self.shutdown();
@@ -370,12 +397,10 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         Ok(())
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn cycles<Tr: Trajectory + ?Sized>(
+    fn cycles(
         &mut self,
         ctrl: &mut dyn Controller<N>,
-        ik: &mut Ik<N>,
-        traj: &Tr,
+        reference: &mut dyn Reference<N>,
         stop: &AtomicBool,
         telemetry: &mut dyn FnMut(&CycleRecord<N>),
         acc: &mut MetricsAcc<N>,
@@ -437,9 +462,9 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                         let skip = (late.as_nanos() / period.as_nanos()) as u64;
                         self.stats.deadline_misses += skip;
                         for s in 0..skip.min(1000) {
-                            // Keep the reference continuous (IK state only).
+                            // Keep the reference continuous (a stateful reference: the IK).
                             let t = (k + s) as f64 * dt;
-                            if let Err(error) = ik.step(self.model, &traj.sample(t), dt) {
+                            if let Err(error) = reference.step(self.model, t, dt) {
                                 return StopReason::Control { error, cycle: k };
                             }
                         }
@@ -553,9 +578,8 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             }
             // 3. Desired sample.
             let t = k as f64 * dt;
-            let xs = traj.sample(t);
-            let js = match ik.step(self.model, &xs, dt) {
-                Ok(js) => js,
+            let (js, x_d, ik_error) = match reference.step(self.model, t, dt) {
+                Ok(d) => (d.joint, d.x, d.ik_error),
                 Err(error) => return StopReason::Control { error, cycle: k },
             };
             // 4. Controller. A state is at least one period old when the
@@ -593,7 +617,12 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 }
                 let d = &self.drives[j];
                 let lim = d.duty_limit.min(32767) as i16;
-                duty[j] = d.motor.duty_for_torque(tau[j], self.v[j]).clamp(-lim, lim);
+                // Back-EMF compensated at the desired velocity: on the measured
+                // one the filter's lag and the encoder quantisation reach the
+                // joint as torque K·(q̇_meas − q̇) (1.18 mm on the rectangle over
+                // the emulator, against 0.114 mm); at q̇_d the remainder
+                // K·(q̇_d − q̇) damps the velocity error.
+                duty[j] = d.motor.duty_for_torque(tau[j], js.v[j]).clamp(-lim, lim);
             }
             // 8. Send.
             let mut frames = [Frame::new(Address::BROADCAST, 0, Message::Ping); MAX_NODES];
@@ -605,7 +634,8 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                         d[ch] = duty[*j];
                     }
                 }
-                let seq = self.node_seq(i);
+                // The group's seq is taken below, once for every node.
+                let seq = if self.cfg.group { 0 } else { self.node_seq(i) };
                 let node = self.nodes[i].address;
                 frames[i] = Frame::new(node, seq, Message::SetDuty { duty: d });
                 sent[i] = SentCommand {
@@ -616,7 +646,34 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 self.outstanding[i] = Some(seq);
             }
             let n = self.nodes.len();
-            if self.cfg.shared_bus {
+            if self.cfg.group {
+                // One SyncDuty; the replies come in their slots (protocol §7).
+                let mut d = [[0i16; CHANNELS]; MAX_NODES];
+                for (i, f) in frames.iter().enumerate().take(n) {
+                    if let Message::SetDuty { duty } = f.message {
+                        d[i] = duty;
+                    }
+                }
+                let seq = self.group_seq();
+                let at = Instant::now();
+                for (i, c) in sent.iter_mut().enumerate().take(n) {
+                    c.seq = seq;
+                    self.outstanding[i] = Some(seq);
+                    self.recent[i].note(Sent { seq, at, cycle: k });
+                }
+                let Some(msg) = Message::sync_duty(d.get(..n).unwrap_or(&[])) else {
+                    // `new` checked 1..=MAX_GROUP nodes; nothing to send otherwise.
+                    return StopReason::Completed;
+                };
+                let frame = Frame::new(Address::BROADCAST, seq, msg);
+                if let Err(error) = self.send_frames(core::slice::from_ref(&frame)) {
+                    return StopReason::Transport {
+                        error,
+                        cycle: k,
+                        last_reply_cycle: last_all,
+                    };
+                }
+            } else if self.cfg.shared_bus {
                 // One request in flight at a time; the last reply is read at
                 // the next deadline.
                 for (i, f) in frames.iter().enumerate().take(n) {
@@ -663,11 +720,11 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 v_d: js.v,
                 a_d: js.a,
                 x,
-                x_d: xs.x,
+                x_d,
                 tau,
                 sliding: out.sliding,
             };
-            acc.push(&rec, ik.status().position_error);
+            acc.push(&rec, ik_error);
             telemetry(&CycleRecord {
                 cycle: k,
                 t,
@@ -677,7 +734,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 q_d: js.q,
                 v_d: js.v,
                 x,
-                x_d: xs.x,
+                x_d,
                 tau,
                 duty,
                 sent,

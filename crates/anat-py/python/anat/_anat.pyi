@@ -1,7 +1,7 @@
 # Type stubs of the compiled extension (crates/anat-py/src). Checked against
 # the runtime with `python -m mypy.stubtest anat` (tests/test_stubs.py).
 import os
-from typing import Any, Final, Mapping, Optional, Sequence, Union, final
+from typing import Any, Final, Literal, Mapping, Optional, Sequence, Union, final, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -11,18 +11,21 @@ __all__ = [
     "LAWS",
     "ComputedTorqueController",
     "Controller",
+    "CoupledModel",
     "HierarchicalController",
     "MAX_DOF",
     "Model",
     "PdGravityController",
     "SlotineLiController",
     "UrdfError",
+    "UrdfWarning",
     "__version__",
     "anat_urdf",
     "base_parameters",
     "excitation_raw",
     "identify_raw",
     "law_gains",
+    "linearize_raw",
     "simulate_raw",
 ]
 
@@ -36,10 +39,16 @@ _Vec = Union[Sequence[float], ArrayLike]
 class UrdfError(ValueError):
     """A URDF problem (parse error or invalid content); the message is the core's."""
 
+class UrdfWarning(UserWarning):
+    """Something a URDF loaded with (a mimic joint loaded as independent, an inconsistent inertia kept or balanced); the message is the core's."""
+
+_Inertia = Literal["warn", "strict", "balance"]
+
 @final
 class Model:
     """A rigid-body tree with 1 to 12 one-DOF joints, loaded from URDF."""
 
+    @overload
     @staticmethod
     def from_urdf(
         path: Union[str, os.PathLike[str]],
@@ -47,7 +56,22 @@ class Model:
         lock: Optional[Mapping[str, float]] = None,
         gravity: Optional[_Vec] = None,
         armature: Optional[Mapping[str, float]] = None,
+        mimic: Literal["independent"] = "independent",
+        inertia: _Inertia = "warn",
     ) -> Model: ...
+    @overload
+    @staticmethod
+    def from_urdf(
+        path: Union[str, os.PathLike[str]],
+        tip: Optional[str] = None,
+        lock: Optional[Mapping[str, float]] = None,
+        gravity: Optional[_Vec] = None,
+        armature: Optional[Mapping[str, float]] = None,
+        *,
+        mimic: Literal["coupled"],
+        inertia: _Inertia = "warn",
+    ) -> CoupledModel: ...
+    @overload
     @staticmethod
     def from_urdf_string(
         text: str,
@@ -55,7 +79,21 @@ class Model:
         lock: Optional[Mapping[str, float]] = None,
         gravity: Optional[_Vec] = None,
         armature: Optional[Mapping[str, float]] = None,
+        mimic: Literal["independent"] = "independent",
+        inertia: _Inertia = "warn",
     ) -> Model: ...
+    @overload
+    @staticmethod
+    def from_urdf_string(
+        text: str,
+        tip: Optional[str] = None,
+        lock: Optional[Mapping[str, float]] = None,
+        gravity: Optional[_Vec] = None,
+        armature: Optional[Mapping[str, float]] = None,
+        *,
+        mimic: Literal["coupled"],
+        inertia: _Inertia = "warn",
+    ) -> CoupledModel: ...
     @staticmethod
     def anat(q6: float = 0.0, q7: float = 0.0) -> Model: ...
     @property
@@ -67,7 +105,7 @@ class Model:
     @property
     def name(self) -> str: ...
     @property
-    def tip(self) -> str: ...
+    def tip(self) -> Optional[str]: ...
     @property
     def gravity(self) -> _F64: ...
     @property
@@ -76,6 +114,12 @@ class Model:
     def armature(self) -> _F64: ...
     @property
     def coulomb(self) -> _F64: ...
+    @property
+    def q_rest(self) -> _F64: ...
+    @property
+    def gains(self) -> Optional[tuple[_F64, _F64]]: ...
+    @property
+    def locked(self) -> dict[str, float]: ...
     @property
     def position_limits(self) -> _F64: ...
     @property
@@ -105,6 +149,8 @@ class Model:
     @staticmethod
     def _from_state(state: tuple[Any, ...]) -> Model: ...
     def __eq__(self, value: object, /) -> bool: ...
+    def frame_pose(self, q: _Vec, frame: str) -> _F64: ...
+    def frame_jacobian(self, q: _Vec, frame: str) -> _F64: ...
     def __copy__(self) -> Model: ...
     def __deepcopy__(self, memo: Any) -> Model: ...
 
@@ -198,4 +244,45 @@ def simulate_raw(
     mismatch: Optional[float] = None,
     seed: Optional[int] = None,
     check_plan: bool = True,
+) -> dict[str, Any]: ...
+
+@final
+class CoupledModel:
+    """A model with its mimic joints coupled (``Model.from_urdf(path, mimic="coupled")``),
+    in the independent coordinates: ``q_full = G q + offset``."""
+
+    @property
+    def dof(self) -> int: ...
+    @property
+    def joint_names(self) -> list[str]: ...
+    @property
+    def model(self) -> Model: ...
+    @property
+    def coupling_matrix(self) -> _F64: ...
+    def full_positions(self, q: _Vec) -> _F64: ...
+    def rnea(self, q: _Vec, v: _Vec, a: _Vec) -> _F64: ...
+    def mass_matrix(self, q: _Vec) -> _F64: ...
+    def crba(self, q: _Vec) -> _F64: ...
+    def forward_dynamics(self, q: _Vec, v: _Vec, tau: _Vec) -> _F64: ...
+    def aba(self, q: _Vec, v: _Vec, tau: _Vec) -> _F64: ...
+    def tip_pose(self, q: _Vec) -> _F64: ...
+    def jacobian(self, q: _Vec) -> _F64: ...
+def linearize_raw(
+    q_d: NDArray[np.float64],
+    v_d: NDArray[np.float64],
+    a_d: NDArray[np.float64],
+    model: Optional[Model] = None,
+    controller: Union[str, Controller, None] = None,
+    preset: str = "realistic",
+    *,
+    kp: Optional[_Vec] = None,
+    kd: Optional[_Vec] = None,
+    wn: Optional[float] = None,
+    robust_k: Optional[_Vec] = None,
+    robust_phi: Optional[_Vec] = None,
+    plant_dt: Optional[float] = None,
+    control_dt: Optional[float] = None,
+    velocity_cutoff_hz: Optional[float] = None,
+    coulomb: Optional[bool] = None,
+    mismatch: Optional[float] = None,
 ) -> dict[str, Any]: ...
