@@ -322,11 +322,7 @@ where
     }
     /// A copy with the given viscous (`damping`) and Coulomb friction of each
     /// joint (each ≥ 0, finite).
-    pub fn with_friction(
-        &self,
-        damping: VecD<D>,
-        coulomb: VecD<D>,
-    ) -> Result<Self> {
+    pub fn with_friction(&self, damping: VecD<D>, coulomb: VecD<D>) -> Result<Self> {
         for (what, f) in [("damping", &damping), ("coulomb", &coulomb)] {
             self.check_len(what, f.len())?;
             crate::error::check_finite(what, f.as_slice())?;

@@ -22,11 +22,11 @@
 //! namespace [`NAMESPACE`].
 
 use crate::control::Gains;
-use crate::model::Model;
 use crate::dof::{Dof, DofAlloc, VecD};
+use crate::model::Model;
 use crate::setup::{locked_list, Setup, SetupGains};
-use nalgebra::DefaultAllocator;
 use crate::urdf::{UrdfError, UrdfOptions};
+use nalgebra::DefaultAllocator;
 use nalgebra::SVector;
 use std::format;
 use std::string::{String, ToString};
