@@ -15,6 +15,7 @@ use crate::error::{AppError, AppResult};
 use crate::hw_cli::{csv_header, csv_row, drive, Drive, LinkArgs};
 use anat_core::trajectory::quintic;
 use anat_core::{ComputedTorque, JointSample, Model};
+use anat_hw::drive::anat_drives;
 use anat_hw::hwloop::{CycleRecord, JointSpace, JointTrajectory};
 use anat_ident::{Fourier, Log};
 use indicatif::ProgressBar;
@@ -225,7 +226,19 @@ pub fn run_excitation(
     for r in &records {
         let _ = csv_row(&mut telemetry, r);
     }
-    let (q, tau, filled) = per_cycle(&records);
+    // The torque the drives applied: the duty sent at the measured velocity
+    // over the period it was applied, read at the next cycle's state. The
+    // loop compensates back-EMF at the desired velocity, so the torque it
+    // computed differs from the applied one by K·(q̇_d − q̇); at the measured
+    // velocity only the estimate's own error K·(q̇_est − q̇) is left.
+    let drives = anat_drives();
+    let next_v: std::collections::HashMap<u64, SVector<f64, DOF>> =
+        records.windows(2).map(|w| (w[0].cycle, w[1].v)).collect();
+    let applied = |r: &CycleRecord<DOF>| -> SVector<f64, DOF> {
+        let v = next_v.get(&r.cycle).unwrap_or(&r.v);
+        SVector::from_fn(|j, _| drives[j].motor.forward(r.duty[j], v[j]).torque_nm)
+    };
+    let (q, tau, filled) = per_cycle(&records, applied);
     let cut = |(k0, n): (usize, usize)| -> AppResult<Log> {
         if k0 + n + 1 > q.len() {
             return Err(AppError::runtime(format!(
@@ -270,10 +283,14 @@ pub fn run_excitation(
 
 type Rows = Vec<SVector<f64, DOF>>;
 
-/// Positions and torques per cycle index, the gaps of skipped cycles filled:
-/// positions linearly between the cycles either side, the torque the nodes
-/// kept applying (the last one sent). Returns how many cycles were filled.
-fn per_cycle(records: &[CycleRecord<DOF>]) -> (Rows, Rows, usize) {
+/// Positions and torques (`torque` of each record) per cycle index, the gaps
+/// of skipped cycles filled: positions linearly between the cycles either
+/// side, the torque the nodes kept applying (the last one sent). Returns how
+/// many cycles were filled.
+fn per_cycle(
+    records: &[CycleRecord<DOF>],
+    torque: impl Fn(&CycleRecord<DOF>) -> SVector<f64, DOF>,
+) -> (Rows, Rows, usize) {
     let mut q: Rows = Vec::with_capacity(records.len());
     let mut tau: Rows = Vec::with_capacity(records.len());
     let mut filled = 0;
@@ -290,7 +307,7 @@ fn per_cycle(records: &[CycleRecord<DOF>]) -> (Rows, Rows, usize) {
             }
         }
         q.push(r.q);
-        tau.push(r.tau);
+        tau.push(torque(r));
     }
     (q, tau, filled)
 }
@@ -322,7 +339,7 @@ mod tests {
 
     #[test]
     fn skipped_cycles_are_filled_positions_linearly_torque_held() {
-        let (q, tau, filled) = per_cycle(&[rec(0, 0.0), rec(1, 1.0), rec(4, 4.0)]);
+        let (q, tau, filled) = per_cycle(&[rec(0, 0.0), rec(1, 1.0), rec(4, 4.0)], |r| r.tau);
         assert_eq!(filled, 2);
         assert_eq!(q.len(), 5);
         assert_eq!(q[2][0], 2.0);
