@@ -495,8 +495,12 @@ fn prediction_holds_at_the_stability_limit() {
     for (name, model) in [("with armature", &with), ("without armature", &without)] {
         let params = LawParams::defaults(model).unwrap();
         for filter in [false, true] {
+            // The plant without its smooth Coulomb friction: at rest its
+            // slope F_c / v_eps (2000 N·s/m on the lift) would add a stiff
+            // damper that these rest-posture limits are not about.
             let base = SimConfig {
                 velocity_cutoff_hz: filter.then_some(100.0),
+                coulomb: false,
                 ..SimConfig::ideal()
             };
             for law in Law::ALL {
@@ -543,7 +547,12 @@ fn the_case_found_by_hand_without_armature_at_one_kilohertz() {
     // fastest is −176 1/s and 1 kHz is stable.
     let with = Model::<5>::anat();
     let without = with.with_armature(SVector::zeros()).unwrap();
-    let cfg = SimConfig::ideal();
+    // Rigid body, drives and law only, as found by hand: no Coulomb friction
+    // in the plant (at rest its smooth sign is a 2000 N·s/m damper on the lift).
+    let cfg = SimConfig {
+        coulomb: false,
+        ..SimConfig::ideal()
+    };
     for (model, stable) in [(&with, true), (&without, false)] {
         let params = LawParams::defaults(model).unwrap();
         let des = rest();
