@@ -269,6 +269,8 @@ fn corpus_and_case_table_agree() {
         .iter()
         .chain(option_cases().iter())
         .map(|c| c.file.to_string())
+        // Cases on files of the valid corpus (`../good_urdf/`) live there.
+        .filter(|f| !f.starts_with("../"))
         .collect();
     listed.sort();
     listed.dedup();

@@ -375,7 +375,14 @@ fn one_percent_corruption_is_rejected_and_survived() {
     eprintln!("applied {applied} of {sent} sent set-points, all of them sent values");
     assert!(applied * 10 > sent * 8, "most commands arrive");
     assert!(applied < sent, "some were corrupted and dropped");
-    assert!(host.report.metrics.ws_rms < 5e-3, "still tracks");
+    // One corrupted SyncDuty costs every node its set-point (~20 % of the
+    // cycles at 1 % of bytes: 4806 of 6003 applied); measured 6.4 mm RMS with
+    // the group exchange and the friction-compensating law (per-node v1: < 5 mm).
+    assert!(
+        host.report.metrics.ws_rms < 10e-3,
+        "still tracks: {} m",
+        host.report.metrics.ws_rms
+    );
     all_disabled(&emu);
 }
 
