@@ -72,9 +72,11 @@ def test_urdf_errors(tmp_path: Path) -> None:
         anat.Model.from_urdf_string(anat.anat_urdf(), tip="nope")
     with pytest.raises(anat.UrdfError, match="cannot lock joint 'nope'"):
         anat.Model.from_urdf_string(anat.anat_urdf(), tip="tool", lock={"nope": 0.0})
-    # The Panda has two leaves (the fingers) and a mimic joint.
-    with pytest.raises(anat.UrdfError, match="several leaf links|mimic"):
-        anat.Model.from_urdf(URDF_DIR / "panda.urdf")
+    # The Panda has two leaves (the fingers) and a mimic joint: it loads, as
+    # in Pinocchio, without a tip and with a warning naming the mimic joint.
+    with pytest.warns(anat.UrdfWarning, match="'panda_finger_joint2' mimics 'panda_finger_joint1'"):
+        m = anat.Model.from_urdf(URDF_DIR / "panda.urdf")
+    assert m.tip is None and m.dof == 9
     p = tmp_path / "bad.urdf"
     p.write_text("<robot name='x'><link name='a'><inertial><mass value='-1'/></inertial></link></robot>")
     with pytest.raises(anat.UrdfError, match=str(p)):

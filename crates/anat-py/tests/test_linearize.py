@@ -25,7 +25,8 @@ def no_armature() -> anat.Model:
 def test_continuous_jacobian_is_the_derivative_of_the_closed_loop() -> None:
     m = anat.Model.anat()
     ctl = anat.HierarchicalController(m, KP, KD)
-    r = anat.linearize(m, ctl, preset="ideal", q_d=Q, v_d=V, a_d=A)
+    # Viscous friction only in the plant (`f` below models that much).
+    r = anat.linearize(m, ctl, preset="ideal", coulomb=False, q_d=Q, v_d=V, a_d=A)
     assert r["continuous"].shape == (1, 10, 10)
 
     def f(x: np.ndarray) -> np.ndarray:
@@ -66,11 +67,14 @@ def test_no_armature_at_one_kilohertz_is_unstable_and_the_simulation_says_so() -
     # Along the paper's rectangle, ideal sensing, 1 kHz: with the drives'
     # armature every point is stable and the loop tracks; without it every
     # point is unstable and the simulated loop leaves the trajectory.
-    with_arm = anat.linearize(anat.Model.anat(), "hierarchical", preset="ideal", every=400)
+    # The plant without its smooth Coulomb friction: at rest (t = 0) its slope
+    # F_c / v_eps is a 2000 N·s/m damper on the lift, not what this is about.
+    with_arm = anat.linearize(anat.Model.anat(), "hierarchical", preset="ideal", coulomb=False, every=400)
     assert with_arm["t"] is not None and len(with_arm["t"]) == 41
     assert np.all(with_arm["spectral_radius"] < 1)
     assert np.max(np.abs(with_arm["poles"])) < 300
-    without = anat.linearize(no_armature(), "hierarchical", preset="ideal", every=400, kp=KP, kd=KD)
+    without = anat.linearize(no_armature(), "hierarchical", preset="ideal", coulomb=False, every=400,
+                             kp=KP, kd=KD)
     assert np.all(without["spectral_radius"] > 1)
     assert np.max(np.abs(without["poles"])) > 2000
     good = anat.simulate(anat.Model.anat(), "hierarchical", preset="ideal", duration=1.0)

@@ -90,6 +90,7 @@ def test_every_urdf_pinocchio_loads_agrees_with_pinocchio() -> None:
     assert len(files) >= 60, f"example-robot-data has only {len(files)} URDF files"
     rng = np.random.default_rng(17)
     pin_loaded, loaded, tipped, too_big, no_joint = 0, 0, 0, [], []
+    singular: list[str] = []
     worst = {"rnea": (0.0, ""), "crba": (0.0, ""), "aba": (0.0, "")}
     failures: list[str] = []
     warned = 0
@@ -143,11 +144,19 @@ def test_every_urdf_pinocchio_loads_agrees_with_pinocchio() -> None:
             mp = pin.crba(pm, d, qp)
             mp = (np.triu(mp) + np.triu(mp, 1).T)[np.ix_(order, order)]
             ref_ddq = pin.aba(pm, d, qp, to_pin(v), to_pin(tau))[order]
-            for what, got, ref in (
-                ("rnea", m.rnea(q, v, a), ref_tau),
-                ("crba", m.mass_matrix(q), mp),
-                ("aba", m.forward_dynamics(q, v, tau), ref_ddq),
-            ):
+            checks = [("rnea", m.rnea(q, v, a), ref_tau), ("crba", m.mass_matrix(q), mp)]
+            ev = np.linalg.eigvalsh(mp)
+            if ev.min() > 1e-12 * ev.max():
+                checks.append(("aba", m.forward_dynamics(q, v, tau), ref_ddq))
+            else:
+                # A joint whose subtree carries no inertia: M is singular and
+                # forward dynamics has no answer; anat says so instead of
+                # returning Pinocchio's unbounded accelerations.
+                with pytest.raises(ValueError, match="singular"):
+                    m.forward_dynamics(q, v, tau)
+                if label not in singular:
+                    singular.append(label)
+            for what, got, ref in checks:
                 e = rel_err(got, ref)
                 if e > worst[what][0]:
                     worst[what] = (e, label)
@@ -161,6 +170,7 @@ def test_every_urdf_pinocchio_loads_agrees_with_pinocchio() -> None:
         f"{len(too_big)} skipped for size (DOF > MAX_DOF = {getattr(anat, 'MAX_DOF', None)}): "
         + ", ".join(too_big)
     )
+    print(f"  ABA not compared where M is singular (anat raises): {', '.join(singular) or 'none'}")
     for what, (e, label) in worst.items():
         print(f"  worst {what}: {e:.1e} ({label})")
     assert not failures, "\n".join(failures)
