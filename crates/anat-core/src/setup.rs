@@ -1,5 +1,5 @@
 //! What a robot description says about the experiment run on it, carried by
-//! the [`Model`]: the joints locked into it and their positions, the rest
+//! the [`ModelOf`]: the joints locked into it and their positions, the rest
 //! posture and the gains. A URDF gives them in its `<anat:experiment>` element
 //! (docs/design.md, "The `anat:experiment` element"), the identified URDF of
 //! `anat identify` writes them, and every front end takes them as its defaults
