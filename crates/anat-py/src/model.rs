@@ -991,7 +991,7 @@ impl PyModel {
     /// The model as plain data: `(version, robot_name, bodies, tip, gravity,
     /// armature)`, every number exact (what pickling stores).
     fn _state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        dispatch!(&self.inner, s, N => crate::pickle::state(&s.model).into_pyobject(py).map(|t| t.into_any()))
+        dispatch_all!(&self.inner, s => crate::pickle::state(&s.model).into_pyobject(py).map(|t| t.into_any()))
     }
 
     /// Rebuild a model from `_state()`.

@@ -19,7 +19,8 @@ use nalgebra::{DefaultAllocator, Matrix3, SVector, Vector3};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
-const VERSION: u32 = 1;
+// 2: the experiment the model carries (locked joints, rest, gains).
+const VERSION: u32 = 2;
 
 type Body = (
     String,
@@ -36,8 +37,18 @@ type Body = (
     f64,
 );
 type Tip = (String, i64, [f64; 9], [f64; 3]);
+/// The experiment a model carries: locked joints, rest posture, gains (kp, kd).
+type SetupState = (Vec<(String, f64)>, Option<Vec<f64>>, Option<(Vec<f64>, Vec<f64>)>);
 /// The whole state.
-pub type State = (u32, String, Vec<Body>, Option<Tip>, [f64; 3], Vec<f64>);
+pub type State = (
+    u32,
+    String,
+    Vec<Body>,
+    Option<Tip>,
+    [f64; 3],
+    Vec<f64>,
+    SetupState,
+);
 
 fn idx(i: usize) -> i64 {
     if i == BASE {
@@ -148,7 +159,43 @@ where
         }),
         [g.x, g.y, g.z],
         model.armature().as_slice().to_vec(),
+        {
+            let su = model.setup();
+            (
+                su.locked
+                    .iter()
+                    .map(|(j, p)| (j.to_string(), *p))
+                    .collect(),
+                su.rest.as_ref().map(|r| r.as_slice().to_vec()),
+                su.gains
+                    .as_ref()
+                    .map(|g| (g.kp.as_slice().to_vec(), g.kd.as_slice().to_vec())),
+            )
+        },
     )
+}
+
+/// `model` carrying the experiment of `st` (checked by the core).
+fn with_setup<D: Dof>(model: ModelOf<D>, st: &SetupState) -> anat_core::Result<ModelOf<D>>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    let (locked, rest, gains) = st;
+    let setup = anat_core::setup::Setup {
+        locked: anat_core::setup::locked_list(locked.iter().map(|(j, p)| (j.as_str(), *p)))?,
+        rest: match rest {
+            Some(r) => Some(model.vector(r)?),
+            None => None,
+        },
+        gains: match gains {
+            Some((kp, kd)) => Some(anat_core::setup::SetupGains {
+                kp: model.vector(kp)?,
+                kd: model.vector(kd)?,
+            }),
+            None => None,
+        },
+    };
+    model.with_setup(setup)
 }
 
 impl AnyModel {
@@ -160,7 +207,7 @@ impl AnyModel {
 
 /// Rebuild a model from its state (validated again by the core).
 pub fn from_state(st: State) -> PyResult<AnyModel> {
-    let (version, robot, bodies, tip, gravity, armature) = st;
+    let (version, robot, bodies, tip, gravity, armature, setup) = st;
     if version != VERSION {
         return Err(PyValueError::new_err(format!(
             "model state version {version}; this anat reads version {VERSION}"
@@ -201,6 +248,7 @@ pub fn from_state(st: State) -> PyResult<AnyModel> {
     let built: Option<PyResult<AnyModel>> = anat_core::with_dof!(n, N =>
         Model::<N>::from_bodies(&robot, &specs, tip.clone(), gravity)
             .and_then(|m| m.with_armature(SVector::from_column_slice(&armature)))
+            .and_then(|m| with_setup(m, &setup))
             .map(|m| AnyModel::from(Slot::new(m)))
             .map_err(core_err));
     built.unwrap_or_else(|| {
@@ -209,6 +257,7 @@ pub fn from_state(st: State) -> PyResult<AnyModel> {
                 let a = m.vector(&armature)?;
                 m.with_armature(a)
             })
+            .and_then(|m| with_setup(m, &setup))
             .map(AnyModel::from)
             .map_err(core_err)
     })

@@ -50,3 +50,19 @@ def test_simulate_and_the_controllers_use_it() -> None:
     args = (carried.q[k], carried.v[k], carried.q_d[k], carried.v_d[k], carried.a_d[k])
     assert np.allclose(ctl.torque(*args), carried.tau[k], rtol=1e-12, atol=1e-12)
     assert carried.metrics["ws_rms"] < 5e-5
+
+
+def test_the_experiment_survives_pickling() -> None:
+    import pickle
+
+    m = carrying()
+    p = pickle.loads(pickle.dumps(m))
+    assert p == m
+    assert p.locked == {"joint6": 0.1, "joint7": 0.0}
+    assert np.array_equal(p.q_rest, [0.01, 0.35, 0.5, 0.45, 0.4])
+    kp, kd = p.gains
+    assert np.array_equal(kp, [90, 30, 20, 25, 20]) and np.array_equal(kd, [90, 1.8, 2, 4, 4])
+    # Without its experiment the same bodies are another model.
+    bare = anat.Model.from_urdf_string(anat.anat_urdf(), tip="tool", lock={"joint6": 0.1, "joint7": 0.0},
+                                       armature=dict(zip(m.joint_names, m.armature)))
+    assert bare != m
