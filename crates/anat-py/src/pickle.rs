@@ -38,7 +38,11 @@ type Body = (
 );
 type Tip = (String, i64, [f64; 9], [f64; 3]);
 /// The experiment a model carries: locked joints, rest posture, gains (kp, kd).
-type SetupState = (Vec<(String, f64)>, Option<Vec<f64>>, Option<(Vec<f64>, Vec<f64>)>);
+type SetupState = (
+    Vec<(String, f64)>,
+    Option<Vec<f64>>,
+    Option<(Vec<f64>, Vec<f64>)>,
+);
 /// The whole state.
 pub type State = (
     u32,
@@ -162,10 +166,7 @@ where
         {
             let su = model.setup();
             (
-                su.locked
-                    .iter()
-                    .map(|(j, p)| (j.to_string(), *p))
-                    .collect(),
+                su.locked.iter().map(|(j, p)| (j.to_string(), *p)).collect(),
                 su.rest.as_ref().map(|r| r.as_slice().to_vec()),
                 su.gains
                     .as_ref()
