@@ -64,6 +64,11 @@ fn axis_column(j: &crate::joint::JointKind) -> Option<usize> {
 
 /// Forward dynamics of the rigid body (no friction): returns `q̈` (also in
 /// `data.ddq`) such that `rnea(q, v, q̈) = τ`.
+/// On a `DynModel` the vectors must have `model.dof()` entries;
+/// [`crate::checked::try_aba`] checks them.
+/// Where the mass matrix is singular the result means nothing (non-finite
+/// or unbounded);
+/// [`crate::checked::try_aba`] names the joint instead.
 pub fn aba<'a, D: Dof>(
     model: &ModelOf<D>,
     data: &'a mut DataOf<D>,

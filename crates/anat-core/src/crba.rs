@@ -120,6 +120,8 @@ pub(crate) fn world_axis(j: &crate::joint::JointKind, r: &Matrix3<f64>) -> Vecto
 
 /// Mass matrix `B(q)` including the armature (symmetric, both triangles),
 /// written to and returned from `data.mass_matrix`. Runs forward kinematics.
+/// On a `DynModel` the vectors must have `model.dof()` entries;
+/// [`crate::checked::try_crba`] checks them.
 pub fn crba<'a, D: Dof>(model: &ModelOf<D>, data: &'a mut DataOf<D>, q: &VecD<D>) -> &'a MatD<D>
 where
     DefaultAllocator: DofAlloc<D>,

@@ -6,7 +6,8 @@
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum Error {
-    /// A slice argument has the wrong length.
+    /// A slice or vector argument has the wrong length (on a `DynModel`, a
+    /// joint vector whose length is not the model's DOF; see [`crate::checked`]).
     #[error("`{what}` has length {got}, expected {expected}")]
     DimensionMismatch {
         /// The argument.
@@ -51,6 +52,23 @@ pub enum Error {
         what: &'static str,
         /// Smallest singular value or pivot found.
         value: f64,
+    },
+    /// Forward dynamics at a configuration where the mass matrix is singular:
+    /// joint `joint` (with its subtree) moves no inertia about its axis, so no
+    /// acceleration answers the torque ([`crate::checked::try_aba`]).
+    #[error(
+        "the mass matrix is singular: joint {} '{name}' moves no inertia about its axis (articulated inertia {pivot:e} {unit}); forward dynamics has no solution",
+        joint + 1
+    )]
+    SingularMassMatrix {
+        /// The joint, in model order (from 0; the message counts from 1).
+        joint: usize,
+        /// Its name (cut to 48 bytes).
+        name: heapless::String<48>,
+        /// The articulated-body pivot `Sᵀ I_A S` + armature found.
+        pivot: f64,
+        /// SI unit of `pivot` (kg·m² for a revolute joint, kg for a prismatic one).
+        unit: &'static str,
     },
     /// A parameter is out of its valid range.
     #[error("`{what}` = {value} is out of range: {expected}")]

@@ -2,8 +2,13 @@
 //!
 //! Every quantity exists for any [`Frame`] (a link of the robot, resolved once
 //! with `UrdfModel::frame`); the `tip_*` forms use the model's tip and return
-//! [`Error::NoTip`] for a model loaded without one.
+//! [`Error::NoTip`] for a model loaded without one. Every function returning
+//! a `Result` checks that `q` (and `v`) and `data` have the model's size
+//! ([`Error::DimensionMismatch`]; free on `Const`, see [`crate::checked`]);
+//! [`forward_kinematics`] requires it ([`crate::checked::try_forward_kinematics`]
+//! checks).
 
+use crate::checked::check_sizes;
 use crate::data::DataOf;
 use crate::dof::{Dof, DofAlloc, Mat3D, Mat6D, VecD};
 use crate::error::{Error, Result};
@@ -59,6 +64,7 @@ where
     DefaultAllocator: DofAlloc<D>,
 {
     check_frame(model, frame)?;
+    check_sizes(model, data, &[("q", q)])?;
     forward_kinematics(model, data, q);
     Ok(frame_in_base(data, frame).to_homogeneous())
 }
@@ -73,6 +79,7 @@ where
     DefaultAllocator: DofAlloc<D>,
 {
     model.require_tip()?;
+    check_sizes(model, data, &[("q", q)])?;
     forward_kinematics(model, data, q);
     Ok(data.o_m_tip.to_homogeneous())
 }
@@ -87,6 +94,7 @@ where
     DefaultAllocator: DofAlloc<D>,
 {
     model.require_tip()?;
+    check_sizes(model, data, &[("q", q)])?;
     forward_kinematics(model, data, q);
     Ok(data.o_m_tip.trans)
 }
@@ -103,6 +111,7 @@ where
     DefaultAllocator: DofAlloc<D>,
 {
     let tip = model.require_tip()?;
+    check_sizes(model, data, &[("q", q)])?;
     forward_kinematics(model, data, q);
     fill_jacobian(model, data, tip);
     Ok(&data.jacobian)
@@ -121,6 +130,7 @@ where
     DefaultAllocator: DofAlloc<D>,
 {
     check_frame(model, frame)?;
+    check_sizes(model, data, &[("q", q)])?;
     forward_kinematics(model, data, q);
     fill_jacobian(model, data, frame);
     Ok(&data.jacobian)
@@ -133,6 +143,7 @@ where
     DefaultAllocator: DofAlloc<D>,
 {
     let tip = model.require_tip()?;
+    crate::checked::check_data(model, data)?;
     fill_jacobian(model, data, tip);
     Ok(())
 }
@@ -199,6 +210,7 @@ where
     DefaultAllocator: DofAlloc<D>,
 {
     let tip = model.require_tip()?;
+    check_sizes(model, data, &[("q", q), ("v", v)])?;
     Ok(frame_jdot_qdot_unchecked(model, data, q, v, tip))
 }
 
@@ -214,6 +226,7 @@ where
     DefaultAllocator: DofAlloc<D>,
 {
     check_frame(model, frame)?;
+    check_sizes(model, data, &[("q", q), ("v", v)])?;
     Ok(frame_jdot_qdot_unchecked(model, data, q, v, frame))
 }
 

@@ -15,6 +15,7 @@ extern crate std;
 extern crate alloc;
 
 pub mod aba;
+pub mod checked;
 pub mod control;
 pub mod crba;
 pub mod data;

@@ -9,6 +9,8 @@ use nalgebra::DefaultAllocator;
 
 /// Inverse dynamics `τ = B(q) q̈ + C(q, q̇) q̇ + G(q)` (no friction).
 /// Fills `data.tau` (returned) and the body quantities.
+/// On a `DynModel` the vectors must have `model.dof()` entries;
+/// [`crate::checked::try_rnea`] checks them.
 pub fn rnea<'a, D: Dof>(
     model: &ModelOf<D>,
     data: &'a mut DataOf<D>,

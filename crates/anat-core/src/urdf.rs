@@ -178,7 +178,7 @@ pub enum UrdfError {
         /// Why.
         reason: &'static str,
     },
-    /// Too many or no active joints.
+    /// More active joints than the caller supports.
     #[error("{file}: {dof} active joints; supported: {}", dof_range(*max))]
     Dof {
         /// File.
@@ -515,9 +515,9 @@ impl<const N: usize> Model<N> {
 
 fn dof_range(max: usize) -> String {
     if max == usize::MAX {
-        "at least 1".into()
+        "any number".into()
     } else {
-        format!("1 to {max}")
+        format!("0 to {max}")
     }
 }
 
@@ -1172,7 +1172,8 @@ impl Loader<'_> {
                 link: robot.links[l].name.clone(),
             });
         }
-        if bodies.is_empty() || bodies.len() > self.max_dof {
+        // No moving joint is a model too (nq = 0, as Pinocchio): a fixed tree.
+        if bodies.len() > self.max_dof {
             return Err(UrdfError::Dof {
                 file: file.into(),
                 dof: bodies.len(),

@@ -11,6 +11,7 @@
 //! factor. A case that needs more state (a controller, an IK solver, a simulator)
 //! adds a field to `Ctx`, built in [`Ctx::new`], outside the measured region.
 mod common;
+use anat_core::checked;
 use anat_core::control::{Controller, Gains, Hierarchical, Robust};
 use anat_core::derivatives::{aba_derivatives, rnea_derivatives, DerivativesData, Friction};
 use anat_core::kinematics::jacobian_from_poses;
@@ -217,6 +218,8 @@ struct DynCtx {
     a: DVector<f64>,
     w: DVector<f64>,
     tau: DVector<f64>,
+    /// One entry short: what the `try_` forms refuse.
+    short: DVector<f64>,
     states: Vec<[DVector<f64>; 5]>,
 }
 
@@ -244,6 +247,7 @@ impl DynCtx {
             a: z.clone(),
             w: z.clone(),
             tau: z,
+            short: DVector::zeros(n - 1),
             states,
         };
         c.set_state(0);
@@ -279,6 +283,15 @@ fn dyn_cases() -> Vec<DynCase> {
         ("coriolis_matrix", |c| { black_box(coriolis_matrix(&c.m, &mut c.d, &c.q, &c.v)); }),
         ("crba", |c| { black_box(crba(&c.m, &mut c.d, &c.q)); }),
         ("aba", |c| { black_box(aba(&c.m, &mut c.d, &c.q, &c.v, &c.tau)); }),
+        ("try_rnea", |c| { black_box(checked::try_rnea(&c.m, &mut c.d, &c.q, &c.v, &c.a).unwrap()); }),
+        ("try_modified_rnea", |c| { black_box(checked::try_modified_rnea(&c.m, &mut c.d, &c.q, &c.v, &c.w, &c.a).unwrap()); }),
+        ("try_gravity_torque", |c| { black_box(checked::try_gravity_torque(&c.m, &mut c.d, &c.q).unwrap()); }),
+        ("try_coriolis_matrix", |c| { black_box(checked::try_coriolis_matrix(&c.m, &mut c.d, &c.q, &c.v).unwrap()); }),
+        ("try_crba", |c| { black_box(checked::try_crba(&c.m, &mut c.d, &c.q).unwrap()); }),
+        ("try_forward_kinematics", |c| checked::try_forward_kinematics(&c.m, &mut c.d, &c.q).unwrap()),
+        ("try_aba", |c| { black_box(checked::try_aba(&c.m, &mut c.d, &c.q, &c.v, &c.tau).unwrap()); }),
+        // A refusal allocates nothing either.
+        ("try_rnea (wrong length)", |c| { black_box(checked::try_rnea(&c.m, &mut c.d, &c.q, &c.v, &c.short).unwrap_err()); }),
     ]
 }
 

@@ -151,17 +151,6 @@ fn cases() -> Vec<Case> {
             U::InvalidValue { element, attribute: "limit effort", value, .. }
                 if element == "joint 'j1'" && value == "-10",
             ["joint 'j1'", "limit effort", "-10", ">= 0"]),
-        // Tip, locking, DOF (options make some valid files invalid).
-        case!(
-            "no_active_joints.urdf",
-            defaults,
-            U::Dof {
-                dof: 0,
-                max: usize::MAX,
-                ..
-            },
-            ["0 active joints", "at least 1"]
-        ),
         // Malformed XML.
         case!("truncated.urdf", defaults,
             U::Parse { message, .. } if message.contains("truncated"),
@@ -199,17 +188,6 @@ fn option_cases() -> Vec<Case> {
             },
             U::InvalidValue { element, attribute: "gravity", .. } if element == "options",
             ["options", "gravity", "inf", "finite"]),
-        // Everything locked: no active joint left.
-        case!(
-            "../good_urdf/several_leaves.urdf",
-            || UrdfOptions::default()
-                .with_tip("camera")
-                .lock("torso", 0.1)
-                .lock("shoulder_l", 0.2)
-                .lock("shoulder_r", 0.3),
-            U::Dof { dof: 0, .. },
-            ["0 active joints"]
-        ),
     ]
 }
 

@@ -1,5 +1,5 @@
 <?xml version="1.0"?>
-<!-- only fixed joints -->
+<!-- only fixed joints: a 0-DOF model (nq = 0), a fixed tree -->
 <robot name="no_active">
   <link name="base"/>
   <joint name="bolt" type="fixed"><parent link="base"/><child link="plate"/><origin xyz="0 0 0.1" rpy="0 0 0"/></joint>
