@@ -1,9 +1,9 @@
 //! `anat.Model`: a rigid-body model whose DOF is known only at run time,
 //! dispatched onto the core's const-generic `Model<N>` (1 to 12 joints: every
-//! method) or its dynamically sized `DynModel` (more joints: the dynamics and
-//! kinematics; controllers, simulation and identification refuse it).
+//! method) or its dynamically sized `DynModel` (more joints, or none: the
+//! dynamics and kinematics; controllers, simulation and identification refuse it).
 
-use crate::batch::{self, arg, Fault, Scratch};
+use crate::batch::{self, arg, Scratch};
 use crate::convert::{array1, array2, check_finite, core_err, floats_n, urdf_err};
 use anat_core::derivatives::{aba_derivatives, rnea_derivatives, DerivativesData, Friction};
 use anat_core::{robots, Data, DynData, DynModel, Model, UrdfModel, UrdfOptions};
@@ -125,6 +125,11 @@ pub trait TooLarge {
 
 impl<T> TooLarge for PyResult<T> {
     fn too_large(dof: usize) -> Self {
+        if dof == 0 {
+            return Err(PyValueError::new_err(
+                "the model has no moving joint (0 active joints, a fixed tree): nothing to control, simulate or identify (its dynamics are empty and its frame poses fixed)",
+            ));
+        }
         Err(PyValueError::new_err(format!(
             "the model has {dof} active joints: controllers, simulation, identification and derivatives support 1 to {} (the dynamics and kinematics methods of Model take any DOF)",
             anat_core::MAX_DOF
@@ -421,7 +426,8 @@ fn loaded<'py>(
     .into_any())
 }
 
-/// A rigid-body tree with 1 to 12 one-DOF joints, loaded from URDF.
+/// A rigid-body tree of one-DOF joints, loaded from URDF: any number of them,
+/// 0 included (a URDF with no moving joint: empty dynamics, fixed frames).
 ///
 /// Joint angles are one number per joint; inputs accept any float sequence or
 /// numpy array; outputs are new float64 arrays. Every state function also
@@ -813,12 +819,8 @@ impl PyModel {
         let n = self.inner.dof();
         let args = [arg(q, "q", n)?, arg(v, "v", n)?, arg(tau, "tau", n)?];
         dispatch_all!(&self.inner, s => batch::run1(py, &args, &[s.model.dof()], threads, || s.scratch(), |d, x, o| {
-            let ddq = anat_core::aba(&s.model, d, &s.sv(x[0]), &s.sv(x[1]), &s.sv(x[2]));
-            if ddq.iter().any(|x| !x.is_finite()) {
-                return Err(Fault::Msg(
-                    "forward dynamics: the mass matrix is singular at this configuration (a joint carries no inertia)",
-                ));
-            }
+            // Refuses a singular mass matrix, naming the joint (Error::SingularMassMatrix).
+            let ddq = anat_core::checked::try_aba(&s.model, d, &s.sv(x[0]), &s.sv(x[1]), &s.sv(x[2]))?;
             o.copy_from_slice(ddq.as_slice());
             Ok(())
         }))

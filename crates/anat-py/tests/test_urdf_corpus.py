@@ -8,13 +8,14 @@ independent, its default), gravity (0, 0, -9.81). At a few seeded random states
 RNEA, CRBA and ABA must agree to 1e-10 relative in the max norm:
 ``max|anat - pin| <= 1e-10 (1 + max|pin|)``.
 
-Files whose DOF exceeds the bindings' ``MAX_DOF`` are skipped with a printed
-reason and counted separately (once the bindings take any DOF they are
-simply included); the loader must still get past everything but the DOF
-(their error is the DOF one). Files with no moving joint at all (fixed-base
-quadrotors: Pinocchio gives nv = 0) are counted apart: anat refuses a model
-without joints. A multi-leaf tree that the loader still refuses without a tip
-link is loaded with its first leaf as the tip, and counted.
+Every DOF loads, 0 included: the files with no moving joint (the fixed-base
+quadrotors: Pinocchio gives nq = nv = 0) give empty dynamics on both sides,
+and their frame poses are compared with Pinocchio's too. Where the mass
+matrix is singular (romeo: a joint whose subtree carries no inertia about
+its axis) RNEA and CRBA are compared and forward dynamics must raise
+``ValueError`` (anat_core's ``Error::SingularMassMatrix``) naming the joint.
+A multi-leaf tree that the loader still refuses without a tip link is loaded
+with its first leaf as the tip, and counted.
 """
 
 from __future__ import annotations
@@ -89,7 +90,7 @@ def test_every_urdf_pinocchio_loads_agrees_with_pinocchio() -> None:
     files = corpus()
     assert len(files) >= 60, f"example-robot-data has only {len(files)} URDF files"
     rng = np.random.default_rng(17)
-    pin_loaded, loaded, tipped, too_big, no_joint = 0, 0, 0, [], []
+    pin_loaded, loaded, tipped, no_joint = 0, 0, 0, []
     singular: list[str] = []
     worst = {"rnea": (0.0, ""), "crba": (0.0, ""), "aba": (0.0, "")}
     failures: list[str] = []
@@ -102,19 +103,10 @@ def test_every_urdf_pinocchio_loads_agrees_with_pinocchio() -> None:
             continue
         pin_loaded += 1
         label = path.relative_to(path.parents[2]).as_posix()
-        if pm.nv == 0:
-            no_joint.append(label)
-            continue
-        max_dof = getattr(anat, "MAX_DOF", None)
         try:
             m, tip_given, msgs = load(path)
         except anat.UrdfError as e:
-            # Refused for its size only (geometry, mimic joints, inertias must
-            # not be what stops it): skipped until the bindings take any DOF.
-            if max_dof is not None and pm.nv > max_dof and f"{pm.nv} active joints; supported" in str(e):
-                too_big.append(f"{label} ({pm.nv} DOF)")
-            else:
-                failures.append(f"{label}: not loaded: {e}")
+            failures.append(f"{label}: not loaded: {e}")
             continue
         loaded += 1
         tipped += tip_given
@@ -125,6 +117,15 @@ def test_every_urdf_pinocchio_loads_agrees_with_pinocchio() -> None:
         if m.dof != pm.nv or sorted(names) != sorted(pm.names[1:]):
             failures.append(f"{label}: joints {names} vs Pinocchio's {list(pm.names[1:])}")
             continue
+        if pm.nv == 0:
+            # A fixed tree: the poses of its links are all there is to compare.
+            no_joint.append(label)
+            pin.framesForwardKinematics(pm, d, np.zeros(0))
+            for f in pm.frames:
+                if f.type == pin.FrameType.BODY:
+                    e = rel_err(m.frame_pose(np.zeros(0), f.name), d.oMf[pm.getFrameId(f.name)].homogeneous)
+                    if not e <= TOL:
+                        failures.append(f"{label}: pose of {f.name} differs by {e:.2e}")
         # Pinocchio's order of the same joints.
         order = [pm.joints[pm.getJointId(n)].idx_v for n in names]
         lim = m.position_limits
@@ -146,16 +147,16 @@ def test_every_urdf_pinocchio_loads_agrees_with_pinocchio() -> None:
             ref_ddq = pin.aba(pm, d, qp, to_pin(v), to_pin(tau))[order]
             checks = [("rnea", m.rnea(q, v, a), ref_tau), ("crba", m.mass_matrix(q), mp)]
             ev = np.linalg.eigvalsh(mp)
-            if ev.min() > 1e-12 * ev.max():
+            if ev.size == 0 or ev.min() > 1e-12 * ev.max():
                 checks.append(("aba", m.forward_dynamics(q, v, tau), ref_ddq))
             else:
                 # A joint whose subtree carries no inertia: M is singular and
-                # forward dynamics has no answer; anat says so instead of
-                # returning Pinocchio's unbounded accelerations.
-                with pytest.raises(ValueError, match="singular"):
+                # forward dynamics has no answer; anat says so, naming the
+                # joint, instead of returning Pinocchio's unbounded accelerations.
+                with pytest.raises(ValueError, match=r"the mass matrix is singular: joint \d+ '") as err:
                     m.forward_dynamics(q, v, tau)
-                if label not in singular:
-                    singular.append(label)
+                if label not in [s for s, _ in singular]:
+                    singular.append((label, str(err.value)))
             for what, got, ref in checks:
                 e = rel_err(got, ref)
                 if e > worst[what][0]:
@@ -166,14 +167,13 @@ def test_every_urdf_pinocchio_loads_agrees_with_pinocchio() -> None:
         f"\nexample-robot-data: {len(files)} URDF files, Pinocchio loads {pin_loaded}; "
         f"anat loads {loaded} and agrees on RNEA/CRBA/ABA at {STATES} states each "
         f"({tipped} of them given a tip, {warned} with warnings); "
-        f"{len(no_joint)} without a moving joint ({', '.join(no_joint)}); "
-        f"{len(too_big)} skipped for size (DOF > MAX_DOF = {getattr(anat, 'MAX_DOF', None)}): "
-        + ", ".join(too_big)
+        f"{len(no_joint)} of them without a moving joint (0 DOF: {', '.join(no_joint)})"
     )
-    print(f"  ABA not compared where M is singular (anat raises): {', '.join(singular) or 'none'}")
+    for label, msg in singular:
+        print(f"  {label}: ABA not compared, M is singular; anat raises ValueError: {msg}")
     for what, (e, label) in worst.items():
         print(f"  worst {what}: {e:.1e} ({label})")
     assert not failures, "\n".join(failures)
-    assert loaded + len(too_big) + len(no_joint) == pin_loaded, (loaded, len(too_big), len(no_joint), pin_loaded)
-    assert len(no_joint) <= 2, no_joint
-    assert pin_loaded >= 68, pin_loaded
+    assert loaded == pin_loaded, (loaded, pin_loaded)
+    assert len(no_joint) == 2, no_joint
+    assert pin_loaded == 68, pin_loaded

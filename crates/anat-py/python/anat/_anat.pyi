@@ -46,7 +46,8 @@ _Inertia = Literal["warn", "strict", "balance"]
 
 @final
 class Model:
-    """A rigid-body tree with 1 to 12 one-DOF joints, loaded from URDF."""
+    """A rigid-body tree of one-DOF joints, loaded from URDF: any number of them, 0
+    included (a URDF with no moving joint: empty dynamics, fixed frame poses)."""
 
     @overload
     @staticmethod
