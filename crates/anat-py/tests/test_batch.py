@@ -156,9 +156,9 @@ def test_row_errors_of_the_kernel() -> None:
       <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
       <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"""
     m = anat.Model.from_urdf_string(urdf)
-    with pytest.raises(ValueError, match=r"^row 0: forward dynamics: the mass matrix is singular"):
+    with pytest.raises(ValueError, match=r"^row 0: the mass matrix is singular: joint 1 'j1' moves no inertia"):
         m.forward_dynamics(np.zeros((3, 1)), np.zeros((3, 1)), np.zeros((3, 1)))
-    with pytest.raises(ValueError, match=r"^forward dynamics: the mass matrix is singular"):
+    with pytest.raises(ValueError, match=r"^the mass matrix is singular: joint 1 'j1' .* 0e0 kg·m²"):
         m.forward_dynamics([0.0], [0.0], [0.0])
 
 
