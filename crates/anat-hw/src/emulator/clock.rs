@@ -5,8 +5,12 @@
 use super::node::{Event, EventKind, Node, Sample};
 use super::{Emulator, EmulatorError};
 use crate::message::ChannelState;
+use crate::plant::Plant;
 use crate::transport::Transport;
+use anat_core::Error as PlantError;
+use nalgebra::SVector;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 /// Largest number of periods a real-time emulator integrates in one go to
@@ -59,7 +63,7 @@ impl<const N: usize> Emulator<N> {
         let duty = node.duty()[ch.channel];
         self.plant.drives()[j]
             .motor
-            .forward(duty, self.plant.v()[j])
+            .forward(duty, self.v_now[j])
             .current_a
     }
 
@@ -80,7 +84,7 @@ impl<const N: usize> Emulator<N> {
                 }
                 let ma = (self.current_a(j) * 1000.0).round();
                 s.channels[ch] = ChannelState {
-                    encoder: d.counts(self.plant.q()[j]) as i32,
+                    encoder: d.counts(self.q_now[j]) as i32,
                     current_ma: ma.clamp(-32768.0, 32767.0) as i16,
                 };
             }
@@ -90,8 +94,69 @@ impl<const N: usize> Emulator<N> {
 
     /// Integrates one plant period with the torques the motors give now.
     pub(super) fn advance(&mut self, now_us: u64) {
-        if self.failed.is_some() {
+        if !self.pre_step(now_us) {
             return;
+        }
+        match self.plant.step() {
+            Ok(()) => {
+                self.steps += 1;
+                self.q_now = *self.plant.q();
+                self.v_now = *self.plant.v();
+                if self.cfg.record {
+                    self.log.plant_q.push(*self.plant.q());
+                }
+            }
+            Err(e) => self.plant_failed(e, now_us),
+        }
+    }
+
+    fn plant_failed(&mut self, e: PlantError, now_us: u64) {
+        self.failed = Some(e);
+        self.events.push(Event {
+            t_us: now_us,
+            node: 0,
+            kind: EventKind::PlantError,
+        });
+    }
+
+    /// Posts one period to the plant's thread with the bridges as they are now.
+    fn post_step(&mut self, now_us: u64, stepper: &Stepper<N>) {
+        if !self.pre_step(now_us) {
+            return;
+        }
+        let bridges = core::array::from_fn(|j| self.plant.bridge(j));
+        let mut g = stepper.lock();
+        g.bridges = bridges;
+        if g.pending >= u64::from(MAX_CATCH_UP) {
+            // The plant thread is too far behind: skip, the plant loses that time.
+            self.overruns += 1;
+            self.skipped += g.pending;
+            g.pending = 0;
+        }
+        g.pending += 1;
+        self.plant_lag = self.plant_lag.max(g.pending);
+        stepper.wake.notify_one();
+    }
+
+    /// Takes the plant thread's newest period.
+    fn pull(&mut self, stepper: &Stepper<N>, now_us: u64) {
+        let mut g = stepper.lock();
+        self.steps = g.steps;
+        self.q_now = g.q;
+        self.v_now = g.v;
+        if self.cfg.record {
+            self.log.plant_q.append(&mut g.log);
+        }
+        if let Some(e) = g.failed.take() {
+            drop(g);
+            self.plant_failed(e, now_us);
+        }
+    }
+
+    /// Over-current and the bridges before a period; `false` once the plant failed.
+    fn pre_step(&mut self, now_us: u64) -> bool {
+        if self.failed.is_some() {
+            return false;
         }
         // Over-current: above the limit at two successive periods = for 1 ms.
         for j in 0..N {
@@ -121,22 +186,7 @@ impl<const N: usize> Emulator<N> {
         }
         // A node that tripped above drives neither channel.
         self.sync_bridges();
-        match self.plant.step() {
-            Ok(()) => {
-                self.steps += 1;
-                if self.cfg.record {
-                    self.log.plant_q.push(*self.plant.q());
-                }
-            }
-            Err(e) => {
-                self.failed = Some(e);
-                self.events.push(Event {
-                    t_us: now_us,
-                    node: 0,
-                    kind: EventKind::PlantError,
-                });
-            }
-        }
+        true
     }
 
     /// Runs the watchdogs at wall time `now_us`.
@@ -161,11 +211,58 @@ impl<const N: usize> Emulator<N> {
 
     /// Serves `port` until `stop` is set (returns `Ok`), the transport fails
     /// or the plant diverges. `on_event` sees every [`Event`] as it happens.
+    /// In real time the plant is integrated on a second thread (module docs).
     pub fn run<T: Transport>(
         &mut self,
         port: &mut T,
         stop: &AtomicBool,
         mut on_event: impl FnMut(&Event),
+    ) -> Result<(), EmulatorError<T::Error>> {
+        if self.cfg.clock != Clock::RealTime || self.failed.is_some() {
+            return self.serve(port, stop, &mut on_event, None);
+        }
+        let stepper = Stepper {
+            state: Mutex::new(Stepped {
+                bridges: core::array::from_fn(|j| self.plant.bridge(j)),
+                pending: 0,
+                quit: false,
+                steps: self.steps,
+                q: self.q_now,
+                v: self.v_now,
+                failed: None,
+                log: Vec::new(),
+            }),
+            wake: Condvar::new(),
+        };
+        let mut plant = self.plant.clone();
+        let record = self.cfg.record;
+        std::thread::scope(|s| {
+            let st = &stepper;
+            let worker = s.spawn(move || {
+                integrate(&mut plant, st, record);
+                plant
+            });
+            let r = self.serve(port, stop, &mut on_event, Some(st));
+            st.lock().quit = true;
+            st.wake.notify_one();
+            if let Ok(plant) = worker.join() {
+                self.plant = plant;
+            }
+            // Periods integrated after the last pull.
+            let g = st.lock();
+            self.steps = g.steps;
+            self.q_now = g.q;
+            self.v_now = g.v;
+            r
+        })
+    }
+
+    fn serve<T: Transport>(
+        &mut self,
+        port: &mut T,
+        stop: &AtomicBool,
+        on_event: &mut impl FnMut(&Event),
+        stepper: Option<&Stepper<N>>,
     ) -> Result<(), EmulatorError<T::Error>> {
         let start = Instant::now();
         let us = |t: Instant| t.saturating_duration_since(start).as_micros() as u64;
@@ -189,6 +286,9 @@ impl<const N: usize> Emulator<N> {
                 .map_err(EmulatorError::Transport)?;
             let t_rx = Instant::now();
             let now = us(t_rx);
+            if let Some(st) = stepper {
+                self.pull(st, now);
+            }
             // Watchdogs first: a command arriving after the timeout is too
             // late. But an emulator that woke late (preempted: a real node
             // never is) may hold bytes that arrived in time, during its stall.
@@ -225,7 +325,10 @@ impl<const N: usize> Emulator<N> {
                         self.skipped += behind;
                         next_tick_us += behind * self.period_us;
                     }
-                    self.advance(next_tick_us);
+                    match stepper {
+                        Some(st) => self.post_step(next_tick_us, st),
+                        None => self.advance(next_tick_us),
+                    }
                     next_tick_us += self.period_us;
                 }
             }
@@ -237,5 +340,69 @@ impl<const N: usize> Emulator<N> {
             }
         }
         Ok(())
+    }
+}
+
+/// What the serve loop and the plant's thread share ([`Emulator::run`]).
+struct Stepper<const N: usize> {
+    state: Mutex<Stepped<N>>,
+    wake: Condvar,
+}
+
+impl<const N: usize> Stepper<N> {
+    fn lock(&self) -> MutexGuard<'_, Stepped<N>> {
+        // Neither side panics while holding it; a poisoned lock still holds valid data.
+        self.state.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+struct Stepped<const N: usize> {
+    /// Per joint: the bridge (duty fraction, on) for the periods to integrate.
+    bridges: [(f64, bool); N],
+    /// Periods posted and not yet integrated.
+    pending: u64,
+    quit: bool,
+    /// After the last integrated period: periods so far, q, v.
+    steps: u64,
+    q: SVector<f64, N>,
+    v: SVector<f64, N>,
+    failed: Option<PlantError>,
+    /// With [`super::EmulatorConfig::record`]: q after each period not yet pulled.
+    log: Vec<SVector<f64, N>>,
+}
+
+/// The plant's thread: integrates each posted period, publishes the state.
+fn integrate<const N: usize>(plant: &mut Plant<N>, st: &Stepper<N>, record: bool) {
+    loop {
+        let bridges = {
+            let mut g = st.lock();
+            while g.pending == 0 && !g.quit {
+                g = st.wake.wait(g).unwrap_or_else(|p| p.into_inner());
+            }
+            if g.quit {
+                return;
+            }
+            g.pending -= 1;
+            g.bridges
+        };
+        for (j, &(fraction, on)) in bridges.iter().enumerate() {
+            plant.set_bridge(j, fraction, on);
+        }
+        let r = plant.step();
+        let mut g = st.lock();
+        match r {
+            Ok(()) => {
+                g.steps += 1;
+                g.q = *plant.q();
+                g.v = *plant.v();
+                if record {
+                    g.log.push(*plant.q());
+                }
+            }
+            Err(e) => {
+                g.failed = Some(e);
+                return;
+            }
+        }
     }
 }

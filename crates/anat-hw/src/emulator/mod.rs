@@ -28,6 +28,14 @@
 //!   (the plant loses that time; counted in [`Emulator::overruns`]).
 //!   Timestamps are the plant time (+ skipped time), i.e. the wall clock
 //!   since start to within a period, sampled at the last integrated period.
+//!   In [`Emulator::run`] the plant is integrated on a thread of its own and
+//!   the serve loop (the nodes) only posts each period's bridges to it: the
+//!   nodes answer at once whatever the integration costs, as a real node
+//!   does while the physics runs on, and a plant thread that the operating
+//!   system holds back delays the plant, not the replies (the nodes then
+//!   sample the last integrated period; [`Emulator::plant_lag`]). One
+//!   thread doing both was starved for 40 ms and more by a machine whose
+//!   cores were busy, its replies with it.
 //! * [`Clock::LockStep`]: the plant advances one period when every node has
 //!   received a set-point (SetDuty/SetCurrent) since the last advance, or when
 //!   a node receives its second one (a lost command does not stall the plant);
@@ -184,6 +192,13 @@ pub struct Emulator<const N: usize> {
     pub(super) setpoints: Vec<u64>,
     pub(super) over: Vec<[bool; CHANNELS]>,
     pub(super) steps: u64,
+    /// The plant's positions and velocities as of its last integrated
+    /// period: what the nodes sample (in [`Emulator::run`]'s real time the
+    /// plant is integrated on another thread).
+    pub(super) q_now: SVector<f64, N>,
+    pub(super) v_now: SVector<f64, N>,
+    /// Most periods the plant thread was behind the line (real time).
+    pub(super) plant_lag: u64,
     pub(super) period_us: u64,
     pub(super) overruns: u64,
     pub(super) skipped: u64,
@@ -261,7 +276,11 @@ impl<const N: usize> Emulator<N> {
         if cfg.record {
             log.plant_q.push(*plant.q());
         }
+        let (q_now, v_now) = (*plant.q(), *plant.v());
         Ok(Emulator {
+            q_now,
+            v_now,
+            plant_lag: 0,
             plant,
             nodes,
             present,
@@ -313,6 +332,13 @@ impl<const N: usize> Emulator<N> {
     /// Times a real-time emulator fell more than [`MAX_CATCH_UP`] periods behind.
     pub fn overruns(&self) -> u64 {
         self.overruns
+    }
+
+    /// Most periods the plant's thread was behind the serve loop in a
+    /// real-time [`Emulator::run`] (the nodes answered meanwhile with the
+    /// state of the last integrated period).
+    pub fn plant_lag(&self) -> u64 {
+        self.plant_lag
     }
 
     /// The record ([`EmulatorConfig::record`]).
