@@ -136,10 +136,15 @@ pub struct LinkArgs {
     /// Re-sends per missing reply (in-cycle GetState rounds) and per start-up request.
     #[arg(long, default_value_t = 3)]
     pub retries: u32,
-    /// Run the loop thread at SCHED_FIFO (and lock memory); warns and goes on without.
-    #[arg(long)]
+    /// Kept for scripts: asking for SCHED_FIFO is the default (see --no-rt).
+    #[arg(long, conflicts_with = "no_rt")]
     pub rt: bool,
-    /// SCHED_FIFO priority with --rt.
+    /// Do not ask for SCHED_FIFO. By default the loop thread asks for it (and
+    /// locks memory) and, where refused, runs at normal priority, saying so in
+    /// one line.
+    #[arg(long)]
+    pub no_rt: bool,
+    /// SCHED_FIFO priority of the loop thread.
     #[arg(long, default_value_t = 80, value_parser = clap::value_parser!(i32).range(1..=99))]
     pub rt_priority: i32,
     /// No deadlines: each cycle waits for its replies (for `anat mcu-sim --lockstep`).
@@ -200,9 +205,13 @@ pub struct McuSimArgs {
     /// Exit after this many seconds.
     #[arg(long, value_name = "SECONDS")]
     pub duration: Option<f64>,
-    /// Run the emulator thread at SCHED_FIFO 81 (warns and goes on without).
-    #[arg(long)]
+    /// Kept for scripts: asking for SCHED_FIFO is the default (see --no-rt).
+    #[arg(long, conflicts_with = "no_rt")]
     pub rt: bool,
+    /// Do not ask for SCHED_FIFO. By default the emulator asks for SCHED_FIFO 81
+    /// and, where refused, runs at normal priority, saying so in one line.
+    #[arg(long)]
+    pub no_rt: bool,
     /// The emulated robot's own URDF (the ANAT's joints 1–5 active, tip
     /// `tool`, joints 6 and 7 locked at 0; armature from its
     /// `<transmission>`s) [default: the embedded ANAT]
@@ -424,14 +433,16 @@ pub fn drive<F: FnMut(CycleRecord<5>) + Send>(
         std::thread::sleep(Duration::from_millis(link.boot_wait_ms));
     }
     let stop = stop_flag();
-    if link.rt {
+    if !link.no_rt {
         match set_realtime_priority(link.rt_priority) {
             Ok(()) => {
                 if let Err(e) = lock_memory() {
-                    eprintln!("warning: --rt: mlockall failed ({e}); going on");
+                    eprintln!("note: mlockall failed ({e}); memory not locked");
                 }
             }
-            Err(e) => eprintln!("warning: --rt: SCHED_FIFO refused ({e}); going on without"),
+            Err(e) => eprintln!(
+                "note: SCHED_FIFO refused ({e}); the loop runs at normal priority (--no-rt: do not ask)"
+            ),
         }
     }
     let mut hw = HwLoop::new(port, d.model, anat_drives(), nodes, cfg, d.q_start)
@@ -749,9 +760,12 @@ pub fn run_mcu_sim(args: McuSimArgs) -> ExitCode {
             s.store(true, Ordering::SeqCst);
         });
     }
-    if args.rt {
+    // Before `run`: the plant's thread inherits the policy.
+    if !args.no_rt {
         if let Err(e) = set_realtime_priority(81) {
-            eprintln!("warning: --rt: SCHED_FIFO refused ({e}); going on without");
+            eprintln!(
+                "note: SCHED_FIFO refused ({e}); the emulator runs at normal priority (--no-rt: do not ask)"
+            );
         }
     }
     let mut port = SerialTransport::from_port(Box::new(master));
@@ -779,10 +793,11 @@ pub fn run_mcu_sim(args: McuSimArgs) -> ExitCode {
         );
     }
     println!(
-        "plant: {} periods ({:.3} s), overruns {}",
+        "plant: {} periods ({:.3} s), overruns {}, plant thread behind the line by at most {} periods",
         emu.steps(),
         emu.simulator().time(),
-        emu.overruns()
+        emu.overruns(),
+        emu.plant_lag()
     );
     match result {
         Ok(()) => ExitCode::SUCCESS,

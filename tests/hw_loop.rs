@@ -5,9 +5,9 @@
 //! code of `anat run --help` that needs the process (0–5 and 1, 2; 6–8 are
 //! reached in `crates/anat-hw/tests/hwloop.rs` against the in-process emulator).
 //!
-//! Both processes run with `--rt` (SCHED_FIFO when permitted, else a warning):
-//! on a loaded 2-core machine a normal-priority 1 kHz loop can lose replies.
-//! The tests run one at a time.
+//! Both processes ask for SCHED_FIFO (their default; normal priority with a
+//! one-line note where refused): on a loaded 2-core machine a normal-priority
+//! 1 kHz loop can lose replies. The tests run one at a time.
 
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
@@ -370,16 +370,40 @@ fn telemetry_not_writable_exit_1() {
 /// `anat mcu-sim` complete, each from a fresh emulator (a stopped arm sags
 /// once disabled, so it is no longer at the rest posture). The README's
 /// 20 runs of 10 s, shortened to 3 of 2 s.
-#[test]
-fn consecutive_default_runs_complete() {
-    if skip_in_debug("consecutive_default_runs_complete") {
-        return;
+/// Two busy loops in other processes (one per core), stopped on drop.
+struct BusyLoops(Vec<Child>);
+
+impl BusyLoops {
+    fn start() -> BusyLoops {
+        BusyLoops(
+            (0..2)
+                .map(|_| {
+                    Command::new("sh")
+                        .args(["-c", "while :; do :; done"])
+                        .spawn()
+                        .expect("spawn a busy loop")
+                })
+                .collect(),
+        )
     }
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+}
+
+impl Drop for BusyLoops {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// The shortened soak (`scripts/pty_soak.sh 20 [--load]` is the full one):
+/// consecutive 2 s runs with default options (no `--rt`), a fresh emulator each.
+fn consecutive_runs(name: &str) {
     let mut failed = Vec::new();
     for i in 0..3 {
         let emu = spawn_mcu_sim(&[]);
-        let csv = tmp(&format!("consecutive{i}.csv"));
+        let csv = tmp(&format!("{name}{i}.csv"));
         let h = Command::new(BIN)
             .args(["run", "--port", &emu.path, "--duration", "2", "--telemetry"])
             .arg(&csv)
@@ -388,10 +412,31 @@ fn consecutive_default_runs_complete() {
             .spawn()
             .expect("spawn anat run");
         let (code, err) = finish(h, Duration::from_secs(30));
-        eprintln!("run {}: exit {code}\n{err}", i + 1);
+        eprintln!("{name} run {}: exit {code}\n{err}", i + 1);
         if code != 0 {
             failed.push((i + 1, code, err));
         }
     }
     assert!(failed.is_empty(), "runs that did not complete: {failed:#?}");
+}
+
+/// Issue 12's second Verify item, shortened: both cores kept busy by other
+/// processes at the same priority, default options.
+#[test]
+fn consecutive_default_runs_complete_under_load() {
+    if skip_in_debug("consecutive_default_runs_complete_under_load") {
+        return;
+    }
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let _busy = BusyLoops::start();
+    consecutive_runs("loaded");
+}
+
+#[test]
+fn consecutive_default_runs_complete() {
+    if skip_in_debug("consecutive_default_runs_complete") {
+        return;
+    }
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    consecutive_runs("consecutive");
 }

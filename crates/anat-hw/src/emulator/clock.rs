@@ -249,7 +249,10 @@ impl<const N: usize> Emulator<N> {
                 self.plant = plant;
             }
             // Periods integrated after the last pull.
-            let g = st.lock();
+            let mut g = st.lock();
+            if record {
+                self.log.plant_q.append(&mut g.log);
+            }
             self.steps = g.steps;
             self.q_now = g.q;
             self.v_now = g.v;
