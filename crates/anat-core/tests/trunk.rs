@@ -172,3 +172,138 @@ fn every_module_count_loads_and_bad_counts_are_typed_errors() {
     assert!(anat_trunk_gains::<31>().is_err());
     assert!(anat_trunk_rest::<1>().is_err());
 }
+
+/// What a run of the rectangle on a trunk shows about its posture.
+#[derive(Debug)]
+struct PostureRun {
+    /// Workspace RMS error |x − x_d| [m].
+    ws_rms: f64,
+    /// Largest IK error |FK(q_d) − x_d| [m].
+    ik_max: f64,
+    /// Largest |q_d,j − rest_j| over the arm modules and the run [rad].
+    max_from_rest: f64,
+    /// Largest |Σ_modules (q_d,j − rest_j)|: the change of the arc's total bend [rad].
+    max_bend_change: f64,
+    /// Smallest distance of the lift from its limits [m].
+    lift_margin: f64,
+    /// Smallest distance of any revolute joint from its limits [rad].
+    revolute_margin: f64,
+    /// Largest |q_d(t) − q_d(t − lap)| over the last lap [rad or m].
+    lap_drift: f64,
+}
+
+/// The experiment on the `K`-module trunk with its own gains, rest posture and
+/// IK defaults (the plan of `anat --modules K`), ideal plant, hierarchical law.
+fn rectangle_posture<const K: usize>(laps: u32) -> PostureRun {
+    use anat_core::control::{Controller, Hierarchical};
+    use anat_core::{Ik, Plan, PlanSpec, Runner, Shape, SimConfig, Simulator};
+    let m = Model::<K>::anat_trunk().unwrap();
+    let gains = Gains::default_for(&m).expect("the trunk carries its gains");
+    assert_eq!(gains, anat_trunk_gains::<K>().unwrap());
+    let mut spec = PlanSpec::new(Shape::Rectangle);
+    spec.laps = Some(laps);
+    let plan = Plan::new(&m, &spec).unwrap();
+    let rest = anat_trunk_rest::<K>().unwrap();
+    assert_eq!(plan.q_rest, rest, "the plan's default rest is the trunk's");
+    let mut ctl = Hierarchical::new(&m, gains);
+    let mut sim = Simulator::new(&m, SimConfig::ideal(), plan.q0).unwrap();
+    let mut ik = Ik::new(&m, plan.q0, plan.ik_cfg).unwrap();
+    let mut runner = Runner::new(&m, plan.control_dt);
+    let per_lap = (plan.lap_time / plan.control_dt).round() as usize;
+    let mut q_d_hist: Vec<SVector<f64, K>> = Vec::with_capacity(plan.steps);
+    let mut out = PostureRun {
+        ws_rms: 0.0,
+        ik_max: 0.0,
+        max_from_rest: 0.0,
+        max_bend_change: 0.0,
+        lift_margin: f64::INFINITY,
+        revolute_margin: f64::INFINITY,
+        lap_drift: 0.0,
+    };
+    let mut se = 0.0;
+    for k in 0..plan.steps {
+        let r = runner
+            .step(
+                k,
+                &m,
+                &mut ctl as &mut dyn Controller<K>,
+                &mut sim,
+                &mut ik,
+                &plan.traj,
+            )
+            .unwrap();
+        se += (r.x - r.x_d).norm_squared();
+        out.ik_max = out.ik_max.max(ik.status().position_error);
+        let dev = r.q_d - rest;
+        let arm = dev.rows(1, K - 2);
+        out.max_from_rest = out.max_from_rest.max(arm.amax());
+        out.max_bend_change = out.max_bend_change.max(arm.sum().abs());
+        for (j, l) in m.limits().iter().enumerate() {
+            let margin = (r.q[j] - l.lower).min(l.upper - r.q[j]);
+            let slot = if j == 0 {
+                &mut out.lift_margin
+            } else {
+                &mut out.revolute_margin
+            };
+            *slot = slot.min(margin);
+        }
+        if k + per_lap >= plan.steps {
+            out.lap_drift = out.lap_drift.max((r.q_d - q_d_hist[k - per_lap]).amax());
+        }
+        q_d_hist.push(r.q_d);
+    }
+    out.ws_rms = (se / plan.steps as f64).sqrt();
+    eprintln!("k = {K}: {out:?}");
+    out
+}
+
+#[test]
+fn null_space_keeps_long_trunks_near_their_rest_arc() {
+    if cfg!(debug_assertions) {
+        eprintln!(
+            "skipped in debug builds: simulates 3 laps on 30-DOF trunks (run with --release)"
+        );
+        return;
+    }
+    // The 5-DOF ANAT (the 5-module trunk) in the same run is the reference.
+    let anat = rectangle_posture::<5>(3);
+    let check = |k: usize, run: PostureRun| {
+        let rho = 3.0 / (k as f64 - 2.0);
+        // Tracking: the ideal-plant bound of the ANAT (tests/control.rs).
+        assert!(
+            run.ws_rms <= 0.05e-3,
+            "k = {k}: workspace RMS {} m",
+            run.ws_rms
+        );
+        assert!(run.ik_max <= 1e-6, "k = {k}: IK error {} m", run.ik_max);
+        // The posture term spreads the motion over the modules: each moves
+        // about ρ times as far from rest as an ANAT module (measured 1.2–1.35×
+        // that), and the arc's total bend changes about as much as the
+        // ANAT's three modules' (measured 1.35–1.56×).
+        assert!(
+            run.max_from_rest <= 1.5 * rho * anat.max_from_rest,
+            "k = {k}: a module {} rad from rest (ANAT {})",
+            run.max_from_rest,
+            anat.max_from_rest
+        );
+        assert!(
+            run.max_bend_change <= 2.0 * anat.max_bend_change,
+            "k = {k}: total bend changed by {} rad (ANAT {})",
+            run.max_bend_change,
+            anat.max_bend_change
+        );
+        // The lift rises 0.08 m · sin 30° = 0.04 m of its ±0.15 m (by hand);
+        // no revolute joint comes within 1.5 rad of its ±2.6 rad (measured ≥ 2.09).
+        assert!(run.lift_margin >= 0.15 - 0.04 - 1e-4, "k = {k}: {run:?}");
+        assert!(run.revolute_margin >= 1.5, "k = {k}: {run:?}");
+        // The null space settles in the first lap: laps 2 and 3 are the same.
+        assert!(
+            run.lap_drift <= 1e-9,
+            "k = {k}: lap drift {}",
+            run.lap_drift
+        );
+    };
+    check(10, rectangle_posture::<10>(3));
+    check(20, rectangle_posture::<20>(3));
+    check(30, rectangle_posture::<30>(3));
+}
