@@ -385,6 +385,19 @@ pub struct ModelArgs {
     #[arg(long, value_name = "FILE", help_heading = "Robot")]
     pub urdf: Option<PathBuf>,
 
+    /// Run on the ANAT trunk of K modules (3–30, K joints) instead of the
+    /// ANAT: its K − 2 arm modules share the ANAT's reach and mass (each
+    /// 3/(K − 2) as long and heavy, armature likewise), lift, wrist and tool
+    /// are the ANAT's; gains interpolated from the paper's along the trunk,
+    /// rest posture an arc of about the ANAT's total bend. K = 5 is the ANAT.
+    /// Writes the trunk's URDF, with its experiment, as anat_trunk<K>.urdf in
+    /// the temporary folder (the run's first line names it) and loads it as
+    /// --urdf does (--lock, --tip apply; joint<K+1>, joint<K+2> are the tool
+    /// pitch and roll, locked at 0)
+    #[arg(long, value_name = "K", conflicts_with_all = ["urdf", "q6", "q7"],
+          help_heading = "Robot")]
+    pub modules: Option<usize>,
+
     /// Tool link of --urdf [default: the URDF's single leaf link]
     #[arg(long, value_name = "LINK", help_heading = "Robot")]
     pub tip: Option<String>,
@@ -426,7 +439,7 @@ pub struct ModelArgs {
 
 impl ModelArgs {
     fn or(self, other: Self) -> Self {
-        or_fields!(self, other; q6, q7, urdf, tip, lock, mimic, inertia, q_rest)
+        or_fields!(self, other; q6, q7, urdf, modules, tip, lock, mimic, inertia, q_rest)
     }
 }
 
@@ -732,13 +745,25 @@ impl ExperimentArgs {
 
 impl ModelArgs {
     /// The robot these options name (the rest posture stays in `q_rest`).
+    /// `--modules` writes the trunk's URDF ([`trunk_urdf`]) and names that file.
     pub fn resolve(&self) -> AppResult<RobotSpec> {
         if let Some(v) = &self.q_rest {
             for x in v {
                 finite("--q-rest", *x)?;
             }
         }
-        Ok(match &self.urdf {
+        if self.modules.is_some() && (self.urdf.is_some() || self.q6.is_some() || self.q7.is_some())
+        {
+            // Clap refuses these on the command line; a config file may combine them.
+            return Err(AppError::input(
+                "--modules builds its own URDF: it excludes --urdf, --q6 and --q7 (lock the tool with --lock joint<K+1>=VALUE)",
+            ));
+        }
+        let trunk = match self.modules {
+            Some(k) => Some(trunk_urdf(k)?),
+            None => None,
+        };
+        Ok(match trunk.as_ref().or(self.urdf.as_ref()) {
             Some(path) => {
                 if self.q6.is_some() || self.q7.is_some() {
                     return Err(AppError::input(
@@ -771,6 +796,34 @@ impl ModelArgs {
             }
         })
     }
+}
+
+/// Folder of the trunk URDFs `--modules` writes: in the system's temporary
+/// folder, not in `--out`, whose files belong to the command writing them.
+pub fn trunk_dir() -> PathBuf {
+    std::env::temp_dir().join("anat-trunks")
+}
+
+/// Write the `k`-module trunk's URDF with its experiment
+/// ([`anat_core::robots::anat_trunk_experiment_urdf`], tool pitch and roll at
+/// 0) to [`trunk_dir`]`/anat_trunk<k>.urdf`; returns the path. The content
+/// depends on `k` alone; concurrent runs rename complete files into place.
+pub fn trunk_urdf(k: usize) -> AppResult<PathBuf> {
+    let text = anat_core::robots::anat_trunk_experiment_urdf(k, 0.0, 0.0)
+        .map_err(|e| AppError::input(format!("--modules {k}: {e}")))?;
+    let dir = trunk_dir();
+    let io = |p: &Path, e: std::io::Error| {
+        AppError::runtime(format!(
+            "--modules {k}: cannot write `{}`: {e}",
+            p.display()
+        ))
+    };
+    std::fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
+    let path = dir.join(format!("anat_trunk{k}.urdf"));
+    let tmp = dir.join(format!("anat_trunk{k}.urdf.{}.tmp", std::process::id()));
+    std::fs::write(&tmp, text).map_err(|e| io(&tmp, e))?;
+    std::fs::rename(&tmp, &path).map_err(|e| io(&path, e))?;
+    Ok(path)
 }
 
 /// `JOINT=VALUE` items of `flag`.

@@ -647,3 +647,142 @@ fn read_csv_labelled(path: &Path) -> usize {
         })
         .count()
 }
+
+/// The numbers of a summary row that are not wall-clock timing.
+fn tracking_metrics(s: &[(String, Vec<(String, String)>)], ctl: &str) -> Vec<(String, f64)> {
+    let row = &s
+        .iter()
+        .find(|r| r.0 == ctl)
+        .unwrap_or_else(|| panic!("{ctl}"))
+        .1;
+    row.iter()
+        .filter(|(h, _)| !h.contains("_us") && !h.contains("wall"))
+        .filter_map(|(h, c)| c.parse::<f64>().ok().map(|v| (h.clone(), v)))
+        .collect()
+}
+
+#[test]
+#[cfg_attr(
+    debug_assertions,
+    ignore = "simulates seconds; unoptimised builds are ~500x slower: run `cargo test --release`"
+)]
+fn modules_runs_the_trunk_and_five_modules_is_the_anat() {
+    // k = 5 is the embedded ANAT: the same metrics as the default run.
+    let anat = tmp("cli", "trunk-anat");
+    let five = tmp("cli", "trunk5");
+    for (dir, extra) in [(&anat, &[][..]), (&five, &["--modules", "5"][..])] {
+        let mut a = vec![
+            "-c",
+            "hierarchical",
+            "--no-plot",
+            "--out",
+            dir.to_str().unwrap(),
+        ];
+        a.extend(extra);
+        let o = run(&a);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let (a, f) = (
+        tracking_metrics(&summary(&anat), "hierarchical"),
+        tracking_metrics(&summary(&five), "hierarchical"),
+    );
+    assert!(a.len() >= 4, "{a:?}");
+    assert_eq!(a.len(), f.len());
+    for ((ha, va), (hf, vf)) in a.iter().zip(&f) {
+        assert_eq!(ha, hf);
+        assert!(
+            (va - vf).abs() <= 1e-9 * va.abs().max(1e-12),
+            "{ha}: ANAT {va}, --modules 5 {vf}"
+        );
+    }
+    // k = 10 against the ANAT's run above: both sit at the sensing floor
+    // (encoder quantisation), which grows about as √(revolute joints) at the
+    // same reach, √(9/4) = 1.5×; bound 3×.
+    let anat_rms = metric(&summary(&anat), "hierarchical", "ws_rms_m");
+    let ten = tmp("cli", "trunk10");
+    let o = run(&[
+        "--modules",
+        "10",
+        "-c",
+        "hierarchical",
+        "--no-plot",
+        "--out",
+        ten.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = summary(&ten);
+    let h = metric(&s, "hierarchical", "ws_rms_m");
+    eprintln!(
+        "workspace RMS: --modules 10 {:.3} mm, ANAT {:.3} mm",
+        h * 1e3,
+        anat_rms * 1e3
+    );
+    assert!(
+        h <= 3.0 * anat_rms && h <= REALISTIC_WS_RMS_BOUND_M,
+        "{h} m"
+    );
+    assert_eq!(metric(&s, "hierarchical", "steps"), 16_001.0);
+    // The file it wrote reruns the same experiment through --urdf.
+    let again = tmp("cli", "trunk10-urdf");
+    // The first line names the file it wrote and loaded.
+    let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
+    let urdf = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("anat simulate: URDF "))
+        .unwrap_or_else(|| panic!("no URDF named in {stdout}"))
+        .trim()
+        .to_string();
+    assert!(urdf.ends_with("anat_trunk10.urdf"), "{urdf}");
+    let o = run(&[
+        "--urdf",
+        &urdf,
+        "-c",
+        "hierarchical",
+        "--no-plot",
+        "--out",
+        again.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        metric(&summary(&again), "hierarchical", "ws_rms_m"),
+        h,
+        "--urdf on the written trunk"
+    );
+}
+
+#[test]
+fn modules_out_of_range_and_conflicts_are_refused() {
+    let dir = tmp("cli", "trunk-bad");
+    let d = dir.to_str().unwrap();
+    for k in ["2", "31"] {
+        let o = run(&["--modules", k, "--no-plot", "--out", d]);
+        assert_eq!(o.status.code(), Some(2), "--modules {k}");
+        // The core's typed error (anat_core::Error::OutOfRange) names the range.
+        let want = format!("`ANAT trunk modules` = {k} is out of range: 3 ..= 30");
+        assert!(stderr(&o).contains(&want), "{}", stderr(&o));
+    }
+    for other in [["--urdf", "x.urdf"], ["--q6", "0.1"]] {
+        let o = run(&["--modules", "10", other[0], other[1], "--out", d]);
+        assert_eq!(o.status.code(), Some(2), "{other:?}");
+        assert!(stderr(&o).contains("cannot be used with"), "{}", stderr(&o));
+    }
+    // Past the CLI's DOF dispatch a trunk is refused with the dispatch's
+    // message, or runs where the dispatch reaches it; it never panics.
+    let o = run(&[
+        "--modules",
+        "20",
+        "-c",
+        "hierarchical",
+        "--duration",
+        "0.002",
+        "--no-plot",
+        "--out",
+        d,
+    ]);
+    let e = stderr(&o);
+    assert!(!e.contains("panicked"), "{e}");
+    assert!(
+        o.status.success() || (o.status.code() == Some(2) && e.contains("20 active joints")),
+        "{e}"
+    );
+}
