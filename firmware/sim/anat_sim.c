@@ -152,6 +152,15 @@ typedef struct node {
     uint64_t last_frame_end, untimed;
     uint64_t frame_start_max, frame_end_max, frames_timed, frame_start_sum, frame_end_sum;
     uint64_t line_free; /* the modelled transmit line is busy until this cycle */
+    /* the ATmega16 USART transmitter, modelled here (usart_tx_*): simavr's own has no UDR
+     * double buffer. uart is simavr's UART of this chip, tx_pump its transmit timer
+     * (taken out of service), udr_free the cycle UDR empties into the shift register. */
+    avr_uart_t *uart;
+    uint64_t cpu_samples, cpu_busy; /* the core sampled every physics step: running? */
+    int booted; /* the core has slept once: the firmware's start-up (~9 ms, the current
+                 * sensors' calibration) is over; requests before are not timed */
+    avr_cycle_timer_t tx_pump;
+    uint64_t udr_free, tx_write_cycle;
     uint16_t enc_addr;  /* data address of the firmware's enc_count[2], 0 = unknown */
     /* RS-485 driver enable (DE) intervals, in cycles, for the bus collision check */
     uint64_t de_on[DE_LOG], de_off[DE_LOG]; /* de_off = 0 while still on */
@@ -163,6 +172,11 @@ static struct {
     int n_nodes, n_joints;
     motor_params_t mp;
     uint8_t wire[WIRE_SIZE]; /* host -> bus bytes */
+    /* the cycle from which each byte may go on the bus: every node's pump, on one grid of
+     * BYTE_CYCLES from cycle 0, takes it at the same cycle, as every receiver on one line
+     * gets the same bit at once (the nodes run one after the other to a chunk's end, and
+     * one may have gone past a pump tick the others have still to come to) */
+    uint64_t wire_at[WIRE_SIZE];
     uint32_t wire_wr;
     uint8_t outq[OUTQ_SIZE]; /* bus -> host bytes */
     size_t outq_len;
@@ -178,6 +192,7 @@ static struct {
     uint64_t plant_steps;
     /* bus: two nodes' drivers enabled at once (a collision on a real RS-485 line) */
     uint64_t collisions, collisions_behind, de_checked_to, de_gap_min;
+    uint32_t *pc_hist; /* ANAT_SIM_PCPROF=FILE: where the cores run (word address) */
     double collision_us;
 } G;
 
@@ -225,7 +240,7 @@ static avr_cycle_count_t wire_pump(avr_t *avr, avr_cycle_count_t when, void *par
 {
     node_t *n = param;
     (void)avr;
-    if (n->wire_rd != G.wire_wr) {
+    if (n->wire_rd != G.wire_wr && when >= G.wire_at[n->wire_rd & (WIRE_SIZE - 1)]) {
         uint8_t b = G.wire[n->wire_rd & (WIRE_SIZE - 1)];
         avr_raise_irq(n->irq_uart_in, b);
         n->last_rx_cycle = when;
@@ -244,7 +259,7 @@ static avr_cycle_count_t wire_pump(avr_t *avr, avr_cycle_count_t when, void *par
             int sending = (n->avr->data[R_PORTB] & (1 << 2)) != 0;
             int pending = n->awaiting_end && end - n->delim_end < 2000u * 16u;
             int burst = n->last_frame_end && end - n->last_frame_end < 500u * 16u;
-            int clean = !sending && !pending && !burst;
+            int clean = !sending && !pending && !burst && n->booted;
             n->last_frame_end = end;
             n->delim_end = end;
             n->awaiting_first = n->awaiting_end = clean;
@@ -279,6 +294,80 @@ static void outq_push(const uint8_t *p, size_t n)
     G.outq_len += n;
 }
 
+/* ------------------------------------------------------------------ USART transmitter
+ * The chip's transmitter is double buffered: a byte written to UDR moves into the shift
+ * register as soon as that is free, and UDRE is set again then, so the firmware refills
+ * UDR while the previous byte is still shifting out and the bytes go back to back; TXC
+ * is set when the shift register empties with UDR empty. simavr 1.6 raises UDRE only
+ * when both are empty, on a timer of its own (11 bit times a byte), so a reply stretched
+ * by the interrupt latency of every byte (28 bytes in ~190 us instead of 140 us at
+ * 2 Mbaud). That is the simulator's, not the chip's: here simavr's transmit timer is kept
+ * out of service and UDRE and TXC are raised from the modelled line instead (line_free,
+ * 10 bits = 80 cycles a byte). simavr still clears UDRE on a UDR write, masks the flags
+ * on UCSRA writes (TXC is cleared by writing a one) and runs the interrupt vectors. */
+#define TX_PUMP_PARKED (1ull << 62) /* cycles: never, in any run */
+
+static avr_uart_t *find_uart(avr_t *avr)
+{
+    for (avr_io_t *io = avr->io_port; io; io = io->next)
+        if (io->kind && strcmp(io->kind, "uart") == 0)
+            return (avr_uart_t *)io; /* avr_io_t is the first member */
+    return NULL;
+}
+
+/* UDR has moved into the shift register: UDRE set (the interrupt, when UDRIE is on). */
+static avr_cycle_count_t usart_tx_udre(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+    node_t *n = param;
+    (void)when;
+    avr_raise_interrupt(avr, &n->uart->udrc);
+    return 0;
+}
+
+/* The shift register is done: TXC, unless a later byte keeps the line busy. */
+static avr_cycle_count_t usart_tx_done(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+    node_t *n = param;
+    if (when >= n->line_free)
+        avr_raise_interrupt(avr, &n->uart->txc);
+    return 0;
+}
+
+/* Park simavr's transmit timer (registered by the UDR write that called uart_out_hook,
+ * after it): a timer of it that is pending is never started again by simavr. Found once
+ * in the timer list, as the one for this UART due one simavr byte after that write. */
+static avr_cycle_count_t usart_tx_park(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+    node_t *n = param;
+    (void)when;
+    if (!n->tx_pump) {
+        for (avr_cycle_timer_slot_p t = avr->cycle_timers.timer; t; t = t->next)
+            if (t->param == n->uart && t->when == n->tx_write_cycle + n->uart->cycles_per_byte)
+                n->tx_pump = t->timer;
+    }
+    if (n->tx_pump) {
+        avr_cycle_timer_cancel(avr, n->tx_pump, n->uart);
+        avr_cycle_timer_register(avr, TX_PUMP_PARKED, n->tx_pump, n->uart);
+    } else {
+        logf_("node %d: simavr's UART transmit timer not found\n", n->index);
+        exit(1);
+    }
+    return 0;
+}
+
+/* A byte written to UDR at `now`: it starts when the line is free. */
+static void usart_tx_write(node_t *n, uint64_t now, uint64_t start)
+{
+    avr_t *avr = n->avr;
+    n->tx_write_cycle = now;
+    if (!n->tx_pump || avr_cycle_timer_status(avr, n->tx_pump, n->uart) == 0)
+        avr_cycle_timer_register(avr, 1, usart_tx_park, n);
+    n->udr_free = start;
+    /* at once if the shift register was idle (next cycle: after this write) */
+    avr_cycle_timer_register(avr, start > now ? start - now : 1, usart_tx_udre, n);
+    avr_cycle_timer_register(avr, start + LINE_BYTE_CYCLES - now, usart_tx_done, n);
+}
+
 static void uart_out_hook(avr_irq_t *irq, uint32_t value, void *param)
 {
     node_t *n = param;
@@ -294,6 +383,7 @@ static void uart_out_hook(avr_irq_t *irq, uint32_t value, void *param)
     uint64_t start = now > n->line_free ? now : n->line_free;
     uint64_t idle = start > n->line_free ? start - n->line_free : 0;
     n->line_free = start + LINE_BYTE_CYCLES;
+    usart_tx_write(n, now, start);
     if (n->awaiting_first && start >= n->delim_end) {
         uint64_t lat = start - n->delim_end;
         n->awaiting_first = 0;
@@ -460,6 +550,14 @@ static avr_cycle_count_t physics_step(avr_t *avr, avr_cycle_count_t when, void *
     node_t *n = param;
     (void)avr;
     const double dt = (double)PHYS_CYCLES / F_CPU;
+    n->cpu_samples++;
+    if (n->avr->state == cpu_Sleeping)
+        n->booted = 1;
+    if (n->avr->state == cpu_Running) {
+        n->cpu_busy++;
+        if (G.pc_hist)
+            G.pc_hist[n->avr->pc >> 1]++;
+    }
     int de = (n->avr->data[R_PORTB] & (1 << 2)) && (n->avr->data[R_DDRB] & (1 << 2));
     /* DE still on 3 byte times after the node's last frame, while it is not flooded with
      * input (a flood of garbage saturates its CPU, and the release waits its turn) */
@@ -716,6 +814,11 @@ static int node_setup(node_t *n, int index, int addr, const char *elf_path, int 
     }
     /* address straps left open: the pull-ups read 1 = no jumper */
     n->avr->sleep = NULL;
+    n->uart = find_uart(n->avr);
+    if (!n->uart) {
+        logf_("node %d: simavr has no UART on this chip\n", index);
+        return -1;
+    }
     avr_cycle_timer_register(n->avr, PHYS_CYCLES, physics_step, n);
     avr_cycle_timer_register(n->avr, BYTE_CYCLES, wire_pump, n);
     return 0;
@@ -783,8 +886,14 @@ static void pty_service(void)
             ssize_t r = read(G.master, buf, sizeof buf);
             if (r <= 0)
                 break;
-            for (ssize_t i = 0; i < r; i++)
+            uint64_t at = 0; /* the furthest any node has run */
+            for (int i = 0; i < G.n_nodes; i++)
+                if (G.node[i].avr->cycle > at)
+                    at = G.node[i].avr->cycle;
+            for (ssize_t i = 0; i < r; i++) {
+                G.wire_at[G.wire_wr & (WIRE_SIZE - 1)] = at;
                 G.wire[(G.wire_wr++) & (WIRE_SIZE - 1)] = buf[i];
+            }
             G.host_bytes_in += (uint64_t)r;
         }
     }
@@ -997,6 +1106,8 @@ int main(int argc, char **argv)
         logf_("%d node(s), %d joint(s), addresses %d..%d, joint inertia %.3f kg m^2\n",
               G.n_nodes, G.n_joints, addr0, addr0 + G.n_nodes - 1, motor_joint_inertia(&G.mp));
 
+    if (getenv("ANAT_SIM_PCPROF"))
+        G.pc_hist = calloc(0x2000, sizeof *G.pc_hist); /* 8 K words of flash */
     uint64_t cycle_end = duration > 0 ? (uint64_t)llround(duration * F_CPU) : UINT64_MAX;
     uint64_t target = 0;
     double t0 = now_s();
@@ -1019,6 +1130,11 @@ int main(int argc, char **argv)
                           (unsigned)n->avr->pc);
                     avr_reset(n->avr);
                     n->resets++;
+                    n->booted = 0;
+                    /* avr_reset drops every cycle timer, the simulator's too */
+                    avr_cycle_timer_register(n->avr, PHYS_CYCLES, physics_step, n);
+                    avr_cycle_timer_register(n->avr, BYTE_CYCLES - n->avr->cycle % BYTE_CYCLES,
+                                             wire_pump, n); /* on the common grid */
                     n->frame_len = 0;
                     for (int k = 0; k < 2; k++) {
                         quad_put(n, &n->j[k], n->j[k].quad_emitted, 1);
@@ -1068,6 +1184,14 @@ int main(int argc, char **argv)
           (double)lag_chunks * CHUNK_CYCLES * 1e3 / F_CPU,
           (unsigned long long)G.host_bytes_in, (unsigned long long)G.host_bytes_out,
           (unsigned long long)G.dropped_out);
+    if (G.pc_hist) {
+        FILE *f = fopen(getenv("ANAT_SIM_PCPROF"), "w");
+        for (uint32_t a = 0; f && a < 0x2000; a++)
+            if (G.pc_hist[a])
+                fprintf(f, "%x %u\n", (unsigned)a * 2, (unsigned)G.pc_hist[a]);
+        if (f)
+            fclose(f);
+    }
     for (int i = 0; i < G.n_nodes; i++) {
         node_t *n = &G.node[i];
         if (n->replies)
@@ -1077,6 +1201,9 @@ int main(int argc, char **argv)
                   i, n->addr, (unsigned long long)n->replies,
                   (double)n->lat_sum / n->replies * 1e6 / F_CPU, (double)n->lat_max * 1e6 / F_CPU,
                   (double)n->gap_max * 1e6 / F_CPU, (unsigned long long)n->untimed);
+        if (n->cpu_samples)
+            logf_("node %d (addr %d): CPU busy %.1f %% of the time (not sleeping)\n", i, n->addr,
+                  100.0 * (double)n->cpu_busy / (double)n->cpu_samples);
         if (n->frames_timed)
             logf_("node %d (addr %d): reply frame starts %.1f us (mean), %.1f us (max), ends "
                   "%.1f us (mean), %.1f us (max) after the request's delimiter\n",

@@ -107,8 +107,8 @@ uint8_t hal_reset_cause(void);
 void hal_fault_led(uint8_t on);
 /* Kick the hardware watchdog (main loop only). */
 void hal_wdt_kick(void);
-/* Sleep until the next interrupt, unless *pending is non-zero (tested with interrupts
- * off, so a wake-up cannot be lost between the test and the sleep). */
+/* Sleep until *pending is non-zero (tested with interrupts off, so a wake-up cannot be
+ * lost between the test and the sleep) or 8 ms have passed; at once if it is already. */
 void hal_idle_unless(const volatile uint8_t *pending);
 
 /* Called by the HAL from the tick interrupt, HAL_TICK_HZ times a second (defined by the

@@ -86,7 +86,13 @@ ISR(USART_RXC_vect, ISR_NAKED)
         "cp r30, r31\n\t"
         "breq 2f\n\t"
         "sts %[head], r30\n\t"
-        "tst r24\n\t"
+        "sub r30, r31\n\t" /* half full: wake the main loop (a long frame, a flood) */
+        "andi r30, %[mask]\n\t"
+        "cpi r30, %[half]\n\t"
+        "brlo 3f\n\t"
+        "ldi r30, 1\n\t"
+        "sts %[pending], r30\n\t"
+        "3: tst r24\n\t"
         "brne 2f\n\t"
         "ldi r30, 1\n\t" /* a delimiter: wake the main loop (a frame to decode) */
         "sts %[pending], r30\n\t"
@@ -108,7 +114,7 @@ ISR(USART_RXC_vect, ISR_NAKED)
         :
         : [ucsra] "I"(_SFR_IO_ADDR(UCSRA)), [udr] "I"(_SFR_IO_ADDR(UDR)),
           [errmask] "M"((1 << FE) | (1 << DOR)), [err] "i"(&rx_errors),
-          [head] "i"(&hal_rx_head), [tail] "i"(&hal_rx_tail), [ring] "i"(hal_rx_ring), [mask] "M"(RX_RING - 1),
+          [head] "i"(&hal_rx_head), [tail] "i"(&hal_rx_tail), [ring] "i"(hal_rx_ring), [mask] "M"(RX_RING - 1), [half] "M"(RX_RING / 2),
           [pending] "i"(&node_pending), [tcnt0] "I"(_SFR_IO_ADDR(TCNT0)),
           [sfior] "I"(_SFR_IO_ADDR(SFIOR)), [psr10] "M"(1 << PSR10), [delims] "i"(&hal_rx_delims),
           [tov0] "M"(1 << TOV0), [tifr] "I"(_SFR_IO_ADDR(TIFR)));
@@ -589,14 +595,20 @@ void hal_fault_led(uint8_t on)
 
 void hal_wdt_kick(void) { wdt_reset(); }
 
+/* Every interrupt wakes the core, and most (a byte received or sent, an ADC conversion:
+ * ~60 000 a second at 1 kHz) leave the main loop nothing to do: back to sleep at once,
+ * not through a round of the main loop (~200 cycles each, which took ~40 % of the CPU).
+ * At the latest after 8 ms (the tick's millis), for the hardware watchdog's kick (60 ms). */
 void hal_idle_unless(const volatile uint8_t *pending)
 {
+    uint8_t t0 = (uint8_t)millis;
     cli();
-    if (!*pending) {
+    while (!*pending && (uint8_t)((uint8_t)millis - t0) < 8u) {
         sleep_enable();
         sei();       /* the instruction after SEI runs before any pending interrupt: */
         sleep_cpu(); /* no wake-up is lost between the test and the sleep */
         sleep_disable();
+        cli();
     }
     sei();
 }
