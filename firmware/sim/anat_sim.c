@@ -276,7 +276,22 @@ static avr_cycle_count_t wire_pump(avr_t *avr, avr_cycle_count_t when, void *par
                 fprintf(G.events, "%.3f node %d rx bad %s\n", t_us, n->addr, proto_err_name(e));
         }
     }
-    return when + BYTE_CYCLES;
+    /* runs only while there is something to deliver: pty_service restarts it (a timer
+     * every byte time on an idle line costs the simulation ~15 % of its time) */
+    return n->wire_rd != G.wire_wr ? when + BYTE_CYCLES : 0;
+}
+
+/* New bytes on the wire from cycle `at`: (re)start each idle node's pump at the first
+ * tick of the common grid from there. */
+static void wire_kick(uint64_t at)
+{
+    uint64_t tick = (at / BYTE_CYCLES + 1) * BYTE_CYCLES; /* after every node's present */
+    for (int i = 0; i < G.n_nodes; i++) {
+        node_t *n = &G.node[i];
+        if (avr_cycle_timer_status(n->avr, wire_pump, n) == 0)
+            avr_cycle_timer_register(n->avr, tick > n->avr->cycle ? tick - n->avr->cycle : 1,
+                                     wire_pump, n);
+    }
 }
 
 /* ------------------------------------------------------------------ bus, nodes -> host */
@@ -894,6 +909,7 @@ static void pty_service(void)
                 G.wire_at[G.wire_wr & (WIRE_SIZE - 1)] = at;
                 G.wire[(G.wire_wr++) & (WIRE_SIZE - 1)] = buf[i];
             }
+            wire_kick(at);
             G.host_bytes_in += (uint64_t)r;
         }
     }
@@ -1115,6 +1131,7 @@ int main(int argc, char **argv)
     uint64_t lag_chunks = 0; /* chunks that ended more than 1 ms behind the wall clock */
     int exit_code = 0;
     while (!g_stop && target < cycle_end) {
+        double chunk_t0 = G.events ? now_s() : 0.0;
         if (G.plant && anat_step(target) != 0) {
             exit_code = 1;
             break;
@@ -1150,6 +1167,12 @@ int main(int argc, char **argv)
             G.next_trace += G.trace_every;
         }
         pty_service();
+        if (G.events) {
+            double took = now_s() - chunk_t0;
+            if (took > 0.5e-3)
+                fprintf(G.events, "%.3f chunk took %.3f ms of wall time\n",
+                        (double)target * 1e6 / F_CPU, took * 1e3);
+        }
         if (speed > 0) {
             double sim_t = (double)target / F_CPU / speed;
             double wall = now_s() - t0;
@@ -1157,12 +1180,16 @@ int main(int argc, char **argv)
             if (ahead > 0) {
                 struct timespec ts = {.tv_sec = (time_t)ahead,
                                       .tv_nsec = (long)((ahead - (time_t)ahead) * 1e9)};
+                double slept_t0 = G.events ? now_s() : 0.0;
                 if (G.connected) {
                     struct pollfd p = {.fd = G.master, .events = POLLIN};
                     ppoll(&p, 1, &ts, NULL); /* wake early if the host writes */
                 } else {
                     nanosleep(&ts, NULL);
                 }
+                if (G.events && now_s() - slept_t0 > ahead + 0.5e-3)
+                    fprintf(G.events, "%.3f slept %.3f ms for %.3f\n",
+                            (double)target * 1e6 / F_CPU, (now_s() - slept_t0) * 1e3, ahead * 1e3);
             } else {
                 if (-ahead > max_lag)
                     max_lag = -ahead;
