@@ -1,11 +1,12 @@
 //! `anat run --port` through the real node firmware: `firmware/build/anat_sim
 //! --plant anat --joints 5` runs the ATmega16 ELF on three simulated chips on
 //! one RS-485 bus, around the plant `anat mcu-sim` uses (anat_hw::plant,
-//! linked in through crates/anat-plant-ffi). The default experiment
-//! (hierarchical law, one lap of the rectangle) runs against it and, with the
-//! same host options, against the Rust emulator; the two telemetry files are
-//! compared, and the simulator's own checks (the firmware's encoder counts
-//! against the plant, collisions on the bus) are read from its report.
+//! linked in through crates/anat-plant-ffi). Each law runs two laps of the
+//! rectangle at 1 kHz with protocol version 2's group exchange (`anat run`'s
+//! default), and is compared with the pure simulation of the same experiment
+//! (`anat simulate`); the simulator's own checks (the firmware's encoder
+//! counts against the plant, collisions on the bus, its lag behind the wall
+//! clock) are read from its report.
 //!
 //! Needs the AVR toolchain and simavr: `make -C firmware check` builds the
 //! firmware and the simulator, then runs these tests with
@@ -26,34 +27,17 @@ static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 const BIN: &str = env!("CARGO_BIN_EXE_anat");
 
-/// The loop rate on the shared bus: each node's exchange (request, State
-/// reply, the pty's turnaround) takes ~0.65 ms on the simulated line, three
-/// of them fit 2.5 ms (README, "Known limits").
-const RATE: &str = "400";
-/// The control period of [`RATE`] [s], as `anat run --control-dt` takes it.
-const CONTROL_DT: &str = "0.0025";
-/// Stated in the README: workspace RMS and max error through the firmware.
-const WS_RMS_BOUND: f64 = 0.020;
-const WS_MAX_BOUND: f64 = 0.030;
-/// Through the firmware within this factor of the same run against the
-/// emulator, plus [`FIRMWARE_EXCESS`].
-const RATIO_BOUND: f64 = 1.5;
-/// What the firmware adds that the emulator has not [m]: its 400-step PWM
-/// (2.1 N per step on the lift) and its lift encoder's miscounts (README,
-/// "Known limits"). Measured 0.34–0.36 mm (firmware 0.476–0.506 mm, emulator
-/// 0.139–0.148 mm)
-/// once the laws compensate the model's Coulomb friction; before, both runs
-/// were dominated by the same 10 mm friction error and the ratio alone held.
-const FIRMWARE_EXCESS: f64 = 1e-3;
-/// The firmware's lift count against the plant (1 count = 1 µm): the ×2
-/// decoding reads channel B up to ~17 µs after an A edge and miscounts above
-/// ~0.029 m/s (README, "Known limits"). The rectangle asks 0.0375 m/s, which
-/// the hierarchical law reaches since it compensates the model's Coulomb
-/// friction: measured 722–762 counts (810 wrong-direction reads); 2–34 while the
-/// lift lagged at 0.026 m/s.
-const LIFT_COUNT_BOUND: i64 = 1500;
-/// The revolute joints move slowly enough never to miscount.
-const REVOLUTE_COUNT_BOUND: i64 = 0;
+/// Protocol version 2's group exchange at 1 kHz (docs/protocol.md §7), two
+/// laps of the rectangle: the issue's bar for the hardware path.
+const CONTROL_DT: &str = "0.001";
+const LAPS: &str = "2";
+/// Workspace RMS through the firmware against the pure simulation of the
+/// same law at the same rate (`anat simulate`, measured 0.125 / 0.122 mm).
+const RMS_RATIO_BOUND: f64 = 1.2;
+/// Deadline misses, as a fraction of the cycles.
+const MISS_BOUND: f64 = 0.005;
+/// The firmware's encoder count against the plant's true position, every joint.
+const COUNT_BOUND: i64 = 1;
 
 fn firmware_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("firmware")
@@ -128,12 +112,6 @@ fn firmware_nodes(tag: &str) -> Nodes {
         .arg("--elf")
         .arg(elf);
     spawn(cmd, tmp(&format!("{tag}.sim.err")))
-}
-
-fn emulator_nodes(tag: &str) -> Nodes {
-    let mut cmd = Command::new(BIN);
-    cmd.args(["mcu-sim", "--rt"]);
-    spawn(cmd, tmp(&format!("{tag}.emu.err")))
 }
 
 /// SIGINT, wait, and the report on stderr.
@@ -220,114 +198,131 @@ fn number(s: &str, line_key: &str, key: &str) -> Option<f64> {
     num.parse().ok()
 }
 
-/// The headline check: one lap of the rectangle, hierarchical law, through
-/// the firmware on the shared bus, against the same run on the Rust emulator.
+/// The pure simulation's workspace RMS [m] of each law (`anat simulate`, the
+/// same experiment: 2 laps, 1 kHz), the independent reference.
+fn pure_simulation_rms(laws: &[&str]) -> Vec<f64> {
+    let dir = tmp("puresim");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = Command::new(BIN)
+        .current_dir(&dir)
+        .args(["simulate", "--controller", &laws.join(","), "--laps", LAPS])
+        .args(["--control-dt", CONTROL_DT, "--no-plot"])
+        .output()
+        .expect("run anat simulate");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(dir.join("out/summary.csv")).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let (name, rms) = (
+        head.iter().position(|h| *h == "controller").unwrap(),
+        head.iter().position(|h| *h == "ws_rms_m").unwrap(),
+    );
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    laws.iter()
+        .map(|law| {
+            let row = rows.iter().find(|r| r[name] == *law).unwrap();
+            row[rms].parse().unwrap()
+        })
+        .collect()
+}
+
+/// The headline check (issue 12, Verify): each law for two laps of the
+/// rectangle at 1 kHz through the firmware on the shared bus with protocol
+/// version 2's group exchange: 0 bus collisions, ≤ 0.5 % deadline misses,
+/// 0 lost replies, every encoder count within 1 count of the plant, and the
+/// workspace RMS within 1.2× of the pure simulation. The simulator must keep
+/// pace with the wall clock for this (it runs three chips and the plant in
+/// one thread); its lag is printed with every failure.
 #[test]
 #[ignore = "needs the AVR toolchain and simavr: run by `make -C firmware check`"]
-fn firmware_tracks_like_the_emulator() {
+fn firmware_holds_1khz_like_the_simulation() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let t_all = Instant::now();
-    let args = [
-        "--home-at-rest",
-        "--shared-bus",
-        // Protocol version 2 at 2 Mbaud, the exchange of version 1 (one
-        // request in flight): the group exchange through this firmware does
-        // not hold 1 kHz yet (README, Known limits).
-        "--per-node",
-        "--control-dt",
-        CONTROL_DT,
-        // A reply milliseconds late (a pty on a loaded machine) is bridged
-        // within the default 40 ms state-age bound (docs/protocol.md §7).
-    ];
-
-    let fw = firmware_nodes("fw");
-    let fw_csv = tmp("fw.csv");
-    let (code, fw_err, fw_wall) = host(&fw.path, &args, &fw_csv);
-    let sim_report = stop(fw);
-    eprintln!("--- anat run through the firmware ({fw_wall:.2?}):\n{fw_err}");
-    eprintln!("--- anat_sim:\n{sim_report}");
-    assert_eq!(code, 0, "through the firmware: {fw_err}");
-    assert!(
-        fw_err.contains("homing (--home-at-rest): counts read at start-up"),
-        "{fw_err}"
-    );
-
-    let emu = emulator_nodes("emu");
-    let emu_csv = tmp("emu.csv");
-    let (code, emu_err, emu_wall) = host(&emu.path, &args, &emu_csv);
-    let _ = stop(emu);
-    eprintln!("--- anat run against the emulator ({emu_wall:.2?}):\n{emu_err}");
-    assert_eq!(code, 0, "against the emulator: {emu_err}");
-
-    let f = tracking(&fw_csv);
-    let e = tracking(&emu_csv);
-    let period = 1.0 / RATE.parse::<f64>().unwrap();
-    let expected = (8.0 / period) as u64 + 1;
-    eprintln!(
-        "workspace error, 1 lap at {RATE} Hz: firmware RMS {:.3} mm max {:.3} mm ({} cycles, \
-         {} lost), emulator RMS {:.3} mm max {:.3} mm ({} cycles, {} lost): ratio {:.3}; \
-         test wall time {:.1?}",
-        f.rms * 1e3,
-        f.max * 1e3,
-        f.cycles,
-        f.lost,
-        e.rms * 1e3,
-        e.max * 1e3,
-        e.cycles,
-        e.lost,
-        f.rms / e.rms,
-        t_all.elapsed()
-    );
-    for t in [&f, &e] {
-        assert_eq!(t.last_cycle + 1, expected, "ran to the end: {t:?}");
-        // Missed deadlines come from the simulator falling behind the wall
-        // clock (this machine stalls it): 3-14 per 3201 cycles, 247 once with
-        // a build running on the other core.
+    let laws = ["hierarchical", "hierarchical_robust"];
+    let pure = pure_simulation_rms(&laws);
+    for (law, pure_rms) in laws.iter().zip(pure) {
+        // A fresh simulator per run: the arm starts at rest.
+        let fw = firmware_nodes(law);
+        let csv = tmp(&format!("{law}.csv"));
+        let args = [
+            "--home-at-rest",
+            "--shared-bus",
+            "--control-dt",
+            CONTROL_DT,
+            "--laps",
+            LAPS,
+            "-c",
+            law,
+        ];
+        let (code, err, wall) = host(&fw.path, &args, &csv);
+        let sim = stop(fw);
+        eprintln!("--- {law}: anat run through the firmware ({wall:.2?}):\n{err}");
+        eprintln!("--- anat_sim:\n{sim}");
+        // The simulator's own account of keeping real time, for every message.
+        let lag = format!(
+            "simulator lag: max {} ms, more than 1 ms behind for {} ms",
+            number(&sim, "max lag ", "max lag ").unwrap_or(f64::NAN),
+            number(&sim, "max lag ", "behind for ").unwrap_or(f64::NAN)
+        );
+        eprintln!("{law}: {lag}");
+        assert_eq!(code, 0, "{law} through the firmware ({lag}): {err}");
         assert!(
-            t.cycles as u64 * 100 >= expected * 85,
-            "too many missed deadlines: {t:?}"
+            err.contains("group exchange (SyncDuty)"),
+            "{law}: version 2's exchange: {err}"
+        );
+        let t = tracking(&csv);
+        let expected = (16.0 / CONTROL_DT.parse::<f64>().unwrap()) as u64 + 1;
+        let misses = number(&err, "deadline misses ", "deadline misses ").unwrap();
+        let lost = number(&err, "timeouts ", "lost ").unwrap();
+        let collisions = number(&sim, "bus: ", "bus: ").expect("bus report");
+        let collisions_behind = number(&sim, "bus: ", "line), ").expect("bus report");
+        eprintln!(
+            "{law}: 2 laps at 1 kHz through the firmware: workspace RMS {:.3} mm max {:.3} mm, \
+             pure simulation {:.3} mm (ratio {:.3}); {} cycles, {misses} deadline misses, \
+             {lost} lost, {collisions} + {collisions_behind} collisions; {lag}; \
+             test wall time {:.1?}",
+            t.rms * 1e3,
+            t.max * 1e3,
+            pure_rms * 1e3,
+            t.rms / pure_rms,
+            t.cycles,
+            t_all.elapsed()
+        );
+        assert_eq!(t.last_cycle + 1, expected, "{law}: ran to the end: {t:?}");
+        assert!(
+            misses <= MISS_BOUND * expected as f64,
+            "{law}: {misses} deadline misses in {expected} cycles ({lag})"
+        );
+        assert_eq!(lost, 0.0, "{law}: lost replies ({lag})");
+        assert_eq!(t.lost, 0, "{law}: lost replies in the telemetry ({lag})");
+        assert_eq!(
+            collisions + collisions_behind,
+            0.0,
+            "{law}: bus collisions, {collisions_behind} of them while the simulator \
+             was behind the wall clock ({lag})"
         );
         assert!(
-            t.lost * 100 <= t.cycles as u64,
-            "under 1 % lost replies: {t:?}"
+            t.rms <= RMS_RATIO_BOUND * pure_rms,
+            "{law}: workspace RMS {} m through the firmware, {} m in pure simulation ({lag})",
+            t.rms,
+            pure_rms
         );
+        // The simulator's check of every encoder count against the plant.
+        for j in 0..5 {
+            let key = format!("joint {j} (node");
+            let diff = number(&sim, &key, "max |difference| ")
+                .unwrap_or_else(|| panic!("no encoder check for joint {j}"))
+                as i64;
+            assert!(
+                diff <= COUNT_BOUND,
+                "{law}: joint {j}: the firmware's count is {diff} off the plant's"
+            );
+        }
     }
-    assert!(f.rms <= WS_RMS_BOUND, "firmware RMS {} m", f.rms);
-    assert!(f.max <= WS_MAX_BOUND, "firmware max {} m", f.max);
-    assert!(
-        f.rms <= RATIO_BOUND * e.rms + FIRMWARE_EXCESS,
-        "firmware {} m vs emulator {} m",
-        f.rms,
-        e.rms
-    );
-
-    // The simulator's checks: every encoder count against the plant, the bus.
-    for j in 0..5 {
-        let key = format!("joint {j} (node");
-        let diff = number(&sim_report, &key, "max |difference| ")
-            .unwrap_or_else(|| panic!("no encoder check for joint {j}")) as i64;
-        let bound = if j == 0 {
-            LIFT_COUNT_BOUND
-        } else {
-            REVOLUTE_COUNT_BOUND
-        };
-        assert!(
-            diff <= bound,
-            "joint {j}: the firmware's count is {diff} off the plant's"
-        );
-    }
-    // Polling keeps the replies apart: no collision while the simulator kept
-    // real time. When this machine stalls the simulator for a few ms (seen:
-    // up to 5 ms), the host's 2 ms exchange timeout runs out in the meantime
-    // and requests reach it in a burst; those are counted apart.
-    let collisions = number(&sim_report, "bus: ", "bus: ").expect("bus report");
-    let stalled = number(&sim_report, "bus: ", "line), ").expect("bus report");
-    assert_eq!(collisions, 0.0, "collisions on the bus while in real time");
-    assert!(
-        stalled <= (f.cycles / 100) as f64,
-        "{stalled} collisions during stalls of the simulator in {} cycles",
-        f.cycles
-    );
 }
 
 /// Without `--home-at-rest` the encoders' boot count 0 is not the rest
@@ -337,11 +332,7 @@ fn firmware_tracks_like_the_emulator() {
 fn firmware_unhomed_start_is_refused() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let fw = firmware_nodes("unhomed");
-    let (code, err, _) = host(
-        &fw.path,
-        &["--shared-bus", "--per-node"],
-        &tmp("unhomed.csv"),
-    );
+    let (code, err, _) = host(&fw.path, &["--shared-bus"], &tmp("unhomed.csv"));
     let report = stop(fw);
     eprintln!("{err}");
     assert_eq!(code, 3, "{err}");

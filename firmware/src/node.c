@@ -500,12 +500,12 @@ static uint8_t rx_crc_good(const uint8_t *raw, uint8_t n)
     return reg == PROTO_CRC_RESIDUE;
 }
 
-/* Slot start of group position p in 4 us ticks after the delimiter: (60 + 30 p) byte
+/* Slot start of group position p in 4 us ticks after the delimiter: (60 + 32 p) byte
  * times of 5 us (docs/protocol.md section 7), less the ~3 us from the match to the first
  * byte on the line (the receive and compare interrupts' latency, measured on the
  * simulated chips), rounded to the tick: the reply starts within ~1 us of its slot. */
 #define SLOT_LATENCY_US 3u
-#define SLOT_TICKS(p) ((uint8_t)((300u + 150u * (p) - SLOT_LATENCY_US + 2u) / 4u))
+#define SLOT_TICKS(p) ((uint8_t)((300u + 160u * (p) - SLOT_LATENCY_US + 2u) / 4u))
 
 static ALWAYS_INLINE const uint8_t *rx_byte(uint8_t b, uint8_t *fill)
 {

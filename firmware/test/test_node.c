@@ -563,9 +563,9 @@ static void test_sync_duty(void)
     uint8_t n = proto_encode(&m, w + 1);
     CHECK(n == 21, "SyncDuty for 3 nodes: 21 bytes on the wire, %d", n);
     feed(w, n + 1);
-    /* slot of position 2: (60 + 30 * 2) byte times of 5 us = 600 us, less the 3 us of
-     * interrupt latency to the first byte: 597 us = 149 ticks of 4 us (149.25) */
-    CHECK(node_rx_slot == 149, "slot armed at 149 ticks: %d", node_rx_slot);
+    /* slot of position 2: (60 + 32 * 2) byte times of 5 us = 620 us, less the 3 us of
+     * interrupt latency to the first byte: 617 us = 154 ticks of 4 us (154.25) */
+    CHECK(node_rx_slot == 154, "slot armed at 154 ticks: %d", node_rx_slot);
     k = replies(r, 4);
     CHECK(k == 1 && r[0].type == PROTO_NACK && r[0].addr == 3 && r[0].seq == 20 &&
               r[0].u.nack.request == PROTO_SYNC_DUTY &&

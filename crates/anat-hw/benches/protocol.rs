@@ -121,7 +121,7 @@ fn budget() {
     );
     assert_eq!(down, 22);
     assert_eq!(up, 84);
-    assert_eq!(exchange, 172);
+    assert_eq!(exchange, 178);
     assert!(down <= per_ms && up <= per_ms && (exchange as usize) < per_ms);
 }
 

@@ -23,8 +23,11 @@ pub const BYTES_PER_MS: u64 = 1_000_000 / BYTE_TIME_NS;
 pub const TURNAROUND_BYTES: u64 = 60;
 
 /// Byte times per reply slot: a State (27 bytes on the wire) behind its
-/// leading `0x00`, then 2 byte times of guard in which the driver is released.
-pub const SLOT_BYTES: u64 = 30;
+/// leading `0x00`, then 4 byte times of guard: the driver's release (≤ 1 T),
+/// a start up to 1 T late and the next node's up to 1 T early, and 1 T for a
+/// reply stretched by its node's interrupts (measured up to ~8 µs on the
+/// simulated chips; with 2 T of guard those overlapped the next slot).
+pub const SLOT_BYTES: u64 = 32;
 
 /// When the node at group position `p` (address `p + 1`) starts its reply,
 /// ns after the end of the SyncDuty's delimiter.
@@ -32,7 +35,8 @@ pub const SLOT_BYTES: u64 = 30;
 /// ```
 /// use anat_protocol::line::slot_start_ns;
 /// assert_eq!(slot_start_ns(0), 300_000);
-/// assert_eq!(slot_start_ns(2), 600_000);
+/// assert_eq!(slot_start_ns(1), 460_000);
+/// assert_eq!(slot_start_ns(2), 620_000);
 /// ```
 pub const fn slot_start_ns(p: u8) -> u64 {
     (TURNAROUND_BYTES + p as u64 * SLOT_BYTES) * BYTE_TIME_NS
@@ -43,8 +47,8 @@ pub const fn slot_start_ns(p: u8) -> u64 {
 /// bytes (delimiter included) and `nodes` replying nodes.
 ///
 /// ```
-/// // 3 nodes: 1 + 21 command bytes, the turnaround, 3 slots: 172 byte times = 860 µs.
-/// assert_eq!(anat_protocol::line::group_exchange_bytes(21, 3), 172);
+/// // 3 nodes: 1 + 21 command bytes, the turnaround, 3 slots: 178 byte times = 890 µs.
+/// assert_eq!(anat_protocol::line::group_exchange_bytes(21, 3), 178);
 /// ```
 pub const fn group_exchange_bytes(command_wire: u64, nodes: u64) -> u64 {
     1 + command_wire + TURNAROUND_BYTES + nodes * SLOT_BYTES
