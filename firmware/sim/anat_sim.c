@@ -1136,6 +1136,7 @@ int main(int argc, char **argv)
             exit_code = 1;
             break;
         }
+        double plant_t1 = G.events ? now_s() : 0.0;
         target += CHUNK_CYCLES;
         for (int i = 0; i < G.n_nodes; i++) {
             node_t *n = &G.node[i];
@@ -1168,6 +1169,16 @@ int main(int argc, char **argv)
         }
         pty_service();
         if (G.events) {
+            static double acc_all, acc_plant;
+            static unsigned acc_n;
+            acc_all += now_s() - chunk_t0;
+            acc_plant += plant_t1 - chunk_t0;
+            if (++acc_n == 100) { /* 10 ms of simulated time */
+                fprintf(G.events, "%.3f last 10 ms: %.3f ms of wall time computing, %.3f of it the plant\n",
+                        (double)target * 1e6 / F_CPU, acc_all * 1e3, acc_plant * 1e3);
+                acc_all = acc_plant = 0.0;
+                acc_n = 0;
+            }
             double took = now_s() - chunk_t0;
             if (took > 0.5e-3)
                 fprintf(G.events, "%.3f chunk took %.3f ms of wall time\n",
