@@ -193,6 +193,7 @@ static struct {
     /* bus: two nodes' drivers enabled at once (a collision on a real RS-485 line) */
     uint64_t collisions, collisions_behind, de_checked_to, de_gap_min;
     uint32_t *pc_hist; /* ANAT_SIM_PCPROF=FILE: where the cores run (word address) */
+    uint64_t pc_from, pc_to; /* ANAT_SIM_PCPROF_MS=A,B: only from A to B ms */
     double collision_us;
 } G;
 
@@ -570,7 +571,7 @@ static avr_cycle_count_t physics_step(avr_t *avr, avr_cycle_count_t when, void *
         n->booted = 1;
     if (n->avr->state == cpu_Running) {
         n->cpu_busy++;
-        if (G.pc_hist)
+        if (G.pc_hist && when >= G.pc_from && when < G.pc_to)
             G.pc_hist[n->avr->pc >> 1]++;
     }
     int de = (n->avr->data[R_PORTB] & (1 << 2)) && (n->avr->data[R_DDRB] & (1 << 2));
@@ -1124,6 +1125,14 @@ int main(int argc, char **argv)
 
     if (getenv("ANAT_SIM_PCPROF"))
         G.pc_hist = calloc(0x2000, sizeof *G.pc_hist); /* 8 K words of flash */
+    G.pc_to = UINT64_MAX;
+    if (getenv("ANAT_SIM_PCPROF_MS")) {
+        double a = 0, b = 0;
+        if (sscanf(getenv("ANAT_SIM_PCPROF_MS"), "%lf,%lf", &a, &b) == 2) {
+            G.pc_from = (uint64_t)(a * 1e-3 * F_CPU);
+            G.pc_to = (uint64_t)(b * 1e-3 * F_CPU);
+        }
+    }
     uint64_t cycle_end = duration > 0 ? (uint64_t)llround(duration * F_CPU) : UINT64_MAX;
     uint64_t target = 0;
     double t0 = now_s();

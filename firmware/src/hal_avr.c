@@ -597,7 +597,7 @@ void hal_wdt_kick(void) { wdt_reset(); }
 
 /* Every interrupt wakes the core, and most (a byte received or sent, an ADC conversion:
  * ~60 000 a second at 1 kHz) leave the main loop nothing to do: back to sleep at once,
- * not through a round of the main loop (~200 cycles each, which took ~40 % of the CPU).
+ * not through a round of the main loop (~200 cycles each, ~10 % of the CPU at 1 kHz).
  * At the latest after 8 ms (the tick's millis), for the hardware watchdog's kick (60 ms). */
 void hal_idle_unless(const volatile uint8_t *pending)
 {
