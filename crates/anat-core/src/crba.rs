@@ -179,3 +179,179 @@ where
         }
     }
 }
+
+/// `a × b` on plain arrays.
+#[inline(always)]
+fn cross3(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+/// Per-body scratch of the base-frame Coriolis matrix.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct CoriolisBody {
+    /// Body twist in the base frame, `[v; ω]` (velocity of the point at the origin).
+    v: [f64; 6],
+    /// `Ṡ = v × S`, the rate of the joint axis twist.
+    s_dot: [f64; 6],
+    /// Momentum `h = Y v` (composite after the backward pass reaches the body).
+    h: [f64; 6],
+    /// `K = İ_o`, the rate of the rotational inertia about the origin
+    /// (symmetric: xx, yy, zz, xy, xz, yz; composite likewise).
+    k: [f64; 6],
+}
+
+impl OriginInertia {
+    /// `İ_o` of this body moving with base twist `v`: the rotation part
+    /// `[ω] I_o − I_o [ω]` plus, from the translation of the origin's point,
+    /// `2 (v·c) 1 − v cᵀ − c vᵀ` with `c = m·com` the first moment.
+    #[inline(always)]
+    fn rotational_rate(&self, v: &[f64; 6]) -> [f64; 6] {
+        let [xx, yy, zz, xy, xz, yz] = self.io;
+        let [vx, vy, vz, wx, wy, wz] = *v;
+        let [cx, cy, cz] = self.h;
+        // P = [ω] I_o, K = P + Pᵀ + …
+        let p00 = wy * xz - wz * xy;
+        let p11 = wz * xy - wx * yz;
+        let p22 = wx * yz - wy * xz;
+        let p01 = wy * yz - wz * yy;
+        let p10 = wz * xx - wx * xz;
+        let p02 = wy * zz - wz * yz;
+        let p20 = wx * xy - wy * xx;
+        let p12 = wz * xz - wx * zz;
+        let p21 = wx * yy - wy * xy;
+        let (ax, ay, az) = (vx * cx, vy * cy, vz * cz);
+        [
+            2.0 * (p00 + ay + az),
+            2.0 * (p11 + ax + az),
+            2.0 * (p22 + ax + ay),
+            p01 + p10 - vx * cy - vy * cx,
+            p02 + p20 - vx * cz - vz * cx,
+            p12 + p21 - vy * cz - vz * cy,
+        ]
+    }
+}
+
+/// `K x` for a symmetric `K` given by its unique entries.
+#[inline(always)]
+fn sym_mul(k: &[f64; 6], x: [f64; 3]) -> [f64; 3] {
+    let [xx, yy, zz, xy, xz, yz] = *k;
+    [
+        xx * x[0] + xy * x[1] + xz * x[2],
+        xy * x[0] + yy * x[1] + yz * x[2],
+        xz * x[0] + yz * x[1] + zz * x[2],
+    ]
+}
+
+/// The Coriolis matrix in the base frame (see [`crate::coriolis_matrix`]).
+///
+/// Pinocchio's `B = ½ (Ẏ + (· ×* h))` of a body needs no 6×6 matrix: `Ẏ` has
+/// the structure of an inertia with zero mass, first moment `ċ` and rotational
+/// part `K = İ_o`, and `ċ` equals the linear momentum `h_lin`. For a motion
+/// `m = [m_v; m_ω]` that leaves `B m = (−h_lin × m_ω, ½ (K m_ω − h_ang × m_ω))`
+/// and `Bᵀ m = (0, ½ (K m_ω + h_ang × m_ω) + h_lin × m_v)`. `Y`, `K` and `h`
+/// add up over a subtree, so the composite `B` is three sums.
+#[inline(never)]
+pub(crate) fn coriolis_world<D: Dof, const PRINCIPAL: bool>(
+    model: &ModelOf<D>,
+    data: &mut DataOf<D>,
+    q: &VecD<D>,
+    qd: &VecD<D>,
+) where
+    DefaultAllocator: DofAlloc<D>,
+{
+    let n = model.dof();
+    let yc = data.crb_origin.as_mut();
+    let s_w = data.s_world.as_mut();
+    let cb = data.coriolis_body.as_mut();
+    let o_m_i = data.o_m_i.as_mut();
+    for i in 0..n {
+        let jk = &model.joints[i];
+        let li = jk.placement_at(&model.placements[i], q[i]);
+        let p = model.parents[i];
+        let o = if p == BASE { li } else { o_m_i[p].compose(&li) };
+        o_m_i[i] = o;
+        let y = OriginInertia::new::<PRINCIPAL>(&o, &model.inertias[i]);
+        yc[i] = y;
+        let a = world_axis(jk, &o.rot);
+        let s = if jk.is_revolute() {
+            let l = o.trans.cross(&a);
+            [l.x, l.y, l.z, a.x, a.y, a.z]
+        } else {
+            [a.x, a.y, a.z, 0.0, 0.0, 0.0]
+        };
+        s_w[i] = s;
+        let vp = if p == BASE { [0.0; 6] } else { cb[p].v };
+        let qdi = qd[i];
+        let v: [f64; 6] = core::array::from_fn(|r| vp[r] + s[r] * qdi);
+        // v × S = (ω × s_v + v_o × s_ω, ω × s_ω).
+        let w = [v[3], v[4], v[5]];
+        let l1 = cross3(w, [s[0], s[1], s[2]]);
+        let l2 = cross3([v[0], v[1], v[2]], [s[3], s[4], s[5]]);
+        let an = cross3(w, [s[3], s[4], s[5]]);
+        cb[i] = CoriolisBody {
+            v,
+            s_dot: [
+                l1[0] + l2[0],
+                l1[1] + l2[1],
+                l1[2] + l2[2],
+                an[0],
+                an[1],
+                an[2],
+            ],
+            h: y.mul_motion(&v),
+            k: y.rotational_rate(&v),
+        };
+    }
+    let c = &mut data.coriolis;
+    for i in (0..n).rev() {
+        let y = yc[i];
+        let b = cb[i];
+        let s = s_w[i];
+        let sa = [s[3], s[4], s[5]];
+        let ka = sym_mul(&b.k, sa);
+        let ha = cross3([b.h[3], b.h[4], b.h[5]], sa);
+        let hl = cross3([b.h[0], b.h[1], b.h[2]], sa);
+        // Column i: F = Y Ṡ_i + B S_i; row i: A = Y S_i and Bᵀ S_i (angular only).
+        let ysd = y.mul_motion(&b.s_dot);
+        let f = [
+            ysd[0] - hl[0],
+            ysd[1] - hl[1],
+            ysd[2] - hl[2],
+            ysd[3] + 0.5 * (ka[0] - ha[0]),
+            ysd[4] + 0.5 * (ka[1] - ha[1]),
+            ysd[5] + 0.5 * (ka[2] - ha[2]),
+        ];
+        let a = y.mul_motion(&s);
+        let hs = cross3([b.h[0], b.h[1], b.h[2]], [s[0], s[1], s[2]]);
+        let g = [
+            0.5 * (ka[0] + ha[0]) + hs[0],
+            0.5 * (ka[1] + ha[1]) + hs[1],
+            0.5 * (ka[2] + ha[2]) + hs[2],
+        ];
+        c[(i, i)] = dot6(&f, &s);
+        for j in 0..i {
+            c[(i, j)] = 0.0;
+            c[(j, i)] = 0.0;
+        }
+        let mut j = model.parents[i];
+        while j != BASE {
+            let sj = &s_w[j];
+            c[(j, i)] = dot6(&f, sj);
+            c[(i, j)] = dot6(&a, &cb[j].s_dot) + (g[0] * sj[3] + g[1] * sj[4] + g[2] * sj[5]);
+            j = model.parents[j];
+        }
+        let p = model.parents[i];
+        if p != BASE {
+            yc[p].add(&y);
+            let bp = &mut cb[p];
+            for r in 0..6 {
+                bp.h[r] += b.h[r];
+                bp.k[r] += b.k[r];
+            }
+        }
+    }
+}

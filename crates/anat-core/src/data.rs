@@ -1,6 +1,6 @@
 //! Scratch buffers for the algorithms (Pinocchio's `Data`).
 
-use crate::crba::OriginInertia;
+use crate::crba::{CoriolisBody, OriginInertia};
 use crate::dof::{Dof, DofAlloc, Mat6D, MatD, VecD};
 use crate::model::ModelOf;
 use crate::spatial::{Force, Inertia, Motion, Se3};
@@ -48,6 +48,8 @@ where
     pub(crate) crb_origin: D::Buf<OriginInertia>,
     /// Joint axes as base-frame twists (CRBA scratch).
     pub(crate) s_world: D::Buf<[f64; 6]>,
+    /// Twists, axis rates, momenta and inertia rates (Coriolis scratch).
+    pub(crate) coriolis_body: D::Buf<CoriolisBody>,
     /// Joint torques/forces written by the inverse-dynamics algorithms.
     pub tau: VecD<D>,
     /// Joint accelerations written by forward dynamics.
@@ -91,6 +93,7 @@ where
             u: d.buf_from_fn(|_| 0.0),
             crb_origin: d.buf_from_fn(|_| OriginInertia::default()),
             s_world: d.buf_from_fn(|_| [0.0; 6]),
+            coriolis_body: d.buf_from_fn(|_| CoriolisBody::default()),
             tau: VecD::<D>::zeros_generic(d, U1),
             ddq: VecD::<D>::zeros_generic(d, U1),
             mass_matrix: MatD::<D>::zeros_generic(d, d),

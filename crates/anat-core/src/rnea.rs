@@ -217,9 +217,15 @@ where
 }
 
 /// The Christoffel-consistent Coriolis matrix `C(q, q̇)` (`Ḃ − 2C` skew),
-/// written to and returned from `data.coriolis`. Column k is the modified
-/// recursion with `w = e_k`, no acceleration, no gravity; the velocity pass is
-/// shared by all columns.
+/// written to and returned from `data.coriolis`. Also fills the poses
+/// `data.o_m_i`.
+///
+/// In the base frame, as Pinocchio's `computeCoriolisMatrix`: one forward pass
+/// and one backward pass of composite quantities, then `O(N · depth)` 6-term
+/// dot products (entries of bodies off each other's path are 0). With `S_k`
+/// the joint axis, `Ṡ_k = v_k × S_k`, `Y` the composite inertia of the
+/// subtree of `max(r, k)` and `B` its summed `½ (Ẏ + (· ×* h))` (`h = Y v`
+/// the momentum of each body): `C_rk = S_rᵀ (Y Ṡ_k + B S_k)`.
 pub fn coriolis_matrix<'a, D: Dof>(
     model: &ModelOf<D>,
     data: &'a mut DataOf<D>,
@@ -229,51 +235,10 @@ pub fn coriolis_matrix<'a, D: Dof>(
 where
     DefaultAllocator: DofAlloc<D>,
 {
-    for i in 0..model.dof() {
-        let jk = &model.joints[i];
-        let li = jk.placement_at(&model.placements[i], q[i]);
-        data.li_m_i[i] = li;
-        let p = model.parents[i];
-        data.v[i] = if p == BASE {
-            jk.motion(qd[i])
-        } else {
-            li.act_inv_motion(&data.v[p]) + jk.motion(qd[i])
-        };
-    }
-    for k in 0..model.dof() {
-        // Column k: only the subtree of k has w ≠ 0 and α ≠ 0.
-        let end = model.subtree_end[k];
-        for i in k..end {
-            let jk = &model.joints[i];
-            let li = &data.li_m_i[i];
-            let (wi, alpha) = if i == k {
-                (jk.motion(1.0), jk.cross_motion(&jk.motion(1.0), qd[i]))
-            } else {
-                let p = model.parents[i];
-                let wi = li.act_inv_motion(&data.w[p]);
-                let alpha = li.act_inv_motion(&data.a[p]) + jk.cross_motion(&wi, qd[i]);
-                (wi, alpha)
-            };
-            data.f[i] = modified_wrench(&model.inertias[i], &data.v[i], &wi, &alpha);
-            data.w[i] = wi;
-            data.a[i] = alpha;
-        }
-        // Backward over the subtree, then carry the wrench up through the ancestors.
-        backward(model, data, k, end);
-        for i in 0..model.dof() {
-            data.coriolis[(i, k)] = if (k..end).contains(&i) {
-                data.tau[i]
-            } else {
-                0.0
-            };
-        }
-        let mut f = data.f[k];
-        let mut j = k;
-        while model.parents[j] != BASE {
-            f = data.li_m_i[j].act_force(&f);
-            j = model.parents[j];
-            data.coriolis[(j, k)] = model.joints[j].project(&f);
-        }
+    if model.principal_inertias {
+        crate::crba::coriolis_world::<D, true>(model, data, q, qd);
+    } else {
+        crate::crba::coriolis_world::<D, false>(model, data, q, qd);
     }
     &data.coriolis
 }
