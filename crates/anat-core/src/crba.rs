@@ -6,6 +6,8 @@
 
 use crate::data::DataOf;
 use crate::dof::{Dof, DofAlloc, MatD, VecD};
+use crate::kinematics::body_poses;
+#[allow(unused_imports)] // for the docs
 use crate::kinematics::forward_kinematics;
 use crate::model::{ModelOf, BASE};
 use crate::spatial::{Inertia, Se3};
@@ -119,12 +121,13 @@ pub(crate) fn world_axis(j: &crate::joint::JointKind, r: &Matrix3<f64>) -> Vecto
 }
 
 /// Mass matrix `B(q)` including the armature (symmetric, both triangles),
-/// written to and returned from `data.mass_matrix`. Runs forward kinematics.
+/// written to and returned from `data.mass_matrix`. Also fills the poses
+/// `data.o_m_i` (not `li_m_i` nor the tip's: [`forward_kinematics`] does).
 pub fn crba<'a, D: Dof>(model: &ModelOf<D>, data: &'a mut DataOf<D>, q: &VecD<D>) -> &'a MatD<D>
 where
     DefaultAllocator: DofAlloc<D>,
 {
-    forward_kinematics(model, data, q);
+    body_poses(model, data, q);
     // One branch per call, not per body.
     if model.principal_inertias {
         composite::<D, true>(model, data);
@@ -157,20 +160,17 @@ where
         };
     }
     let b = &mut data.mass_matrix;
+    let se = model.subtree_end.as_ref();
     for i in (0..n).rev() {
         let f = yc[i].mul_motion(&s_w[i]);
         b[(i, i)] = dot6(&f, &s_w[i]) + model.armature[i];
-        // Zero the row first: bodies off i's ancestor path do not couple.
         for j in 0..i {
-            b[(i, j)] = 0.0;
-            b[(j, i)] = 0.0;
-        }
-        let mut j = model.parents[i];
-        while j != BASE {
-            let mji = dot6(&f, &s_w[j]);
+            // j is an ancestor of i iff i lies in j's subtree (depth-first
+            // order); bodies off i's path do not couple. A counted loop, not a
+            // walk up the parents: no zeroing pass, no dependent loads.
+            let mji = if i < se[j] { dot6(&f, &s_w[j]) } else { 0.0 };
             b[(j, i)] = mji;
             b[(i, j)] = mji;
-            j = model.parents[j];
         }
         let p = model.parents[i];
         if p != BASE {
@@ -264,16 +264,15 @@ pub(crate) fn coriolis_world<D: Dof, const PRINCIPAL: bool>(
     DefaultAllocator: DofAlloc<D>,
 {
     let n = model.dof();
+    body_poses(model, data, q);
     let yc = data.crb_origin.as_mut();
     let s_w = data.s_world.as_mut();
     let cb = data.coriolis_body.as_mut();
-    let o_m_i = data.o_m_i.as_mut();
+    let o_m_i = data.o_m_i.as_ref();
     for i in 0..n {
         let jk = &model.joints[i];
-        let li = jk.placement_at(&model.placements[i], q[i]);
         let p = model.parents[i];
-        let o = if p == BASE { li } else { o_m_i[p].compose(&li) };
-        o_m_i[i] = o;
+        let o = o_m_i[i];
         let y = OriginInertia::new::<PRINCIPAL>(&o, &model.inertias[i]);
         yc[i] = y;
         let a = world_axis(jk, &o.rot);
@@ -307,6 +306,7 @@ pub(crate) fn coriolis_world<D: Dof, const PRINCIPAL: bool>(
         };
     }
     let c = &mut data.coriolis;
+    let se = model.subtree_end.as_ref();
     for i in (0..n).rev() {
         let y = yc[i];
         let b = cb[i];
@@ -334,15 +334,18 @@ pub(crate) fn coriolis_world<D: Dof, const PRINCIPAL: bool>(
         ];
         c[(i, i)] = dot6(&f, &s);
         for j in 0..i {
-            c[(i, j)] = 0.0;
-            c[(j, i)] = 0.0;
-        }
-        let mut j = model.parents[i];
-        while j != BASE {
-            let sj = &s_w[j];
-            c[(j, i)] = dot6(&f, sj);
-            c[(i, j)] = dot6(&a, &cb[j].s_dot) + (g[0] * sj[3] + g[1] * sj[4] + g[2] * sj[5]);
-            j = model.parents[j];
+            // As in the CRBA: j is an ancestor of i iff i < subtree_end[j].
+            let (cji, cij) = if i < se[j] {
+                let sj = &s_w[j];
+                (
+                    dot6(&f, sj),
+                    dot6(&a, &cb[j].s_dot) + (g[0] * sj[3] + g[1] * sj[4] + g[2] * sj[5]),
+                )
+            } else {
+                (0.0, 0.0)
+            };
+            c[(j, i)] = cji;
+            c[(i, j)] = cij;
         }
         let p = model.parents[i];
         if p != BASE {

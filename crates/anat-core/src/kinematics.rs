@@ -11,6 +11,58 @@ use crate::model::{Frame, ModelOf, BASE};
 use crate::spatial::{Motion, Se3};
 use nalgebra::{DefaultAllocator, Vector3, Vector6};
 
+/// Pose of body `i` in the base frame, given its parent's `o_m_p` and the
+/// body's pose in the parent `li` (`placement · joint(q)`). A placement whose
+/// rotation is a signed axis permutation costs column picks instead of a 3×3
+/// product.
+#[inline(always)]
+pub(crate) fn pose_in_base<D: Dof>(
+    model: &ModelOf<D>,
+    i: usize,
+    o_m_p: &Se3,
+    li: &Se3,
+    q: f64,
+) -> Se3
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    match &model.placement_perms[i] {
+        Some(pm) => {
+            let pl = &model.placements[i];
+            let base = Se3::new(pm.right_mul(&o_m_p.rot), o_m_p.rot * pl.trans + o_m_p.trans);
+            model.joints[i].placement_at(&base, q)
+        }
+        None => o_m_p.compose(li),
+    }
+}
+
+/// The base-frame poses `o_m_i` alone (no `li_m_i`, no tip), for the
+/// base-frame dynamics.
+#[inline(always)]
+pub(crate) fn body_poses<D: Dof>(model: &ModelOf<D>, data: &mut DataOf<D>, q: &VecD<D>)
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    let o_m_i = data.o_m_i.as_mut();
+    for i in 0..model.dof() {
+        let p = model.parents[i];
+        let jk = &model.joints[i];
+        let pl = &model.placements[i];
+        o_m_i[i] = if p == BASE {
+            jk.placement_at(pl, q[i])
+        } else {
+            let op = o_m_i[p];
+            match &model.placement_perms[i] {
+                Some(pm) => {
+                    let base = Se3::new(pm.right_mul(&op.rot), op.rot * pl.trans + op.trans);
+                    jk.placement_at(&base, q[i])
+                }
+                None => op.compose(&jk.placement_at(pl, q[i])),
+            }
+        };
+    }
+}
+
 /// Poses of every body and of the tip: fills `li_m_i`, `o_m_i`, `o_m_tip`
 /// (identity when the model has no tip).
 pub fn forward_kinematics<D: Dof>(model: &ModelOf<D>, data: &mut DataOf<D>, q: &VecD<D>)
@@ -24,7 +76,7 @@ where
         data.o_m_i[i] = if p == BASE {
             li
         } else {
-            data.o_m_i[p].compose(&li)
+            pose_in_base(model, i, &data.o_m_i[p], &li, q[i])
         };
     }
     data.o_m_tip = match &model.tip {

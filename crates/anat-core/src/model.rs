@@ -3,7 +3,7 @@
 use crate::dof::{Dof, DofAlloc, VecD};
 use crate::error::{Error, Result};
 use crate::joint::JointKind;
-use crate::spatial::{Inertia, Se3};
+use crate::spatial::{AxisPerm, Inertia, Se3};
 use nalgebra::{Const, DefaultAllocator, Vector3};
 
 /// Longest joint or link name kept in a model.
@@ -95,6 +95,9 @@ where
     pub(crate) parents: D::Buf<usize>,
     pub(crate) joints: D::Buf<JointKind>,
     pub(crate) placements: D::Buf<Se3>,
+    /// Each placement's rotation as a signed axis permutation, where it is one
+    /// (poses in the base frame then pick columns instead of multiplying).
+    pub(crate) placement_perms: D::Buf<Option<AxisPerm>>,
     pub(crate) inertias: D::Buf<Inertia>,
     /// Every body inertia given in principal axes (off-diagonals exactly 0):
     /// CRBA rotates those with a third of the products. Scaling keeps it.
@@ -217,6 +220,7 @@ where
             parents: dim.buf_from_fn(|i| bodies[i].parent),
             joints: dim.buf_from_fn(|i| bodies[i].joint),
             placements: dim.buf_from_fn(|i| bodies[i].placement),
+            placement_perms: dim.buf_from_fn(|i| AxisPerm::of(&bodies[i].placement.rot)),
             inertias: dim.buf_from_fn(|i| bodies[i].inertia),
             principal_inertias: bodies.iter().all(|b| {
                 let i = &b.inertia.rot_inertia;

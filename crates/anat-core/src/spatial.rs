@@ -148,6 +148,55 @@ impl Se3 {
     }
 }
 
+/// A rotation that only permutes the axes and flips signs (URDF `rpy` of
+/// multiples of π/2, or none): column `k` is `sign[k] · e_{index[k]}`. Right
+/// multiplication by it picks columns instead of multiplying.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct AxisPerm {
+    index: [usize; 3],
+    sign: [f64; 3],
+}
+
+impl AxisPerm {
+    /// `rot` as a signed permutation, if every entry is within rounding
+    /// (1e-15) of 0 or ±1 — `from_xyz_rpy` of an exact `±π/2` leaves `cos` at
+    /// 6e-17; a coarser literal (`1.5708`) is not one.
+    pub(crate) fn of(rot: &Matrix3<f64>) -> Option<Self> {
+        const TOL: f64 = 1e-15;
+        let mut index = [0; 3];
+        let mut sign = [0.0; 3];
+        for k in 0..3 {
+            let mut found = None;
+            for r in 0..3 {
+                let x = rot[(r, k)];
+                if (x.abs() - 1.0).abs() <= TOL {
+                    if found.is_some() {
+                        return None;
+                    }
+                    found = Some((r, x.signum()));
+                } else if x.abs() > TOL {
+                    return None;
+                }
+            }
+            let (r, s) = found?;
+            index[k] = r;
+            sign[k] = s;
+        }
+        // A permutation, not two columns on the same axis.
+        if index[0] == index[1] || index[0] == index[2] || index[1] == index[2] {
+            return None;
+        }
+        Some(Self { index, sign })
+    }
+
+    /// `r · self`.
+    #[inline(always)]
+    pub(crate) fn right_mul(&self, r: &Matrix3<f64>) -> Matrix3<f64> {
+        let col = |k: usize| r.column(self.index[k]) * self.sign[k];
+        Matrix3::from_columns(&[col(0), col(1), col(2)])
+    }
+}
+
 /// A spatial motion vector (twist or spatial acceleration), `[linear; angular]`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Motion {
@@ -357,5 +406,35 @@ impl Inertia {
         y.fixed_view_mut::<3, 3>(3, 3)
             .copy_from(&(self.rot_inertia - c * c * m));
         y
+    }
+}
+
+#[cfg(test)]
+mod axis_perm_tests {
+    use super::*;
+    use core::f64::consts::FRAC_PI_2;
+
+    #[test]
+    fn signed_permutations_are_recognised_and_pick_columns() {
+        let r = Se3::from_xyz_rpy([0.0; 3], [0.3, -0.7, 1.1]).rot;
+        for rpy in [
+            [FRAC_PI_2, 0.0, 0.0],
+            [-FRAC_PI_2, 0.0, 0.0],
+            [0.0, FRAC_PI_2, 0.0],
+            [0.0, 0.0, 2.0 * FRAC_PI_2],
+            [0.0, 0.0, 0.0],
+        ] {
+            let p = Se3::from_xyz_rpy([0.0; 3], rpy).rot;
+            let pm = AxisPerm::of(&p).expect("a signed permutation");
+            // Against the plain product (p itself carries 6e-17 instead of 0).
+            assert!((pm.right_mul(&r) - r * p).amax() < 1e-15, "{rpy:?}");
+        }
+        // A coarse π/2 literal and a general rotation are not permutations.
+        let coarse = Se3::from_xyz_rpy([0.0; 3], [0.0, 1.57079632679, 0.0]).rot;
+        assert!(AxisPerm::of(&coarse).is_none());
+        assert!(AxisPerm::of(&r).is_none());
+        // Two columns on one axis (not a rotation) is refused too.
+        let bad = Matrix3::new(1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0);
+        assert!(AxisPerm::of(&bad).is_none());
     }
 }
