@@ -430,7 +430,7 @@ mod axis_perm_tests {
             assert!((pm.right_mul(&r) - r * p).amax() < 1e-15, "{rpy:?}");
         }
         // A coarse π/2 literal and a general rotation are not permutations.
-        let coarse = Se3::from_xyz_rpy([0.0; 3], [0.0, 1.57079632679, 0.0]).rot;
+        let coarse = Se3::from_xyz_rpy([0.0; 3], [0.0, FRAC_PI_2 - 4.9e-12, 0.0]).rot; // the UR5 URDF's 1.57079632679
         assert!(AxisPerm::of(&coarse).is_none());
         assert!(AxisPerm::of(&r).is_none());
         // Two columns on one axis (not a rotation) is refused too.
