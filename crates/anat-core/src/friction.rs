@@ -7,11 +7,15 @@
 //! measured velocity (eq. 24's `F_i q̇_i`), Coulomb on the *desired* velocity,
 //! which is noise-free, so the compensation cannot chatter on sensor noise.
 
-use crate::model::Model;
-use nalgebra::SVector;
+use crate::dof::{Dof, DofAlloc, VecD};
+use crate::model::ModelOf;
+use nalgebra::{DefaultAllocator, U1};
 
 /// Viscous friction torque `F q̇` with `F` the URDF `<dynamics damping>`.
-pub fn viscous<const N: usize>(model: &Model<N>, v: &SVector<f64, N>) -> SVector<f64, N> {
+pub fn viscous<D: Dof>(model: &ModelOf<D>, v: &VecD<D>) -> VecD<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     model.damping.component_mul(v)
 }
 
@@ -34,17 +38,19 @@ pub const COULOMB_V_EPS: f64 = 1e-3;
 /// rectangle), whatever the sensing. Near a stop it fades with `q̇_d`, as the
 /// plant's friction does with `q̇`.
 #[inline]
-pub fn compensation<const N: usize>(model: &Model<N>, i: usize, v: f64, v_d: f64) -> f64 {
+pub fn compensation<D: Dof>(model: &ModelOf<D>, i: usize, v: f64, v_d: f64) -> f64
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     model.damping[i] * v + model.coulomb[i] * smooth_sign(v_d, COULOMB_V_EPS)
 }
 
 /// [`compensation`] for every joint.
-pub fn compensation_all<const N: usize>(
-    model: &Model<N>,
-    v: &SVector<f64, N>,
-    v_d: &SVector<f64, N>,
-) -> SVector<f64, N> {
-    SVector::from_fn(|i, _| compensation(model, i, v[i], v_d[i]))
+pub fn compensation_all<D: Dof>(model: &ModelOf<D>, v: &VecD<D>, v_d: &VecD<D>) -> VecD<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    VecD::<D>::from_fn_generic(model.dim(), U1, |i, _| compensation(model, i, v[i], v_d[i]))
 }
 
 /// The smooth sign `tanh(q̇ / v_eps)` of [`coulomb_smooth`] (also the Coulomb
@@ -56,24 +62,26 @@ pub fn smooth_sign(v: f64, v_eps: f64) -> f64 {
 
 /// Smooth Coulomb friction `F_c tanh(q̇ / v_eps)`: continuous, so an RK4 step
 /// stays accurate; `v_eps` \[rad/s\] sets the width of the transition.
-pub fn coulomb_smooth<const N: usize>(
-    model: &Model<N>,
-    v: &SVector<f64, N>,
-    v_eps: f64,
-) -> SVector<f64, N> {
-    SVector::from_fn(|i, _| model.coulomb[i] * smooth_sign(v[i], v_eps))
+pub fn coulomb_smooth<D: Dof>(model: &ModelOf<D>, v: &VecD<D>, v_eps: f64) -> VecD<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    VecD::<D>::from_fn_generic(model.dim(), U1, |i, _| model.coulomb[i] * smooth_sign(v[i], v_eps))
 }
 
 /// Stiction-aware Coulomb friction: while a joint is (nearly) at rest the
 /// friction cancels the applied torque up to `F_c`; once moving it opposes motion.
 /// `tau_other` is the torque the joint would feel without friction.
-pub fn coulomb_stiction<const N: usize>(
-    model: &Model<N>,
-    v: &SVector<f64, N>,
-    tau_other: &SVector<f64, N>,
+pub fn coulomb_stiction<D: Dof>(
+    model: &ModelOf<D>,
+    v: &VecD<D>,
+    tau_other: &VecD<D>,
     v_stick: f64,
-) -> SVector<f64, N> {
-    SVector::from_fn(|i, _| {
+) -> VecD<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    VecD::<D>::from_fn_generic(model.dim(), U1, |i, _| {
         let fc = model.coulomb[i];
         if v[i].abs() < v_stick {
             tau_other[i].clamp(-fc, fc)
@@ -84,6 +92,9 @@ pub fn coulomb_stiction<const N: usize>(
 }
 
 /// Total friction torque of the simulator's plant: viscous + smooth Coulomb.
-pub fn total<const N: usize>(model: &Model<N>, v: &SVector<f64, N>, v_eps: f64) -> SVector<f64, N> {
+pub fn total<D: Dof>(model: &ModelOf<D>, v: &VecD<D>, v_eps: f64) -> VecD<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     viscous(model, v) + coulomb_smooth(model, v, v_eps)
 }

@@ -4,12 +4,13 @@
 //! model mismatch and seeded noise.
 
 use crate::aba::aba;
-use crate::data::Data;
+use crate::data::DataOf;
+use crate::dof::{Dof, DofAlloc, VecD};
 use crate::error::{check_finite, Error, Result};
 use crate::friction;
-use crate::model::Model;
+use crate::model::ModelOf;
 use crate::rng::SplitMix64;
-use nalgebra::SVector;
+use nalgebra::{Const, DefaultAllocator, SVector, U1};
 
 /// Most plant steps per control period a [`SimConfig`] may ask for.
 pub const MAX_SUBSTEPS: usize = 10_000;
@@ -146,80 +147,154 @@ impl SimConfig {
     }
 }
 
-/// What the controller sees.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Measurement<const N: usize> {
+/// What the controller sees, for `D` joints.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MeasurementOf<D: Dof>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     /// Measured (quantised) positions.
-    pub q: SVector<f64, N>,
+    pub q: VecD<D>,
     /// Estimated velocities.
-    pub v: SVector<f64, N>,
+    pub v: VecD<D>,
 }
 
-/// The simulated robot.
+/// A [`MeasurementOf`] `N` joints fixed at compile time.
+pub type Measurement<const N: usize> = MeasurementOf<Const<N>>;
+
+impl<const N: usize> Copy for MeasurementOf<Const<N>> {}
+
+impl<D: Dof> MeasurementOf<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    /// All zero, for `dim` joints: the buffer [`SimulatorOf::measure_into`] fills.
+    pub fn zeros(dim: D) -> Self {
+        Self {
+            q: VecD::<D>::zeros_generic(dim, U1),
+            v: VecD::<D>::zeros_generic(dim, U1),
+        }
+    }
+}
+
+/// The RK4 step's buffers, sized once with the simulator.
 #[derive(Clone, Debug)]
-pub struct Simulator<const N: usize> {
-    plant: Model<N>,
-    data: Data<N>,
+struct Rk4<D: Dof>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    /// Torque held over the period.
+    u: VecD<D>,
+    q: VecD<D>,
+    v: VecD<D>,
+    /// Stage position.
+    qs: VecD<D>,
+    /// Stage velocities k2q, k3q, k4q (k1q is `v`).
+    kq: [VecD<D>; 3],
+    /// Stage accelerations k1v … k4v.
+    kv: [VecD<D>; 4],
+    /// `u − friction` of a stage.
+    rhs: VecD<D>,
+}
+
+/// The simulated robot, of `D` joints: [`Simulator<N>`] on the stack,
+/// `SimulatorOf<Dyn>` sized once at construction; [`SimulatorOf::step`] and
+/// [`SimulatorOf::measure_into`] never allocate.
+#[derive(Clone, Debug)]
+pub struct SimulatorOf<D: Dof>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    plant: ModelOf<D>,
+    data: DataOf<D>,
     cfg: SimConfig,
     substeps: usize,
     rng: SplitMix64,
-    q: SVector<f64, N>,
-    v: SVector<f64, N>,
+    q: VecD<D>,
+    v: VecD<D>,
     t: f64,
-    q_meas_prev: SVector<f64, N>,
-    v_filt: SVector<f64, N>,
-    applied: SVector<f64, N>,
+    q_meas_prev: VecD<D>,
+    v_filt: VecD<D>,
+    applied: VecD<D>,
+    rk: Rk4<D>,
 }
 
-impl<const N: usize> Simulator<N> {
+/// A [`SimulatorOf`] of `N` joints fixed at compile time.
+pub type Simulator<const N: usize> = SimulatorOf<Const<N>>;
+
+impl<D: Dof> SimulatorOf<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     /// A plant built from `model` with the config's mismatch, at rest at `q0`.
-    pub fn new(model: &Model<N>, cfg: SimConfig, q0: SVector<f64, N>) -> Result<Self> {
-        let plant = model.with_scaled_inertia(&SVector::repeat(cfg.mismatch))?;
+    pub fn new(model: &ModelOf<D>, cfg: SimConfig, q0: VecD<D>) -> Result<Self> {
+        let scale = VecD::<D>::from_element_generic(model.dim(), U1, cfg.mismatch);
+        let plant = model.with_scaled_inertia(&scale)?;
         Self::with_plant(plant, cfg, q0)
     }
 
     /// With an explicit plant model (e.g. one with a payload).
-    pub fn with_plant(plant: Model<N>, cfg: SimConfig, q0: SVector<f64, N>) -> Result<Self> {
+    pub fn with_plant(plant: ModelOf<D>, cfg: SimConfig, q0: VecD<D>) -> Result<Self> {
         let substeps = cfg.validate()?;
+        plant.check_len("q0", q0.len())?;
         check_finite("q0", q0.as_slice())?;
+        let z = plant.zero_vector();
+        let rk = Rk4 {
+            u: z.clone(),
+            q: z.clone(),
+            v: z.clone(),
+            qs: z.clone(),
+            kq: [z.clone(), z.clone(), z.clone()],
+            kv: [z.clone(), z.clone(), z.clone(), z.clone()],
+            rhs: z.clone(),
+        };
         let mut s = Self {
-            data: Data::new(&plant),
+            data: DataOf::new(&plant),
             plant,
             cfg,
             substeps,
             rng: SplitMix64::new(cfg.seed),
             q: q0,
-            v: SVector::zeros(),
+            v: z.clone(),
             t: 0.0,
-            q_meas_prev: SVector::zeros(),
-            v_filt: SVector::zeros(),
-            applied: SVector::zeros(),
+            q_meas_prev: z.clone(),
+            v_filt: z.clone(),
+            applied: z,
+            rk,
         };
-        s.q_meas_prev = s.quantise(&q0);
+        let mut qm = s.q.clone();
+        s.quantise(&mut qm);
+        s.q_meas_prev = qm;
         Ok(s)
     }
 
-    /// Set the true state (and reset the velocity estimator to it).
-    pub fn set_state(&mut self, q: SVector<f64, N>, v: SVector<f64, N>) {
+    /// Set the true state (and reset the velocity estimator to it). `q` and
+    /// `v` have the plant's joint count (else [`Error::DimensionMismatch`]).
+    pub fn try_set_state(&mut self, q: VecD<D>, v: VecD<D>) -> Result<()> {
+        self.plant.check_len("q", q.len())?;
+        self.plant.check_len("v", v.len())?;
+        let mut qm = q.clone();
+        self.quantise(&mut qm);
+        self.q_meas_prev = qm;
         self.q = q;
+        self.v_filt = v.clone();
         self.v = v;
-        self.q_meas_prev = self.quantise(&q);
-        self.v_filt = v;
+        Ok(())
     }
 
     /// Set the velocity estimator's state: the last position reading and the
-    /// filter's output (what [`Simulator::set_state`] resets to `q`, `v`).
-    pub fn set_estimator(&mut self, q_prev: SVector<f64, N>, v_filt: SVector<f64, N>) {
+    /// filter's output (what [`SimulatorOf::set_state`] resets to `q`, `v`).
+    pub fn set_estimator(&mut self, q_prev: VecD<D>, v_filt: VecD<D>) {
         self.q_meas_prev = q_prev;
         self.v_filt = v_filt;
     }
 
     /// True positions.
-    pub fn q(&self) -> &SVector<f64, N> {
+    pub fn q(&self) -> &VecD<D> {
         &self.q
     }
     /// True velocities.
-    pub fn v(&self) -> &SVector<f64, N> {
+    pub fn v(&self) -> &VecD<D> {
         &self.v
     }
     /// Simulated time \[s\].
@@ -227,7 +302,7 @@ impl<const N: usize> Simulator<N> {
         self.t
     }
     /// The plant model.
-    pub fn plant(&self) -> &Model<N> {
+    pub fn plant(&self) -> &ModelOf<D> {
         &self.plant
     }
     /// The config.
@@ -235,96 +310,160 @@ impl<const N: usize> Simulator<N> {
         &self.cfg
     }
     /// Torque applied during the last period (after saturation and noise).
-    pub fn applied_torque(&self) -> &SVector<f64, N> {
+    pub fn applied_torque(&self) -> &VecD<D> {
         &self.applied
     }
 
-    fn quantise(&self, q: &SVector<f64, N>) -> SVector<f64, N> {
-        SVector::from_fn(|i, _| {
+    /// Quantise `q` in place to the encoder resolution.
+    fn quantise(&self, q: &mut VecD<D>) {
+        for i in 0..q.len() {
             let res = if self.plant.joints[i].is_revolute() {
                 self.cfg.counts_per_rev.map(|c| core::f64::consts::TAU / c)
             } else {
                 self.cfg.counts_per_m.map(|c| 1.0 / c)
             };
-            match res {
-                Some(r) => libm::floor(q[i] / r) * r,
-                None => q[i],
+            if let Some(r) = res {
+                q[i] = libm::floor(q[i] / r) * r;
             }
-        })
+        }
     }
 
     /// Sensor reading at the current instant. Call once per control period:
-    /// the velocity estimate differentiates successive readings.
-    pub fn measure(&mut self) -> Measurement<N> {
-        let qm = self.quantise(&self.q);
-        let v = match self.cfg.velocity_cutoff_hz {
-            None => self.v,
-            Some(fc) => {
-                let dt = self.cfg.control_dt;
-                let raw = (qm - self.q_meas_prev) / dt;
-                let alpha = dt / (dt + 1.0 / (core::f64::consts::TAU * fc));
-                self.v_filt += (raw - self.v_filt) * alpha;
-                self.v_filt
-            }
-        };
-        self.q_meas_prev = qm;
-        Measurement { q: qm, v }
+    /// the velocity estimate differentiates successive readings. (Allocates
+    /// its result for `Dyn`; [`SimulatorOf::measure_into`] does not.)
+    pub fn measure(&mut self) -> MeasurementOf<D> {
+        let mut m = MeasurementOf::zeros(self.plant.dim());
+        self.measure_into(&mut m);
+        m
     }
 
-    fn accel(
-        &mut self,
-        q: &SVector<f64, N>,
-        v: &SVector<f64, N>,
-        tau: &SVector<f64, N>,
-    ) -> SVector<f64, N> {
-        let mut f = friction::viscous(&self.plant, v);
-        if self.cfg.coulomb {
-            f += friction::coulomb_smooth(&self.plant, v, self.cfg.coulomb_v_eps);
+    /// [`SimulatorOf::measure`] into `out` (of the plant's joint count: the
+    /// buffer of [`MeasurementOf::zeros`]), allocation-free.
+    pub fn measure_into(&mut self, out: &mut MeasurementOf<D>) {
+        out.q.copy_from(&self.q);
+        self.quantise(&mut out.q);
+        match self.cfg.velocity_cutoff_hz {
+            None => out.v.copy_from(&self.v),
+            Some(fc) => {
+                let dt = self.cfg.control_dt;
+                let alpha = dt / (dt + 1.0 / (core::f64::consts::TAU * fc));
+                for i in 0..out.q.len() {
+                    let raw = (out.q[i] - self.q_meas_prev[i]) / dt;
+                    self.v_filt[i] += (raw - self.v_filt[i]) * alpha;
+                }
+                out.v.copy_from(&self.v_filt);
+            }
         }
-        *aba(&self.plant, &mut self.data, q, v, &(tau - f))
+        self.q_meas_prev.copy_from(&out.q);
     }
 
     /// Apply `tau` for one control period (RK4 substeps). Returns an error,
-    /// leaving the state unchanged, if `tau` is not finite or the plant diverges.
-    pub fn step(&mut self, tau: &SVector<f64, N>) -> Result<()> {
+    /// leaving the state unchanged, if `tau` is not finite (or of another
+    /// length than the plant's joint count) or the plant diverges.
+    pub fn step(&mut self, tau: &VecD<D>) -> Result<()> {
+        let n = self.plant.dof();
+        self.plant.check_len("tau", tau.len())?;
         check_finite("tau", tau.as_slice())?;
-        let mut u = *tau;
+        let rk = &mut self.rk;
+        rk.u.copy_from(tau);
         if self.cfg.saturate {
-            for i in 0..N {
+            for i in 0..n {
                 let lim = self.plant.limits[i].effort;
-                u[i] = u[i].clamp(-lim, lim);
+                rk.u[i] = rk.u[i].clamp(-lim, lim);
             }
         }
         if self.cfg.torque_noise > 0.0 {
-            for i in 0..N {
+            for i in 0..n {
                 let scale = if self.plant.joints[i].is_revolute() {
                     1.0
                 } else {
                     10.0
                 };
-                u[i] += self.rng.normal() * self.cfg.torque_noise * scale;
+                rk.u[i] += self.rng.normal() * self.cfg.torque_noise * scale;
             }
         }
         let h = self.cfg.plant_dt;
-        let (mut q, mut v) = (self.q, self.v);
+        let (plant, data, cfg) = (&self.plant, &mut self.data, &self.cfg);
+        rk.q.copy_from(&self.q);
+        rk.v.copy_from(&self.v);
         for _ in 0..self.substeps {
-            let k1v = self.accel(&q, &v, &u);
-            let k1q = v;
-            let k2q = v + k1v * (h / 2.0);
-            let k2v = self.accel(&(q + k1q * (h / 2.0)), &k2q, &u);
-            let k3q = v + k2v * (h / 2.0);
-            let k3v = self.accel(&(q + k2q * (h / 2.0)), &k3q, &u);
-            let k4q = v + k3v * h;
-            let k4v = self.accel(&(q + k3q * h), &k4q, &u);
-            q += (k1q + k2q * 2.0 + k3q * 2.0 + k4q) * (h / 6.0);
-            v += (k1v + k2v * 2.0 + k3v * 2.0 + k4v) * (h / 6.0);
+            let Rk4 {
+                u,
+                q,
+                v,
+                qs,
+                kq,
+                kv,
+                rhs,
+            } = &mut *rk;
+            let [k2q, k3q, k4q] = kq;
+            let [k1v, k2v, k3v, k4v] = kv;
+            accel(plant, data, cfg, q, v, u, rhs, k1v);
+            // k1q = v.
+            for i in 0..n {
+                k2q[i] = v[i] + k1v[i] * (h / 2.0);
+                qs[i] = q[i] + v[i] * (h / 2.0);
+            }
+            accel(plant, data, cfg, qs, k2q, u, rhs, k2v);
+            for i in 0..n {
+                k3q[i] = v[i] + k2v[i] * (h / 2.0);
+                qs[i] = q[i] + k2q[i] * (h / 2.0);
+            }
+            accel(plant, data, cfg, qs, k3q, u, rhs, k3v);
+            for i in 0..n {
+                k4q[i] = v[i] + k3v[i] * h;
+                qs[i] = q[i] + k3q[i] * h;
+            }
+            accel(plant, data, cfg, qs, k4q, u, rhs, k4v);
+            for i in 0..n {
+                q[i] += (v[i] + k2q[i] * 2.0 + k3q[i] * 2.0 + k4q[i]) * (h / 6.0);
+                v[i] += (k1v[i] + k2v[i] * 2.0 + k3v[i] * 2.0 + k4v[i]) * (h / 6.0);
+            }
         }
-        check_finite("plant state q (diverged)", q.as_slice())?;
-        check_finite("plant state v (diverged)", v.as_slice())?;
-        self.q = q;
-        self.v = v;
-        self.applied = u;
+        check_finite("plant state q (diverged)", rk.q.as_slice())?;
+        check_finite("plant state v (diverged)", rk.v.as_slice())?;
+        self.q.copy_from(&rk.q);
+        self.v.copy_from(&rk.v);
+        self.applied.copy_from(&rk.u);
         self.t += self.cfg.control_dt;
         Ok(())
     }
+}
+
+impl<const N: usize> Simulator<N> {
+    /// Set the true state (and reset the velocity estimator to it).
+    pub fn set_state(&mut self, q: SVector<f64, N>, v: SVector<f64, N>) {
+        self.q = q;
+        self.v = v;
+        let mut qm = q;
+        self.quantise(&mut qm);
+        self.q_meas_prev = qm;
+        self.v_filt = v;
+    }
+}
+
+/// The plant's acceleration for torque `u` at `(q, v)`, into `out`:
+/// ABA on `u` minus the viscous and (if configured) smooth Coulomb friction.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn accel<D: Dof>(
+    plant: &ModelOf<D>,
+    data: &mut DataOf<D>,
+    cfg: &SimConfig,
+    q: &VecD<D>,
+    v: &VecD<D>,
+    u: &VecD<D>,
+    rhs: &mut VecD<D>,
+    out: &mut VecD<D>,
+) where
+    DefaultAllocator: DofAlloc<D>,
+{
+    for i in 0..plant.dof() {
+        let mut f = plant.damping[i] * v[i];
+        if cfg.coulomb {
+            f += plant.coulomb[i] * friction::smooth_sign(v[i], cfg.coulomb_v_eps);
+        }
+        rhs[i] = u[i] - f;
+    }
+    out.copy_from(aba(plant, data, q, v, rhs));
 }

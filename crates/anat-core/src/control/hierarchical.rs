@@ -1,27 +1,37 @@
 //! The paper's hierarchical sliding-mode law, eq. (24), evaluated in O(N) (derivation in
 //! docs/hierarchical-on.md).
 
-use super::{check_inputs, ControlOutput, Controller, Gains};
-use crate::data::Data;
+use super::{check_inputs, ControlLaw, ControlOutputOf, GainsOf};
+use crate::data::DataOf;
+use crate::dof::{Dof, DofAlloc, VecD};
 use crate::error::{check_finite, Error, Result};
 use crate::friction;
 use crate::joint::JointKind;
-use crate::model::Model;
+use crate::model::ModelOf;
 use crate::model::BASE;
 use crate::rnea::{
     backward, forward_body_kinematics, modified_forward_body, modified_forward_body_at,
 };
 use crate::spatial::{Force, Inertia, Motion, Se3};
-use nalgebra::{SVector, Vector3};
+use nalgebra::{Const, DefaultAllocator, Vector3};
 
-/// Optional robust reaching term `k_i sat(S_i / φ_i)` (boundary layer φ).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Robust<const N: usize> {
+/// Optional robust reaching term `k_i sat(S_i / φ_i)` (boundary layer φ), for
+/// `D` joints.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RobustOf<D: Dof>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     /// Switching gains k_i ≥ 0 \[N·m or N\].
-    pub k: SVector<f64, N>,
+    pub k: VecD<D>,
     /// Boundary-layer widths φ_i > 0 \[rad/s or m/s\].
-    pub phi: SVector<f64, N>,
+    pub phi: VecD<D>,
 }
+
+/// The robust term of `N` joints fixed at compile time.
+pub type Robust<const N: usize> = RobustOf<Const<N>>;
+
+impl<const N: usize> Copy for RobustOf<Const<N>> {}
 
 /// Eq. (24) for every joint i, with every other joint at its desired value:
 ///
@@ -35,6 +45,9 @@ pub struct Robust<const N: usize> {
 /// brackets come from one forward and one backward pass at the desired state
 /// plus one body step per joint: O(N). [`Evaluation::SharedPrefix`] re-runs each
 /// joint's subtree instead (N(N+1)/2 body steps for a chain).
+///
+/// Generic over the joint count `D`: [`Hierarchical<N>`] keeps every buffer
+/// inline, `HierarchicalOf<Dyn>` sizes them once in [`HierarchicalOf::new`].
 ///
 /// ```
 /// use anat_core::control::{Controller, Evaluation, Gains, Hierarchical};
@@ -52,34 +65,44 @@ pub struct Robust<const N: usize> {
 /// assert!((fast.tau - reference.tau).norm() < 1e-12 * reference.tau.norm());
 /// ```
 #[derive(Clone, Debug)]
-pub struct Hierarchical<const N: usize> {
-    model: Model<N>,
-    data: Data<N>,
-    gains: Gains<N>,
-    gamma: SVector<f64, N>,
-    robust: Option<Robust<N>>,
+pub struct HierarchicalOf<D: Dof>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    model: ModelOf<D>,
+    data: DataOf<D>,
+    gains: GainsOf<D>,
+    gamma: VecD<D>,
+    robust: Option<RobustOf<D>>,
     evaluation: Evaluation,
-    li_d: [Se3; N],
+    li_d: D::Buf<Se3>,
     /// Body inertias as [`SymInertia`] (constant).
-    y_body: [SymInertia; N],
+    y_body: D::Buf<SymInertia>,
     /// Subtree laws of the current step.
-    law: [SubtreeLaw; N],
+    law: D::Buf<SubtreeLaw>,
 }
 
-impl<const N: usize> Hierarchical<N> {
+/// [`HierarchicalOf`] for `N` joints fixed at compile time.
+pub type Hierarchical<const N: usize> = HierarchicalOf<Const<N>>;
+
+impl<D: Dof> HierarchicalOf<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     /// The law on `model` (friction: the model's viscous and Coulomb, see
     /// [`friction::compensation`]) with `gains`.
-    pub fn new(model: &Model<N>, gains: Gains<N>) -> Self {
+    pub fn new(model: &ModelOf<D>, gains: GainsOf<D>) -> Self {
+        let d = model.dim();
         Self {
             model: model.clone(),
-            data: Data::new(model),
+            data: DataOf::new(model),
             gamma: gains.gamma(),
             gains,
             robust: None,
             evaluation: Evaluation::default(),
-            li_d: [Se3::IDENTITY; N],
-            y_body: core::array::from_fn(|i| SymInertia::from_inertia(&model.inertias[i])),
-            law: [SubtreeLaw::ZERO; N],
+            li_d: d.buf_from_fn(|_| Se3::IDENTITY),
+            y_body: d.buf_from_fn(|i| SymInertia::from_inertia(&model.inertias[i])),
+            law: d.buf_from_fn(|_| SubtreeLaw::ZERO),
         }
     }
 
@@ -95,7 +118,10 @@ impl<const N: usize> Hierarchical<N> {
     }
 
     /// Add the robust switching term `k_i sat(S_i/φ_i)`.
-    pub fn with_robust(mut self, robust: Robust<N>) -> Result<Self> {
+    pub fn with_robust(mut self, robust: RobustOf<D>) -> Result<Self> {
+        let n = self.model.dof();
+        crate::error::check_len("robust k", robust.k.as_slice(), n)?;
+        crate::error::check_len("robust phi", robust.phi.as_slice(), n)?;
         check_finite("robust k", robust.k.as_slice())?;
         check_finite("robust phi", robust.phi.as_slice())?;
         if let Some(k) = robust.k.iter().find(|k| **k < 0.0) {
@@ -117,22 +143,25 @@ impl<const N: usize> Hierarchical<N> {
     }
 
     /// The gains.
-    pub fn gains(&self) -> &Gains<N> {
+    pub fn gains(&self) -> &GainsOf<D> {
         &self.gains
     }
 
     /// The robust term, if any.
-    pub fn robust(&self) -> Option<&Robust<N>> {
+    pub fn robust(&self) -> Option<&RobustOf<D>> {
         self.robust.as_ref()
     }
 
     /// The controller's model.
-    pub fn model(&self) -> &Model<N> {
+    pub fn model(&self) -> &ModelOf<D> {
         &self.model
     }
 }
 
-impl<const N: usize> Controller<N> for Hierarchical<N> {
+impl<D: Dof> ControlLaw<D> for HierarchicalOf<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     fn name(&self) -> &'static str {
         if self.robust.is_some() {
             "hierarchical_robust"
@@ -141,64 +170,71 @@ impl<const N: usize> Controller<N> for Hierarchical<N> {
         }
     }
 
-    fn update(
+    fn dof(&self) -> usize {
+        self.model.dof()
+    }
+
+    fn update_into(
         &mut self,
-        q: &SVector<f64, N>,
-        v: &SVector<f64, N>,
-        q_d: &SVector<f64, N>,
-        v_d: &SVector<f64, N>,
-        a_d: &SVector<f64, N>,
-    ) -> Result<ControlOutput<N>> {
-        check_inputs(q, v, q_d, v_d, a_d)?;
-        let e = q_d - q;
-        let ed = v_d - v;
-        let s = ed + self.gamma.component_mul(&e);
-        let eq = match self.evaluation {
-            Evaluation::Linear => self.equivalent_linear(q, v, q_d, v_d, a_d, &e, &ed),
-            Evaluation::SharedPrefix => self.equivalent_shared_prefix(q, v, q_d, v_d, a_d, &e, &ed),
-        };
-        let mut sw = self.gains.kd.component_mul(&s);
-        if let Some(r) = &self.robust {
-            for i in 0..N {
-                sw[i] += r.k[i] * (s[i] / r.phi[i]).clamp(-1.0, 1.0);
+        q: &VecD<D>,
+        v: &VecD<D>,
+        q_d: &VecD<D>,
+        v_d: &VecD<D>,
+        a_d: &VecD<D>,
+        out: &mut ControlOutputOf<D>,
+    ) -> Result<()> {
+        let n = self.model.dof();
+        check_inputs(n, q, v, q_d, v_d, a_d, out)?;
+        self.gains.check_dof(n)?;
+        match self.evaluation {
+            Evaluation::Linear => self.equivalent_linear(q, v, q_d, v_d, a_d, &mut out.equivalent),
+            Evaluation::SharedPrefix => {
+                self.equivalent_shared_prefix(q, v, q_d, v_d, a_d, &mut out.equivalent)
             }
         }
-        Ok(ControlOutput {
-            tau: eq + sw,
-            equivalent: eq,
-            switching: sw,
-            sliding: s,
-        })
+        for i in 0..n {
+            let s = (v_d[i] - v[i]) + self.gamma[i] * (q_d[i] - q[i]);
+            let mut sw = self.gains.kd[i] * s;
+            if let Some(r) = &self.robust {
+                sw += r.k[i] * (s / r.phi[i]).clamp(-1.0, 1.0);
+            }
+            out.sliding[i] = s;
+            out.switching[i] = sw;
+            out.tau[i] = out.equivalent[i] + sw;
+        }
+        Ok(())
     }
 }
 
-impl<const N: usize> Hierarchical<N> {
+impl<D: Dof> HierarchicalOf<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     /// The equivalent torque (eq. 24 without `Kd S`), joint by joint from the
-    /// subtree laws of one backward pass ([`Evaluation::Linear`]).
-    #[allow(clippy::too_many_arguments)]
+    /// subtree laws of one backward pass ([`Evaluation::Linear`]), into `eq`.
     fn equivalent_linear(
         &mut self,
-        q: &SVector<f64, N>,
-        v: &SVector<f64, N>,
-        q_d: &SVector<f64, N>,
-        v_d: &SVector<f64, N>,
-        a_d: &SVector<f64, N>,
-        e: &SVector<f64, N>,
-        ed: &SVector<f64, N>,
-    ) -> SVector<f64, N> {
+        q: &VecD<D>,
+        v: &VecD<D>,
+        q_d: &VecD<D>,
+        v_d: &VecD<D>,
+        a_d: &VecD<D>,
+        eq: &mut VecD<D>,
+    ) {
         let (m, d) = (&self.model, &mut self.data);
+        let n = m.dof();
         let a0 = Motion::new(-m.gravity, nalgebra::Vector3::zeros());
         // Desired-state kinematics: every ancestor of joint i is there in q̄_i.
-        for i in 0..N {
+        for i in 0..n {
             forward_body_kinematics(m, d, i, q_d[i], v_d[i], a_d[i], &a0);
             self.law[i] = SubtreeLaw::body(self.y_body[i]);
         }
-        let mut eq = SVector::<f64, N>::zeros();
         // Descending i: when body i is reached every child has added its law.
-        for i in (0..N).rev() {
+        for i in (0..n).rev() {
             let jk = &m.joints[i];
             let g = self.gamma[i];
-            let (wr, ar) = (v_d[i] + g * e[i], a_d[i] + g * ed[i]);
+            let (e, ed) = (q_d[i] - q[i], v_d[i] - v[i]);
+            let (wr, ar) = (v_d[i] + g * e, a_d[i] + g * ed);
             // Body i's own motion at the measured q_i, q̇_i (its parent at the
             // desired state, where reference and actual twists coincide).
             let li = jk.placement_at(&m.placements[i], q[i]);
@@ -225,43 +261,41 @@ impl<const N: usize> Hierarchical<N> {
                 self.law[p].add(&up);
             }
         }
-        eq
     }
 
     /// The equivalent torque by one modified Newton-Euler pass per joint over
     /// its subtree, sharing the desired-state prefix ([`Evaluation::SharedPrefix`]).
-    #[allow(clippy::too_many_arguments)]
     fn equivalent_shared_prefix(
         &mut self,
-        q: &SVector<f64, N>,
-        v: &SVector<f64, N>,
-        q_d: &SVector<f64, N>,
-        v_d: &SVector<f64, N>,
-        a_d: &SVector<f64, N>,
-        e: &SVector<f64, N>,
-        ed: &SVector<f64, N>,
-    ) -> SVector<f64, N> {
+        q: &VecD<D>,
+        v: &VecD<D>,
+        q_d: &VecD<D>,
+        v_d: &VecD<D>,
+        a_d: &VecD<D>,
+        eq: &mut VecD<D>,
+    ) {
         let (m, d) = (&self.model, &mut self.data);
+        let n = m.dof();
         let a0 = Motion::new(-m.gravity, nalgebra::Vector3::zeros());
         // Shared pass: every body at the desired state. Its wrenches are never
         // used (each joint's pass recomputes its own subtree), so skip them.
-        for i in 0..N {
+        for i in 0..n {
             forward_body_kinematics(m, d, i, q_d[i], v_d[i], a_d[i], &a0);
             self.li_d[i] = d.li_m_i[i];
         }
-        let mut eq = SVector::<f64, N>::zeros();
         // Descending i: the pass for joint i only writes bodies ≥ i, so the
         // desired-state values of its ancestors are still in place.
-        for i in (0..N).rev() {
+        for i in (0..n).rev() {
             let g = self.gamma[i];
+            let (e, ed) = (q_d[i] - q[i], v_d[i] - v[i]);
             modified_forward_body(
                 m,
                 d,
                 i,
                 q[i],
                 v[i],
-                v_d[i] + g * e[i],
-                a_d[i] + g * ed[i],
+                v_d[i] + g * e,
+                a_d[i] + g * ed,
                 &a0,
             );
             let end = m.subtree_end[i];
@@ -271,14 +305,13 @@ impl<const N: usize> Hierarchical<N> {
             backward(m, d, i, end);
             // Row i of diag(armature)·a*_i: only joint i's own reference acceleration.
             eq[i] = d.tau[i]
-                + m.armature[i] * (a_d[i] + g * ed[i])
+                + m.armature[i] * (a_d[i] + g * ed)
                 + friction::compensation(m, i, v[i], v_d[i]);
         }
-        eq
     }
 }
 
-/// How [`Hierarchical::update`] evaluates eq. (24). Both give the same torque
+/// How [`HierarchicalOf`] evaluates eq. (24). Both give the same torque
 /// (to rounding); they differ only in cost.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Evaluation {

@@ -1,5 +1,11 @@
 //! Joint-space controllers behind one trait: the paper's hierarchical
 //! sliding-mode law (eq. 24) and the baselines it is compared with.
+//!
+//! Every law is written once, generic over the joint count [`Dof`]
+//! (`Const<N>` or `Dyn`), and implements [`ControlLaw`], whose
+//! [`ControlLaw::update_into`] writes into a caller-owned [`ControlOutputOf`]
+//! and never allocates. For `Const<N>` the same laws also implement
+//! [`Controller<N>`], which returns its output by value.
 
 mod computed_torque;
 mod hierarchical;
@@ -7,27 +13,42 @@ mod pd_gravity;
 pub mod registry;
 mod slotine_li;
 
-pub use computed_torque::ComputedTorque;
-pub use hierarchical::{Evaluation, Hierarchical, Robust};
-pub use pd_gravity::PdGravity;
-pub use registry::{build, AnyController, Law, LawParams};
-pub use slotine_li::SlotineLi;
+pub use computed_torque::{ComputedTorque, ComputedTorqueOf};
+pub use hierarchical::{Evaluation, Hierarchical, HierarchicalOf, Robust, RobustOf};
+pub use pd_gravity::{PdGravity, PdGravityOf};
+pub use registry::{build, AnyController, AnyControllerOf, Law, LawParams, LawParamsOf};
+pub use slotine_li::{SlotineLi, SlotineLiOf};
 
+use crate::dof::{Dof, DofAlloc, VecD};
 use crate::error::{check_finite, Error, Result};
-use nalgebra::SVector;
+use nalgebra::{Const, DefaultAllocator, SVector, U1};
 
-/// Per-joint gains `Kp`, `Kd` (SI: N·m/rad, N·m·s/rad; N/m, N·s/m for prismatic).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Gains<const N: usize> {
+/// Per-joint gains `Kp`, `Kd` (SI: N·m/rad, N·m·s/rad; N/m, N·s/m for prismatic),
+/// for `D` joints ([`Gains<N>`] for a compile-time count).
+#[derive(Clone, Debug, PartialEq)]
+pub struct GainsOf<D: Dof>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     /// Proportional gains.
-    pub kp: SVector<f64, N>,
+    pub kp: VecD<D>,
     /// Derivative gains.
-    pub kd: SVector<f64, N>,
+    pub kd: VecD<D>,
 }
 
-impl<const N: usize> Gains<N> {
-    /// Validated gains: all finite and strictly positive (γ = Kp/Kd must exist).
-    pub fn new(kp: SVector<f64, N>, kd: SVector<f64, N>) -> Result<Self> {
+/// Gains of `N` joints fixed at compile time.
+pub type Gains<const N: usize> = GainsOf<Const<N>>;
+
+impl<const N: usize> Copy for GainsOf<Const<N>> {}
+
+impl<D: Dof> GainsOf<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    /// Validated gains: all finite and strictly positive (γ = Kp/Kd must exist),
+    /// `kp` and `kd` of one length.
+    pub fn new(kp: VecD<D>, kd: VecD<D>) -> Result<Self> {
+        crate::error::check_len("kd", kd.as_slice(), kp.len())?;
         for (what, g) in [("kp", &kp), ("kd", &kd)] {
             check_finite(what, g.as_slice())?;
             if let Some(v) = g.iter().find(|v| **v <= 0.0) {
@@ -41,19 +62,49 @@ impl<const N: usize> Gains<N> {
         Ok(Self { kp, kd })
     }
 
-    /// From slices (checked lengths).
-    pub fn from_slices(kp: &[f64], kd: &[f64]) -> Result<Self> {
-        crate::error::check_len("kp", kp, N)?;
-        crate::error::check_len("kd", kd, N)?;
+    /// From slices of `dim` elements each (checked lengths).
+    pub fn from_slices_in(dim: D, kp: &[f64], kd: &[f64]) -> Result<Self> {
+        crate::error::check_len("kp", kp, dim.value())?;
+        crate::error::check_len("kd", kd, dim.value())?;
         Self::new(
-            SVector::from_column_slice(kp),
-            SVector::from_column_slice(kd),
+            VecD::<D>::from_column_slice_generic(dim, U1, kp),
+            VecD::<D>::from_column_slice_generic(dim, U1, kd),
         )
     }
 
-    /// `γ_i = Kp_i / Kd_i`.
-    pub fn gamma(&self) -> SVector<f64, N> {
-        self.kp.component_div(&self.kd)
+    /// The same gain `kp`, `kd` on each of `dim` joints.
+    pub fn uniform(dim: D, kp: f64, kd: f64) -> Result<Self> {
+        Self::new(
+            VecD::<D>::from_element_generic(dim, U1, kp),
+            VecD::<D>::from_element_generic(dim, U1, kd),
+        )
+    }
+
+    /// Both vectors have `n` elements, else [`Error::DimensionMismatch`].
+    pub(crate) fn check_dof(&self, n: usize) -> Result<()> {
+        crate::error::check_len("kp", self.kp.as_slice(), n)?;
+        crate::error::check_len("kd", self.kd.as_slice(), n)
+    }
+
+    /// Number of joints.
+    pub fn dof(&self) -> usize {
+        self.kp.len()
+    }
+
+    /// `γ_i = Kp_i / Kd_i` (NaN past the end of a shorter `kd`, which the
+    /// laws refuse at their update).
+    pub fn gamma(&self) -> VecD<D> {
+        let (kp, kd) = (&self.kp, &self.kd);
+        VecD::<D>::from_fn_generic(kp.shape_generic().0, U1, |i, _| {
+            kp[i] / kd.get(i).copied().unwrap_or(f64::NAN)
+        })
+    }
+}
+
+impl<const N: usize> Gains<N> {
+    /// From slices (checked lengths).
+    pub fn from_slices(kp: &[f64], kd: &[f64]) -> Result<Self> {
+        Self::from_slices_in(Const::<N>, kp, kd)
     }
 }
 
@@ -69,19 +120,72 @@ impl Gains<5> {
 }
 
 /// What a controller computed, term by term, so users can plot each share.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ControlOutput<const N: usize> {
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControlOutputOf<D: Dof>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     /// Total torque command τ.
-    pub tau: SVector<f64, N>,
+    pub tau: VecD<D>,
     /// Model-based ("equivalent") part.
-    pub equivalent: SVector<f64, N>,
+    pub equivalent: VecD<D>,
     /// Feedback / switching part (Kd S, plus the robust reaching term).
-    pub switching: SVector<f64, N>,
+    pub switching: VecD<D>,
     /// Sliding variables `S_i = q̃̇_i + γ_i q̃_i` (eq. 12).
-    pub sliding: SVector<f64, N>,
+    pub sliding: VecD<D>,
 }
 
-/// A joint-space tracking controller. `update` never allocates.
+/// The output of a controller of `N` joints fixed at compile time.
+pub type ControlOutput<const N: usize> = ControlOutputOf<Const<N>>;
+
+impl<const N: usize> Copy for ControlOutputOf<Const<N>> {}
+
+impl<D: Dof> ControlOutputOf<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    /// All zero, for `dim` joints: the buffer [`ControlLaw::update_into`] fills
+    /// (allocate it once, outside the control loop).
+    pub fn zeros(dim: D) -> Self {
+        let z = || VecD::<D>::zeros_generic(dim, U1);
+        Self {
+            tau: z(),
+            equivalent: z(),
+            switching: z(),
+            sliding: z(),
+        }
+    }
+}
+
+/// A joint-space tracking controller of `D` joints (`Const<N>` or `Dyn`).
+/// `update_into` never allocates.
+pub trait ControlLaw<D: Dof>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    /// Short name (`hierarchical`, `pd_gravity`, …).
+    fn name(&self) -> &'static str;
+    /// Number of joints it controls.
+    fn dof(&self) -> usize;
+    /// The torque for measured `(q, v)` and desired `(q_d, v_d, a_d)`, written
+    /// to `out`. Non-finite inputs are rejected with [`Error::NonFinite`],
+    /// vectors (or `out`) of another length than [`ControlLaw::dof`] with
+    /// [`Error::DimensionMismatch`]; `out` is then unspecified.
+    #[allow(clippy::too_many_arguments)]
+    fn update_into(
+        &mut self,
+        q: &VecD<D>,
+        v: &VecD<D>,
+        q_d: &VecD<D>,
+        v_d: &VecD<D>,
+        a_d: &VecD<D>,
+        out: &mut ControlOutputOf<D>,
+    ) -> Result<()>;
+}
+
+/// A joint-space tracking controller of `N` joints fixed at compile time,
+/// returning its output by value. Every [`ControlLaw<Const<N>>`] is one.
+/// `update` never allocates.
 pub trait Controller<const N: usize> {
     /// Short name (`hierarchical`, `pd_gravity`, …).
     fn name(&self) -> &'static str;
@@ -97,16 +201,51 @@ pub trait Controller<const N: usize> {
     ) -> Result<ControlOutput<N>>;
 }
 
-pub(crate) fn check_inputs<const N: usize>(
-    q: &SVector<f64, N>,
-    v: &SVector<f64, N>,
-    q_d: &SVector<f64, N>,
-    v_d: &SVector<f64, N>,
-    a_d: &SVector<f64, N>,
-) -> Result<()> {
-    check_finite("q", q.as_slice())?;
-    check_finite("v", v.as_slice())?;
-    check_finite("q_d", q_d.as_slice())?;
-    check_finite("v_d", v_d.as_slice())?;
-    check_finite("a_d", a_d.as_slice())
+impl<const N: usize, T: ControlLaw<Const<N>>> Controller<N> for T {
+    #[inline]
+    fn name(&self) -> &'static str {
+        ControlLaw::name(self)
+    }
+
+    #[inline]
+    fn update(
+        &mut self,
+        q: &SVector<f64, N>,
+        v: &SVector<f64, N>,
+        q_d: &SVector<f64, N>,
+        v_d: &SVector<f64, N>,
+        a_d: &SVector<f64, N>,
+    ) -> Result<ControlOutput<N>> {
+        let mut out = ControlOutput::zeros(Const::<N>);
+        self.update_into(q, v, q_d, v_d, a_d, &mut out)?;
+        Ok(out)
+    }
+}
+
+/// Finite inputs and outputs of `n` elements.
+pub(crate) fn check_inputs<D: Dof>(
+    n: usize,
+    q: &VecD<D>,
+    v: &VecD<D>,
+    q_d: &VecD<D>,
+    v_d: &VecD<D>,
+    a_d: &VecD<D>,
+    out: &ControlOutputOf<D>,
+) -> Result<()>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    for (what, x) in [("q", q), ("v", v), ("q_d", q_d), ("v_d", v_d), ("a_d", a_d)] {
+        crate::error::check_len(what, x.as_slice(), n)?;
+        check_finite(what, x.as_slice())?;
+    }
+    for (what, x) in [
+        ("output tau", &out.tau),
+        ("output equivalent", &out.equivalent),
+        ("output switching", &out.switching),
+        ("output sliding", &out.sliding),
+    ] {
+        crate::error::check_len(what, x.as_slice(), n)?;
+    }
+    Ok(())
 }

@@ -4,11 +4,13 @@
 //! controllers here, so a name or a default exists exactly once.
 
 use super::{
-    ComputedTorque, ControlOutput, Controller, Gains, Hierarchical, PdGravity, Robust, SlotineLi,
+    ComputedTorqueOf, ControlLaw, ControlOutputOf, GainsOf, HierarchicalOf, PdGravityOf, RobustOf,
+    SlotineLiOf,
 };
+use crate::dof::{Dof, DofAlloc, VecD};
 use crate::error::{Error, Result};
-use crate::model::Model;
-use nalgebra::SVector;
+use crate::model::ModelOf;
+use nalgebra::{Const, DefaultAllocator, U1};
 
 /// Default natural frequency of the computed-torque baseline's critically
 /// damped error dynamics \[rad/s\].
@@ -108,14 +110,17 @@ impl core::str::FromStr for Law {
     }
 }
 
-impl<const N: usize> Robust<N> {
+impl<D: Dof> RobustOf<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     /// The default robust term on `model`: k = [`DEFAULT_ROBUST_K_FACTOR`] ×
     /// each joint's Coulomb friction, φ = [`DEFAULT_ROBUST_PHI_PRISMATIC`] or
     /// [`DEFAULT_ROBUST_PHI_REVOLUTE`] by joint type.
-    pub fn default_for(model: &Model<N>) -> Self {
+    pub fn default_for(model: &ModelOf<D>) -> Self {
         Self {
-            k: *model.coulomb() * DEFAULT_ROBUST_K_FACTOR,
-            phi: SVector::from_fn(|i, _| {
+            k: model.coulomb() * DEFAULT_ROBUST_K_FACTOR,
+            phi: VecD::<D>::from_fn_generic(model.dim(), U1, |i, _| {
                 if model.joints()[i].is_revolute() {
                     DEFAULT_ROBUST_PHI_REVOLUTE
                 } else {
@@ -126,58 +131,83 @@ impl<const N: usize> Robust<N> {
     }
 }
 
-impl<const N: usize> Gains<N> {
-    /// Critically damped error dynamics at natural frequency `wn` \[rad/s\]:
-    /// Kp = ωn² \[1/s²\], Kd = 2ωn \[1/s\] (the computed-torque baseline's gains).
-    pub fn critically_damped(wn: f64) -> Result<Self> {
-        Self::new(SVector::repeat(wn * wn), SVector::repeat(2.0 * wn))
+impl<D: Dof> GainsOf<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    /// Critically damped error dynamics at natural frequency `wn` \[rad/s\]
+    /// on each of `dim` joints: Kp = ωn² \[1/s²\], Kd = 2ωn \[1/s\] (the
+    /// computed-torque baseline's gains).
+    pub fn critically_damped_in(dim: D, wn: f64) -> Result<Self> {
+        Self::uniform(dim, wn * wn, 2.0 * wn)
     }
 
     /// The default gains of `model`: those it carries
     /// ([`crate::setup::Setup::gains`], e.g. from a URDF's `<anat:experiment>`),
     /// else the paper's for the 5-DOF ANAT (a model named `anat` with 5 active
     /// joints), else none.
-    pub fn default_for(model: &Model<N>) -> Option<Self> {
+    pub fn default_for(model: &ModelOf<D>) -> Option<Self> {
         if let Some(g) = &model.setup().gains {
-            return Some(Self { kp: g.kp, kd: g.kd });
+            return Some(Self {
+                kp: g.kp.clone(),
+                kd: g.kd.clone(),
+            });
         }
-        if N != 5 || model.robot_name() != "anat" {
+        if model.dof() != 5 || model.robot_name() != "anat" {
             return None;
         }
-        let p = Gains::<5>::paper();
-        Some(Self {
-            kp: SVector::from_column_slice(p.kp.as_slice()),
-            kd: SVector::from_column_slice(p.kd.as_slice()),
-        })
+        let p = super::Gains::<5>::paper();
+        Self::from_slices_in(model.dim(), p.kp.as_slice(), p.kd.as_slice()).ok()
     }
 }
 
-/// Everything a law needs beyond its model, with every default in one place.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct LawParams<const N: usize> {
+impl<const N: usize> super::Gains<N> {
+    /// Critically damped error dynamics at natural frequency `wn` \[rad/s\]:
+    /// Kp = ωn² \[1/s²\], Kd = 2ωn \[1/s\] (the computed-torque baseline's gains).
+    pub fn critically_damped(wn: f64) -> Result<Self> {
+        Self::critically_damped_in(Const::<N>, wn)
+    }
+}
+
+/// Everything a law needs beyond its model, with every default in one place,
+/// for `D` joints.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LawParamsOf<D: Dof>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     /// Kp, Kd of hierarchical, hierarchical_robust, pd_gravity and slotine_li
     /// \[N/m, N·s/m on prismatic joints; N·m/rad, N·m·s/rad on revolute\].
-    pub gains: Gains<N>,
+    pub gains: GainsOf<D>,
     /// The robust term of hierarchical_robust.
-    pub robust: Robust<N>,
+    pub robust: RobustOf<D>,
     /// The computed-torque baseline's error-dynamics gains \[1/s², 1/s\].
-    pub computed_torque: Gains<N>,
+    pub computed_torque: GainsOf<D>,
 }
 
-impl<const N: usize> LawParams<N> {
+/// [`LawParamsOf`] for `N` joints fixed at compile time.
+pub type LawParams<const N: usize> = LawParamsOf<Const<N>>;
+
+impl<const N: usize> Copy for LawParamsOf<Const<N>> {}
+
+impl<D: Dof> LawParamsOf<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     /// `gains` with the defaults of everything else on `model`: the robust term
-    /// of [`Robust::default_for`], computed torque at [`DEFAULT_WN`].
-    pub fn new(model: &Model<N>, gains: Gains<N>) -> Result<Self> {
+    /// of [`RobustOf::default_for`], computed torque at [`DEFAULT_WN`].
+    pub fn new(model: &ModelOf<D>, gains: GainsOf<D>) -> Result<Self> {
+        gains.check_dof(model.dof())?;
         Ok(Self {
             gains,
-            robust: Robust::default_for(model),
-            computed_torque: Gains::critically_damped(DEFAULT_WN)?,
+            robust: RobustOf::default_for(model),
+            computed_torque: GainsOf::critically_damped_in(model.dim(), DEFAULT_WN)?,
         })
     }
 
-    /// All defaults, where `model` has default gains ([`Gains::default_for`]).
-    pub fn defaults(model: &Model<N>) -> Option<Self> {
-        Gains::default_for(model).and_then(|g| Self::new(model, g).ok())
+    /// All defaults, where `model` has default gains ([`GainsOf::default_for`]).
+    pub fn defaults(model: &ModelOf<D>) -> Option<Self> {
+        GainsOf::default_for(model).and_then(|g| Self::new(model, g).ok())
     }
 
     /// The computed-torque baseline critically damped at `wn` \[rad/s\].
@@ -189,76 +219,107 @@ impl<const N: usize> LawParams<N> {
                 expected: "a natural frequency > 0 rad/s",
             });
         }
-        self.computed_torque = Gains::critically_damped(wn)?;
+        let dim = self.computed_torque.kp.shape_generic().0;
+        self.computed_torque = GainsOf::critically_damped_in(dim, wn)?;
         Ok(self)
     }
 }
 
-/// Any law of the registry, built for `N` joints: one type the front ends
+/// Any law of the registry, built for `D` joints: one type the front ends
 /// hold without boxing (so it also serves `no_std` users).
 #[derive(Clone, Debug)]
 #[allow(clippy::large_enum_variant)]
-pub enum AnyController<const N: usize> {
+pub enum AnyControllerOf<D: Dof>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     /// `hierarchical` or `hierarchical_robust`.
-    Hierarchical(Hierarchical<N>),
+    Hierarchical(HierarchicalOf<D>),
     /// `pd_gravity`.
-    PdGravity(PdGravity<N>),
+    PdGravity(PdGravityOf<D>),
     /// `computed_torque`.
-    ComputedTorque(ComputedTorque<N>),
+    ComputedTorque(ComputedTorqueOf<D>),
     /// `slotine_li`.
-    SlotineLi(SlotineLi<N>),
+    SlotineLi(SlotineLiOf<D>),
 }
 
+/// [`AnyControllerOf`] for `N` joints fixed at compile time.
+pub type AnyController<const N: usize> = AnyControllerOf<Const<N>>;
+
 /// Build `law` on `model` with `params` (the robust term is checked here).
-pub fn build<const N: usize>(
+pub fn build<D: Dof>(
     law: Law,
-    model: &Model<N>,
-    params: &LawParams<N>,
-) -> Result<AnyController<N>> {
+    model: &ModelOf<D>,
+    params: &LawParamsOf<D>,
+) -> Result<AnyControllerOf<D>>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    let n = model.dof();
+    params.gains.check_dof(n)?;
+    params.computed_torque.check_dof(n)?;
+    let gains = || params.gains.clone();
     Ok(match law {
-        Law::Hierarchical => AnyController::Hierarchical(Hierarchical::new(model, params.gains)),
-        Law::HierarchicalRobust => AnyController::Hierarchical(
-            Hierarchical::new(model, params.gains).with_robust(params.robust)?,
+        Law::Hierarchical => AnyControllerOf::Hierarchical(HierarchicalOf::new(model, gains())),
+        Law::HierarchicalRobust => AnyControllerOf::Hierarchical(
+            HierarchicalOf::new(model, gains()).with_robust(params.robust.clone())?,
         ),
-        Law::PdGravity => AnyController::PdGravity(PdGravity::new(model, params.gains)),
-        Law::ComputedTorque => {
-            AnyController::ComputedTorque(ComputedTorque::new(model, params.computed_torque))
-        }
-        Law::SlotineLi => AnyController::SlotineLi(SlotineLi::new(model, params.gains)),
+        Law::PdGravity => AnyControllerOf::PdGravity(PdGravityOf::new(model, gains())),
+        Law::ComputedTorque => AnyControllerOf::ComputedTorque(ComputedTorqueOf::new(
+            model,
+            params.computed_torque.clone(),
+        )),
+        Law::SlotineLi => AnyControllerOf::SlotineLi(SlotineLiOf::new(model, gains())),
     })
 }
 
-impl<const N: usize> AnyController<N> {
+impl<D: Dof> AnyControllerOf<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     /// The law it implements.
     pub fn law(&self) -> Law {
         match self {
-            AnyController::Hierarchical(h) if h.robust().is_some() => Law::HierarchicalRobust,
-            AnyController::Hierarchical(_) => Law::Hierarchical,
-            AnyController::PdGravity(_) => Law::PdGravity,
-            AnyController::ComputedTorque(_) => Law::ComputedTorque,
-            AnyController::SlotineLi(_) => Law::SlotineLi,
+            AnyControllerOf::Hierarchical(h) if h.robust().is_some() => Law::HierarchicalRobust,
+            AnyControllerOf::Hierarchical(_) => Law::Hierarchical,
+            AnyControllerOf::PdGravity(_) => Law::PdGravity,
+            AnyControllerOf::ComputedTorque(_) => Law::ComputedTorque,
+            AnyControllerOf::SlotineLi(_) => Law::SlotineLi,
         }
     }
 }
 
-impl<const N: usize> Controller<N> for AnyController<N> {
+impl<D: Dof> ControlLaw<D> for AnyControllerOf<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     fn name(&self) -> &'static str {
         self.law().name()
     }
 
-    fn update(
-        &mut self,
-        q: &SVector<f64, N>,
-        v: &SVector<f64, N>,
-        q_d: &SVector<f64, N>,
-        v_d: &SVector<f64, N>,
-        a_d: &SVector<f64, N>,
-    ) -> Result<ControlOutput<N>> {
+    fn dof(&self) -> usize {
         match self {
-            AnyController::Hierarchical(c) => c.update(q, v, q_d, v_d, a_d),
-            AnyController::PdGravity(c) => c.update(q, v, q_d, v_d, a_d),
-            AnyController::ComputedTorque(c) => c.update(q, v, q_d, v_d, a_d),
-            AnyController::SlotineLi(c) => c.update(q, v, q_d, v_d, a_d),
+            AnyControllerOf::Hierarchical(c) => c.dof(),
+            AnyControllerOf::PdGravity(c) => c.dof(),
+            AnyControllerOf::ComputedTorque(c) => c.dof(),
+            AnyControllerOf::SlotineLi(c) => c.dof(),
+        }
+    }
+
+    fn update_into(
+        &mut self,
+        q: &VecD<D>,
+        v: &VecD<D>,
+        q_d: &VecD<D>,
+        v_d: &VecD<D>,
+        a_d: &VecD<D>,
+        out: &mut ControlOutputOf<D>,
+    ) -> Result<()> {
+        match self {
+            AnyControllerOf::Hierarchical(c) => c.update_into(q, v, q_d, v_d, a_d, out),
+            AnyControllerOf::PdGravity(c) => c.update_into(q, v, q_d, v_d, a_d, out),
+            AnyControllerOf::ComputedTorque(c) => c.update_into(q, v, q_d, v_d, a_d, out),
+            AnyControllerOf::SlotineLi(c) => c.update_into(q, v, q_d, v_d, a_d, out),
         }
     }
 }

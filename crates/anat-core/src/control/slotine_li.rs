@@ -3,62 +3,91 @@
 //! (the model's friction, [`crate::friction::compensation`]),
 //! `q̇_r = q̇_d + Λ q̃`, `s = q̃̇ + Λ q̃`, `Λ = Kp/Kd`.
 
-use super::{check_inputs, ControlOutput, Controller, Gains};
-use crate::data::Data;
+use super::{check_inputs, ControlLaw, ControlOutputOf, GainsOf};
+use crate::data::DataOf;
+use crate::dof::{Dof, DofAlloc, VecD};
 use crate::error::Result;
 use crate::friction;
-use crate::model::Model;
+use crate::model::ModelOf;
 use crate::rnea::modified_rnea;
-use nalgebra::SVector;
+use nalgebra::{Const, DefaultAllocator};
 
-/// Slotine-Li baseline (same gains as the hierarchical law for a fair comparison).
+/// Slotine-Li baseline (same gains as the hierarchical law for a fair
+/// comparison), for `D` joints.
 #[derive(Clone, Debug)]
-pub struct SlotineLi<const N: usize> {
-    model: Model<N>,
-    data: Data<N>,
-    gains: Gains<N>,
-    lambda: SVector<f64, N>,
+pub struct SlotineLiOf<D: Dof>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
+    model: ModelOf<D>,
+    data: DataOf<D>,
+    gains: GainsOf<D>,
+    lambda: VecD<D>,
+    /// Reference velocity and acceleration of the step.
+    vr: VecD<D>,
+    ar: VecD<D>,
 }
 
-impl<const N: usize> SlotineLi<N> {
+/// [`SlotineLiOf`] for `N` joints fixed at compile time.
+pub type SlotineLi<const N: usize> = SlotineLiOf<Const<N>>;
+
+impl<D: Dof> SlotineLiOf<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     /// On `model` with `gains` (Λ = Kp/Kd, K_D = Kd).
-    pub fn new(model: &Model<N>, gains: Gains<N>) -> Self {
+    pub fn new(model: &ModelOf<D>, gains: GainsOf<D>) -> Self {
         Self {
             model: model.clone(),
-            data: Data::new(model),
+            data: DataOf::new(model),
             lambda: gains.gamma(),
             gains,
+            vr: model.zero_vector(),
+            ar: model.zero_vector(),
         }
     }
 }
 
-impl<const N: usize> Controller<N> for SlotineLi<N> {
+impl<D: Dof> ControlLaw<D> for SlotineLiOf<D>
+where
+    DefaultAllocator: DofAlloc<D>,
+{
     fn name(&self) -> &'static str {
         "slotine_li"
     }
 
-    fn update(
+    fn dof(&self) -> usize {
+        self.model.dof()
+    }
+
+    fn update_into(
         &mut self,
-        q: &SVector<f64, N>,
-        v: &SVector<f64, N>,
-        q_d: &SVector<f64, N>,
-        v_d: &SVector<f64, N>,
-        a_d: &SVector<f64, N>,
-    ) -> Result<ControlOutput<N>> {
-        check_inputs(q, v, q_d, v_d, a_d)?;
-        let e = q_d - q;
-        let ed = v_d - v;
-        let vr = v_d + self.lambda.component_mul(&e);
-        let ar = a_d + self.lambda.component_mul(&ed);
-        let s = ed + self.lambda.component_mul(&e);
-        let eq = *modified_rnea(&self.model, &mut self.data, q, v, &vr, &ar)
-            + friction::compensation_all(&self.model, v, v_d);
-        let sw = self.gains.kd.component_mul(&s);
-        Ok(ControlOutput {
-            tau: eq + sw,
-            equivalent: eq,
-            switching: sw,
-            sliding: s,
-        })
+        q: &VecD<D>,
+        v: &VecD<D>,
+        q_d: &VecD<D>,
+        v_d: &VecD<D>,
+        a_d: &VecD<D>,
+        out: &mut ControlOutputOf<D>,
+    ) -> Result<()> {
+        let n = self.model.dof();
+        check_inputs(n, q, v, q_d, v_d, a_d, out)?;
+        self.gains.check_dof(n)?;
+        for i in 0..n {
+            let e = q_d[i] - q[i];
+            let ed = v_d[i] - v[i];
+            self.vr[i] = v_d[i] + self.lambda[i] * e;
+            self.ar[i] = a_d[i] + self.lambda[i] * ed;
+            out.sliding[i] = ed + self.lambda[i] * e;
+        }
+        let m = &self.model;
+        let tau = modified_rnea(m, &mut self.data, q, v, &self.vr, &self.ar);
+        for i in 0..n {
+            let eq = tau[i] + friction::compensation(m, i, v[i], v_d[i]);
+            let sw = self.gains.kd[i] * out.sliding[i];
+            out.tau[i] = eq + sw;
+            out.equivalent[i] = eq;
+            out.switching[i] = sw;
+        }
+        Ok(())
     }
 }
