@@ -66,7 +66,9 @@ pub fn coulomb_smooth<D: Dof>(model: &ModelOf<D>, v: &VecD<D>, v_eps: f64) -> Ve
 where
     DefaultAllocator: DofAlloc<D>,
 {
-    VecD::<D>::from_fn_generic(model.dim(), U1, |i, _| model.coulomb[i] * smooth_sign(v[i], v_eps))
+    VecD::<D>::from_fn_generic(model.dim(), U1, |i, _| {
+        model.coulomb[i] * smooth_sign(v[i], v_eps)
+    })
 }
 
 /// Stiction-aware Coulomb friction: while a joint is (nearly) at rest the

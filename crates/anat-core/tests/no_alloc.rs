@@ -498,3 +498,50 @@ fn control_ik_and_simulation_steps_allocate_nothing() {
         "a runner period (trajectory, IK, measure, control, FK, plant) allocated"
     );
 }
+
+/// The dynamically sized control loop: every law's `update_into` and a
+/// simulator period (realistic preset) allocate nothing once built.
+#[test]
+fn dyn_control_and_simulation_steps_allocate_nothing() {
+    use anat_core::control::{build, ControlLaw, ControlOutputOf, GainsOf, Law, LawParamsOf};
+    use anat_core::sim::{MeasurementOf, SimulatorOf};
+    for (robot, m) in [
+        ("random 30-DOF tree", random_dyn_model(30, 5, false)),
+        ("random 24-DOF chain", random_dyn_model(24, 6, true)),
+    ] {
+        let n = m.dof();
+        let p = LawParamsOf::new(&m, GainsOf::uniform(m.dim(), 20.0, 4.0).unwrap()).unwrap();
+        let mut r = rng(9);
+        let x: Vec<DVector<f64>> = (0..5).map(|_| randn_dyn(&mut r, n)).collect();
+        let mut out = ControlOutputOf::zeros(m.dim());
+        for law in Law::ALL {
+            let mut c = build(law, &m, &p).unwrap();
+            c.update_into(&x[0], &x[1], &x[2], &x[3], &x[4], &mut out)
+                .unwrap();
+            let count = allocations(|| {
+                for _ in 0..STATES {
+                    c.update_into(&x[0], &x[1], &x[2], &x[3], &x[4], &mut out)
+                        .unwrap();
+                    black_box(&out);
+                }
+            });
+            assert_eq!(count, 0, "{robot} {law}: control step allocated");
+        }
+        let mut hier = build(Law::HierarchicalRobust, &m, &p).unwrap();
+        let mut sim = SimulatorOf::new(&m, SimConfig::realistic(), x[0].clone() * 0.1).unwrap();
+        let mut meas = MeasurementOf::zeros(m.dim());
+        let qd = x[0].clone() * 0.1;
+        let z = m.zero_vector();
+        sim.measure_into(&mut meas);
+        sim.step(&z).unwrap();
+        let count = allocations(|| {
+            for _ in 0..STATES {
+                sim.measure_into(&mut meas);
+                hier.update_into(&meas.q, &meas.v, &qd, &z, &z, &mut out)
+                    .unwrap();
+                sim.step(&out.tau).unwrap();
+            }
+        });
+        assert_eq!(count, 0, "{robot}: a simulated control period allocated");
+    }
+}

@@ -288,16 +288,7 @@ where
         for i in (0..n).rev() {
             let g = self.gamma[i];
             let (e, ed) = (q_d[i] - q[i], v_d[i] - v[i]);
-            modified_forward_body(
-                m,
-                d,
-                i,
-                q[i],
-                v[i],
-                v_d[i] + g * e,
-                a_d[i] + g * ed,
-                &a0,
-            );
+            modified_forward_body(m, d, i, q[i], v[i], v_d[i] + g * e, a_d[i] + g * ed, &a0);
             let end = m.subtree_end[i];
             for j in i + 1..end {
                 modified_forward_body_at(m, d, j, self.li_d[j], v_d[j], v_d[j], a_d[j], &a0);
