@@ -3,7 +3,7 @@
 //! On a [`Model<N>`](crate::Model) the types fix every length. On a
 //! `DynModel` a joint vector is a `DVector` of any length: a short one would
 //! panic inside nalgebra, a long one would be read only in part. The plain
-//! algorithms ([`crate::rnea`], [`crate::crba`], [`crate::aba`], …) keep their
+//! algorithms ([`crate::rnea()`], [`crate::crba()`], [`crate::aba()`], …) keep their
 //! signatures (the control loop's `Const` path is unchanged) and require the
 //! lengths; the `try_*` forms here check them first and return
 //! [`Error::DimensionMismatch`] naming the argument (or [`Error::NonFinite`]
@@ -16,7 +16,7 @@
 //!
 //! [`try_aba`] also refuses a configuration where the mass matrix is singular
 //! ([`Error::SingularMassMatrix`], naming the joint), where the plain
-//! [`crate::aba`] returns non-finite accelerations.
+//! [`crate::aba()`] returns non-finite accelerations.
 //!
 //! ```
 //! use anat_core::checked::try_rnea;
@@ -133,7 +133,7 @@ where
     Ok(())
 }
 
-/// [`crate::rnea`] with `q`, `v`, `a` and `data` checked.
+/// [`crate::rnea()`] with `q`, `v`, `a` and `data` checked.
 pub fn try_rnea<'a, D: Dof>(
     model: &ModelOf<D>,
     data: &'a mut DataOf<D>,
@@ -191,7 +191,7 @@ where
     Ok(crate::coriolis_matrix(model, data, q, v))
 }
 
-/// [`crate::crba`] with `q` and `data` checked.
+/// [`crate::crba()`] with `q` and `data` checked.
 pub fn try_crba<'a, D: Dof>(
     model: &ModelOf<D>,
     data: &'a mut DataOf<D>,
@@ -218,7 +218,7 @@ where
     Ok(())
 }
 
-/// [`crate::aba`] with `q`, `v`, `tau` and `data` checked, and
+/// [`crate::aba()`] with `q`, `v`, `tau` and `data` checked, and
 /// [`Error::SingularMassMatrix`] where the mass matrix is singular: a joint
 /// whose articulated inertia about its axis (`Sᵀ I_A S` + armature, the pivot
 /// ABA divides by) is not above 1e-12 of that inertia's largest entry — the
