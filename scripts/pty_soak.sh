@@ -22,7 +22,7 @@ while [ $# -gt 0 ]; do
     --load) LOAD=1 ;;
     --no-rt) EMU_ARGS=(--no-rt); EXTRA=(--no-rt "${EXTRA[@]}") ;;
     --duration) DUR=$2; shift ;;
-    --) shift; EXTRA=("$@"); break ;;
+    --) shift; EXTRA+=("$@"); break ;;
     *) echo "unknown option $1" >&2; exit 2 ;;
   esac
   shift

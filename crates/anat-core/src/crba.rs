@@ -211,7 +211,7 @@ impl OriginInertia {
     /// `[ω] I_o − I_o [ω]` plus, from the translation of the origin's point,
     /// `2 (v·c) 1 − v cᵀ − c vᵀ` with `c = m·com` the first moment.
     #[inline(always)]
-    fn rotational_rate(&self, v: &[f64; 6]) -> [f64; 6] {
+    pub(crate) fn rotational_rate(&self, v: &[f64; 6]) -> [f64; 6] {
         let [xx, yy, zz, xy, xz, yz] = self.io;
         let [vx, vy, vz, wx, wy, wz] = *v;
         let [cx, cy, cz] = self.h;

@@ -192,29 +192,7 @@ fn mul(y: &OriginInertia, m: &Motion) -> Force {
 /// additive, so composites are sums.
 #[inline(always)]
 fn body_k(y: &OriginInertia, v: &Motion) -> [f64; 6] {
-    let [xx, yy, zz, xy, xz, yz] = y.io;
-    let (wx, wy, wz) = (v.ang.x, v.ang.y, v.ang.z);
-    let (vx, vy, vz) = (v.lin.x, v.lin.y, v.lin.z);
-    let [cx, cy, cz] = y.h;
-    // P = [ω] I_o; K = P + Pᵀ − (v cᵀ + c vᵀ) + 2 (v·c) 1.
-    let p00 = wy * xz - wz * xy;
-    let p11 = wz * xy - wx * yz;
-    let p22 = wx * yz - wy * xz;
-    let p01 = wy * yz - wz * yy;
-    let p10 = wz * xx - wx * xz;
-    let p02 = wy * zz - wz * yz;
-    let p20 = wx * xy - wy * xx;
-    let p12 = wz * xz - wx * zz;
-    let p21 = wx * yy - wy * xy;
-    let (ax, ay, az) = (vx * cx, vy * cy, vz * cz);
-    [
-        2.0 * (p00 + ay + az),
-        2.0 * (p11 + ax + az),
-        2.0 * (p22 + ax + ay),
-        p01 + p10 - vx * cy - vy * cx,
-        p02 + p20 - vx * cz - vz * cx,
-        p12 + p21 - vy * cz - vz * cy,
-    ]
+    y.rotational_rate(&arr(v))
 }
 
 /// `K x` for symmetric `K` given by its unique entries.
