@@ -8,8 +8,12 @@
 //! ```
 //!
 //! Instructions per call = (Ir at `rounds` − Ir at 0 rounds) / (100 · rounds):
-//! the difference removes loading. Kernels: `crba`, `coriolis`, `rnea`, `aba`.
+//! the difference removes loading. Kernels: `crba`, `coriolis`, `rnea`, `aba`,
+//! and `hierarchical` (one step of the law with the paper's gains, on the states
+//! of the `control/hierarchical/anat` bench: 100 of them, near the rest posture).
 
+use anat_core::control::{Controller, Gains, Hierarchical};
+use anat_core::experiment::anat_rest;
 use anat_core::{aba, coriolis_matrix, crba, rnea, Data, Model, UrdfModel, UrdfOptions};
 use nalgebra::SVector;
 use serde_json::Value;
@@ -55,7 +59,47 @@ fn load<const N: usize>(robot: &str) -> (Model<N>, Vec<State<N>>) {
     (model, states)
 }
 
+/// 100 states (q, v, q_d, v_d, a_d) near `rest` from the benches' stream
+/// (benches/common: positions within ±0.1 of it, rates within ±0.5).
+fn law_states<const N: usize>(rest: SVector<f64, N>) -> Vec<[SVector<f64, N>; 5]> {
+    let mut s = 0x2545_F491_4F6C_DD1Du64;
+    let mut u = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    (0..100)
+        .map(|_| {
+            let mut v = [SVector::zeros(); 5];
+            for (k, x) in v.iter_mut().enumerate() {
+                *x = SVector::from_fn(|_, _| u() * if k == 0 { 0.2 } else { 1.0 });
+                if k == 0 || k == 2 {
+                    *x += rest;
+                }
+            }
+            v
+        })
+        .collect()
+}
+
+fn run_law(rounds: usize) {
+    let m = Model::<5>::anat();
+    let st = law_states(anat_rest());
+    let mut h = Hierarchical::new(&m, Gains::paper());
+    for _ in 0..rounds {
+        for s in &st {
+            // As the bench calls it: by value, through `Controller::update`.
+            black_box(h.update(black_box(&s[0]), &s[1], &s[2], &s[3], &s[4]).ok());
+        }
+    }
+}
+
 fn run<const N: usize>(kernel: &str, robot: &str, rounds: usize) {
+    if kernel == "hierarchical" {
+        assert_eq!(robot, "anat", "the law runs on the ANAT only");
+        return run_law(rounds);
+    }
     let (m, st) = load::<N>(robot);
     let mut d = Data::new(&m);
     for _ in 0..rounds {
@@ -81,7 +125,7 @@ fn run<const N: usize>(kernel: &str, robot: &str, rounds: usize) {
 
 fn main() {
     let a: Vec<String> = std::env::args().collect();
-    let usage = "usage: count_calls crba|coriolis|rnea|aba panda|ur5|anat ROUNDS";
+    let usage = "usage: count_calls crba|coriolis|rnea|aba|hierarchical panda|ur5|anat ROUNDS";
     let (kernel, robot) = (a.get(1).expect(usage), a.get(2).expect(usage));
     let rounds: usize = a.get(3).expect(usage).parse().expect(usage);
     match robot.as_str() {

@@ -149,6 +149,26 @@ fn linear_evaluation_equals_shared_prefix_on_anat_chains_and_trees() {
     check_linear_equals_shared_prefix(&random_model_with::<30>(28, false, true), 29);
 }
 
+/// [`random_model`] with every placement unrotated (URDF `rpy="0 0 0"`), as
+/// in the ANAT: the O(N) evaluation then turns its laws about the joint axis
+/// alone (revolute x, y, z) or not at all (prismatic).
+fn unrotated_model<const N: usize>(seed: u64, chain: bool) -> Model<N> {
+    let (mut bodies, tip) = random_bodies(N, seed, chain, false);
+    for b in &mut bodies {
+        b.placement.rot = nalgebra::Matrix3::identity();
+    }
+    Model::from_bodies("unrotated", &bodies, tip, [0.0, 0.0, -9.81]).unwrap()
+}
+
+#[test]
+fn linear_evaluation_equals_shared_prefix_with_unrotated_placements() {
+    check_linear_equals_shared_prefix(&unrotated_model::<2>(30, true), 31);
+    check_linear_equals_shared_prefix(&unrotated_model::<7>(32, true), 33);
+    check_linear_equals_shared_prefix(&unrotated_model::<30>(34, true), 35);
+    check_linear_equals_shared_prefix(&unrotated_model::<12>(36, false), 37);
+    check_linear_equals_shared_prefix(&unrotated_model::<30>(38, false), 39);
+}
+
 #[test]
 fn controllers_reject_non_finite_inputs_and_bad_gains() {
     let m = Model::<5>::anat();

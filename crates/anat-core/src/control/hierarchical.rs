@@ -78,8 +78,14 @@ where
     li_d: D::Buf<Se3>,
     /// Body inertias as [`SymInertia`] (constant).
     y_body: D::Buf<SymInertia>,
-    /// Subtree laws of the current step.
+    /// Subtree laws of the current step (trees; a chain carries one).
     law: D::Buf<SubtreeLaw>,
+    /// How each body's placement turns with its joint (constant).
+    turn: D::Buf<Turn>,
+    /// Each parent's twist and acceleration at the desired state, in the
+    /// child's frame at `q_d` (base: zero twist, gravity).
+    parent_v: D::Buf<Motion>,
+    parent_a: D::Buf<Motion>,
 }
 
 /// [`HierarchicalOf`] for `N` joints fixed at compile time.
@@ -103,6 +109,9 @@ where
             li_d: d.buf_from_fn(|_| Se3::IDENTITY),
             y_body: d.buf_from_fn(|i| SymInertia::from_inertia(&model.inertias[i])),
             law: d.buf_from_fn(|_| SubtreeLaw::ZERO),
+            turn: d.buf_from_fn(|i| Turn::of(&model.joints[i], &model.placements[i])),
+            parent_v: d.buf_from_fn(|_| Motion::ZERO),
+            parent_a: d.buf_from_fn(|_| Motion::ZERO),
         }
     }
 
@@ -226,39 +235,81 @@ where
         let a0 = Motion::new(-m.gravity, nalgebra::Vector3::zeros());
         // Desired-state kinematics: every ancestor of joint i is there in q̄_i.
         for i in 0..n {
-            forward_body_kinematics(m, d, i, q_d[i], v_d[i], a_d[i], &a0);
-            self.law[i] = SubtreeLaw::body(self.y_body[i]);
+            let p = m.parents[i];
+            let (pv, pa) = if p == BASE {
+                (Motion::ZERO, a0)
+            } else {
+                (d.v[p], d.a[p])
+            };
+            let (pl, parent) = (&m.placements[i], p != BASE);
+            let (qd, vd, ad) = (q_d[i], v_d[i], a_d[i]);
+            macro_rules! step {
+                ($k:expr, $t:expr) => {
+                    forward_step($k, $t, pl, parent, &pv, &pa, qd, vd, ad)
+                };
+            }
+            // Each common kind on its own copy, where every match on the kind folds.
+            let f = match (m.joints[i], self.turn[i]) {
+                (JointKind::RevoluteX, Turn::X) => step!(&JointKind::RevoluteX, Turn::X),
+                (JointKind::RevoluteY, Turn::Y) => step!(&JointKind::RevoluteY, Turn::Y),
+                (JointKind::RevoluteZ, Turn::Z) => step!(&JointKind::RevoluteZ, Turn::Z),
+                (JointKind::PrismaticZ, Turn::Fixed) => step!(&JointKind::PrismaticZ, Turn::Fixed),
+                (k, t) => step!(&k, t),
+            };
+            d.li_m_i[i] = f.li;
+            self.parent_v[i] = f.pv;
+            self.parent_a[i] = f.pa;
+            d.v[i] = f.v;
+            d.a[i] = f.a;
+            if !m.chain {
+                self.law[i] = SubtreeLaw::body(self.y_body[i]);
+            }
         }
-        // Descending i: when body i is reached every child has added its law.
+        // Descending i: when body i is reached every child has added its law
+        // (a chain's one child hands it over in `carry`).
+        let mut carry = SubtreeLaw::ZERO;
         for i in (0..n).rev() {
-            let jk = &m.joints[i];
             let g = self.gamma[i];
             let (e, ed) = (q_d[i] - q[i], v_d[i] - v[i]);
-            let (wr, ar) = (v_d[i] + g * e, a_d[i] + g * ed);
-            // Body i's own motion at the measured q_i, q̇_i (its parent at the
-            // desired state, where reference and actual twists coincide).
-            let li = jk.placement_at(&m.placements[i], q[i]);
-            let p = m.parents[i];
-            let (vi, wi, ai) = if p == BASE {
-                (
-                    jk.motion(v[i]),
-                    jk.motion(wr),
-                    li.act_inv_motion(&a0) + jk.motion(ar),
-                )
-            } else {
-                let v0 = li.act_inv_motion(&d.v[p]);
-                let wi = v0 + jk.motion(wr);
-                let ai = li.act_inv_motion(&d.a[p]) + jk.motion(ar) + jk.cross_motion(&wi, v[i]);
-                (v0 + jk.motion(v[i]), wi, ai)
+            let r = JointRates {
+                delta: -e,
+                v: v[i],
+                wr: v_d[i] + g * e,
+                ar: a_d[i] + g * ed,
+                vd: v_d[i],
+                ad: a_d[i],
             };
-            let law = &self.law[i];
-            let t = law.axis_terms(jk);
-            eq[i] = law.torque(&t, jk, &vi, &wi, &ai)
-                + m.armature[i] * ar
-                + friction::compensation(m, i, v[i], v_d[i]);
-            if p != BASE {
-                let up = law.seen_from_parent(&t, jk, v_d[i], a_d[i], &d.li_m_i[i]);
-                self.law[p].add(&up);
+            let p = m.parents[i];
+            let leaf = m.subtree_end[i] == i + 1;
+            let law = if !m.chain {
+                self.law[i]
+            } else if leaf {
+                SubtreeLaw::body(self.y_body[i])
+            } else {
+                carry.with_body(&self.y_body[i])
+            };
+            let (pv, pa, x) = (&self.parent_v[i], &self.parent_a[i], &d.li_m_i[i]);
+            let parent = p != BASE;
+            macro_rules! step {
+                ($k:expr, $t:expr) => {
+                    backward_step($k, $t, &law, leaf, parent, pv, pa, &r, x)
+                };
+            }
+            // As in the forward pass: one copy per common kind.
+            let (tau, up) = match (m.joints[i], self.turn[i]) {
+                (JointKind::RevoluteX, Turn::X) => step!(&JointKind::RevoluteX, Turn::X),
+                (JointKind::RevoluteY, Turn::Y) => step!(&JointKind::RevoluteY, Turn::Y),
+                (JointKind::RevoluteZ, Turn::Z) => step!(&JointKind::RevoluteZ, Turn::Z),
+                (JointKind::PrismaticZ, Turn::Fixed) => step!(&JointKind::PrismaticZ, Turn::Fixed),
+                (k, t) => step!(&k, t),
+            };
+            eq[i] = tau + m.armature[i] * r.ar + friction::compensation(m, i, v[i], v_d[i]);
+            if parent {
+                if m.chain {
+                    carry = up;
+                } else {
+                    self.law[p].add(&up);
+                }
             }
         }
     }
@@ -299,6 +350,156 @@ where
                 + m.armature[i] * (a_d[i] + g * ed)
                 + friction::compensation(m, i, v[i], v_d[i]);
         }
+    }
+}
+
+/// What [`forward_step`] gives for body i at the desired state.
+struct Forward {
+    /// `parent_M_i(q_d)`.
+    li: Se3,
+    /// The parent's twist and acceleration in body i's frame (base: zero, gravity).
+    pv: Motion,
+    pa: Motion,
+    /// Body i's twist and acceleration.
+    v: Motion,
+    a: Motion,
+}
+
+/// Body i at the desired state from its parent's twist `pv` and acceleration
+/// `pa` (`parent` false: the base's, zero twist and gravity). A placement that
+/// turns about one axis (`turn`) is built and applied as that turn.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn forward_step(
+    jk: &JointKind,
+    turn: Turn,
+    placement: &Se3,
+    parent: bool,
+    pv: &Motion,
+    pa: &Motion,
+    q: f64,
+    qd: f64,
+    qdd: f64,
+) -> Forward {
+    let (li, pv, pa) = match turn {
+        Turn::X => turn_placement::<1, 2>(placement, q, parent, pv, pa),
+        Turn::Y => turn_placement::<2, 0>(placement, q, parent, pv, pa),
+        Turn::Z => turn_placement::<0, 1>(placement, q, parent, pv, pa),
+        Turn::Fixed | Turn::General => {
+            let li = jk.placement_at(placement, q);
+            let pv = if parent {
+                li.act_inv_motion(pv)
+            } else {
+                Motion::ZERO
+            };
+            (li, pv, li.act_inv_motion(pa))
+        }
+    };
+    if !parent {
+        return Forward {
+            li,
+            pv,
+            pa,
+            v: jk.motion(qd),
+            a: pa + jk.motion(qdd),
+        };
+    }
+    let v = pv + jk.motion(qd);
+    let a = pa + jk.motion(qdd) + jk.cross_motion(&v, qd);
+    Forward { li, pv, pa, v, a }
+}
+
+/// `parent_M_i(q) = (R_K(q), p)` for an unrotated placement `(1, p)` and a
+/// revolute joint about `e_K` (`(I, J, K)` cyclic), and the parent's motions
+/// `pv` (if `parent`; else zero) and `pa` in body i's frame.
+#[inline(always)]
+fn turn_placement<const I: usize, const J: usize>(
+    placement: &Se3,
+    q: f64,
+    parent: bool,
+    pv: &Motion,
+    pa: &Motion,
+) -> (Se3, Motion, Motion) {
+    let (s, c) = crate::math::sincos(q);
+    let mut rot = nalgebra::Matrix3::identity();
+    rot[(I, I)] = c;
+    rot[(J, I)] = s;
+    rot[(I, J)] = -s;
+    rot[(J, J)] = c;
+    let p = &placement.trans;
+    let pv = if parent {
+        inv_turned::<I, J>(p, s, c, pv)
+    } else {
+        Motion::ZERO
+    };
+    (Se3::new(rot, *p), pv, inv_turned::<I, J>(p, s, c, pa))
+}
+
+/// `x⁻¹ m = Rᵀ (lin − p × ang, ang)` for `x = (R_K(θ), p)`. (Helpers here are
+/// functions, not closures: closures are not always inlined.)
+#[inline(always)]
+fn inv_turned<const I: usize, const J: usize>(
+    p: &Vector3<f64>,
+    s: f64,
+    c: f64,
+    m: &Motion,
+) -> Motion {
+    Motion::new(
+        turn_vec::<I, J>(&(m.lin - p.cross(&m.ang)), -s, c),
+        turn_vec::<I, J>(&m.ang, -s, c),
+    )
+}
+
+/// Joint i's rates for [`backward_step`]: `q_i − q_d,i`, `q̇_i`, the reference
+/// rate and acceleration `q̇_d + γ e`, `q̈_d + γ ė`, and `q̇_d`, `q̈_d`.
+#[derive(Clone, Copy)]
+struct JointRates {
+    delta: f64,
+    v: f64,
+    wr: f64,
+    ar: f64,
+    vd: f64,
+    ad: f64,
+}
+
+/// Joint i's torque (without armature and friction) from its subtree's
+/// `law`, and, if `parent`, the law its parent gets, in the parent's frame
+/// (`x = parent_M_i(q_d)`).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn backward_step(
+    jk: &JointKind,
+    turn: Turn,
+    law: &SubtreeLaw,
+    leaf: bool,
+    parent: bool,
+    pv: &Motion,
+    pa: &Motion,
+    r: &JointRates,
+    x: &Se3,
+) -> (f64, SubtreeLaw) {
+    // Body i's own motion at the measured q_i, q̇_i (its parent at the
+    // desired state, where reference and actual twists coincide): the
+    // parent's motion in body i's frame at q_d, turned (or shifted) by
+    // q_i − q_d,i.
+    let (vi, wi, ai) = if !parent {
+        let [a] = to_measured(jk, r.delta, &[*pa]);
+        (jk.motion(r.v), jk.motion(r.wr), a + jk.motion(r.ar))
+    } else {
+        let [v0, a] = to_measured(jk, r.delta, &[*pv, *pa]);
+        let wi = v0 + jk.motion(r.wr);
+        let ai = a + jk.motion(r.ar) + jk.cross_motion(&wi, r.v);
+        (v0 + jk.motion(r.v), wi, ai)
+    };
+    let (tau, up) = if leaf {
+        law.step::<true>(jk, &vi, &wi, &ai, parent, r.vd, r.ad)
+    } else {
+        law.step::<false>(jk, &vi, &wi, &ai, parent, r.vd, r.ad)
+    };
+    if parent {
+        (tau, up.transported(x, turn))
+    } else {
+        (tau, up)
     }
 }
 
@@ -424,12 +625,20 @@ impl SymInertia {
         Self { m: 0.0, c: cv, j }
     }
 
+    /// `k Y`.
     #[inline(always)]
-    fn add_scaled(&mut self, o: &Self, k: f64) {
-        self.m += o.m * k;
-        self.c += o.c * k;
-        for i in 0..6 {
-            self.j[i] += o.j[i] * k;
+    fn scaled(&self, k: f64) -> Self {
+        Self {
+            m: self.m * k,
+            c: self.c * k,
+            j: [
+                self.j[0] * k,
+                self.j[1] * k,
+                self.j[2] * k,
+                self.j[3] * k,
+                self.j[4] * k,
+                self.j[5] * k,
+            ],
         }
     }
 
@@ -480,12 +689,10 @@ impl SymInertia {
         }
     }
 
-    /// The same operator in the parent frame, for `x = parent_M_self`:
-    /// `c' = R c + m p`, `J' = R J Rᵀ − (p c_Rᵀ + c_R pᵀ − 2 (p·c_R) 1) − m (p pᵀ − |p|² 1)`.
+    /// The same operator in a frame turned by `r` (same origin): `c' = R c`,
+    /// `J' = R J Rᵀ`.
     #[inline(always)]
-    fn act(&self, x: &Se3) -> Self {
-        let r = &x.rot;
-        let p = &x.trans;
+    fn rotated(&self, r: &nalgebra::Matrix3<f64>) -> Self {
         let [xx, yy, zz, xy, xz, yz] = self.j;
         let (r00, r01) = (r[(0, 0)], r[(0, 1)]);
         let (r10, r11, r12) = (r[(1, 0)], r[(1, 1)], r[(1, 2)]);
@@ -504,23 +711,81 @@ impl SymInertia {
         let rot20 = p20 * r00 + p21 * r01 + (yz * r10 - xz * r11);
         let rot21 = p20 * r10 + p21 * r11 - (yz * r00 - xz * r01);
         let rot00 = l00 + l11 - rot11 - rot22;
-        let cr = r * self.c;
-        let m = self.m;
-        // Diagonal: −2 p_a cr_a + 2 p·cr − m p_a² + m|p|² = 2(p·cr − p_a cr_a) + m(|p|² − p_a²).
-        let pc = p.dot(&cr);
-        let pp = p.norm_squared();
         Self {
-            m,
-            c: cr + p * m,
-            j: [
-                rot00 + zz + 2.0 * (pc - p.x * cr.x) + m * (pp - p.x * p.x),
-                rot11 + zz + 2.0 * (pc - p.y * cr.y) + m * (pp - p.y * p.y),
-                rot22 + zz + 2.0 * (pc - p.z * cr.z) + m * (pp - p.z * p.z),
-                rot10 - (p.x * cr.y + cr.x * p.y) - m * p.x * p.y,
-                rot20 - (p.x * cr.z + cr.x * p.z) - m * p.x * p.z,
-                rot21 - (p.y * cr.z + cr.y * p.z) - m * p.y * p.z,
-            ],
+            m: self.m,
+            c: r * self.c,
+            j: [rot00 + zz, rot11 + zz, rot22 + zz, rot10, rot20, rot21],
         }
+    }
+
+    /// [`SymInertia::rotated`] for `R = R_K(θ)`, `(s, c) = (sin θ, cos θ)`,
+    /// `(I, J, K)` cyclic: only the `I, J` block turns (by 2θ) and the `IK`,
+    /// `JK` entries by θ (11 products).
+    #[inline(always)]
+    fn turned<const I: usize, const J: usize, const K: usize>(&self, s: f64, c: f64) -> Self {
+        let j = &self.j;
+        let (a, b, h) = (j[jix(I, I)], j[jix(J, J)], j[jix(I, J)]);
+        let (ik, jk) = (j[jix(I, K)], j[jix(J, K)]);
+        // cos 2θ, sin 2θ; (J'_II, J'_JJ) = mean ± (cos 2θ half − sin 2θ J_IJ).
+        let (c2, s2) = ((c - s) * (c + s), 2.0 * (c * s));
+        let (mean, half) = (0.5 * (a + b), 0.5 * (a - b));
+        let u = c2 * half - s2 * h;
+        let mut out = [0.0; 6];
+        out[jix(I, I)] = mean + u;
+        out[jix(J, J)] = mean - u;
+        out[jix(I, J)] = s2 * half + c2 * h;
+        out[jix(I, K)] = c * ik - s * jk;
+        out[jix(J, K)] = s * ik + c * jk;
+        out[jix(K, K)] = j[jix(K, K)];
+        Self {
+            m: self.m,
+            c: turn_vec::<I, J>(&self.c, s, c),
+            j: out,
+        }
+    }
+
+    /// The same operator about a point `−p` away in the same axes (this
+    /// frame's origin at `p`): `c' = c + m p`,
+    /// `J' = J − (p cᵀ + c pᵀ − 2 (p·c) 1) − m (p pᵀ − |p|² 1)`. `MASS` false:
+    /// `m` is known to be zero (a rate), its terms are skipped.
+    #[inline(always)]
+    fn shifted<const MASS: bool>(&self, p: &Vector3<f64>) -> Self {
+        let (c, m) = (&self.c, self.m);
+        let [xx, yy, zz, xy, xz, yz] = self.j;
+        // Diagonal: −2 p_a c_a + 2 p·c − m p_a² + m|p|² = 2(p·c − p_a c_a) + m(|p|² − p_a²).
+        let pc = p.dot(c);
+        let mut j = [
+            xx + 2.0 * (pc - p.x * c.x),
+            yy + 2.0 * (pc - p.y * c.y),
+            zz + 2.0 * (pc - p.z * c.z),
+            xy - (p.x * c.y + c.x * p.y),
+            xz - (p.x * c.z + c.x * p.z),
+            yz - (p.y * c.z + c.y * p.z),
+        ];
+        if !MASS {
+            return Self { m, c: *c, j };
+        }
+        let pp = p.norm_squared();
+        j[0] += m * (pp - p.x * p.x);
+        j[1] += m * (pp - p.y * p.y);
+        j[2] += m * (pp - p.z * p.z);
+        j[3] -= m * p.x * p.y;
+        j[4] -= m * p.x * p.z;
+        j[5] -= m * p.y * p.z;
+        Self { m, c: c + p * m, j }
+    }
+}
+
+/// Index of `J_ab` in [`SymInertia`]'s `j` (xx, yy, zz, xy, xz, yz).
+#[inline(always)]
+const fn jix(a: usize, b: usize) -> usize {
+    let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+    if lo == hi {
+        lo
+    } else if lo == 0 {
+        2 + hi
+    } else {
+        5
     }
 }
 
@@ -563,14 +828,56 @@ impl SubtreeLaw {
         Self { y, ..Self::ZERO }
     }
 
+    /// This law (a chain's only child's, already in the parent's frame) plus
+    /// the parent body's own inertia `y`.
+    #[inline(always)]
+    fn with_body(&self, y: &SymInertia) -> Self {
+        let mut out = *self;
+        out.y.add(y);
+        out
+    }
+
+    /// Joint i's torque `Sᵀ F(V, W, A)` and, if `lift` (body i has a parent),
+    /// the law its parent gets, still in body i's frame
+    /// ([`SubtreeLaw::transported`] moves it). `LEAF`: `Ẏ`, `h`, `F₀` are zero.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn step<const LEAF: bool>(
+        &self,
+        jk: &JointKind,
+        v: &Motion,
+        w: &Motion,
+        a: &Motion,
+        lift: bool,
+        qd: f64,
+        qdd: f64,
+    ) -> (f64, SubtreeLaw) {
+        let t = self.axis_terms::<LEAF>(jk);
+        let tau = self.torque::<LEAF>(&t, jk, v, w, a);
+        let up = if lift {
+            self.lifted::<LEAF>(&t, jk, qd, qdd)
+        } else {
+            Self::ZERO
+        };
+        (tau, up)
+    }
+
     /// `Y S`, `Ẏ S` and `S ×* h` for the unit motion `S` of the subtree's
     /// own joint: shared by that joint's torque and the law its parent gets.
     #[inline(always)]
-    fn axis_terms(&self, jk: &JointKind) -> AxisTerms {
+    fn axis_terms<const LEAF: bool>(&self, jk: &JointKind) -> AxisTerms {
         AxisTerms {
             ys: self.y.mul_axis(jk),
-            ds: self.y_dot.mul_axis(jk),
-            sh: jk.motion(1.0).cross_force(&self.h),
+            ds: if LEAF {
+                Force::ZERO
+            } else {
+                self.y_dot.mul_axis(jk)
+            },
+            sh: if LEAF {
+                Force::ZERO
+            } else {
+                axis_cross_force(jk, &self.h)
+            },
         }
     }
 
@@ -578,39 +885,99 @@ impl SubtreeLaw {
     /// symmetry of `Y` and `Ẏ` and `⟨m ×* f, n⟩ = −⟨f, m × n⟩`,
     /// `Sᵀ F = ⟨Y S, A + ½ V×W⟩ − ½ (⟨Y W, V×S⟩ + ⟨Y V, W×S⟩) + ½ ⟨Ẏ S − S ×* h, V + W⟩ + Sᵀ F₀`.
     #[inline(always)]
-    fn torque(&self, t: &AxisTerms, jk: &JointKind, v: &Motion, w: &Motion, a: &Motion) -> f64 {
-        let yv = self.y.mul_motion(v);
-        let yw = self.y.mul_motion(w);
-        let u = *v + *w;
-        t.ys.dot(&(*a + v.cross(w) * 0.5))
-            - 0.5 * (yw.dot(&jk.cross_motion(v, 1.0)) + yv.dot(&jk.cross_motion(w, 1.0)))
-            + 0.5 * (t.ds - t.sh).dot(&u)
-            + jk.project(&self.f0)
-    }
-
-    /// This subtree's law seen from its parent body, whose joint `jk` moves it
-    /// with the desired rate `q̇_d` and acceleration `q̈_d` (`s = S q̇_d`,
-    /// `a = S q̈_d`), at placement `x = parent_M_self`:
-    /// `Y += Y'`, `Ẏ += Ẏ' + d/dt_s Y'`, `h += h' + Y' s`,
-    /// `F₀ += F₀' + Y' a + s ×* (Y' s) + Ẏ' s + s ×* h'` (primes: child terms).
-    #[inline(always)]
-    fn seen_from_parent(
+    fn torque<const LEAF: bool>(
         &self,
         t: &AxisTerms,
         jk: &JointKind,
-        qd: f64,
-        qdd: f64,
-        x: &Se3,
-    ) -> SubtreeLaw {
-        let s1 = jk.motion(1.0);
-        let f0 = self.f0 + t.ys * qdd + s1.cross_force(&t.ys) * (qd * qd) + (t.ds + t.sh) * qd;
-        let mut y_dot = self.y_dot;
-        y_dot.add_scaled(&self.y.rate_axis(jk), qd);
+        v: &Motion,
+        w: &Motion,
+        a: &Motion,
+    ) -> f64 {
+        let yv = self.y.mul_motion(v);
+        let yw = self.y.mul_motion(w);
+        let tau = axis_dot(jk, &t.ys, &(*a + v.cross(w) * 0.5))
+            - 0.5 * (dot_cross_axis(jk, &yw, v) + dot_cross_axis(jk, &yv, w));
+        if LEAF {
+            return tau;
+        }
+        let u = *v + *w;
+        // ⟨S ×* h, U⟩ = ⟨h, U × S⟩.
+        tau + 0.5 * (axis_dot(jk, &t.ds, &u) - dot_cross_axis(jk, &self.h, &u))
+            + jk.project(&self.f0)
+    }
+
+    /// This subtree's law as part of its parent's, before the change of frame:
+    /// joint `jk` moves the subtree relative to the parent body with the
+    /// desired rate `q̇_d` and acceleration `q̈_d` (`s = S q̇_d`, `a = S q̈_d`),
+    /// so `Y' = Y`, `Ẏ' = Ẏ + d/dt_s Y`, `h' = h + Y s`,
+    /// `F₀' = F₀ + Y a + s ×* (Y s) + Ẏ s + s ×* h` (still in body i's frame).
+    #[inline(always)]
+    fn lifted<const LEAF: bool>(&self, t: &AxisTerms, jk: &JointKind, qd: f64, qdd: f64) -> Self {
+        let ys_qd = t.ys * qd;
+        let mut f0 = t.ys * qdd + axis_cross_force(jk, &ys_qd) * qd;
+        let mut y_dot = self.y.rate_axis(jk).scaled(qd);
+        let mut h = ys_qd;
+        if !LEAF {
+            f0 += self.f0 + (t.ds + t.sh) * qd;
+            y_dot.add(&self.y_dot);
+            h += self.h;
+        }
         SubtreeLaw {
-            y: self.y.act(x),
-            y_dot: y_dot.act(x),
-            h: x.act_force(&(self.h + t.ys * qd)),
-            f0: x.act_force(&f0),
+            y: self.y,
+            y_dot,
+            h,
+            f0,
+        }
+    }
+
+    /// The law in the parent's frame, `x = parent_M_self` (at `q_d`), turning
+    /// as `turn` says.
+    #[inline(always)]
+    fn transported(&self, x: &Se3, turn: Turn) -> Self {
+        let r = &x.rot;
+        match turn {
+            // x.rot = R_axis(q_d): its cosine and sine are entries of it.
+            Turn::X => self
+                .turned::<1, 2, 0>(r[(2, 1)], r[(1, 1)])
+                .shifted(&x.trans),
+            Turn::Y => self
+                .turned::<2, 0, 1>(r[(0, 2)], r[(2, 2)])
+                .shifted(&x.trans),
+            Turn::Z => self
+                .turned::<0, 1, 2>(r[(1, 0)], r[(0, 0)])
+                .shifted(&x.trans),
+            Turn::Fixed => self.shifted(&x.trans),
+            Turn::General => SubtreeLaw {
+                y: self.y.rotated(r),
+                y_dot: self.y_dot.rotated(r),
+                h: Force::new(r * self.h.lin, r * self.h.ang),
+                f0: Force::new(r * self.f0.lin, r * self.f0.ang),
+            }
+            .shifted(&x.trans),
+        }
+    }
+
+    /// Every term rotated by `R_K(θ)` (`(s, c) = (sin θ, cos θ)`, `(I, J, K)` cyclic).
+    #[inline(always)]
+    fn turned<const I: usize, const J: usize, const K: usize>(&self, s: f64, c: f64) -> Self {
+        SubtreeLaw {
+            y: self.y.turned::<I, J, K>(s, c),
+            y_dot: self.y_dot.turned::<I, J, K>(s, c),
+            h: turn_force::<I, J>(&self.h, s, c),
+            f0: turn_force::<I, J>(&self.f0, s, c),
+        }
+    }
+
+    /// Every term seen from a frame with the same axes, where this one's
+    /// origin is at `p`.
+    #[inline(always)]
+    fn shifted(&self, p: &Vector3<f64>) -> Self {
+        SubtreeLaw {
+            y: self.y.shifted::<true>(p),
+            // Ẏ is massless (ṁ = 0).
+            y_dot: self.y_dot.shifted::<false>(p),
+            h: shift_force(p, &self.h),
+            f0: shift_force(p, &self.f0),
         }
     }
 
@@ -621,4 +988,180 @@ impl SubtreeLaw {
         self.h += o.h;
         self.f0 += o.f0;
     }
+}
+
+/// How `parent_M_i(q) = placement · joint(q)` rotates: an axis-aligned
+/// revolute joint on an unrotated placement (URDF `rpy="0 0 0"`) turns about
+/// its axis only, a prismatic joint on one not at all; their transforms then
+/// skip most of a general rotation's products.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Turn {
+    X,
+    Y,
+    Z,
+    Fixed,
+    General,
+}
+
+impl Turn {
+    fn of(jk: &JointKind, placement: &Se3) -> Self {
+        if placement.rot != nalgebra::Matrix3::identity() {
+            return Self::General;
+        }
+        match jk {
+            JointKind::RevoluteX => Self::X,
+            JointKind::RevoluteY => Self::Y,
+            JointKind::RevoluteZ => Self::Z,
+            JointKind::Revolute(_) => Self::General,
+            JointKind::PrismaticX
+            | JointKind::PrismaticY
+            | JointKind::PrismaticZ
+            | JointKind::Prismatic(_) => Self::Fixed,
+        }
+    }
+}
+
+/// `R_K(θ) u` for `(I, J, K)` cyclic: `R e_I = c e_I + s e_J`, `R e_J = c e_J − s e_I`.
+#[inline(always)]
+fn turn_vec<const I: usize, const J: usize>(u: &Vector3<f64>, s: f64, c: f64) -> Vector3<f64> {
+    let mut o = *u;
+    o[I] = c * u[I] - s * u[J];
+    o[J] = s * u[I] + c * u[J];
+    o
+}
+
+/// [`turn_vec`] on both parts of a wrench.
+#[inline(always)]
+fn turn_force<const I: usize, const J: usize>(f: &Force, s: f64, c: f64) -> Force {
+    Force::new(
+        turn_vec::<I, J>(&f.lin, s, c),
+        turn_vec::<I, J>(&f.ang, s, c),
+    )
+}
+
+/// A wrench seen from a point `−p` away (same axes): `(lin, ang + p × lin)`.
+#[inline(always)]
+fn shift_force(p: &Vector3<f64>, f: &Force) -> Force {
+    Force::new(f.lin, f.ang + p.cross(&f.lin))
+}
+
+/// Motions in body i's frame at `q_d,i` re-expressed in its frame at
+/// `q_i = q_d,i + δ`: `placement · joint(q_d + δ) = placement · joint(q_d) · joint(δ)`
+/// for every kind, so `joint(δ)⁻¹` applies (a turn about the axis, or a shift
+/// along it).
+#[inline(always)]
+fn to_measured<const M: usize>(jk: &JointKind, delta: f64, ms: &[Motion; M]) -> [Motion; M] {
+    let mut out = *ms;
+    match jk {
+        JointKind::RevoluteX => turn_back::<1, 2, M>(&mut out, delta),
+        JointKind::RevoluteY => turn_back::<2, 0, M>(&mut out, delta),
+        JointKind::RevoluteZ => turn_back::<0, 1, M>(&mut out, delta),
+        JointKind::Revolute(a) => {
+            let rt = crate::joint::axis_angle(a, delta).transpose();
+            for m in out.iter_mut() {
+                *m = Motion::new(rt * m.lin, rt * m.ang);
+            }
+        }
+        // joint(δ)⁻¹ shifts the origin by −δ a: lin − (δ a) × ang = lin + (m × S δ)_lin.
+        _ => {
+            for m in out.iter_mut() {
+                *m += jk.cross_motion(m, delta);
+            }
+        }
+    }
+    out
+}
+
+/// `R_K(δ)ᵀ` applied to each motion, `(I, J, K)` cyclic.
+#[inline(always)]
+fn turn_back<const I: usize, const J: usize, const M: usize>(ms: &mut [Motion; M], delta: f64) {
+    let (s, c) = crate::math::sincos(delta);
+    for m in ms.iter_mut() {
+        m.lin = turn_vec::<I, J>(&m.lin, -s, c);
+        m.ang = turn_vec::<I, J>(&m.ang, -s, c);
+    }
+}
+
+/// `⟨f, u⟩` for `f` of the form `Y S` (`Y` a [`SymInertia`]): the component
+/// that form always has zero (linear along a revolute axis, angular along a
+/// prismatic one) is skipped.
+#[inline(always)]
+fn axis_dot(jk: &JointKind, f: &Force, u: &Motion) -> f64 {
+    match jk {
+        JointKind::RevoluteX => dot_skip::<0, true>(f, u),
+        JointKind::RevoluteY => dot_skip::<1, true>(f, u),
+        JointKind::RevoluteZ => dot_skip::<2, true>(f, u),
+        JointKind::PrismaticX => dot_skip::<0, false>(f, u),
+        JointKind::PrismaticY => dot_skip::<1, false>(f, u),
+        JointKind::PrismaticZ => dot_skip::<2, false>(f, u),
+        _ => f.dot(u),
+    }
+}
+
+/// `⟨f, u⟩` without component `K` of the linear (`LIN`) or angular part.
+#[inline(always)]
+fn dot_skip<const K: usize, const LIN: bool>(f: &Force, u: &Motion) -> f64 {
+    let mut sum = 0.0;
+    for c in 0..3 {
+        if !LIN || c != K {
+            sum += f.lin[c] * u.lin[c];
+        }
+    }
+    for c in 0..3 {
+        if LIN || c != K {
+            sum += f.ang[c] * u.ang[c];
+        }
+    }
+    sum
+}
+
+/// `⟨f, u × S⟩` for the unit motion `S` of `jk`, from the two components
+/// `u × S` has for an axis-aligned kind (`u × e_K = u_J e_I − u_I e_J`).
+#[inline(always)]
+fn dot_cross_axis(jk: &JointKind, f: &Force, u: &Motion) -> f64 {
+    match jk {
+        JointKind::RevoluteX => dot_cross_rev::<1, 2>(f, u),
+        JointKind::RevoluteY => dot_cross_rev::<2, 0>(f, u),
+        JointKind::RevoluteZ => dot_cross_rev::<0, 1>(f, u),
+        JointKind::PrismaticX => dot_cross_pri::<1, 2>(f, u),
+        JointKind::PrismaticY => dot_cross_pri::<2, 0>(f, u),
+        JointKind::PrismaticZ => dot_cross_pri::<0, 1>(f, u),
+        _ => f.dot(&jk.cross_motion(u, 1.0)),
+    }
+}
+
+/// [`dot_cross_axis`] for `S = [0; e_K]`, `(I, J, K)` cyclic.
+#[inline(always)]
+fn dot_cross_rev<const I: usize, const J: usize>(f: &Force, u: &Motion) -> f64 {
+    f.lin[I] * u.lin[J] - f.lin[J] * u.lin[I] + (f.ang[I] * u.ang[J] - f.ang[J] * u.ang[I])
+}
+
+/// [`dot_cross_axis`] for `S = [e_K; 0]`: `u × S = [ω × e_K; 0]`.
+#[inline(always)]
+fn dot_cross_pri<const I: usize, const J: usize>(f: &Force, u: &Motion) -> f64 {
+    f.lin[I] * u.ang[J] - f.lin[J] * u.ang[I]
+}
+
+/// `S ×* f` for the unit motion `S` of `jk` (`e_K × u = u_I e_J − u_J e_I`).
+#[inline(always)]
+fn axis_cross_force(jk: &JointKind, f: &Force) -> Force {
+    match jk {
+        JointKind::RevoluteX => Force::new(axis_cross::<1, 2>(&f.lin), axis_cross::<1, 2>(&f.ang)),
+        JointKind::RevoluteY => Force::new(axis_cross::<2, 0>(&f.lin), axis_cross::<2, 0>(&f.ang)),
+        JointKind::RevoluteZ => Force::new(axis_cross::<0, 1>(&f.lin), axis_cross::<0, 1>(&f.ang)),
+        // Prismatic S = [e_K; 0]: S ×* f = [0; e_K × f_lin].
+        JointKind::PrismaticX => Force::new(Vector3::zeros(), axis_cross::<1, 2>(&f.lin)),
+        JointKind::PrismaticY => Force::new(Vector3::zeros(), axis_cross::<2, 0>(&f.lin)),
+        JointKind::PrismaticZ => Force::new(Vector3::zeros(), axis_cross::<0, 1>(&f.lin)),
+        _ => jk.motion(1.0).cross_force(f),
+    }
+}
+
+/// `e_K × u = u_I e_J − u_J e_I`, `(I, J, K)` cyclic.
+#[inline(always)]
+fn axis_cross<const I: usize, const J: usize>(u: &Vector3<f64>) -> Vector3<f64> {
+    let mut o = Vector3::zeros();
+    o[I] = -u[J];
+    o[J] = u[I];
+    o
 }
