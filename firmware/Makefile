@@ -130,20 +130,20 @@ encoder-int-decoder: $(BUILD)/anat_sim $(BUILD)/sim_tests
 	    echo "encoder-int-decoder: the encoder test did not fail on the lift"; exit 1; fi; \
 	echo "encoder-int-decoder: the INT0/INT1 decoder fails the encoder test on the lift, as it must"
 
-# `anat run --port` against the firmware on the simulated bus (--plant anat), compared with
-# the same run against the Rust emulator (version 1's exchange at 400 Hz; the firmware's run
-# time-scaled at 0.5x real time, docs/protocol.md section 7): tests/firmware_loop.rs (~25 s;
-# builds the anat binary in release if needed).
+# `anat run --port` against the firmware on the simulated bus (--plant anat), time-scaled
+# (anat_sim --speed, anat run --sim-speed; docs/protocol.md section 7): version 1's exchange
+# at 400 Hz against the same run on the Rust emulator, and version 2's group exchange at
+# 1 kHz, one lap per law, asserting what holds (tests/firmware_loop.rs, ~2 min; builds the
+# anat binary in release if needed).
 hostloop: $(BUILD)/anat_sim $(BUILD)/anat_node.elf
 	CARGO_TARGET_DIR=$(PLANT_TARGET) $(CARGO) test --release -q --manifest-path ../Cargo.toml \
 	    --test firmware_loop -- --ignored --test-threads=1 --show-output \
 	    --skip firmware_holds_1khz_like_the_simulation
 
 # Protocol version 2's group exchange at 1 kHz through the firmware, two laps per law
-# (issue 12's bar), time-scaled: simulator and host at 0.5x real time (anat_sim --speed,
-# anat run --sim-speed; docs/protocol.md section 7), ~80 s when it passes. The simulator keeps
-# that pace; the run does not hold yet: node 1's reply misses its slot once the lift moves
-# (README, Known limits). Opt-in, not part of `check`.
+# against the issue's full bar (0 lost replies, RMS within 1.2x of the pure simulation for
+# both laws), simulator and host at 0.25x real time, ~3 min. Opt-in, not part of `check`:
+# it does not hold yet (README, Known limits).
 hostloop-1khz: $(BUILD)/anat_sim $(BUILD)/anat_node.elf
 	CARGO_TARGET_DIR=$(PLANT_TARGET) $(CARGO) test --release -q --manifest-path ../Cargo.toml \
 	    --test firmware_loop -- --ignored --exact firmware_holds_1khz_like_the_simulation \

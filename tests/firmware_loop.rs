@@ -9,7 +9,7 @@
 //! clock) are read from its report.
 //!
 //! The 1 kHz runs are a time-scaled co-simulation: the simulator runs the
-//! chips at [`SIM_SPEED`] × real time (`anat_sim --speed`), the host on the
+//! chips at [`SIM_SPEED_1KHZ`] × real time (`anat_sim --speed`), the host on the
 //! same clock (`anat run --sim-speed`; docs/protocol.md §7): the firmware and
 //! the bus are cycle-exact in simulated time, whatever the wall clock. The
 //! host loop's own 1 kHz timing in real time is tested against `anat mcu-sim`
@@ -37,11 +37,18 @@ const BIN: &str = env!("CARGO_BIN_EXE_anat");
 /// Protocol version 2's group exchange at 1 kHz (docs/protocol.md §7), two
 /// laps of the rectangle: the issue's bar for the hardware path.
 const CONTROL_DT: &str = "0.001";
-/// The simulated plant's clock against the wall clock in the 1 kHz runs: the
+/// The simulated plant's clock against the wall clock in the 400 Hz run: the
 /// single-threaded simulator needs ~0.6 s of one core per simulated second
-/// at 1 kHz (three chips ~50 % busy, the plant), so at half speed it keeps
-/// pace with a core to spare on a loaded 2-core machine.
+/// (three chips ~50 % busy, the plant), so at half speed it keeps pace with a
+/// core to spare on a loaded 2-core machine.
 const SIM_SPEED: &str = "0.5";
+/// The same in the 1 kHz runs: the group exchange leaves the host 110 µs of
+/// each 1 ms period for its turnaround (docs/protocol.md §7), so a stall of
+/// the simulator or the host of a few hundred µs of the wall clock makes a
+/// reply miss the host's read. At a quarter of real time the stalls count a
+/// quarter (measured at half speed: 300–900 replies of 16 000 lost; at a
+/// quarter: 13–31 of 8 000).
+const SIM_SPEED_1KHZ: &str = "0.25";
 /// The simulator's largest lag behind its (scaled) schedule, ms of the wall
 /// clock: 5 control periods of the plant's at half speed (measured 1.4–4.5
 /// ms at load 7–10; 15–48 ms in real time). A lag makes the host's frames
@@ -52,6 +59,13 @@ const LAPS: &str = "2";
 /// Workspace RMS through the firmware against the pure simulation of the
 /// same law at the same rate (`anat simulate`, measured 0.125 / 0.122 mm).
 const RMS_RATIO_BOUND: f64 = 1.2;
+/// What holds for `hierarchical` (no robust term) through the firmware:
+/// 1.6–1.7× the pure simulation measured at 1 kHz (0.202–0.209 mm against
+/// 0.125 mm), as it was at 400 Hz against the emulator (0.230 against
+/// 0.136–0.148 mm). The law without its switching term sees every
+/// difference of the firmware path (the 1000-step PWM, the duty applied
+/// ~200 µs after the State is sampled).
+const RMS_RATIO_HOLDS: f64 = 2.0;
 /// Deadline misses, as a fraction of the cycles.
 const MISS_BOUND: f64 = 0.005;
 /// The firmware's encoder count against the plant's true position, every joint.
@@ -252,12 +266,12 @@ fn number(s: &str, line_key: &str, key: &str) -> Option<f64> {
 
 /// The pure simulation's workspace RMS [m] of each law (`anat simulate`, the
 /// same experiment: 2 laps, 1 kHz), the independent reference.
-fn pure_simulation_rms(laws: &[&str]) -> Vec<f64> {
+fn pure_simulation_rms(laws: &[&str], laps: &str) -> Vec<f64> {
     let dir = tmp("puresim");
     std::fs::create_dir_all(&dir).unwrap();
     let out = Command::new(BIN)
         .current_dir(&dir)
-        .args(["simulate", "--controller", &laws.join(","), "--laps", LAPS])
+        .args(["simulate", "--controller", &laws.join(","), "--laps", laps])
         .args(["--control-dt", CONTROL_DT, "--no-plot"])
         .output()
         .expect("run anat simulate");
@@ -406,135 +420,283 @@ fn firmware_tracks_like_the_emulator() {
     );
 }
 
-/// The headline check (issue 12, Verify): each law for two laps of the
-/// rectangle at 1 kHz through the firmware on the shared bus with protocol
-/// version 2's group exchange: 0 bus collisions, ≤ 0.5 % deadline misses,
-/// 0 lost replies, every encoder count within 1 count of the plant, and the
-/// workspace RMS within 1.2× of the pure simulation. Both ends run at
-/// [`SIM_SPEED`] × real time; the simulator's lag behind that schedule is
-/// asserted and printed with every failure. It does not hold yet: node 1
-/// (the lift and joint 2) has its reply ready 270–300 µs after the
-/// SyncDuty's delimiter against its slot at 297 µs, and misses the slot
-/// more and more as the lift's encoder interrupts grow with its speed
-/// (README, Known limits).
+/// One run of `law` at 1 kHz through the firmware (protocol version 2's group
+/// exchange on the shared bus), both ends at `speed` × real time, and what
+/// the host and the simulator report of it.
+struct Run1k {
+    law: &'static str,
+    code: i32,
+    err: String,
+    group: bool,
+    t: Tracking,
+    expected: u64,
+    misses: f64,
+    lost: f64,
+    collisions: f64,
+    collisions_behind: f64,
+    max_lag: f64,
+    slot_misses: f64,
+    overruns: f64,
+    /// Largest encoder count off the plant's, over the joints.
+    count_diff: i64,
+    /// Largest State timestamp step off its latch instants' step [µs].
+    ts_err: f64,
+    /// States whose timestamp step is more than 8 µs off, and all States.
+    ts_bad: f64,
+    states: f64,
+    /// The simulator's lag and slot misses, for every message.
+    lag: String,
+}
+
+fn run_1khz(law: &'static str, laps: &str, speed: &str) -> Run1k {
+    // A fresh simulator per run: the arm starts at rest.
+    let fw = firmware_nodes(law, speed);
+    let csv = tmp(&format!("{law}.csv"));
+    let args = [
+        "--home-at-rest",
+        "--shared-bus",
+        "--control-dt",
+        CONTROL_DT,
+        "--laps",
+        laps,
+        "-c",
+        law,
+        "--sim-speed",
+        speed,
+    ];
+    let (code, err, wall) = host(&fw.path, &args, &csv);
+    let sim = stop(fw);
+    eprintln!("--- {law}: anat run through the firmware ({wall:.2?}):\n{err}");
+    eprintln!("--- anat_sim:\n{sim}");
+    let sum = |key: &str| -> f64 {
+        sim.lines()
+            .filter(|l| l.contains(key))
+            .filter_map(|l| number(l, "(addr ", "): "))
+            .sum()
+    };
+    let max_lag = number(&sim, "max lag ", "max lag ").unwrap_or(f64::NAN);
+    let slot_misses = sum("not complete at the node's slot");
+    let overruns = sum("receive overrun(s)");
+    let lag = format!(
+        "simulator at {speed}x real time: max lag {max_lag} ms, more than 1 ms behind for {} \
+         ms; {slot_misses} group replies not complete at their slot",
+        number(&sim, "max lag ", "behind for ").unwrap_or(f64::NAN)
+    );
+    let count_diff = (0..5)
+        .map(|j| {
+            number(&sim, &format!("joint {j} (node"), "max |difference| ")
+                .unwrap_or_else(|| panic!("no encoder check for joint {j}")) as i64
+        })
+        .max()
+        .unwrap();
+    let ts_err = sim
+        .lines()
+        .filter(|l| l.contains("State timestamps"))
+        .filter_map(|l| number(l, "latch instants ", "latch instants "))
+        .fold(0.0, f64::max);
+    let ts_lines = || sim.lines().filter(|l| l.contains("State timestamps"));
+    let ts_bad: f64 = ts_lines()
+        .filter_map(|l| number(l, " States (", " States ("))
+        .sum();
+    let states: f64 = ts_lines()
+        .filter_map(|l| number(l, " us over ", " us over "))
+        .sum();
+    let laps_n: f64 = laps.parse().unwrap();
+    Run1k {
+        law,
+        code,
+        group: err.contains("group exchange (SyncDuty)"),
+        t: tracking(&csv),
+        expected: (8.0 * laps_n / CONTROL_DT.parse::<f64>().unwrap()) as u64 + 1,
+        misses: number(&err, "deadline misses ", "deadline misses ").unwrap_or(f64::NAN),
+        lost: number(&err, "timeouts ", "lost ").unwrap_or(f64::NAN),
+        collisions: number(&sim, "bus: ", "bus: ").expect("bus report"),
+        collisions_behind: number(&sim, "bus: ", "line), ").expect("bus report"),
+        max_lag,
+        slot_misses,
+        overruns,
+        count_diff,
+        ts_err,
+        ts_bad,
+        states,
+        lag,
+        err,
+    }
+}
+
+impl Run1k {
+    /// The checks both 1 kHz tests make: the run completed, with version 2's
+    /// exchange, to its last cycle.
+    fn completion(&self) -> [(bool, String); 3] {
+        [
+            (
+                self.code == 0,
+                format!("exit code {}: {}", self.code, first_error(&self.err)),
+            ),
+            (self.group, "not version 2's exchange".into()),
+            (
+                self.t.last_cycle + 1 == self.expected,
+                format!(
+                    "ran to cycle {} of {}",
+                    self.t.last_cycle + 1,
+                    self.expected
+                ),
+            ),
+        ]
+    }
+
+    fn report(&self, pure_rms: f64) {
+        eprintln!(
+            "{}: at 1 kHz through the firmware: workspace RMS {:.3} mm max {:.3} mm, pure \
+             simulation {:.3} mm (ratio {:.3}); {} cycles, {} deadline misses, {} lost, {} + {} \
+             collisions, {} receive overruns, counts within {}, timestamps within {:.1} us ({} of \
+             {} States more than 8 us off); {}",
+            self.law,
+            self.t.rms * 1e3,
+            self.t.max * 1e3,
+            pure_rms * 1e3,
+            self.t.rms / pure_rms,
+            self.t.cycles,
+            self.misses,
+            self.lost,
+            self.collisions,
+            self.collisions_behind,
+            self.overruns,
+            self.count_diff,
+            self.ts_err,
+            self.ts_bad,
+            self.states,
+            self.lag
+        );
+    }
+}
+
+/// What holds at 1 kHz (run by `make -C firmware check`, so by the test
+/// command and CI): one lap per law through the firmware with protocol
+/// version 2's group exchange, at [`SIM_SPEED_1KHZ`] × real time. Asserted:
+/// the run completes, 0 bus collisions (outside the simulator's stalls),
+/// ≤ 0.5 % deadline misses, ≤ 0.5 % of the replies not ready at their slot,
+/// ≤ 2 % lost replies, every encoder count within 1 count, the timestamps of
+/// all but 0.1 % of the States on their latch instants (within 8 µs: two
+/// 4 µs ticks; measured: all within 3.9 µs), and the
+/// workspace RMS within [`RMS_RATIO_BOUND`] of the pure simulation for
+/// `hierarchical_robust` and within [`RMS_RATIO_HOLDS`] for `hierarchical`.
+/// The issue's full bar is [`firmware_holds_1khz_like_the_simulation`].
+#[test]
+#[ignore = "needs the AVR toolchain and simavr: run by `make -C firmware check`"]
+fn firmware_group_exchange_at_1khz() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let laws = ["hierarchical", "hierarchical_robust"];
+    let pure = pure_simulation_rms(&laws, "1");
+    let mut failures = Vec::new();
+    for (law, pure_rms) in laws.into_iter().zip(pure) {
+        let r = run_1khz(law, "1", SIM_SPEED_1KHZ);
+        r.report(pure_rms);
+        let mut fail = |ok: bool, what: String| {
+            if !ok {
+                failures.push(format!("{law}: {what} ({})", r.lag));
+            }
+        };
+        for (ok, what) in r.completion() {
+            fail(ok, what);
+        }
+        let n = r.expected as f64;
+        fail(
+            r.misses <= MISS_BOUND * n,
+            format!("{} deadline misses", r.misses),
+        );
+        fail(
+            r.collisions == 0.0,
+            format!("{} bus collisions", r.collisions),
+        );
+        fail(
+            r.slot_misses <= MISS_BOUND * n,
+            format!("{} replies not ready at their slot", r.slot_misses),
+        );
+        fail(r.lost <= 0.02 * n, format!("{} lost replies", r.lost));
+        fail(
+            r.count_diff <= COUNT_BOUND,
+            format!("a count {} off the plant's", r.count_diff),
+        );
+        fail(
+            r.ts_err <= 8.0,
+            format!("a timestamp {} us off its latch", r.ts_err),
+        );
+        let bound = if law == "hierarchical" {
+            RMS_RATIO_HOLDS
+        } else {
+            RMS_RATIO_BOUND
+        };
+        fail(
+            r.t.rms <= bound * pure_rms,
+            format!(
+                "workspace RMS {} m, pure simulation {} m",
+                r.t.rms, pure_rms
+            ),
+        );
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// The issue's bar (issue 12, Verify): each law for two laps of the rectangle
+/// at 1 kHz through the firmware on the shared bus with protocol version 2's
+/// group exchange: 0 bus collisions, ≤ 0.5 % deadline misses, 0 lost replies,
+/// every encoder count within 1 count of the plant, and the workspace RMS
+/// within 1.2× of the pure simulation. Both ends run at [`SIM_SPEED_1KHZ`] × real
+/// time; the simulator's lag is asserted and printed with every failure. It
+/// does not hold yet (README, Known limits): `hierarchical` tracks to ~1.6×
+/// the pure simulation through the firmware (as it did at 400 Hz), and a few
+/// replies in 16 000 come after the host's read deadline.
 #[test]
 #[ignore = "does not hold yet (README, Known limits): `make -C firmware hostloop-1khz`"]
 fn firmware_holds_1khz_like_the_simulation() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
-    let t_all = Instant::now();
     let laws = ["hierarchical", "hierarchical_robust"];
-    let pure = pure_simulation_rms(&laws);
+    let pure = pure_simulation_rms(&laws, LAPS);
     let mut failures = Vec::new();
-    for (law, pure_rms) in laws.iter().zip(pure) {
-        // A fresh simulator per run: the arm starts at rest.
-        let fw = firmware_nodes(law, SIM_SPEED);
-        let csv = tmp(&format!("{law}.csv"));
-        let args = [
-            "--home-at-rest",
-            "--shared-bus",
-            "--control-dt",
-            CONTROL_DT,
-            "--laps",
-            LAPS,
-            "-c",
-            law,
-            "--sim-speed",
-            SIM_SPEED,
-        ];
-        let (code, err, wall) = host(&fw.path, &args, &csv);
-        let sim = stop(fw);
-        eprintln!("--- {law}: anat run through the firmware ({wall:.2?}):\n{err}");
-        eprintln!("--- anat_sim:\n{sim}");
-        // The simulator's own account of keeping its pace, and of replies
-        // its nodes could not ready for their slots, for every message.
-        let max_lag = number(&sim, "max lag ", "max lag ").unwrap_or(f64::NAN);
-        let slot_misses: f64 = sim
-            .lines()
-            .filter(|l| l.contains("not complete at the node's slot"))
-            .filter_map(|l| number(l, "(addr ", "): "))
-            .sum();
-        let lag = format!(
-            "simulator at {SIM_SPEED}x real time: max lag {max_lag} ms, more than 1 ms behind \
-             for {} ms; {slot_misses} group replies not complete at their slot",
-            number(&sim, "max lag ", "behind for ").unwrap_or(f64::NAN)
-        );
-        eprintln!("{law}: {lag}");
-        // Every check of both laws, then one verdict: a run that fails
-        // still reports its numbers, and the other law runs.
+    for (law, pure_rms) in laws.into_iter().zip(pure) {
+        let r = run_1khz(law, LAPS, SIM_SPEED_1KHZ);
+        r.report(pure_rms);
         let mut fail = |ok: bool, what: String| {
             if !ok {
-                failures.push(format!("{law}: {what} ({lag})"));
+                failures.push(format!("{law}: {what} ({})", r.lag));
             }
         };
+        for (ok, what) in r.completion() {
+            fail(ok, what);
+        }
         fail(
-            code == 0,
-            format!("exit code {code}: {}", first_error(&err)),
-        );
-        fail(
-            err.contains("group exchange (SyncDuty)"),
-            "not version 2's exchange".into(),
-        );
-        let t = tracking(&csv);
-        let expected = (16.0 / CONTROL_DT.parse::<f64>().unwrap()) as u64 + 1;
-        let misses = number(&err, "deadline misses ", "deadline misses ").unwrap();
-        let lost = number(&err, "timeouts ", "lost ").unwrap();
-        let collisions = number(&sim, "bus: ", "bus: ").expect("bus report");
-        let collisions_behind = number(&sim, "bus: ", "line), ").expect("bus report");
-        eprintln!(
-            "{law}: 2 laps at 1 kHz through the firmware: workspace RMS {:.3} mm max {:.3} mm, \
-             pure simulation {:.3} mm (ratio {:.3}); {} cycles, {misses} deadline misses, \
-             {lost} lost, {collisions} + {collisions_behind} collisions; {lag}; \
-             test wall time {:.1?}",
-            t.rms * 1e3,
-            t.max * 1e3,
-            pure_rms * 1e3,
-            t.rms / pure_rms,
-            t.cycles,
-            t_all.elapsed()
-        );
-        fail(
-            t.last_cycle + 1 == expected,
-            format!("ran to cycle {} of {expected}", t.last_cycle + 1),
-        );
-        fail(
-            max_lag <= MAX_LAG_MS,
+            r.max_lag <= MAX_LAG_MS,
             format!("the simulator fell behind by more than {MAX_LAG_MS} ms"),
         );
         fail(
-            misses <= MISS_BOUND * expected as f64,
-            format!("{misses} deadline misses in {expected} cycles"),
+            r.misses <= MISS_BOUND * r.expected as f64,
+            format!("{} deadline misses in {} cycles", r.misses, r.expected),
         );
-        fail(lost == 0.0, format!("{lost} lost replies"));
+        fail(r.lost == 0.0, format!("{} lost replies", r.lost));
         fail(
-            t.lost == 0,
-            format!("{} lost replies in the telemetry", t.lost),
+            r.t.lost == 0,
+            format!("{} lost replies in the telemetry", r.t.lost),
         );
         fail(
-            collisions + collisions_behind == 0.0,
+            r.collisions + r.collisions_behind == 0.0,
             format!(
-                "{} bus collisions, {collisions_behind} of them while the simulator was \
-                 behind the wall clock",
-                collisions + collisions_behind
+                "{} bus collisions, {} of them while the simulator was behind the wall clock",
+                r.collisions + r.collisions_behind,
+                r.collisions_behind
             ),
         );
         fail(
-            t.rms <= RMS_RATIO_BOUND * pure_rms,
+            r.t.rms <= RMS_RATIO_BOUND * pure_rms,
             format!(
-                "workspace RMS {} m through the firmware, {} m in pure simulation",
-                t.rms, pure_rms
+                "workspace RMS {} m, pure simulation {} m",
+                r.t.rms, pure_rms
             ),
         );
-        // The simulator's check of every encoder count against the plant.
-        for j in 0..5 {
-            let key = format!("joint {j} (node");
-            let diff = number(&sim, &key, "max |difference| ")
-                .unwrap_or_else(|| panic!("no encoder check for joint {j}"))
-                as i64;
-            fail(
-                diff <= COUNT_BOUND,
-                format!("joint {j}: the firmware's count is {diff} off the plant's"),
-            );
-        }
+        fail(
+            r.count_diff <= COUNT_BOUND,
+            format!("a count {} off the plant's", r.count_diff),
+        );
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

@@ -46,10 +46,14 @@
 #include <avr_extint.h>
 #include <avr_ioport.h>
 #include <avr_spi.h>
+#include <avr_timer.h>
 #include <avr_uart.h>
 #include <sim_avr.h>
 #include <sim_elf.h>
+#include <sim_interrupts.h>
 #include <sim_irq.h>
+
+DEFINE_FIFO(uint16_t, uart_fifo); /* simavr's input FIFO accessors (avr_uart.h) */
 
 #include "anat_plant.h"
 #include "ls7366r.h"
@@ -83,7 +87,7 @@
  * byte per 11 bit times (88 cycles). The host -> node wire runs at the same rate, so
  * that a byte put on the wire is in RXC exactly one byte time later, as on the chip. */
 #define BYTE_CYCLES 88u
-#define CHUNK_CYCLES 1600u /* 100 us between host I/O and pacing */
+#define CHUNK_CYCLES 400u /* 25 us between host I/O and pacing */
 #define LINE_BYTE_CYCLES 80u /* a byte on the real line: 10 bits at 2 Mbaud */
 #define MAX_NODES 8
 #define MAX_JOINTS (2 * MAX_NODES)
@@ -161,6 +165,22 @@ typedef struct node {
     int de_stuck_now;
     int frame_done; /* the last byte sent ended a frame (a delimiter after data) */
     uint64_t last_rx_cycle; /* last byte the wire delivered to it */
+    /* the chip's receiver (uart_rx_read): when each byte in simavr's input FIFO is
+     * complete on the line (bytes started, not yet handed to simavr), the original UDR
+     * read handler, overruns */
+    uint8_t rx_pend[8];
+    uint64_t rx_pend_at[8];
+    uint32_t rx_pend_rd, rx_pend_wr;
+    avr_io_read_t udr_read;
+    void *udr_param;
+    avr_io_write_t ucsrb_write;
+    void *ucsrb_param;
+    avr_io_write_t tifr_write; /* simavr's TIFR write (tifr_write) */
+    void *tifr_param;
+    uint64_t overruns, overruns_behind;
+    uint32_t ts_prev; /* the last State's timestamp and its latch cycle (state_check_byte) */
+    uint64_t ts_latch, ts_n, ts_bad;
+    double ts_err_max;
     int sent_data;
     uint64_t rng;
     /* reply timing: from the end of a request's delimiter to the node's first byte */
@@ -232,6 +252,7 @@ static struct {
     uint64_t plant_steps;
     /* bus: two nodes' drivers enabled at once (a collision on a real RS-485 line) */
     uint64_t collisions, collisions_behind, de_checked_to, de_gap_min;
+    int behind; /* the simulator is more than 1 ms behind the wall clock (bus_check) */
     uint32_t *pc_hist; /* ANAT_SIM_PCPROF=FILE: where the cores run (word address) */
     uint64_t pc_from, pc_to; /* ANAT_SIM_PCPROF_MS=A,B: only from A to B ms */
     /* ANAT_SIM_READYPROF=FILE: node 1's cycles per instruction address from a SyncDuty's
@@ -239,6 +260,7 @@ static struct {
     uint64_t *ready_prof;
     double collision_us;
 } G;
+static int G_prof_all; /* ANAT_SIM_PROF_ALL: ANAT_SIM_READYPROF counts every cycle of node 1 */
 
 static volatile sig_atomic_t g_stop;
 static void on_signal(int s) { (void)s; g_stop = 1; }
@@ -279,6 +301,141 @@ static double rng_gauss(uint64_t *s)
     return sqrt(-2.0 * log(u1)) * cos(2.0 * M_PI * u2);
 }
 
+/* ------------------------------------------------------------------ the chip's receiver */
+/* The chip has a received byte in UDR the moment its stop bit is in, and the next one as
+ * soon as the firmware has read UDR, however late: a firmware that fell behind catches up
+ * by reading back to back. simavr instead takes a byte into its 64-byte input FIFO when it
+ * is handed over, raises RXC a byte time later, and clears RXC when the firmware reads
+ * faster than one byte a byte time ("non-realistic speed"), so a firmware that fell
+ * behind trailed by its backlog for the rest of the frame (and timed a reply slot from a
+ * delimiter read that late). So a byte is handed to simavr when its stop bit ends on the
+ * line (uart_rx_complete, LINE_BYTE_CYCLES after its start), with RXC raised at once,
+ * and the read-speed throttle is off (uart_rx_read). A byte starting while three complete
+ * bytes wait unread (two in UDR's FIFO, one in the shift register) is an overrun on the
+ * chip (DOR, a byte lost): counted and reported, and the tests require none. */
+static avr_cycle_count_t uart_rx_complete(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+    node_t *n = param;
+    (void)avr;
+    (void)when;
+    while (n->rx_pend_rd != n->rx_pend_wr && n->rx_pend_at[n->rx_pend_rd & 7] <= avr->cycle) {
+        uint8_t b = n->rx_pend[n->rx_pend_rd++ & 7];
+        avr_cycle_count_t cpb = n->uart->cycles_per_byte;
+        n->uart->cycles_per_byte = 1; /* simavr's RXC: one cycle after it gets the byte */
+        avr_raise_irq(n->irq_uart_in, b);
+        n->uart->cycles_per_byte = cpb;
+    }
+    if (n->rx_pend_rd != n->rx_pend_wr)
+        return n->rx_pend_at[n->rx_pend_rd & 7];
+    return 0;
+}
+
+/* Byte b starts on the line at `when`: it is the firmware's once its stop bit is in. */
+static void uart_rx_start(node_t *n, uint64_t when, uint8_t b)
+{
+    if (uart_fifo_get_read_size(&n->uart->input) >= 3) {
+        if (G.behind)
+            n->overruns_behind++;
+        else
+            n->overruns++;
+        if (G.events)
+            fprintf(G.events, "%.3f node %d receive overrun%s\n", (double)when * 1e6 / F_CPU,
+                    n->addr, G.behind ? " (simulator behind the wall clock)" : "");
+    }
+    if (n->rx_pend_wr - n->rx_pend_rd < 8) {
+        n->rx_pend[n->rx_pend_wr & 7] = b;
+        n->rx_pend_at[n->rx_pend_wr++ & 7] = when + LINE_BYTE_CYCLES;
+    }
+    if (avr_cycle_timer_status(n->avr, uart_rx_complete, n) == 0)
+        avr_cycle_timer_register(n->avr, n->rx_pend_at[n->rx_pend_rd & 7] - n->avr->cycle,
+                                 uart_rx_complete, n);
+}
+
+static uint8_t uart_rx_read(struct avr_t *avr, avr_io_addr_t addr, void *param)
+{
+    node_t *n = param;
+    n->uart->rx_cnt = 0; /* no read-speed throttle: the chip has none */
+    return n->udr_read(avr, addr, n->udr_param);
+}
+
+/* On the chip an interrupt whose flag is set fires once its enable bit is written to one;
+ * simavr 1.6 drops a UART interrupt raised while its enable bit was off and does not raise
+ * it on the enable (a TXC set a few cycles before the firmware turns TXCIE on: the RS-485
+ * driver was never released). Raised here, after simavr's own UCSRB write. */
+static void uart_ucsrb_write(struct avr_t *avr, avr_io_addr_t addr, uint8_t v, void *param)
+{
+    node_t *n = param;
+    avr_uart_t *p = n->uart;
+    int txcie = avr_regbit_get(avr, p->txc.enable), rxcie = avr_regbit_get(avr, p->rxc.enable);
+    n->ucsrb_write(avr, addr, v, n->ucsrb_param);
+    if (!txcie && avr_regbit_get(avr, p->txc.enable) && avr_regbit_get(avr, p->txc.raised))
+        avr_raise_interrupt(avr, &p->txc);
+    if (!rxcie && avr_regbit_get(avr, p->rxc.enable) && avr_regbit_get(avr, p->rxc.raised))
+        avr_raise_interrupt(avr, &p->rxc);
+}
+
+/* TIFR holds the flags of all three timers. On the chip writing it clears exactly the flags
+ * written as one; simavr 1.6 runs one handler per timer on the shared register, and a
+ * handler run after another sees the flags as the value written, not as they were: a
+ * timer interrupt pending while another's flag is cleared (Timer0's, at every delimiter
+ * and slot) can be lost (the 2 kHz tick: a State's timestamp 500 us short). So every
+ * timer vector's flag and pending state is kept across the write, but for the bits
+ * written as one. */
+#define TIMER_VECS (3 * (2 + AVR_TIMER_COMP_COUNT))
+static void tifr_write(struct avr_t *avr, avr_io_addr_t addr, uint8_t v, void *param)
+{
+    node_t *n = param;
+    avr_int_vector_t *vec[TIMER_VECS];
+    int nv = 0;
+    for (avr_io_t *io = avr->io_port; io; io = io->next) {
+        if (!io->kind || strcmp(io->kind, "timer") != 0)
+            continue;
+        avr_timer_t *t = (avr_timer_t *)io;
+        avr_int_vector_t *cand[2 + AVR_TIMER_COMP_COUNT] = {&t->overflow, &t->icr};
+        for (int c = 0; c < AVR_TIMER_COMP_COUNT; c++)
+            cand[2 + c] = &t->comp[c].interrupt;
+        for (int c = 0; c < 2 + AVR_TIMER_COMP_COUNT && nv < TIMER_VECS; c++)
+            if (cand[c]->raised.reg == addr && cand[c]->vector)
+                vec[nv++] = cand[c];
+    }
+    uint8_t raised[TIMER_VECS], pending[TIMER_VECS];
+    for (int i = 0; i < nv; i++) {
+        raised[i] = avr_regbit_get(avr, vec[i]->raised);
+        pending[i] = vec[i]->pending;
+    }
+    n->tifr_write(avr, addr, v, n->tifr_param);
+    for (int i = 0; i < nv; i++) {
+        if (v & (vec[i]->raised.mask << vec[i]->raised.bit))
+            continue; /* written as one: cleared, as on the chip */
+        if (raised[i] && !avr_regbit_get(avr, vec[i]->raised))
+            avr_regbit_set(avr, vec[i]->raised);
+        if (pending[i] && !vec[i]->pending)
+            avr_raise_interrupt(avr, vec[i]);
+    }
+}
+
+/* Put uart_rx_read and uart_ucsrb_write in front of simavr's handlers (n->uart set). */
+static void uart_rx_install(node_t *n)
+{
+    if (!n->uart)
+        return;
+    int a = AVR_DATA_TO_IO(n->uart->r_udr);
+    n->udr_read = n->avr->io[a].r.c;
+    n->udr_param = n->avr->io[a].r.param;
+    n->avr->io[a].r.c = uart_rx_read;
+    n->avr->io[a].r.param = n;
+    int b = AVR_DATA_TO_IO(n->uart->r_ucsrb);
+    n->ucsrb_write = n->avr->io[b].w.c;
+    n->ucsrb_param = n->avr->io[b].w.param;
+    n->avr->io[b].w.c = uart_ucsrb_write;
+    n->avr->io[b].w.param = n;
+    int f = AVR_DATA_TO_IO(0x58); /* TIFR */
+    n->tifr_write = n->avr->io[f].w.c;
+    n->tifr_param = n->avr->io[f].w.param;
+    n->avr->io[f].w.c = tifr_write;
+    n->avr->io[f].w.param = n;
+}
+
 /* ------------------------------------------------------------------ bus, host -> nodes */
 static avr_cycle_count_t wire_pump(avr_t *avr, avr_cycle_count_t when, void *param)
 {
@@ -286,7 +443,7 @@ static avr_cycle_count_t wire_pump(avr_t *avr, avr_cycle_count_t when, void *par
     (void)avr;
     if (n->wire_rd != G.wire_wr && when >= G.wire_at[n->wire_rd & (WIRE_SIZE - 1)]) {
         uint8_t b = G.wire[n->wire_rd & (WIRE_SIZE - 1)];
-        avr_raise_irq(n->irq_uart_in, b);
+        uart_rx_start(n, when, b);
         n->last_rx_cycle = when;
         n->wire_rd++;
         proto_msg_t m;
@@ -818,6 +975,28 @@ static void state_check_byte(node_t *n, uint8_t b, uint64_t now)
             int b = (int)(10.0 * v / j->drive_v);
             j->st_band[b < 0 ? 0 : b > 9 ? 9 : b]++;
         }
+        if (k == 0) {
+            /* the timestamp is the latch instant on the node's clock: each step between
+             * two States equals the step between their latches, to the 4 us tick */
+            uint64_t at = j->latch_cycle[found];
+            if (n->ts_n && at > n->ts_latch) {
+                double d = (double)(uint32_t)(m.u.state.timestamp_us - n->ts_prev) -
+                           (double)(at - n->ts_latch) * 1e6 / F_CPU;
+                if (fabs(d) > n->ts_err_max)
+                    n->ts_err_max = fabs(d);
+                if (fabs(d) > 8.0) {
+                    n->ts_bad++;
+                    if (G.events)
+                        fprintf(G.events, "%.3f node %d State timestamp step %.1f us off\n",
+                                (double)at * 1e6 / F_CPU, n->addr, d);
+                }
+                if (G.events && fabs(d) > 50)
+                    fprintf(G.events, "%.3f node %d timestamp step off by %.1f us (ts %u prev %u)\n", (double)at * 1e6 / F_CPU, n->addr, d, m.u.state.timestamp_us, n->ts_prev);
+            }
+            n->ts_prev = m.u.state.timestamp_us;
+            n->ts_latch = at;
+            n->ts_n++;
+        }
     }
 }
 
@@ -1024,7 +1203,8 @@ static int anat_step(uint64_t start)
 static void tx_state_change(node_t *n, uint8_t now)
 {
     uint8_t was = n->tx_state_seen;
-    if (n->sync_delim_end && ((was == 3 && now == 4) || (was == 5 && now == 0))) {
+    if (n->sync_delim_end && n->avr->cycle >= n->sync_delim_end &&
+        ((was == 3 && now == 4) || (was == 5 && now == 0))) {
         uint64_t d = n->avr->cycle - n->sync_delim_end;
         n->ready_n++;
         n->ready_sum += d;
@@ -1047,6 +1227,14 @@ static void tx_state_change(node_t *n, uint8_t now)
 
 /* ------------------------------------------------------------------ setup */
 /* Data address of the firmware's variable `name` (0: not in the ELF). */
+/* The firmware's symbol `name`, also as link-time optimisation renames a file-local one
+ * ("enc_count.lto_priv.13"). */
+static int symbol_is(const char *sym, const char *name)
+{
+    size_t k = strlen(name);
+    return strncmp(sym, name, k) == 0 && (sym[k] == 0 || strncmp(sym + k, ".lto_priv.", 10) == 0);
+}
+
 static uint16_t ram_symbol(const char *elf_path, const char *name)
 {
     elf_firmware_t fw;
@@ -1054,7 +1242,7 @@ static uint16_t ram_symbol(const char *elf_path, const char *name)
     if (elf_read_firmware(elf_path, &fw) != 0)
         return 0;
     for (uint32_t i = 0; i < fw.symbolcount; i++)
-        if (fw.symbol && fw.symbol[i] && strcmp(fw.symbol[i]->symbol, name) == 0) {
+        if (fw.symbol && fw.symbol[i] && symbol_is(fw.symbol[i]->symbol, name)) {
             uint32_t a = fw.symbol[i]->addr;
             return (uint16_t)(a >= 0x800000u ? a - 0x800000u : a);
         }
@@ -1077,7 +1265,7 @@ static int node_setup(node_t *n, int index, int addr, const char *elf_path, int 
         return -1;
     }
     for (uint32_t i = 0; i < fw.symbolcount; i++)
-        if (fw.symbol && fw.symbol[i] && strcmp(fw.symbol[i]->symbol, "enc_count") == 0) {
+        if (fw.symbol && fw.symbol[i] && symbol_is(fw.symbol[i]->symbol, "enc_count")) {
             uint32_t a = fw.symbol[i]->addr;
             n->enc_addr = (uint16_t)(a >= 0x800000u ? a - 0x800000u : a);
         }
@@ -1154,6 +1342,7 @@ static int node_setup(node_t *n, int index, int addr, const char *elf_path, int 
     /* address straps left open: the pull-ups read 1 = no jumper */
     n->avr->sleep = NULL;
     n->uart = find_uart(n->avr);
+    uart_rx_install(n);
     if (!n->uart) {
         logf_("node %d: simavr has no UART on this chip\n", index);
         return -1;
@@ -1554,6 +1743,7 @@ int main(int argc, char **argv)
     G.pc_to = UINT64_MAX;
     if (getenv("ANAT_SIM_READYPROF"))
         G.ready_prof = calloc(0x2000, sizeof *G.ready_prof);
+    G_prof_all = getenv("ANAT_SIM_PROF_ALL") != 0;
     if (getenv("ANAT_SIM_PCPROF_MS")) {
         double a = 0, b = 0;
         if (sscanf(getenv("ANAT_SIM_PCPROF_MS"), "%lf,%lf", &a, &b) == 2) {
@@ -1581,7 +1771,7 @@ int main(int argc, char **argv)
                 uint64_t c0 = n->avr->cycle;
                 uint32_t pc0 = n->avr->pc;
                 int st = avr_run(n->avr);
-                if (G.ready_prof && i == 0 && n->sync_delim_end)
+                if (G.ready_prof && i == 0 && (n->sync_delim_end || G_prof_all))
                     G.ready_prof[(pc0 >> 1) & 0x1FFF] += n->avr->cycle - c0;
                 if (tx_state_addr && n->avr->data[tx_state_addr] != n->tx_state_seen)
                     tx_state_change(n, n->avr->data[tx_state_addr]);
@@ -1590,6 +1780,7 @@ int main(int argc, char **argv)
                           st == cpu_Done ? "stopped" : "crashed", (unsigned long long)n->avr->cycle,
                           (unsigned)n->avr->pc);
                     avr_reset(n->avr);
+                    n->rx_pend_rd = n->rx_pend_wr; /* the reset empties the receiver */
                     n->resets++;
                     n->booted = 0;
                     /* avr_reset drops every cycle timer, the simulator's too */
@@ -1605,7 +1796,8 @@ int main(int argc, char **argv)
                 }
             }
         }
-        bus_check(target, speed > 0 && now_s() - t0 - (double)target / F_CPU / speed > 1e-3);
+        G.behind = speed > 0 && now_s() - t0 - (double)target / F_CPU / speed > 1e-3;
+        bus_check(target, G.behind);
         while (G.trace && G.next_trace <= target) {
             write_trace((double)G.next_trace / F_CPU);
             G.next_trace += G.trace_every;
@@ -1726,6 +1918,16 @@ int main(int argc, char **argv)
                 logf_("node %d (addr %d): stack high-water mark %d bytes\n", i, n->addr,
                       ramend + 1 - low);
         }
+        if (n->ts_n)
+            logf_("node %d (addr %d): State timestamps: largest difference between a step of "
+                  "the timestamp and the step of the latch instants %.1f us over %llu States "
+                  "(%llu more than 8 us off)\n",
+                  i, n->addr, n->ts_err_max, (unsigned long long)n->ts_n,
+                  (unsigned long long)n->ts_bad);
+        logf_("node %d (addr %d): %llu receive overrun(s) (a byte starting while three "
+              "complete ones wait unread: lost on the chip), %llu more while the simulator was "
+              "behind the wall clock by > 1 ms\n",
+              i, n->addr, (unsigned long long)n->overruns, (unsigned long long)n->overruns_behind);
         if (slot_miss_addr)
             logf_("node %d (addr %d): %u group repl%s armed but not complete at the node's slot "
                   "(not sent)\n",

@@ -42,8 +42,42 @@ static inline __attribute__((always_inline)) uint8_t hal_rx_get(uint8_t *b)
     *b = c;
     return 1;
 }
+/* Polled reception (node_rx_frame, in the receive interrupt): at 2 Mbaud the receive
+ * interrupt and the decoder together need more than the 80 cycles a byte lasts, the
+ * decoder alone fewer. So at a candidate's first byte, if the main loop is asleep and no
+ * reply is going out, the interrupt calls node_rx_frame, which takes the ring's bytes and
+ * then the rest of the frame straight from the UART with hal_rx_poll, as the interrupt
+ * would (a delimiter restarts Timer0 for the reply slot), waiting up to ~3 byte times for
+ * each byte. With nothing else running no byte is late (the UART holds two); every other
+ * interrupt waits at most one frame, 33 bytes (~170 us). */
+void node_rx_frame(void) __attribute__((used, noinline));
+#include <avr/io.h>
+extern volatile uint16_t hal_rx_errors;
+extern volatile uint8_t hal_rx_delims;
+extern uint8_t hal_rx_inframe;
+static inline __attribute__((always_inline)) uint8_t hal_rx_poll(uint8_t *b)
+{
+    uint8_t spin = 48; /* ~5 cycles each: 240 cycles, 3 byte times */
+    while (!(UCSRA & (1 << RXC)))
+        if (!--spin)
+            return 0;
+    uint8_t st = UCSRA, c = UDR;
+    if (st & ((1 << FE) | (1 << DOR)))
+        hal_rx_errors++;
+    if (c == 0) {
+        TCNT0 = 0; /* the slot's time reference, as the interrupt sets it */
+        TIFR = (1 << TOV0);
+        SFIOR |= (1 << PSR10);
+        hal_rx_delims++;
+        hal_rx_delims_taken++;
+        hal_rx_inframe = 0;
+    }
+    *b = c;
+    return 1;
+}
 #else
 uint8_t hal_rx_get(uint8_t *b);
+uint8_t hal_rx_poll(uint8_t *b);
 #endif
 /* As hal_tx_open, but the transmission starts `ticks` x 4 us after the last delimiter
  * received, if that delimiter is the one just taken and the time has not passed yet;

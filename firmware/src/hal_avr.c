@@ -2,8 +2,8 @@
  * hal_avr.c - ATmega16 peripheral drivers of a motor node (see board.h for pins).
  *
  * Interrupt sources and what they cost (cycles are for avr-gcc -Os, measured in simavr):
- *   USART_RXC   one per received byte (at most one per 10 us at 1 Mbaud): the node's
- *               byte-wise frame decoder runs in it (node_rx_isr)
+ *   USART_RXC   one per received byte (one per 5 us at 2 Mbaud): ~55 cycles, the byte
+ *               into a ring; the main loop decodes (node.c, rx_drain)
  *   USART_UDRE  one per transmitted byte
  *   USART_TXC   end of a transmission: releases the RS-485 driver
  *   (encoders)  none: two LS7366R counters on the SPI count in hardware (below);
@@ -28,7 +28,8 @@
 #include <util/atomic.h>
 
 /* ------------------------------------------------------------------ UART */
-static volatile uint16_t rx_errors;
+volatile uint16_t hal_rx_errors; /* framing errors and overruns (the CRC rejects the frame) */
+#define rx_errors hal_rx_errors
 volatile uint16_t hal_slot_misses; /* armed replies not complete at their slot */
 extern volatile uint8_t node_pending;
 static const uint8_t *volatile tx_ptr;
@@ -42,16 +43,19 @@ volatile uint8_t hal_tx_state; /* 0 idle, 1 open, 2 closed: drain, then release;
 
 /* Receive: the interrupt only stores the byte in a ring and, at a delimiter (0x00),
  * restarts Timer0 (clk/64, 4 us a tick, its prescaler reset) as the time reference of a
- * SyncDuty's reply slot. ~30 cycles in all (2 us), so that at 2 Mbaud (a byte every
- * 80 cycles) the CPU keeps up, frames for other nodes cost next to nothing, and the
- * encoder interrupts wait at most this long behind it. The main loop decodes (hal_rx_get,
- * node_rx_isr). Hand-written: avr-gcc would save ~15 registers. */
+ * SyncDuty's reply slot. It wakes the main loop at a candidate's first byte (the main
+ * loop then decodes the frame as it comes: node.c, rx_drain), at a delimiter and when the
+ * ring is half full. ~55 cycles with the entry and the RETI, of the 80 a byte lasts at
+ * 2 Mbaud. Hand-written: avr-gcc would save ~15 registers. */
 #define RX_RING HAL_RX_RING
 uint8_t hal_rx_ring[RX_RING];
 volatile uint8_t hal_rx_head;     /* written by the interrupt */
 uint8_t hal_rx_tail;              /* main loop (hal_rx_get) */
 volatile uint8_t hal_rx_delims;   /* delimiters received (mod 256), by the interrupt */
 uint8_t hal_rx_delims_taken;      /* delimiters handed to the node */
+uint8_t hal_rx_inframe;           /* a byte other than 0x00 since the last delimiter */
+static volatile uint8_t hal_sleeping; /* the main loop is asleep (hal_idle_unless) */
+#define rx_inframe hal_rx_inframe
 
 ISR(USART_RXC_vect, ISR_NAKED)
 {
@@ -70,7 +74,25 @@ ISR(USART_RXC_vect, ISR_NAKED)
         "sts %[err], r30\n\t"
         "sts %[err]+1, r31\n\t"
         "1: in r24, %[udr]\n\t"
-        "lds r30, %[head]\n\t"
+        "tst r24\n\t" /* idle fill (a 0x00 after a delimiter) is not stored: a */
+        "brne 7f\n\t" /* delimiter already taken, and Timer0 restarted */
+        "lds r30, %[inframe]\n\t"
+        "tst r30\n\t"
+        "brne 7f\n\t"
+        "out %[tcnt0], r24\n\t"
+        "ldi r30, %[tov0]\n\t"
+        "out %[tifr], r30\n\t"
+        "in r30, %[sfior]\n\t"
+        "ori r30, %[psr10]\n\t"
+        "out %[sfior], r30\n\t"
+        "lds r30, %[delims]\n\t"
+        "inc r30\n\t"
+        "sts %[delims], r30\n\t"
+        "lds r30, %[taken]\n\t"
+        "inc r30\n\t"
+        "sts %[taken], r30\n\t"
+        "rjmp 2f\n\t"
+        "7: lds r30, %[head]\n\t"
         "ldi r31, 0\n\t"
         "subi r30, lo8(-(%[ring]))\n\t"
         "sbci r31, hi8(-(%[ring]))\n\t"
@@ -89,8 +111,22 @@ ISR(USART_RXC_vect, ISR_NAKED)
         "ldi r30, 1\n\t"
         "sts %[pending], r30\n\t"
         "3: tst r24\n\t"
+        "breq 4f\n\t"
+        "lds r30, %[inframe]\n\t" /* a candidate's first byte: wake the main loop */
+        "tst r30\n\t"
         "brne 2f\n\t"
-        "ldi r30, 1\n\t" /* a delimiter: wake the main loop (a frame to decode) */
+        "ldi r30, 1\n\t"
+        "sts %[inframe], r30\n\t"
+        "sts %[pending], r30\n\t"
+        "lds r30, %[sleeping]\n\t" /* it was asleep and no reply is going out: the rest */
+        "tst r30\n\t"              /* of the frame is taken here (node_rx_frame) */
+        "breq 2f\n\t"
+        "lds r30, %[txstate]\n\t"
+        "tst r30\n\t"
+        "brne 2f\n\t"
+        "rjmp 6f\n\t"
+        "4: sts %[inframe], r24\n\t" /* a delimiter: wake the main loop */
+        "ldi r30, 1\n\t"
         "sts %[pending], r30\n\t"
         "out %[tcnt0], r24\n\t" /* a delimiter: Timer0 from 0, its prescaler reset */
         "ldi r30, %[tov0]\n\t"
@@ -107,13 +143,41 @@ ISR(USART_RXC_vect, ISR_NAKED)
         "out __SREG__, r24\n\t"
         "pop r24\n\t"
         "reti\n\t"
+        "6:\n\t"
+        "push r0\n\t" /* what a C function may clobber (r24, r30, r31: saved above) */
+        "push r1\n\t"
+        "push r18\n\t"
+        "push r19\n\t"
+        "push r20\n\t"
+        "push r21\n\t"
+        "push r22\n\t"
+        "push r23\n\t"
+        "push r25\n\t"
+        "push r26\n\t"
+        "push r27\n\t"
+        "clr r1\n\t"
+        "call node_rx_frame\n\t"
+        "pop r27\n\t"
+        "pop r26\n\t"
+        "pop r25\n\t"
+        "pop r23\n\t"
+        "pop r22\n\t"
+        "pop r21\n\t"
+        "pop r20\n\t"
+        "pop r19\n\t"
+        "pop r18\n\t"
+        "pop r1\n\t"
+        "pop r0\n\t"
+        "rjmp 2b\n\t"
         :
         : [ucsra] "I"(_SFR_IO_ADDR(UCSRA)), [udr] "I"(_SFR_IO_ADDR(UDR)),
           [errmask] "M"((1 << FE) | (1 << DOR)), [err] "i"(&rx_errors),
           [head] "i"(&hal_rx_head), [tail] "i"(&hal_rx_tail), [ring] "i"(hal_rx_ring), [mask] "M"(RX_RING - 1), [half] "M"(RX_RING / 2),
           [pending] "i"(&node_pending), [tcnt0] "I"(_SFR_IO_ADDR(TCNT0)),
           [sfior] "I"(_SFR_IO_ADDR(SFIOR)), [psr10] "M"(1 << PSR10), [delims] "i"(&hal_rx_delims),
-          [tov0] "M"(1 << TOV0), [tifr] "I"(_SFR_IO_ADDR(TIFR)));
+          [tov0] "M"(1 << TOV0), [tifr] "I"(_SFR_IO_ADDR(TIFR)), [inframe] "i"(&rx_inframe),
+          [sleeping] "i"(&hal_sleeping), [txstate] "i"(&hal_tx_state),
+          [taken] "i"(&hal_rx_delims_taken));
 }
 
 void hal_tx_arm(const uint8_t *buf, uint8_t fill, uint8_t ticks)
@@ -698,6 +762,12 @@ uint32_t hal_micros(void)
         base = micros_base;
         t = TCNT2;
         pending = TIFR & (1 << OCF2);
+        if (!pending && t < 2) {
+            /* just past the match: its flag, once more (simavr may set it a few cycles
+             * after the counter has cleared) */
+            __asm__ __volatile__("nop\n\tnop\n\tnop\n\tnop" ::: "memory");
+            pending = TIFR & (1 << OCF2);
+        }
     }
     /* a compare match that happened with interrupts off has not been counted yet */
     if (pending && t < TICK_OCR2 / 2)
@@ -760,11 +830,13 @@ void hal_idle_unless(const volatile uint8_t *pending)
     uint8_t t0 = (uint8_t)millis;
     cli();
     while (!*pending && (uint8_t)((uint8_t)millis - t0) < 8u) {
+        hal_sleeping = 1; /* the receive interrupt may take a whole frame (node_rx_frame) */
         sleep_enable();
         sei();       /* the instruction after SEI runs before any pending interrupt: */
         sleep_cpu(); /* no wake-up is lost between the test and the sleep */
         sleep_disable();
         cli();
+        hal_sleeping = 0;
     }
     sei();
 }

@@ -260,7 +260,9 @@ static void send_state_head(uint8_t seq)
      * CURRENT_MODE / RX_ERROR): then the blocks before it are final and keep the line
      * busy ~90 us, time enough for the channels. Otherwise publishing now could let the
      * line idle inside the frame: wait for the channels. */
-    if ((status >> 8) == 0)
+    /* A reply armed for its slot (or too late for it) is encoded whole, once complete. */
+    uint8_t stream = hal_tx_state < 3;
+    if ((status >> 8) == 0 && stream)
         tx_publish(PROTO_HEADER_LEN + PROTO_STATE_HEAD_LEN); /* the frame starts */
     for (uint8_t ch = 0; ch < PROTO_CHANNELS; ch++) {
         int32_t e = 0;
@@ -271,7 +273,8 @@ static void send_state_head(uint8_t seq)
         }
         proto_put_state_channel(payload, ch, e, c);
     }
-    tx_publish((uint8_t)(tx_len - PROTO_CRC_LEN));
+    if (stream)
+        tx_publish((uint8_t)(tx_len - PROTO_CRC_LEN));
 }
 
 /* ---------------------------------------------------------------- commands */
@@ -467,13 +470,13 @@ static void handle(const proto_msg_t *m, uint8_t unicast)
 }
 
 /* ---------------------------------------------------------------- receiver */
-/* node_rx_isr runs in the receive interrupt (a byte every 10 us) and does all of the
- * per-byte work: COBS decode into one of two raw buffers and the CRC, byte by byte, so
- * that at the delimiter the verdict is known at once. A good unicast command (every one
- * gets a reply) has its reply's transmission opened right there by the HAL; the buffer
- * goes to the main loop (node_poll), and the interrupt fills the other one. It calls no
- * function (a call would make avr-gcc save every call-clobbered register on each entry);
- * on the AVR the CRC step is a few lines of assembly that keep the CRC register in RAM. */
+/* rx_byte does all of the per-byte work as the bytes come: COBS decode straight into one
+ * of the raw buffers and the CRC, so that at the delimiter the verdict is known at once
+ * (node_rx_frame takes a frame straight from the UART as it arrives when the main loop
+ * sleeps; rx_drain takes what the receive interrupt queued otherwise).
+ * A frame for another node is skipped from its address on. A good unicast command (every
+ * one gets a reply) has its reply's transmission opened right there by the HAL; the
+ * buffer goes to the main loop (node_poll), and the next frame fills the next one. */
 #define RX_QUEUE 4 /* frames; a power of two. Absorbs a burst of requests */
 typedef struct {
     uint8_t b[PROTO_MAX_RAW];
@@ -481,25 +484,25 @@ typedef struct {
     uint8_t started; /* the interrupt opened the reply's transmission */
 } rx_buf_t;
 static rx_buf_t rx_bufs[RX_QUEUE];
-static volatile uint8_t rx_head; /* the interrupt fills rx_bufs[rx_head] */
+static volatile uint8_t rx_head; /* the decoder fills rx_bufs[rx_head] */
 static volatile uint8_t rx_tail; /* the main loop works on rx_bufs[rx_tail] until it moves on */
 static volatile uint8_t rx_framing, rx_crcbad, rx_lost; /* counted here, added up by main */
-static uint8_t rx_enc[PROTO_MAX_ENCODED]; /* the candidate as it came (COBS-encoded) */
-static uint8_t enc_len, overflow;
 volatile uint8_t node_pending;
 volatile uint8_t node_rx_slot;
 
-/* The CRC is checked once the frame is in, over the whole raw frame (its own CRC
- * included: the residue), not byte by byte as the bytes come: at 2 Mbaud the per-byte
- * path must stay well under the 80 cycles a byte takes (COBS and the store only). */
-static ALWAYS_INLINE void rx_crc_reset(void) {}
-static uint8_t rx_crc_good(const uint8_t *raw, uint8_t n)
-{
-    uint32_t reg = 0xFFFFFFFFUL;
-    for (uint8_t i = 0; i < n; i++)
-        reg = proto_crc32c_update(reg, raw[i]);
-    return reg == PROTO_CRC_RESIDUE;
-}
+/* The decoder between two bytes. Every raw byte is at most the encoded length less one
+ * (the first code byte yields none), so enc_len <= PROTO_MAX_ENCODED bounds raw. */
+typedef struct {
+    uint32_t crc;    /* CRC register over the raw bytes so far (the residue at the end) */
+    uint8_t enc_len; /* encoded bytes of this candidate */
+    uint8_t raw_len; /* raw bytes written to rx_bufs[rx_head] */
+    uint8_t left;    /* data bytes left in the COBS block; 0: the next byte is a code */
+    uint8_t zero;    /* the block just ended implies a 0x00 (unless the frame ends) */
+    uint8_t skip;    /* 1: overflow (stop storing), 2: another node's frame */
+    uint8_t *out;    /* rx_bufs[rx_head].b */
+} rx_dec_t;
+_Static_assert(PROTO_MAX_RAW >= PROTO_MAX_ENCODED - 1, "raw buffer covers every candidate");
+static rx_dec_t rx_dec = {0xFFFFFFFFUL, 0, 0, 0, 0, 0, rx_bufs[0].b};
 
 /* Slot start of group position p in 4 us ticks after the delimiter: (60 + 32 p) byte
  * times of 5 us (docs/protocol.md section 7), less the ~3 us from the match to the first
@@ -508,40 +511,59 @@ static uint8_t rx_crc_good(const uint8_t *raw, uint8_t n)
 #define SLOT_LATENCY_US 3u
 #define SLOT_TICKS(p) ((uint8_t)((300u + 160u * (p) - SLOT_LATENCY_US + 2u) / 4u))
 
-static ALWAYS_INLINE const uint8_t *rx_byte(uint8_t b, uint8_t *fill)
+static ALWAYS_INLINE void rx_emit(rx_dec_t *d, uint8_t x)
 {
-    if (b != PROTO_DELIMITER) { /* the byte is only kept: ~15 cycles */
-        if (enc_len < PROTO_MAX_ENCODED)
-            rx_enc[enc_len++] = b;
-        else
-            overflow = 1;
+    uint8_t i = d->raw_len;
+    d->out[i] = x;
+    d->raw_len = (uint8_t)(i + 1);
+    d->crc = proto_crc32c_update(d->crc, x);
+    /* The address is the first raw byte: another node's frame costs no more than its
+     * bytes' interrupts from here on (a corrupted one is not counted either: it names
+     * another node). Address 0 is ours to count as BadAddress. */
+    if (i == 0 && x != my_addr && x != PROTO_BROADCAST && x != 0)
+        d->skip = 2;
+}
+
+static ALWAYS_INLINE const uint8_t *rx_byte(rx_dec_t *d, uint8_t b, uint8_t *fill)
+{
+    if (b != PROTO_DELIMITER) {
+        if (d->skip)
+            return 0;
+        if (d->enc_len >= PROTO_MAX_ENCODED) {
+            d->skip = 1; /* Overflow: wait for the delimiter */
+            return 0;
+        }
+        d->enc_len++;
+        if (d->left) {
+            d->left--;
+            rx_emit(d, b);
+        } else { /* a code byte: the previous block's implied zero, if any, is data */
+            if (d->zero)
+                rx_emit(d, 0);
+            d->left = (uint8_t)(b - 1);
+            d->zero = b != 0xFF;
+        }
         return 0;
     }
     const uint8_t *reply = 0;
-    uint8_t n = enc_len;
-    enc_len = 0;
+    uint8_t n = d->enc_len, skip = d->skip, left = d->left, len = d->raw_len;
+    uint32_t crc = d->crc;
+    d->crc = 0xFFFFFFFFUL;
+    d->enc_len = d->raw_len = d->left = d->zero = d->skip = 0;
     if (n == 0)
         return 0; /* idle fill */
-    uint8_t over = overflow;
-    overflow = 0;
-    /* The address is the first raw byte (0 when the first code byte is 1): another
-     * node's frame costs no more than its bytes' interrupts (a corrupted one is not
-     * counted either: it names another node). */
-    if (n > 1 && rx_enc[0] > 1 && rx_enc[1] != my_addr && rx_enc[1] != PROTO_BROADCAST)
+    if (skip == 2)
         return 0;
-    rx_buf_t *r = &rx_bufs[rx_head];
-    int16_t len = over ? -1 : proto_cobs_decode(rx_enc, n, r->b, PROTO_MAX_RAW);
     uint8_t head = rx_head, next = (uint8_t)((head + 1) & (RX_QUEUE - 1));
-    if (len < PROTO_MIN_RAW) {
-        rx_framing++; /* Overflow, Cobs, TooShort */
-    } else if (!rx_crc_good(r->b, (uint8_t)len)) {
+    rx_buf_t *r = &rx_bufs[head];
+    if (skip || left || len < PROTO_MIN_RAW) {
+        rx_framing++; /* Overflow, Cobs (a code byte runs past the end), TooShort */
+    } else if (crc != PROTO_CRC_RESIDUE) {
         rx_crcbad++;
-    } else if (r->b[0] != my_addr && r->b[0] != PROTO_BROADCAST && r->b[0] != 0) {
-        /* a good frame for another node: not ours, not an error */
     } else if (next == rx_tail) {
         rx_lost++; /* the queue is full (a host far off the section 7 schedule) */
     } else {
-        r->len = (uint8_t)len;
+        r->len = len;
         r->started = 0;
         /* A command for this node, and the main loop has nothing else to do: open the
          * reply now. Otherwise it waits its turn (the main loop opens it). A SyncDuty of
@@ -559,6 +581,7 @@ static ALWAYS_INLINE const uint8_t *rx_byte(uint8_t b, uint8_t *fill)
             reply = tx_wire;
         }
         rx_head = next;
+        d->out = rx_bufs[next].b;
         node_pending = 1;
     }
     return reply;
@@ -658,26 +681,54 @@ static void generic_path(const uint8_t *raw, uint8_t len)
     handle(&m, unicast);
 }
 
-const uint8_t *node_rx_isr(uint8_t b, uint8_t *fill) { return rx_byte(b, fill); }
+const uint8_t *node_rx_isr(uint8_t b, uint8_t *fill) { return rx_byte(&rx_dec, b, fill); }
 
-/* Take what the receive interrupt queued (it wakes the main loop at delimiters only),
- * opening (or arming) replies as frames end. A byte costs ~15 cycles here; a frame is
- * decoded and checked at its delimiter. */
+/* A decoded byte's verdict: a reply to open now or to arm for its slot. */
+static ALWAYS_INLINE void rx_take(rx_dec_t *d, uint8_t b)
+{
+    uint8_t fill = 0;
+    const uint8_t *reply = rx_byte(d, b, &fill);
+    if (reply) {
+        if (node_rx_slot)
+            hal_tx_arm(reply, fill, node_rx_slot);
+        else
+            hal_tx_open(reply, fill);
+    }
+}
+
+/* Take what the receive interrupt queued, opening (or arming) replies as frames end. */
 static void rx_drain(void)
 {
+    rx_dec_t d = rx_dec; /* in registers while the bytes come */
     uint8_t b, budget = 96; /* then back to the main loop (its watchdog kick) */
-    while (budget-- && hal_rx_get(&b)) {
-        uint8_t fill = 0;
-        const uint8_t *reply = rx_byte(b, &fill);
-        if (reply) {
-            if (node_rx_slot)
-                hal_tx_arm(reply, fill, node_rx_slot);
-            else
-                hal_tx_open(reply, fill);
-        }
+    while (budget && hal_rx_get(&b)) {
+        budget--;
+        rx_take(&d, b);
     }
-    if (budget == 0xFF)
+    rx_dec = d;
+    if (budget == 0)
         node_pending = 1; /* the budget ran out: come back without sleeping */
+}
+
+/* A frame's first byte came while the main loop slept (hal.h): the receive interrupt
+ * calls this, with every interrupt masked, to take what the ring holds and the rest of
+ * the frame straight from the UART, so that its verdict (and a reply's arming) is ready
+ * at its delimiter. */
+void node_rx_frame(void)
+{
+    rx_dec_t d = rx_dec;
+    uint8_t b;
+    while (hal_rx_get(&b))
+        rx_take(&d, b);
+    /* to its delimiter, another node's frame too: leaving mid-frame costs more than the
+     * UART's two bytes of room while the interrupt takes over */
+    while (d.enc_len && hal_rx_poll(&b)) {
+        rx_take(&d, b);
+        if (b == PROTO_DELIMITER)
+            break;
+    }
+    rx_dec = d;
+    node_pending = 1;
 }
 
 void node_poll(void)
@@ -746,8 +797,7 @@ void node_init(void)
         rx_bufs[0].len = 0;
         rx_head = rx_tail = 0;
         rx_framing = rx_crcbad = rx_lost = 0;
-        enc_len = overflow = 0;
+        rx_dec = (rx_dec_t){0xFFFFFFFFUL, 0, 0, 0, 0, 0, rx_bufs[0].b};
         node_pending = 0;
-        rx_crc_reset();
     }
 }

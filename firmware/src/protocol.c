@@ -102,6 +102,29 @@ static uint8_t address_ok(uint8_t addr, uint8_t type)
 }
 
 /* ---------------------------------------------------------------- COBS */
+/* One pass from the end: a zero's code is the distance to the next zero (or past the
+ * end), known once everything after it has been seen. No block reaches 254 bytes for
+ * n <= 253, so there is no 0xFF code. ~12 cycles a byte on the AVR, where the forward
+ * encoder below needs ~20 (its open block's code sits behind a third pointer). */
+uint8_t proto_cobs_encode_short(const uint8_t *raw, uint8_t n, uint8_t *out)
+{
+    const uint8_t *s = raw + n;
+    uint8_t *d = out + n + 1;
+    uint8_t dist = 1;
+    while (s != raw) {
+        uint8_t b = *--s;
+        if (b) {
+            *--d = b;
+            dist++;
+        } else {
+            *--d = dist;
+            dist = 1;
+        }
+    }
+    *--d = dist;
+    return (uint8_t)(n + 1);
+}
+
 uint8_t proto_cobs_encode(const uint8_t *raw, uint8_t n, uint8_t *out)
 {
     uint8_t code_at = 0, w = 1, code = 1;
@@ -462,6 +485,13 @@ uint8_t proto_cobs_stream(proto_cobs_stream_t *s, const uint8_t *raw, uint8_t n,
 {
     if (s->scan > len)
         return s->k; /* the frame is complete */
+    if (s->scan == 0 && n == len) { /* all of it at once (a reply armed for its slot) */
+        uint8_t k = proto_cobs_encode_short(raw, len, out);
+        out[k++] = PROTO_DELIMITER;
+        s->scan = (uint8_t)(len + 1);
+        s->k = k;
+        return k;
+    }
     /* pointers rather than indices: this runs on the reply's critical path */
     const uint8_t *src = raw + s->scan, *end = raw + n;
     uint8_t *dst = out + s->k, *code = out + s->code_at;

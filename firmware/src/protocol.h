@@ -168,7 +168,7 @@ extern const uint32_t proto_crc_table[256] PROGMEM;
 extern const uint32_t proto_crc_table[256];
 #define PROTO_CRC_TABLE(i) (proto_crc_table[(i)])
 #endif
-static inline uint32_t proto_crc32c_update(uint32_t reg, uint8_t b)
+static inline __attribute__((always_inline)) uint32_t proto_crc32c_update(uint32_t reg, uint8_t b)
 {
     return (reg >> 8) ^ PROTO_CRC_TABLE((uint8_t)(reg ^ b));
 }
@@ -186,6 +186,8 @@ uint8_t proto_status_valid(uint16_t status);
 
 /* COBS: encode n <= 253 raw bytes (no delimiter written); returns the encoded length (n + 1). */
 uint8_t proto_cobs_encode(const uint8_t *raw, uint8_t n, uint8_t *out);
+/* The same for n <= 253 (every frame of this protocol), in one backward pass. */
+uint8_t proto_cobs_encode_short(const uint8_t *raw, uint8_t n, uint8_t *out);
 /* COBS decode of one frame without its delimiter; returns the raw length, or -1 when the
  * structure is broken (zero byte, code past the end) or the output would exceed cap. */
 int16_t proto_cobs_decode(const uint8_t *enc, uint8_t n, uint8_t *out, uint8_t cap);

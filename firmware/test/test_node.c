@@ -73,6 +73,11 @@ uint8_t hal_rx_get(uint8_t *b)
     (void)b;
     return 0;
 }
+uint8_t hal_rx_poll(uint8_t *b)
+{
+    (void)b;
+    return 0;
+}
 void hal_tx_arm(const uint8_t *buf, uint8_t fill, uint8_t ticks)
 {
     (void)ticks;
@@ -535,6 +540,71 @@ static void test_errors(void)
           r.u.stats.rejected);
 }
 
+/* The receive checks in their order (docs/protocol.md section 3), one candidate each,
+ * decoded byte by byte as it comes: the count each lands in, exactly. */
+static void stats_now(uint8_t seq, proto_msg_t *r)
+{
+    proto_msg_t m = req(A, PROTO_GET_STATS, seq);
+    CHECK(xfer(&m, r) == 1 && r->type == PROTO_STATS, "GetStats %d answered", seq);
+}
+
+static void test_receive_checks(void)
+{
+    boot(2);
+    proto_msg_t m, r;
+    uint8_t w[80];
+    const uint8_t flush = 0;
+    /* Cobs: the last code byte claims one data byte more than the candidate holds */
+    m = req(A, PROTO_GET_STATE, 1);
+    int n = proto_encode(&m, w + 1);
+    w[0] = 0;
+    int last_code = 0;
+    for (int j = 1; j < n; j += w[j]) /* code bytes of the encoded frame (w[n] = 0) */
+        last_code = j;
+    w[last_code]++;
+    feed(w, n + 1);
+    CHECK(replies(&r, 1) == 0, "COBS code past the end: no reply");
+    stats_now(2, &r);
+    CHECK(r.u.stats.framing_errors == 1 && r.u.stats.crc_errors == 0,
+          "COBS error counted as framing: framing %d crc %d", r.u.stats.framing_errors,
+          r.u.stats.crc_errors);
+    /* Overflow: 33 encoded bytes (one block of 32 data, never a zero) addressed to A */
+    uint8_t lng[35];
+    lng[0] = 33;
+    lng[1] = A;
+    for (int i = 2; i < 34; i++)
+        lng[i] = (uint8_t)(0x40 + i);
+    lng[34] = 0;
+    feed(&flush, 1);
+    feed(lng, sizeof lng);
+    /* TooShort: 6 raw bytes */
+    const uint8_t shortf[] = {0x07, A, 0x01, 0x02, 0x03, 0x04, 0x05, 0x00};
+    feed(shortf, sizeof shortf);
+    stats_now(3, &r);
+    CHECK(r.u.stats.framing_errors == 3 && r.u.stats.crc_errors == 0,
+          "overflow and too short: framing %d crc %d", r.u.stats.framing_errors,
+          r.u.stats.crc_errors);
+    /* BadCrc on a frame of the right length, then a good one still decodes */
+    m = req(A, PROTO_GET_STATE, 4);
+    n = proto_encode(&m, w + 1);
+    w[n - 3] ^= 0x04;
+    if (w[n - 3] == 0)
+        w[n - 3] = 0x04;
+    feed(w, n + 1);
+    m = req(A, PROTO_GET_STATE, 5);
+    CHECK(xfer(&m, &r) == 1 && r.type == PROTO_STATE && r.seq == 5,
+          "a good frame right after a bad one");
+    stats_now(6, &r);
+    CHECK(r.u.stats.framing_errors == 3 && r.u.stats.crc_errors == 1,
+          "bad CRC counted: framing %d crc %d", r.u.stats.framing_errors, r.u.stats.crc_errors);
+    /* an overflowing candidate for another node is skipped from its address: not counted */
+    lng[1] = (uint8_t)(A + 1);
+    feed(lng, sizeof lng);
+    stats_now(7, &r);
+    CHECK(r.u.stats.framing_errors == 3, "another node's overflow not counted: framing %d",
+          r.u.stats.framing_errors);
+}
+
 static void test_one_channel(void)
 {
     boot(1);
@@ -696,6 +766,7 @@ int main(void)
     test_state_machine();
     test_watchdog();
     test_errors();
+    test_receive_checks();
     test_one_channel();
     test_encoder_fault();
     test_sync_duty();

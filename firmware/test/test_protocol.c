@@ -337,9 +337,38 @@ int main(int argc, char **argv)
                 break;
             }
         }
+        {
+            /* the backward encoder (a reply encoded whole) against the vector's wire bytes */
+            uint8_t out[PROTO_MAX_WIRE + 4];
+            uint8_t k = proto_cobs_encode_short(raw, (uint8_t)raw_n, out);
+            out[k++] = PROTO_DELIMITER;
+            CHECK(k == frame_n && memcmp(out, frame, k) == 0, "%s: backward COBS encoder", name);
+        }
         passed++;
     }
     fclose(f);
+    {
+        /* backward against forward COBS on every length up to 253, zeros 1 in 4, runs of
+         * zeros and none at all (one block of 253 bytes: code 0xFE) */
+        uint32_t x = 12345u;
+        int bad = 0;
+        for (int n = 0; n <= 253 && !bad; n++)
+            for (int rep = 0; rep < 20 && !bad; rep++) {
+                uint8_t raw[253], a[260], b[260];
+                for (int i = 0; i < n; i++) {
+                    x = x * 1664525u + 1013904223u;
+                    uint8_t v = (uint8_t)(x >> 24);
+                    raw[i] = rep == 0 ? (uint8_t)(v | 1) : rep == 1 ? 0 : ((x >> 8) & 3) ? v : 0;
+                }
+                uint8_t ka = proto_cobs_encode(raw, (uint8_t)n, a);
+                uint8_t kb = proto_cobs_encode_short(raw, (uint8_t)n, b);
+                bad = ka != kb || memcmp(a, b, ka) != 0;
+                if (bad)
+                    CHECK(0, "backward COBS differs from forward at n = %d, rep %d", n, rep);
+            }
+        if (!bad)
+            passed++;
+    }
     CHECK(n_valid > 0 && n_invalid > 0, "vectors file has %d valid and %d invalid vectors", n_valid,
           n_invalid);
     printf("test_protocol: %d valid and %d invalid vectors from %s\n", n_valid, n_invalid, path);
