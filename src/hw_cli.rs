@@ -12,10 +12,12 @@ use anat_core::{Controller, DynModel, Ik, Law, Model, SimConfig};
 use anat_hw::drive::{anat_drives, channel_layout};
 use anat_hw::emulator::{Clock, Emulator, EmulatorConfig};
 use anat_hw::hwloop::{
-    lock_memory, node_maps, set_realtime_priority, status_names, CycleRecord, HostConfig, HwLoop,
-    Pacing, Reference, RunReport, StartupError, StopReason, Workspace, EXIT_STARTUP,
+    hold_low_wakeup_latency, lock_memory, node_maps, set_realtime_priority, status_names,
+    CycleRecord, HostConfig, HwLoop, Pacing, Reference, RunReport, StartupError, StopReason,
+    Workspace, EXIT_STARTUP,
 };
-use anat_hw::transport::{SerialTransport, BAUD};
+use anat_hw::lockstep::Lockstep;
+use anat_hw::transport::{SerialTransport, Transport, BAUD};
 use clap::Args;
 use nalgebra::SVector;
 use std::fs::File;
@@ -140,8 +142,9 @@ pub struct LinkArgs {
     #[arg(long, conflicts_with = "no_rt")]
     pub rt: bool,
     /// Do not ask for SCHED_FIFO. By default the loop thread asks for it (and
-    /// locks memory) and, where refused, runs at normal priority, saying so in
-    /// one line.
+    /// locks memory, and holds the CPUs' wake-up latency at 0 µs through
+    /// /dev/cpu_dma_latency) and, where refused, runs at normal priority,
+    /// saying so in one line.
     #[arg(long)]
     pub no_rt: bool,
     /// SCHED_FIFO priority of the loop thread.
@@ -182,6 +185,14 @@ pub struct LinkArgs {
     /// section 7).
     #[arg(long, value_name = "S", default_value_t = 1.0)]
     pub sim_speed: f64,
+    /// Run on a simulator's clock instead of the wall clock: FILE is the clock
+    /// file `anat_sim --lockstep FILE` made. The simulator steps only while the
+    /// host waits, so each reply is seen at the simulated time it was sent and
+    /// the host's computing takes no simulated time: the run shows the
+    /// firmware, the bus and the law cycle-exact, however loaded the machine
+    /// (docs/protocol.md section 7). Implies --no-rt.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["sim_speed", "free_run"])]
+    pub lockstep: Option<std::path::PathBuf>,
 }
 
 /// Options of `anat mcu-sim`.
@@ -217,7 +228,9 @@ pub struct McuSimArgs {
     #[arg(long, conflicts_with = "no_rt")]
     pub rt: bool,
     /// Do not ask for SCHED_FIFO. By default the emulator asks for SCHED_FIFO 81
-    /// and, where refused, runs at normal priority, saying so in one line.
+    /// (and holds the CPUs' wake-up latency at 0 µs through
+    /// /dev/cpu_dma_latency) and, where refused, runs at normal priority,
+    /// saying so in one line.
     #[arg(long)]
     pub no_rt: bool,
     /// The emulated robot's own URDF (the ANAT's joints 1–5 active, tip
@@ -447,11 +460,26 @@ pub fn drive<F: FnMut(CycleRecord<5>) + Send>(
             return Err(EXIT_STARTUP);
         }
     };
+    let mut port = match &link.lockstep {
+        None => Lockstep::wall(port),
+        Some(path) => match Lockstep::open(port, path) {
+            Ok(p) => p,
+            Err(e) => {
+                eprintln!("error: lockstep clock {}: {e}", path.display());
+                return Err(EXIT_STARTUP);
+            }
+        },
+    };
     if link.boot_wait_ms > 0 {
-        std::thread::sleep(cfg.wall_time(Duration::from_millis(link.boot_wait_ms)));
+        let until = port.now() + cfg.wall_time(Duration::from_millis(link.boot_wait_ms));
+        port.sleep_until(until);
     }
     let stop = stop_flag();
-    if !link.no_rt {
+    // On a simulator's clock, priority buys nothing.
+    let rt = !link.no_rt && link.lockstep.is_none();
+    // Held for the whole run; dropped (the request withdrawn) on return.
+    let _wakeup = rt.then(wakeup_latency_or_note).flatten();
+    if rt {
         match set_realtime_priority(link.rt_priority) {
             Ok(()) => {
                 if let Err(e) = lock_memory() {
@@ -494,7 +522,9 @@ pub fn drive<F: FnMut(CycleRecord<5>) + Send>(
         } else {
             ""
         },
-        if cfg.sim_speed == 1.0 {
+        if let Some(path) = &link.lockstep {
+            format!(", lockstep on the simulator's clock ({})", path.display())
+        } else if cfg.sim_speed == 1.0 {
             String::new()
         } else {
             format!(
@@ -787,6 +817,7 @@ pub fn run_mcu_sim(args: McuSimArgs) -> ExitCode {
             s.store(true, Ordering::SeqCst);
         });
     }
+    let _wakeup = (!args.no_rt).then(wakeup_latency_or_note).flatten();
     // Before `run`: the plant's thread inherits the policy.
     if !args.no_rt {
         if let Err(e) = set_realtime_priority(81) {
@@ -835,6 +866,18 @@ pub fn run_mcu_sim(args: McuSimArgs) -> ExitCode {
         Err(e) => {
             eprintln!("error: {e}");
             ExitCode::from(5)
+        }
+    }
+}
+
+/// The CPUs' wake-up latency held low for as long as the guard lives, or a
+/// one-line note of why not (the run goes on without).
+fn wakeup_latency_or_note() -> Option<anat_hw::hwloop::WakeupLatencyGuard> {
+    match hold_low_wakeup_latency() {
+        Ok(g) => Some(g),
+        Err(e) => {
+            eprintln!("note: /dev/cpu_dma_latency refused ({e}); CPU wake-up latency not held low");
+            None
         }
     }
 }

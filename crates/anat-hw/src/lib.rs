@@ -14,6 +14,8 @@ pub mod drive;
 pub mod emulator;
 #[cfg(feature = "std")]
 pub mod hwloop;
+#[cfg(feature = "std")]
+pub mod lockstep;
 pub mod motor;
 #[cfg(feature = "std")]
 pub mod plant;

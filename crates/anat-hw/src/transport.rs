@@ -24,6 +24,22 @@ pub trait Transport {
 
     /// Writes all of `bytes`.
     fn write_all(&mut self, bytes: &[u8]) -> Result<(), Self::Error>;
+
+    /// The time on the transport's clock: the wall clock, or a lockstep
+    /// co-simulation's simulated time ([`crate::lockstep::Lockstep`]). The
+    /// host loop takes every instant it paces, times out or ages states by
+    /// from here, and [`Transport::read`]'s timeout is on this clock.
+    fn now(&self) -> Instant {
+        Instant::now()
+    }
+
+    /// Waits until `t` on the transport's clock.
+    fn sleep_until(&mut self, t: Instant) {
+        let now = Instant::now();
+        if t > now {
+            std::thread::sleep(t - now);
+        }
+    }
 }
 
 impl<T: Transport + ?Sized> Transport for &mut T {
@@ -35,6 +51,14 @@ impl<T: Transport + ?Sized> Transport for &mut T {
 
     fn write_all(&mut self, bytes: &[u8]) -> Result<(), Self::Error> {
         (**self).write_all(bytes)
+    }
+
+    fn now(&self) -> Instant {
+        (**self).now()
+    }
+
+    fn sleep_until(&mut self, t: Instant) {
+        (**self).sleep_until(t)
     }
 }
 
@@ -48,6 +72,12 @@ pub enum TransportError {
     Io(io::Error),
     /// The other end of an in-memory link was dropped.
     Disconnected,
+    /// A lockstep simulator ([`crate::lockstep`]) made no progress for
+    /// [`crate::lockstep::STALL_TIMEOUT`] of the wall clock.
+    SimulatorStalled {
+        /// The simulated time it had reached \[s\].
+        simulated_s: f64,
+    },
 }
 
 impl fmt::Display for TransportError {
@@ -56,6 +86,12 @@ impl fmt::Display for TransportError {
             TransportError::Serial(e) => write!(f, "serial port: {e}"),
             TransportError::Io(e) => write!(f, "serial I/O: {e}"),
             TransportError::Disconnected => write!(f, "link disconnected"),
+            TransportError::SimulatorStalled { simulated_s } => write!(
+                f,
+                "the lockstep simulator made no progress for {} s of the wall clock \
+                 (simulated time {simulated_s:.6} s)",
+                crate::lockstep::STALL_TIMEOUT.as_secs()
+            ),
         }
     }
 }
@@ -65,7 +101,7 @@ impl std::error::Error for TransportError {
         match self {
             TransportError::Serial(e) => Some(e),
             TransportError::Io(e) => Some(e),
-            TransportError::Disconnected => None,
+            TransportError::Disconnected | TransportError::SimulatorStalled { .. } => None,
         }
     }
 }
@@ -454,6 +490,16 @@ impl<T: Transport> Link<T> {
         &mut self.transport
     }
 
+    /// The time on the transport's clock ([`Transport::now`]).
+    pub fn now(&self) -> Instant {
+        self.transport.now()
+    }
+
+    /// Waits until `t` on the transport's clock ([`Transport::sleep_until`]).
+    pub fn sleep_until(&mut self, t: Instant) {
+        self.transport.sleep_until(t)
+    }
+
     /// The decoder (for its error counters).
     pub fn decoder(&self) -> &Decoder {
         &self.decoder
@@ -472,10 +518,10 @@ impl<T: Transport> Link<T> {
     /// `Ok(None)` on timeout. Frames that fail decoding are dropped (and
     /// counted by the decoder); [`Link::recv_any`] returns them too.
     pub fn recv(&mut self, timeout: Duration) -> Result<Option<Frame>, LinkError<T::Error>> {
-        let deadline = Instant::now().checked_add(timeout);
+        let deadline = self.transport.now().checked_add(timeout);
         loop {
             let left = match deadline {
-                Some(d) => d.saturating_duration_since(Instant::now()),
+                Some(d) => d.saturating_duration_since(self.transport.now()),
                 None => timeout,
             };
             match self.recv_any(left)? {
@@ -492,7 +538,7 @@ impl<T: Transport> Link<T> {
         &mut self,
         timeout: Duration,
     ) -> Result<Option<Result<Frame, FrameError>>, LinkError<T::Error>> {
-        let deadline = Instant::now().checked_add(timeout);
+        let deadline = self.transport.now().checked_add(timeout);
         loop {
             while self.rx_pos < self.rx_len {
                 let b = self.rx.get(self.rx_pos).copied().unwrap_or(0);
@@ -502,7 +548,7 @@ impl<T: Transport> Link<T> {
                 }
             }
             let left = match deadline {
-                Some(d) => d.saturating_duration_since(Instant::now()),
+                Some(d) => d.saturating_duration_since(self.transport.now()),
                 None => timeout,
             };
             let n = self
@@ -514,7 +560,7 @@ impl<T: Transport> Link<T> {
             if n == 0 && left.is_zero() {
                 return Ok(None);
             }
-            if n == 0 && deadline.is_some_and(|d| Instant::now() >= d) {
+            if n == 0 && deadline.is_some_and(|d| self.transport.now() >= d) {
                 return Ok(None);
             }
         }

@@ -117,11 +117,11 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         self.outstanding[k] = Some(frame.seq);
         self.recent[k].note(Sent {
             seq: frame.seq,
-            at: Instant::now(),
+            at: self.link.now(),
             cycle,
         });
         self.send_frames(core::slice::from_ref(frame))?;
-        self.pending = Some((k, frame.seq, Instant::now() + self.wall.exchange_timeout));
+        self.pending = Some((k, frame.seq, self.link.now() + self.wall.exchange_timeout));
         if wait {
             return self.collect(until, cycle, Some(k));
         }
@@ -143,7 +143,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         if next == Some(k) {
             return Ok(None);
         }
-        if Instant::now() < quiet {
+        if self.link.now() < quiet {
             let was = self.outstanding[k];
             self.outstanding[k] = Some(seq);
             let r = self.collect(quiet, cycle, Some(k))?;
@@ -176,9 +176,9 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 None => self.next_seq(),
             };
             self.send_frames(&[Frame::new(node, seq, msg)])?;
-            let until = Instant::now() + self.wall.request_timeout;
+            let until = self.link.now() + self.wall.request_timeout;
             loop {
-                let left = until.saturating_duration_since(Instant::now());
+                let left = until.saturating_duration_since(self.link.now());
                 match self.read(left)? {
                     Read::Frame(f) if f.address == node && f.seq == seq => {
                         return Ok(Some(f.message))
@@ -240,12 +240,12 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             if bad > 0 && bad + (expected - left_replies) >= expected {
                 break;
             }
-            let left = until.saturating_duration_since(Instant::now());
+            let left = until.saturating_duration_since(self.link.now());
             match self.read(left)? {
                 Read::Frame(f) => {
                     // Any recent request of the node: a late reply is still a state.
                     let k = self.nodes.iter().position(|m| m.address == f.address);
-                    let oldest = Instant::now().checked_sub(self.wall.max_state_age);
+                    let oldest = self.link.now().checked_sub(self.wall.max_state_age);
                     let matched = k.and_then(|k| Some((k, self.recent[k].find(f.seq, oldest)?)));
                     let Some((k, sent)) = matched else {
                         self.stats.unexpected += 1;
@@ -315,7 +315,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
     /// after the host itself stalled, the replies in hand answer requests
     /// sent before the stall; a node that is there answers now.
     pub(super) fn repoll_stale(&mut self, cycle: u64) -> Result<Option<StopReason>, BusError> {
-        let now = Instant::now();
+        let now = self.link.now();
         let mut frames = [Frame::new(Address::BROADCAST, 0, Message::Ping); MAX_NODES];
         let mut n = 0;
         for k in 0..self.nodes.len() {
@@ -326,7 +326,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             let f = Frame::new(self.nodes[k].address, seq, Message::GetState);
             self.stats.retries += 1;
             if self.cfg.shared_bus {
-                let end = Instant::now() + self.wall.retry_timeout;
+                let end = self.link.now() + self.wall.retry_timeout;
                 if let Some(r) = self.exchange(k, &f, true, end, cycle)? {
                     return Ok(Some(r));
                 }
@@ -345,7 +345,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             return Ok(None);
         }
         self.send_frames(frames.get(..n).unwrap_or(&[]))?;
-        self.collect(Instant::now() + self.wall.retry_timeout, cycle, None)
+        self.collect(self.link.now() + self.wall.retry_timeout, cycle, None)
     }
 
     /// The read phase of cycle `k` (module docs, step 1).
@@ -377,7 +377,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         };
         // Rounds of GetState to every node still missing, in one write each.
         for _ in 0..rounds {
-            let now = Instant::now();
+            let now = self.link.now();
             if now >= budget_end || self.outstanding.iter().all(Option::is_none) {
                 break;
             }
@@ -391,7 +391,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                     let seq = self.node_seq(k);
                     let f = Frame::new(self.nodes[k].address, seq, Message::GetState);
                     self.stats.retries += 1;
-                    let end = (Instant::now() + self.wall.retry_timeout).min(budget_end);
+                    let end = (self.link.now() + self.wall.retry_timeout).min(budget_end);
                     if let Some(r) = self.exchange(k, &f, true, end, cycle)? {
                         return Ok(Some(r));
                     }
@@ -400,7 +400,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             }
             let mut frames = [Frame::new(Address::BROADCAST, 0, Message::Ping); MAX_NODES];
             let mut n = 0;
-            let at = Instant::now();
+            let at = self.link.now();
             for k in 0..self.nodes.len() {
                 if self.outstanding[k].is_some() {
                     let seq = self.node_seq(k);

@@ -114,7 +114,7 @@ pub use report::{
     ShutdownReport, StopReason, EXIT_CONTROL, EXIT_INTERRUPTED, EXIT_LINK, EXIT_NODE_FAULT,
     EXIT_OK, EXIT_STARTUP, EXIT_UNSAFE,
 };
-pub use rt::{lock_memory, set_realtime_priority};
+pub use rt::{hold_low_wakeup_latency, lock_memory, set_realtime_priority, WakeupLatencyGuard};
 pub use run::HwLoop;
 
 /// Largest number of nodes a [`CycleRecord`] lists.

@@ -402,7 +402,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
         // may be long past on a slow start).
         for i in 0..self.nodes.len() {
             let node = self.nodes[i].address;
-            let at = Instant::now();
+            let at = self.link.now();
             match self.request(node, Message::GetState) {
                 Ok(Some(Message::State(s))) => {
                     let sent = Sent {
@@ -427,7 +427,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 }
             }
         }
-        let start = Instant::now();
+        let start = self.link.now();
         let mut k: u64 = 0;
         let mut last_all = Some(0u64);
         loop {
@@ -441,11 +441,8 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             let (wake, deadline) = match self.cfg.pacing {
                 Pacing::RealTime => {
                     let mut deadline = at(&self.cfg, start, k);
-                    let now = Instant::now();
-                    if now < deadline {
-                        std::thread::sleep(deadline - now);
-                    }
-                    let wake = Instant::now();
+                    self.link.sleep_until(deadline);
+                    let wake = self.link.now();
                     let late = wake.saturating_duration_since(deadline);
                     if late >= period {
                         // Missed: skip to the current period, never catch up in a burst.
@@ -467,7 +464,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                     (wake, deadline)
                 }
                 Pacing::FreeRun => {
-                    let now = Instant::now();
+                    let now = self.link.now();
                     (now, now)
                 }
             };
@@ -505,7 +502,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
             }
             let mut lost_now = 0;
             let mut all = true;
-            let now = Instant::now();
+            let now = self.link.now();
             let mut oldest = Duration::ZERO;
             for i in 0..self.nodes.len() {
                 let node = self.nodes[i].address.get();
@@ -646,7 +643,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                     }
                 }
                 let seq = self.group_seq();
-                let at = Instant::now();
+                let at = self.link.now();
                 for (i, c) in sent.iter_mut().enumerate().take(n) {
                     c.seq = seq;
                     self.outstanding[i] = Some(seq);
@@ -668,7 +665,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                 // One request in flight at a time; the last reply is read at
                 // the next deadline.
                 for (i, f) in frames.iter().enumerate().take(n) {
-                    let until = Instant::now() + self.wall.exchange_timeout;
+                    let until = self.link.now() + self.wall.exchange_timeout;
                     match self.exchange(i, f, i + 1 < n, until, k) {
                         Ok(None) => {}
                         Ok(Some(r)) => return r,
@@ -682,7 +679,7 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                     }
                 }
             } else {
-                let at = Instant::now();
+                let at = self.link.now();
                 for (i, f) in frames.iter().enumerate().take(n) {
                     self.recent[i].note(Sent {
                         seq: f.seq,
@@ -698,7 +695,9 @@ impl<'m, T: Transport, const N: usize> HwLoop<'m, T, N> {
                     };
                 }
             }
-            let busy = self.cfg.plant_time(wake.elapsed());
+            let busy = self
+                .cfg
+                .plant_time(self.link.now().saturating_duration_since(wake));
             self.stats.cycle_time.push(busy);
             self.stats.cycles += 1;
             forward_kinematics(self.model, &mut self.data, &self.q);
