@@ -130,20 +130,16 @@ encoder-int-decoder: $(BUILD)/anat_sim $(BUILD)/sim_tests
 	    echo "encoder-int-decoder: the encoder test did not fail on the lift"; exit 1; fi; \
 	echo "encoder-int-decoder: the INT0/INT1 decoder fails the encoder test on the lift, as it must"
 
-# `anat run --port` against the firmware on the simulated bus (--plant anat), time-scaled
-# (anat_sim --speed, anat run --sim-speed; docs/protocol.md section 7): version 1's exchange
-# at 400 Hz against the same run on the Rust emulator, and version 2's group exchange at
-# 1 kHz, one lap per law, asserting what holds (tests/firmware_loop.rs, ~2 min; builds the
-# anat binary in release if needed).
+# `anat run --port` against the firmware on the simulated bus (--plant anat), in lockstep
+# (anat_sim --lockstep, anat run --lockstep: the host on the simulator's clock; docs/protocol.md
+# section 7): version 1's exchange at 400 Hz against the same run on the Rust emulator, and
+# version 2's group exchange at 1 kHz, two laps per law, against the issue's bar
+# (tests/firmware_loop.rs, ~2 min; builds the anat binary in release if needed).
 hostloop: $(BUILD)/anat_sim $(BUILD)/anat_node.elf
 	CARGO_TARGET_DIR=$(PLANT_TARGET) $(CARGO) test --release -q --manifest-path ../Cargo.toml \
-	    --test firmware_loop -- --ignored --test-threads=1 --show-output \
-	    --skip firmware_holds_1khz_like_the_simulation
+	    --test firmware_loop -- --ignored --test-threads=1 --show-output
 
-# Protocol version 2's group exchange at 1 kHz through the firmware, two laps per law
-# against the issue's full bar (0 lost replies, RMS within 1.2x of the pure simulation for
-# both laws), simulator and host at 0.25x real time, ~3 min. Opt-in, not part of `check`:
-# it does not hold yet (README, Known limits).
+# The 1 kHz check alone (part of hostloop, so of check).
 hostloop-1khz: $(BUILD)/anat_sim $(BUILD)/anat_node.elf
 	CARGO_TARGET_DIR=$(PLANT_TARGET) $(CARGO) test --release -q --manifest-path ../Cargo.toml \
 	    --test firmware_loop -- --ignored --exact firmware_holds_1khz_like_the_simulation \

@@ -8,12 +8,14 @@
 //! counts against the plant, collisions on the bus, its lag behind the wall
 //! clock) are read from its report.
 //!
-//! The 1 kHz runs are a time-scaled co-simulation: the simulator runs the
-//! chips at [`SIM_SPEED_1KHZ`] × real time (`anat_sim --speed`), the host on the
-//! same clock (`anat run --sim-speed`; docs/protocol.md §7): the firmware and
-//! the bus are cycle-exact in simulated time, whatever the wall clock. The
-//! host loop's own 1 kHz timing in real time is tested against `anat mcu-sim`
-//! (tests/hw_loop.rs).
+//! Every run through the firmware is a lockstep co-simulation: the host runs
+//! on the simulator's clock (`anat_sim --lockstep FILE`, `anat run --lockstep
+//! FILE`; crates/anat-hw/src/lockstep.rs, docs/protocol.md §7), so the
+//! firmware, the bus and the law are cycle-exact in simulated time however
+//! loaded or virtualised the machine is (on a 2-vCPU VM whose vCPUs were held
+//! back for up to 20 ms, the wall-clock co-simulation lost thousands of
+//! replies). The host loop's own 1 kHz timing in real time is tested against
+//! `anat mcu-sim` (tests/hw_loop.rs).
 //!
 //! Needs the AVR toolchain and simavr: `make -C firmware check` builds the
 //! firmware and the simulator, then runs these tests with
@@ -37,35 +39,10 @@ const BIN: &str = env!("CARGO_BIN_EXE_anat");
 /// Protocol version 2's group exchange at 1 kHz (docs/protocol.md §7), two
 /// laps of the rectangle: the issue's bar for the hardware path.
 const CONTROL_DT: &str = "0.001";
-/// The simulated plant's clock against the wall clock in the 400 Hz run: the
-/// single-threaded simulator needs ~0.6 s of one core per simulated second
-/// (three chips ~50 % busy, the plant), so at half speed it keeps pace with a
-/// core to spare on a loaded 2-core machine.
-const SIM_SPEED: &str = "0.5";
-/// The same in the 1 kHz runs: the group exchange leaves the host 110 µs of
-/// each 1 ms period for its turnaround (docs/protocol.md §7), so a stall of
-/// the simulator or the host of a few hundred µs of the wall clock makes a
-/// reply miss the host's read. At a quarter of real time the stalls count a
-/// quarter (measured at half speed: 300–900 replies of 16 000 lost; at a
-/// quarter: 13–31 of 8 000).
-const SIM_SPEED_1KHZ: &str = "0.25";
-/// The simulator's largest lag behind its (scaled) schedule, ms of the wall
-/// clock: 5 control periods of the plant's at half speed (measured 1.4–4.5
-/// ms at load 7–10; 15–48 ms in real time). A lag makes the host's frames
-/// reach the chips in bursts, which the exchange's own checks (lost replies,
-/// collisions) then see; this one says why.
-const MAX_LAG_MS: f64 = 10.0;
 const LAPS: &str = "2";
 /// Workspace RMS through the firmware against the pure simulation of the
 /// same law at the same rate (`anat simulate`, measured 0.125 / 0.122 mm).
 const RMS_RATIO_BOUND: f64 = 1.2;
-/// What holds for `hierarchical` (no robust term) through the firmware:
-/// 1.6–1.7× the pure simulation measured at 1 kHz (0.202–0.209 mm against
-/// 0.125 mm), as it was at 400 Hz against the emulator (0.230 against
-/// 0.136–0.148 mm). The law without its switching term sees every
-/// difference of the firmware path (the 1000-step PWM, the duty applied
-/// ~200 µs after the State is sampled).
-const RMS_RATIO_HOLDS: f64 = 2.0;
 /// Deadline misses, as a fraction of the cycles.
 const MISS_BOUND: f64 = 0.005;
 /// The firmware's encoder count against the plant's true position, every joint.
@@ -80,16 +57,6 @@ const CONTROL_DT_400: &str = "0.0025";
 /// Stated in the README: workspace RMS and max error through the firmware.
 const WS_RMS_BOUND: f64 = 0.020;
 const WS_MAX_BOUND: f64 = 0.030;
-/// Through the firmware within this factor of the same run against the
-/// emulator, plus [`FIRMWARE_EXCESS`].
-const RATIO_BOUND: f64 = 1.5;
-/// What the firmware adds that the emulator has not [m]: its 400-step PWM
-/// (2.1 N per step on the lift) and its lift encoder's miscounts (README,
-/// "Known limits"). Measured 0.34–0.36 mm (firmware 0.476–0.506 mm, emulator
-/// 0.139–0.148 mm)
-/// once the laws compensate the model's Coulomb friction; before, both runs
-/// were dominated by the same 10 mm friction error and the ratio alone held.
-const FIRMWARE_EXCESS: f64 = 1e-3;
 /// The firmware's lift count against the plant (1 count = 1 µm), every State
 /// against the plant at the instant the node latched its LS7366R counters
 /// (the former ×2 interrupt decoder miscounted above ~0.029 m/s: 722–762
@@ -118,11 +85,13 @@ fn tmp(name: &str) -> PathBuf {
     dir.join(name)
 }
 
-/// A running simulator (or emulator) that printed `pty: PATH`.
+/// A running simulator that printed `pty: PATH`.
 struct Nodes {
     child: Child,
     path: String,
     stderr: PathBuf,
+    /// The simulator's lockstep clock file, for `anat run --lockstep`.
+    clock: PathBuf,
 }
 
 impl Drop for Nodes {
@@ -132,7 +101,7 @@ impl Drop for Nodes {
     }
 }
 
-fn spawn(mut cmd: Command, stderr: PathBuf) -> Nodes {
+fn spawn(mut cmd: Command, stderr: PathBuf, clock: PathBuf) -> Nodes {
     let mut child = cmd
         .stdout(Stdio::piped())
         .stderr(std::fs::File::create(&stderr).unwrap())
@@ -158,26 +127,23 @@ fn spawn(mut cmd: Command, stderr: PathBuf) -> Nodes {
         child,
         path,
         stderr,
+        clock,
     }
 }
 
-/// The simulator on the wall clock at `speed` × real time.
-fn firmware_nodes(tag: &str, speed: &str) -> Nodes {
+/// The simulator, in lockstep with the host (module docs).
+fn firmware_nodes(tag: &str) -> Nodes {
     let dir = firmware_dir();
     let sim = need(&dir.join("build/anat_sim")).to_path_buf();
     let elf = need(&dir.join("build/anat_node.elf")).to_path_buf();
+    let clock = tmp(&format!("{tag}.clock"));
     let mut cmd = Command::new(sim);
     cmd.current_dir(&dir)
-        .args(["--plant", "anat", "--joints", "5", "--speed", speed, "--rt"])
+        .args(["--plant", "anat", "--joints", "5", "--lockstep"])
+        .arg(&clock)
         .arg("--elf")
         .arg(elf);
-    spawn(cmd, tmp(&format!("{tag}.sim.err")))
-}
-
-fn emulator_nodes(tag: &str) -> Nodes {
-    let mut cmd = Command::new(BIN);
-    cmd.args(["mcu-sim", "--rt"]);
-    spawn(cmd, tmp(&format!("{tag}.emu.err")))
+    spawn(cmd, tmp(&format!("{tag}.sim.err")), clock)
 }
 
 /// SIGINT, wait, and the report on stderr.
@@ -193,12 +159,16 @@ fn stop(mut nodes: Nodes) -> String {
     std::fs::read_to_string(&nodes.stderr).unwrap()
 }
 
-/// `anat run` to the end: exit code, stderr, wall time.
-fn host(port: &str, extra: &[&str], csv: &Path) -> (i32, String, Duration) {
+/// `anat run` against `nodes` to the end, on the simulator's clock: exit
+/// code, stderr, wall time.
+fn host(nodes: &Nodes, extra: &[&str], csv: &Path) -> (i32, String, Duration) {
     let t0 = Instant::now();
-    let out = Command::new(BIN)
-        .args(["run", "--rt", "--port", port, "--telemetry"])
+    let mut cmd = Command::new(BIN);
+    cmd.args(["run", "--port", &nodes.path, "--telemetry"])
         .arg(csv)
+        .arg("--lockstep")
+        .arg(&nodes.clock);
+    let out = cmd
         .args(extra)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
@@ -266,13 +236,13 @@ fn number(s: &str, line_key: &str, key: &str) -> Option<f64> {
 
 /// The pure simulation's workspace RMS [m] of each law (`anat simulate`, the
 /// same experiment: 2 laps, 1 kHz), the independent reference.
-fn pure_simulation_rms(laws: &[&str], laps: &str) -> Vec<f64> {
-    let dir = tmp("puresim");
+fn pure_simulation_rms(laws: &[&str], laps: &str, control_dt: &str) -> Vec<f64> {
+    let dir = tmp(&format!("puresim-{control_dt}"));
     std::fs::create_dir_all(&dir).unwrap();
     let out = Command::new(BIN)
         .current_dir(&dir)
         .args(["simulate", "--controller", &laws.join(","), "--laps", laps])
-        .args(["--control-dt", CONTROL_DT, "--no-plot"])
+        .args(["--control-dt", control_dt, "--no-plot"])
         .output()
         .expect("run anat simulate");
     assert!(
@@ -296,35 +266,30 @@ fn pure_simulation_rms(laws: &[&str], laps: &str) -> Vec<f64> {
         .collect()
 }
 
-/// What holds today (run by `make -C firmware check`): one lap of the rectangle, hierarchical law, through
-/// the firmware on the shared bus, against the same run on the Rust emulator.
-/// The run through the firmware is time-scaled at [`SIM_SPEED`] (in real time
-/// the simulator stalled for milliseconds on a loaded machine, and the
-/// host's requests then reached it in bursts that collided on the bus); the
-/// emulator's is in real time.
+/// Version 1's exchange (run by `make -C firmware check`): one lap of the
+/// rectangle, hierarchical law, at 400 Hz through the firmware on the shared
+/// bus, one request at a time (in lockstep), against the pure simulation of
+/// the same experiment at the same rate (`anat simulate --control-dt
+/// 0.0025`): within [`RMS_RATIO_BOUND`].
 #[test]
 #[ignore = "needs the AVR toolchain and simavr: run by `make -C firmware check`"]
-fn firmware_tracks_like_the_emulator() {
+fn firmware_v1_exchange_at_400hz() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let t_all = Instant::now();
     let args = [
         "--home-at-rest",
         "--shared-bus",
         // Protocol version 2 at 2 Mbaud, the exchange of version 1 (one
-        // request in flight): the group exchange through this firmware does
-        // not hold 1 kHz yet: `firmware_holds_1khz_like_the_simulation`
-        // below fails on node 1's missed reply slots (README, Known limits).
+        // request in flight); the group exchange at 1 kHz is
+        // `firmware_holds_1khz_like_the_simulation` below.
         "--per-node",
         "--control-dt",
         CONTROL_DT_400,
-        // A reply milliseconds late (a pty on a loaded machine) is bridged
-        // within the default 40 ms state-age bound (docs/protocol.md §7).
     ];
-
-    let fw = firmware_nodes("fw", SIM_SPEED);
+    let pure = pure_simulation_rms(&["hierarchical"], "1", CONTROL_DT_400)[0];
+    let fw = firmware_nodes("fw");
     let fw_csv = tmp("fw.csv");
-    let fw_args = [&args[..], &["--sim-speed", SIM_SPEED]].concat();
-    let (code, fw_err, fw_wall) = host(&fw.path, &fw_args, &fw_csv);
+    let (code, fw_err, fw_wall) = host(&fw, &args, &fw_csv);
     let sim_report = stop(fw);
     eprintln!("--- anat run through the firmware ({fw_wall:.2?}):\n{fw_err}");
     eprintln!("--- anat_sim:\n{sim_report}");
@@ -333,54 +298,30 @@ fn firmware_tracks_like_the_emulator() {
         fw_err.contains("homing (--home-at-rest): counts read at start-up"),
         "{fw_err}"
     );
-
-    let emu = emulator_nodes("emu");
-    let emu_csv = tmp("emu.csv");
-    let (code, emu_err, emu_wall) = host(&emu.path, &args, &emu_csv);
-    let _ = stop(emu);
-    eprintln!("--- anat run against the emulator ({emu_wall:.2?}):\n{emu_err}");
-    assert_eq!(code, 0, "against the emulator: {emu_err}");
-
     let f = tracking(&fw_csv);
-    let e = tracking(&emu_csv);
     let period = 1.0 / RATE.parse::<f64>().unwrap();
     let expected = (8.0 / period) as u64 + 1;
     eprintln!(
         "workspace error, 1 lap at {RATE} Hz: firmware RMS {:.3} mm max {:.3} mm ({} cycles, \
-         {} lost), emulator RMS {:.3} mm max {:.3} mm ({} cycles, {} lost): ratio {:.3}; \
-         test wall time {:.1?}",
+         {} lost), pure simulation RMS {:.3} mm: ratio {:.3}; test wall time {:.1?}",
         f.rms * 1e3,
         f.max * 1e3,
         f.cycles,
         f.lost,
-        e.rms * 1e3,
-        e.max * 1e3,
-        e.cycles,
-        e.lost,
-        f.rms / e.rms,
+        pure * 1e3,
+        f.rms / pure,
         t_all.elapsed()
     );
-    for t in [&f, &e] {
-        assert_eq!(t.last_cycle + 1, expected, "ran to the end: {t:?}");
-        // Missed deadlines come from the simulator falling behind the wall
-        // clock (this machine stalls it): 3-14 per 3201 cycles, 247 once with
-        // a build running on the other core.
-        assert!(
-            t.cycles as u64 * 100 >= expected * 85,
-            "too many missed deadlines: {t:?}"
-        );
-        assert!(
-            t.lost * 100 <= t.cycles as u64,
-            "under 1 % lost replies: {t:?}"
-        );
-    }
+    assert_eq!(f.last_cycle + 1, expected, "ran to the end: {f:?}");
+    assert_eq!(f.cycles as u64, expected, "no missed deadline: {f:?}");
+    assert_eq!(f.lost, 0, "no lost reply: {f:?}");
     assert!(f.rms <= WS_RMS_BOUND, "firmware RMS {} m", f.rms);
     assert!(f.max <= WS_MAX_BOUND, "firmware max {} m", f.max);
     assert!(
-        f.rms <= RATIO_BOUND * e.rms + FIRMWARE_EXCESS,
-        "firmware {} m vs emulator {} m",
+        f.rms <= RMS_RATIO_BOUND * pure,
+        "firmware {} m vs pure simulation {} m",
         f.rms,
-        e.rms
+        pure
     );
 
     // The simulator's checks: every encoder count against the plant, the bus.
@@ -406,23 +347,14 @@ fn firmware_tracks_like_the_emulator() {
             "joint {j}: the firmware's count is {diff} off the plant's"
         );
     }
-    // Polling keeps the replies apart: no collision while the simulator kept
-    // real time. When this machine stalls the simulator for a few ms (seen:
-    // up to 5 ms), the host's 2 ms exchange timeout runs out in the meantime
-    // and requests reach it in a burst; those are counted apart.
+    // Polling keeps the replies apart.
     let collisions = number(&sim_report, "bus: ", "bus: ").expect("bus report");
-    let stalled = number(&sim_report, "bus: ", "line), ").expect("bus report");
-    assert_eq!(collisions, 0.0, "collisions on the bus while in real time");
-    assert!(
-        stalled <= (f.cycles / 100) as f64,
-        "{stalled} collisions during stalls of the simulator in {} cycles",
-        f.cycles
-    );
+    assert_eq!(collisions, 0.0, "collisions on the bus");
 }
 
 /// One run of `law` at 1 kHz through the firmware (protocol version 2's group
-/// exchange on the shared bus), both ends at `speed` × real time, and what
-/// the host and the simulator report of it.
+/// exchange on the shared bus, in lockstep), and what the host and the
+/// simulator report of it.
 struct Run1k {
     law: &'static str,
     code: i32,
@@ -433,8 +365,6 @@ struct Run1k {
     misses: f64,
     lost: f64,
     collisions: f64,
-    collisions_behind: f64,
-    max_lag: f64,
     slot_misses: f64,
     overruns: f64,
     /// Largest encoder count off the plant's, over the joints.
@@ -444,13 +374,13 @@ struct Run1k {
     /// States whose timestamp step is more than 8 µs off, and all States.
     ts_bad: f64,
     states: f64,
-    /// The simulator's lag and slot misses, for every message.
-    lag: String,
+    /// The simulator's lockstep and slot-miss summary, for every message.
+    sim: String,
 }
 
-fn run_1khz(law: &'static str, laps: &str, speed: &str) -> Run1k {
+fn run_1khz(law: &'static str, laps: &str) -> Run1k {
     // A fresh simulator per run: the arm starts at rest.
-    let fw = firmware_nodes(law, speed);
+    let fw = firmware_nodes(law);
     let csv = tmp(&format!("{law}.csv"));
     let args = [
         "--home-at-rest",
@@ -461,10 +391,8 @@ fn run_1khz(law: &'static str, laps: &str, speed: &str) -> Run1k {
         laps,
         "-c",
         law,
-        "--sim-speed",
-        speed,
     ];
-    let (code, err, wall) = host(&fw.path, &args, &csv);
+    let (code, err, wall) = host(&fw, &args, &csv);
     let sim = stop(fw);
     eprintln!("--- {law}: anat run through the firmware ({wall:.2?}):\n{err}");
     eprintln!("--- anat_sim:\n{sim}");
@@ -474,13 +402,14 @@ fn run_1khz(law: &'static str, laps: &str, speed: &str) -> Run1k {
             .filter_map(|l| number(l, "(addr ", "): "))
             .sum()
     };
-    let max_lag = number(&sim, "max lag ", "max lag ").unwrap_or(f64::NAN);
     let slot_misses = sum("not complete at the node's slot");
     let overruns = sum("receive overrun(s)");
-    let lag = format!(
-        "simulator at {speed}x real time: max lag {max_lag} ms, more than 1 ms behind for {} \
-         ms; {slot_misses} group replies not complete at their slot",
-        number(&sim, "max lag ", "behind for ").unwrap_or(f64::NAN)
+    let summary = format!(
+        "{}; {slot_misses} group replies not complete at their slot",
+        sim.lines()
+            .find(|l| l.contains("lockstep:"))
+            .unwrap_or("the simulator reports no lockstep")
+            .trim_start_matches("anat_sim: ")
     );
     let count_diff = (0..5)
         .map(|j| {
@@ -489,12 +418,10 @@ fn run_1khz(law: &'static str, laps: &str, speed: &str) -> Run1k {
         })
         .max()
         .unwrap();
-    let ts_err = sim
-        .lines()
-        .filter(|l| l.contains("State timestamps"))
+    let ts_lines = || sim.lines().filter(|l| l.contains("State timestamps"));
+    let ts_err = ts_lines()
         .filter_map(|l| number(l, "latch instants ", "latch instants "))
         .fold(0.0, f64::max);
-    let ts_lines = || sim.lines().filter(|l| l.contains("State timestamps"));
     let ts_bad: f64 = ts_lines()
         .filter_map(|l| number(l, " States (", " States ("))
         .sum();
@@ -505,173 +432,84 @@ fn run_1khz(law: &'static str, laps: &str, speed: &str) -> Run1k {
     Run1k {
         law,
         code,
-        group: err.contains("group exchange (SyncDuty)"),
+        group: err.contains("group exchange (SyncDuty)") && err.contains("lockstep"),
         t: tracking(&csv),
         expected: (8.0 * laps_n / CONTROL_DT.parse::<f64>().unwrap()) as u64 + 1,
         misses: number(&err, "deadline misses ", "deadline misses ").unwrap_or(f64::NAN),
         lost: number(&err, "timeouts ", "lost ").unwrap_or(f64::NAN),
         collisions: number(&sim, "bus: ", "bus: ").expect("bus report"),
-        collisions_behind: number(&sim, "bus: ", "line), ").expect("bus report"),
-        max_lag,
         slot_misses,
         overruns,
         count_diff,
         ts_err,
         ts_bad,
         states,
-        lag,
+        sim: summary,
         err,
     }
 }
 
-impl Run1k {
-    /// The checks both 1 kHz tests make: the run completed, with version 2's
-    /// exchange, to its last cycle.
-    fn completion(&self) -> [(bool, String); 3] {
-        [
-            (
-                self.code == 0,
-                format!("exit code {}: {}", self.code, first_error(&self.err)),
-            ),
-            (self.group, "not version 2's exchange".into()),
-            (
-                self.t.last_cycle + 1 == self.expected,
-                format!(
-                    "ran to cycle {} of {}",
-                    self.t.last_cycle + 1,
-                    self.expected
-                ),
-            ),
-        ]
-    }
-
-    fn report(&self, pure_rms: f64) {
-        eprintln!(
-            "{}: at 1 kHz through the firmware: workspace RMS {:.3} mm max {:.3} mm, pure \
-             simulation {:.3} mm (ratio {:.3}); {} cycles, {} deadline misses, {} lost, {} + {} \
-             collisions, {} receive overruns, counts within {}, timestamps within {:.1} us ({} of \
-             {} States more than 8 us off); {}",
-            self.law,
-            self.t.rms * 1e3,
-            self.t.max * 1e3,
-            pure_rms * 1e3,
-            self.t.rms / pure_rms,
-            self.t.cycles,
-            self.misses,
-            self.lost,
-            self.collisions,
-            self.collisions_behind,
-            self.overruns,
-            self.count_diff,
-            self.ts_err,
-            self.ts_bad,
-            self.states,
-            self.lag
-        );
-    }
-}
-
-/// What holds at 1 kHz (run by `make -C firmware check`, so by the test
-/// command and CI): one lap per law through the firmware with protocol
-/// version 2's group exchange, at [`SIM_SPEED_1KHZ`] × real time. Asserted:
-/// the run completes, 0 bus collisions (outside the simulator's stalls),
-/// ≤ 0.5 % deadline misses, ≤ 0.5 % of the replies not ready at their slot,
-/// ≤ 2 % lost replies, every encoder count within 1 count, the timestamps of
-/// all but 0.1 % of the States on their latch instants (within 8 µs: two
-/// 4 µs ticks; measured: all within 3.9 µs), and the
-/// workspace RMS within [`RMS_RATIO_BOUND`] of the pure simulation for
-/// `hierarchical_robust` and within [`RMS_RATIO_HOLDS`] for `hierarchical`.
-/// The issue's full bar is [`firmware_holds_1khz_like_the_simulation`].
+/// The issue's bar (issue 12, Verify; run by `make -C firmware check`, so by
+/// the test command and CI): each law for two laps of the rectangle at 1 kHz
+/// through the firmware on the shared bus with protocol version 2's group
+/// exchange, in lockstep: the run completes, 0 bus collisions, ≤ 0.5 %
+/// deadline misses, ≤ 0.5 % of the replies not ready at their slot, 0 lost
+/// replies, every encoder count within 1 count of the plant, the timestamps
+/// of all but 0.1 % of the States on their latch instants (within 8 µs: two
+/// 4 µs ticks), and the workspace RMS within [`RMS_RATIO_BOUND`] of the pure
+/// simulation of the same law (`anat simulate`).
 #[test]
 #[ignore = "needs the AVR toolchain and simavr: run by `make -C firmware check`"]
-fn firmware_group_exchange_at_1khz() {
+fn firmware_holds_1khz_like_the_simulation() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let laws = ["hierarchical", "hierarchical_robust"];
-    let pure = pure_simulation_rms(&laws, "1");
+    let pure = pure_simulation_rms(&laws, LAPS, CONTROL_DT);
     let mut failures = Vec::new();
     for (law, pure_rms) in laws.into_iter().zip(pure) {
-        let r = run_1khz(law, "1", SIM_SPEED_1KHZ);
-        r.report(pure_rms);
+        let r = run_1khz(law, LAPS);
+        eprintln!(
+            "{}: at 1 kHz through the firmware: workspace RMS {:.3} mm max {:.3} mm, pure \
+             simulation {:.3} mm (ratio {:.3}); {} cycles, {} deadline misses, {} lost, {} \
+             collisions, {} receive overruns, counts within {}, timestamps within {:.1} us ({} of \
+             {} States more than 8 us off); {}",
+            r.law,
+            r.t.rms * 1e3,
+            r.t.max * 1e3,
+            pure_rms * 1e3,
+            r.t.rms / pure_rms,
+            r.t.cycles,
+            r.misses,
+            r.lost,
+            r.collisions,
+            r.overruns,
+            r.count_diff,
+            r.ts_err,
+            r.ts_bad,
+            r.states,
+            r.sim
+        );
         let mut fail = |ok: bool, what: String| {
             if !ok {
-                failures.push(format!("{law}: {what} ({})", r.lag));
+                failures.push(format!("{law}: {what} ({})", r.sim));
             }
         };
-        for (ok, what) in r.completion() {
-            fail(ok, what);
-        }
+        fail(
+            r.code == 0,
+            format!("exit code {}: {}", r.code, first_error(&r.err)),
+        );
+        fail(r.group, "not version 2's exchange in lockstep".into());
+        fail(
+            r.t.last_cycle + 1 == r.expected,
+            format!("ran to cycle {} of {}", r.t.last_cycle + 1, r.expected),
+        );
         let n = r.expected as f64;
         fail(
             r.misses <= MISS_BOUND * n,
-            format!("{} deadline misses", r.misses),
-        );
-        fail(
-            r.collisions == 0.0,
-            format!("{} bus collisions", r.collisions),
+            format!("{} deadline misses in {} cycles", r.misses, r.expected),
         );
         fail(
             r.slot_misses <= MISS_BOUND * n,
             format!("{} replies not ready at their slot", r.slot_misses),
-        );
-        fail(r.lost <= 0.02 * n, format!("{} lost replies", r.lost));
-        fail(
-            r.count_diff <= COUNT_BOUND,
-            format!("a count {} off the plant's", r.count_diff),
-        );
-        fail(
-            r.ts_err <= 8.0,
-            format!("a timestamp {} us off its latch", r.ts_err),
-        );
-        let bound = if law == "hierarchical" {
-            RMS_RATIO_HOLDS
-        } else {
-            RMS_RATIO_BOUND
-        };
-        fail(
-            r.t.rms <= bound * pure_rms,
-            format!(
-                "workspace RMS {} m, pure simulation {} m",
-                r.t.rms, pure_rms
-            ),
-        );
-    }
-    assert!(failures.is_empty(), "{}", failures.join("\n"));
-}
-
-/// The issue's bar (issue 12, Verify): each law for two laps of the rectangle
-/// at 1 kHz through the firmware on the shared bus with protocol version 2's
-/// group exchange: 0 bus collisions, ≤ 0.5 % deadline misses, 0 lost replies,
-/// every encoder count within 1 count of the plant, and the workspace RMS
-/// within 1.2× of the pure simulation. Both ends run at [`SIM_SPEED_1KHZ`] × real
-/// time; the simulator's lag is asserted and printed with every failure. It
-/// does not hold yet (README, Known limits): `hierarchical` tracks to ~1.6×
-/// the pure simulation through the firmware (as it did at 400 Hz), and a few
-/// replies in 16 000 come after the host's read deadline.
-#[test]
-#[ignore = "does not hold yet (README, Known limits): `make -C firmware hostloop-1khz`"]
-fn firmware_holds_1khz_like_the_simulation() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
-    let laws = ["hierarchical", "hierarchical_robust"];
-    let pure = pure_simulation_rms(&laws, LAPS);
-    let mut failures = Vec::new();
-    for (law, pure_rms) in laws.into_iter().zip(pure) {
-        let r = run_1khz(law, LAPS, SIM_SPEED_1KHZ);
-        r.report(pure_rms);
-        let mut fail = |ok: bool, what: String| {
-            if !ok {
-                failures.push(format!("{law}: {what} ({})", r.lag));
-            }
-        };
-        for (ok, what) in r.completion() {
-            fail(ok, what);
-        }
-        fail(
-            r.max_lag <= MAX_LAG_MS,
-            format!("the simulator fell behind by more than {MAX_LAG_MS} ms"),
-        );
-        fail(
-            r.misses <= MISS_BOUND * r.expected as f64,
-            format!("{} deadline misses in {} cycles", r.misses, r.expected),
         );
         fail(r.lost == 0.0, format!("{} lost replies", r.lost));
         fail(
@@ -679,11 +517,18 @@ fn firmware_holds_1khz_like_the_simulation() {
             format!("{} lost replies in the telemetry", r.t.lost),
         );
         fail(
-            r.collisions + r.collisions_behind == 0.0,
+            r.collisions == 0.0,
+            format!("{} bus collisions", r.collisions),
+        );
+        fail(
+            r.count_diff <= COUNT_BOUND,
+            format!("a count {} off the plant's", r.count_diff),
+        );
+        fail(
+            r.ts_err <= 8.0 || r.ts_bad <= 0.001 * r.states,
             format!(
-                "{} bus collisions, {} of them while the simulator was behind the wall clock",
-                r.collisions + r.collisions_behind,
-                r.collisions_behind
+                "{} of {} State timestamps more than 8 us off their latch (largest {} us)",
+                r.ts_bad, r.states, r.ts_err
             ),
         );
         fail(
@@ -692,10 +537,6 @@ fn firmware_holds_1khz_like_the_simulation() {
                 "workspace RMS {} m, pure simulation {} m",
                 r.t.rms, pure_rms
             ),
-        );
-        fail(
-            r.count_diff <= COUNT_BOUND,
-            format!("a count {} off the plant's", r.count_diff),
         );
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
@@ -712,8 +553,8 @@ fn first_error(err: &str) -> &str {
 #[ignore = "needs the AVR toolchain and simavr: run by `make -C firmware check`"]
 fn firmware_unhomed_start_is_refused() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
-    let fw = firmware_nodes("unhomed", "1");
-    let (code, err, _) = host(&fw.path, &["--shared-bus"], &tmp("unhomed.csv"));
+    let fw = firmware_nodes("unhomed");
+    let (code, err, _) = host(&fw, &["--shared-bus"], &tmp("unhomed.csv"));
     let report = stop(fw);
     eprintln!("{err}");
     assert_eq!(code, 3, "{err}");

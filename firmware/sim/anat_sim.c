@@ -40,6 +40,7 @@
 #include <termios.h>
 #include <time.h>
 #include <unistd.h>
+#include <sys/mman.h>
 
 #include <avr_adc.h>
 #include <avr_eeprom.h>
@@ -264,6 +265,17 @@ static int G_prof_all; /* ANAT_SIM_PROF_ALL: ANAT_SIM_READYPROF counts every cyc
 
 static volatile sig_atomic_t g_stop;
 static void on_signal(int s) { (void)s; g_stop = 1; }
+
+/* --lockstep FILE: the host runs on this simulator's clock (crates/anat-hw/src/lockstep.rs
+ * documents the 64-byte file; the word indices match it). The simulator runs a chunk only when
+ * it has read every byte the host wrote, the host has acknowledged every byte sent to it, and
+ * the chunk starts before the host's hold. */
+enum { LS_MAGIC, LS_SIM_NS, LS_HOLD_NS, LS_HOST_TX, LS_HOST_ACK, LS_SIM_TX, LS_SIM_RX,
+       LS_HOST_STATE, LS_WORDS };
+#define LS_MAGIC_WORD 0x3130534c54414e41ull /* "ANATLS01" little-endian */
+static uint64_t *g_ls;
+static uint64_t ls_get(int i) { return __atomic_load_n(&g_ls[i], __ATOMIC_ACQUIRE); }
+static void ls_set(int i, uint64_t v) { __atomic_store_n(&g_ls[i], v, __ATOMIC_RELEASE); }
 
 static void logf_(const char *fmt, ...)
 {
@@ -1481,6 +1493,10 @@ static void usage(FILE *f)
             "  --seed N          --plant anat: seed of the plant's torque noise (default 1)\n"
             "  --duration S      stop after S simulated seconds (default 0 = run until killed)\n"
             "  --speed X         simulated seconds per wall-clock second (default 1; 0 = flat out)\n"
+            "  --lockstep FILE   no wall clock: make FILE, a clock the host shares (`anat run\n"
+            "                    --lockstep FILE`); simulated time advances only while the host\n"
+            "                    waits, so a loaded machine cannot make replies late (--speed\n"
+            "                    is ignored)\n"
             "  --trace FILE      CSV of every joint's state every --trace-ms ms of simulated time\n"
             "  --trace-ms MS     trace period (default 1)\n"
             "  --events FILE     log of timed events (host frames as each node gets them, bridge\n"
@@ -1498,7 +1514,7 @@ static void usage(FILE *f)
 int main(int argc, char **argv)
 {
     const char *elf = "build/anat_node.elf";
-    const char *trace_path = NULL, *events_path = NULL;
+    const char *trace_path = NULL, *events_path = NULL, *lockstep_path = NULL;
     int addr0 = 1;
     double duration = 0.0, speed = 1.0, trace_ms = 1.0;
     const char *plant_name = "motor", *preset_name = "realistic";
@@ -1517,7 +1533,7 @@ int main(int argc, char **argv)
         {"events", required_argument, 0, 'E'},   {"plant", required_argument, 0, 'P'},
         {"preset", required_argument, 0, 'R'},   {"seed", required_argument, 0, 'S'},
         {"rt", no_argument, 0, 'r'},             {"drive", required_argument, 0, 'D'},
-        {"absent-counter", required_argument, 0, 'A'},
+        {"absent-counter", required_argument, 0, 'A'}, {"lockstep", required_argument, 0, 'L'},
         {"help", no_argument, 0, 'h'},           {0, 0, 0, 0}};
     int c;
     while ((c = getopt_long(argc, argv, "e:a:j:d:s:t:T:vh", opts, NULL)) != -1) {
@@ -1527,6 +1543,7 @@ int main(int argc, char **argv)
         case 'j': G.n_joints = atoi(optarg); break;
         case 'd': duration = atof(optarg); break;
         case 's': speed = atof(optarg); break;
+        case 'L': lockstep_path = optarg; break;
         case 't': trace_path = optarg; break;
         case 'T': trace_ms = atof(optarg); break;
         case 'v': G.verbose = 1; break;
@@ -1698,6 +1715,23 @@ int main(int argc, char **argv)
     for (int i = 0; i < G.n_nodes; i++)
         G.node[i].ready_min = UINT64_MAX;
     unsigned slot_miss_seen[MAX_NODES] = {0};
+    if (lockstep_path) {
+        int fd = open(lockstep_path, O_RDWR | O_CREAT | O_TRUNC, 0600);
+        if (fd < 0 || ftruncate(fd, LS_WORDS * 8) != 0) {
+            logf_("--lockstep %s: %s\n", lockstep_path, strerror(errno));
+            return 1;
+        }
+        void *m = mmap(NULL, LS_WORDS * 8, PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
+        close(fd);
+        if (m == MAP_FAILED) {
+            logf_("--lockstep %s: mmap: %s\n", lockstep_path, strerror(errno));
+            return 1;
+        }
+        g_ls = m;
+        for (int i = 1; i < LS_WORDS; i++)
+            ls_set(i, 0);
+        ls_set(LS_MAGIC, LS_MAGIC_WORD); /* last: the rest is set */
+    }
     char name[128];
     G.master = pty_open(name, sizeof name);
     if (G.master < 0) {
@@ -1757,7 +1791,28 @@ int main(int argc, char **argv)
     double max_lag = 0.0;
     uint64_t lag_chunks = 0; /* chunks that ended more than 1 ms behind the wall clock */
     int exit_code = 0;
+    uint64_t ls_waits = 0; /* lockstep: chunks that waited for the host */
     while (!g_stop && target < cycle_end) {
+        if (g_ls) {
+            /* Cycles of 62.5 ns: the chunk's start on the shared clock. */
+            uint64_t t_ns = target * 125 / 2;
+            for (unsigned spins = 0;; spins++) {
+                pty_service();
+                ls_set(LS_SIM_RX, G.host_bytes_in);
+                uint64_t ack = ls_get(LS_HOST_ACK); /* then the hold: stored in that order */
+                uint64_t hold = ls_get(LS_HOLD_NS);
+                uint64_t htx = ls_get(LS_HOST_TX);
+                int acked = ack == UINT64_MAX || (G.outq_len == 0 && ack >= G.host_bytes_out);
+                if ((G.host_bytes_in >= htx && acked && t_ns < hold) || g_stop)
+                    break;
+                if (spins == 0)
+                    ls_waits++;
+                if (spins > 2000)
+                    sched_yield();
+            }
+            if (g_stop)
+                break;
+        }
         double chunk_t0 = G.events ? now_s() : 0.0;
         if (G.plant && anat_step(target) != 0) {
             exit_code = 1;
@@ -1796,13 +1851,17 @@ int main(int argc, char **argv)
                 }
             }
         }
-        G.behind = speed > 0 && now_s() - t0 - (double)target / F_CPU / speed > 1e-3;
+        G.behind = !g_ls && speed > 0 && now_s() - t0 - (double)target / F_CPU / speed > 1e-3;
         bus_check(target, G.behind);
         while (G.trace && G.next_trace <= target) {
             write_trace((double)G.next_trace / F_CPU);
             G.next_trace += G.trace_every;
         }
         pty_service();
+        if (g_ls) {
+            ls_set(LS_SIM_TX, G.host_bytes_out); /* before the time: see lockstep.rs */
+            ls_set(LS_SIM_NS, target * 125 / 2);
+        }
         for (int i = 0; G.events && i < G.n_nodes; i++) {
             unsigned m = slot_misses(&G.node[i], slot_miss_addr);
             if (m != slot_miss_seen[i])
@@ -1826,7 +1885,7 @@ int main(int argc, char **argv)
                 fprintf(G.events, "%.3f chunk took %.3f ms of wall time\n",
                         (double)target * 1e6 / F_CPU, took * 1e3);
         }
-        if (speed > 0) {
+        if (speed > 0 && !g_ls) {
             double sim_t = (double)target / F_CPU / speed;
             double wall = now_s() - t0;
             double ahead = sim_t - wall;
@@ -1864,6 +1923,11 @@ int main(int argc, char **argv)
           (double)lag_chunks * CHUNK_CYCLES * 1e3 / F_CPU,
           (unsigned long long)G.host_bytes_in, (unsigned long long)G.host_bytes_out,
           (unsigned long long)G.dropped_out);
+    if (g_ls)
+        logf_("lockstep: the host's clock was this simulator's; %llu of %llu chunks of %.0f us "
+              "waited for the host\n",
+              (unsigned long long)ls_waits, (unsigned long long)(target / CHUNK_CYCLES),
+              (double)CHUNK_CYCLES * 1e6 / F_CPU);
     if (G.ready_prof) {
         FILE *f = fopen(getenv("ANAT_SIM_READYPROF"), "w");
         for (uint32_t a = 0; f && a < 0x2000; a++)
