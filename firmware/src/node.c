@@ -283,15 +283,20 @@ static struct {
     int16_t pwm[PROTO_CHANNELS];
 } prep;
 
-/* |duty| * HAL_DUTY_MAX / 32767, rounded, without a division or a long shift: the high word of
- * |d| * 800 + 32768 (a 16 x 16 -> 32 multiply) is within half a count of it and maps
- * 0 -> 0 and 32767 -> HAL_DUTY_MAX exactly. */
-static int16_t duty_to_pwm(int16_t d)
+/* Each channel's sub-count remainder of its last duty, in 1/65536 of a Timer1 count, carried
+ * into the next (error feedback, a first-order sigma-delta over control cycles): the PWM's mean
+ * over cycles is the commanded duty to 1/65536 of a count, where rounding each duty to the
+ * nearest of the 1000 counts left a constant error of up to half a count (0.42 N on the lift,
+ * which its law, without integral action, let the lift sink by ~0.2 mm over a lap). */
+static uint16_t pwm_residual[PROTO_CHANNELS];
+
+/* duty * HAL_DUTY_MAX / 32768 plus the carried remainder, floored, without a division: a
+ * 16 x 16 -> 32 multiply; |result| <= HAL_DUTY_MAX. */
+static int16_t duty_to_pwm(uint8_t ch, int16_t d)
 {
-    uint8_t neg = d < 0;
-    uint16_t mag = (uint16_t)(neg ? -d : d);
-    uint16_t pwm = (uint16_t)(((uint32_t)mag * (2u * HAL_DUTY_MAX) + 32768u) >> 16);
-    return neg ? (int16_t)-pwm : (int16_t)pwm;
+    int32_t v = (int32_t)d * (int32_t)(2 * HAL_DUTY_MAX) + pwm_residual[ch];
+    pwm_residual[ch] = (uint16_t)v;
+    return (int16_t)(v >> 16);
 }
 
 /* Does a duty command exceed the configured limits (DUTY_LIMITED)? Cheap: it is needed
@@ -316,7 +321,7 @@ static void prepare(const int16_t *duty)
             d = lim;
         else if (d < -lim)
             d = (int16_t)-lim;
-        prep.pwm[ch] = duty_to_pwm(d);
+        prep.pwm[ch] = duty_to_pwm(ch, d);
     }
 }
 

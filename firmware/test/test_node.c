@@ -327,6 +327,27 @@ static void test_state_machine(void)
     m = req(A, PROTO_ENABLE, s);
     k = xfer(&m, &r);
     CHECK(ack(&r, k, s, PROTO_ENABLE) && pwm[0] == 3, "Enable in Enabled: stays, keeps duty");
+    /* A constant duty: the counts are dithered so that their mean is the duty's exact share of
+     * the 1000 counts, 1554 * 1000 / 32768 = 47.4243 (not the nearest count, 47): over 1000
+     * SetDuty they sum to 47 424 (hand computation), each 47 or 48. */
+    {
+        long sum = 0;
+        int lo = 1000, hi = -1000;
+        for (int i = 0; i < 1000; i++) {
+            s++;
+            m = req(A, PROTO_SET_DUTY, s);
+            m.u.duty[0] = 1554;
+            m.u.duty[1] = 0;
+            k = xfer(&m, &r);
+            sum += pwm[0];
+            lo = pwm[0] < lo ? pwm[0] : lo;
+            hi = pwm[0] > hi ? pwm[0] : hi;
+        }
+        CHECK(state_is(&r, k, s, PROTO_ST_ENABLED) && sum >= 47423 && sum <= 47425 && lo == 47 &&
+                  hi == 48,
+              "duty 1554 x 1000: PWM counts sum to %ld (47 424 +- 1), each %d..%d (47..48)", sum,
+              lo, hi);
+    }
     /* EStop */
     s++;
     m = req(A, PROTO_ESTOP, s);
