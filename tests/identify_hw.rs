@@ -20,8 +20,9 @@ fn perturbed() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/urdf/anat_perturbed.urdf")
 }
 
-/// The runs need real time and an optimised emulator (an unoptimised
-/// `anat mcu-sim` integrates one 1 ms period in ~15 ms). Prints why it skips.
+/// The runs need an optimised emulator (an unoptimised `anat mcu-sim`
+/// integrates one 1 ms period in ~15 ms: 6 min for the identification run in
+/// lockstep, and no real time). Prints why it skips.
 fn skip_in_debug(test: &str) -> bool {
     if cfg!(debug_assertions) {
         eprintln!(
@@ -54,15 +55,25 @@ fn identifies_the_perturbed_plant_through_the_hardware_loop() {
         return;
     }
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let emu = McuSim::start(&["--rt", "--plant-urdf", perturbed().to_str().unwrap()]);
+    // In lockstep (the emulator's plant advances one period per round of
+    // set-points, the host waits for every reply): what this test checks is
+    // the identification through the loop's data path, which a machine that
+    // holds the host back for tens of milliseconds must not decide (in real
+    // time on a noisy VM: 576 deadline misses and 883 lost replies in a run,
+    // and a held-out error over the bound). The loop's real-time holding is
+    // tests/hw_loop.rs's.
+    let emu = McuSim::start(&["--lockstep", "--plant-urdf", perturbed().to_str().unwrap()]);
     let out = tmp_path("identify-hw", "run");
     // A shortened excitation: 4 s period, 3 periods (the first settles) and 2
-    // held out, about 24 s of real time with the moves from and to rest.
+    // held out, 23.7 s of the plant's time with the moves from and to rest.
     let o = run(&[
         "identify",
         "--port",
         &emu.path,
-        "--rt",
+        "--free-run",
+        // Free run's state-age bound is 500 ms, which the watchdog must exceed.
+        "--watchdog-ms",
+        "1000",
         "--period",
         "4",
         "--periods",
@@ -71,12 +82,13 @@ fn identifies_the_perturbed_plant_through_the_hardware_loop() {
         out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    // Held-out torque error per joint, % of the torque's RMS. Measured
-    // (2026-12-16, this command, 4 runs): identified 0.35–0.38 / 1.04–1.20 /
-    // 1.07–1.36 / 1.31–2.33 / 7.16–7.80 against nominal 5.2 / 5.0–5.4 / 8.3–8.4
-    // / 19.6–19.9 / 35.3–36.1. The bounds are about 2× the worst run (2.6× on
-    // joint 1, whose error is small in N); the identified model must also halve
-    // the nominal model's error on every joint.
+    // Held-out torque error per joint, % of the torque's RMS. Measured in real
+    // time (2026-12-16, 4 runs): identified 0.35–0.38 / 1.04–1.20 / 1.07–1.36 /
+    // 1.31–2.33 / 7.16–7.80 against nominal 5.2 / 5.0–5.4 / 8.3–8.4 /
+    // 19.6–19.9 / 35.3–36.1; in lockstep (2026-12-21): 0.37 / 1.03 / 1.08 /
+    // 0.88 / 6.74 against 3.64 / 3.70 / 7.53 / 14.72 / 29.09. The bounds are
+    // about 2× the worst run (2.6× on joint 1, whose error is small in N); the
+    // identified model must also halve the nominal model's error on every joint.
     let bound = [1.0, 2.5, 2.5, 5.0, 15.0];
     let v = validation(&out);
     assert_eq!(v.len(), 5);

@@ -191,14 +191,24 @@ fn host_triple() -> String {
 #[test]
 fn rust_version_is_what_the_locked_dependencies_need() {
     // The packages this platform builds for the workspace (normal, build and dev
-    // dependencies: `cargo test` builds them all), from Cargo.lock, offline.
+    // dependencies: `cargo test` builds them all), from Cargo.lock: offline
+    // where the registry cache has them all, else fetched (a fresh machine
+    // has not downloaded the Python bindings' crates when this runs).
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let out = Command::new(cargo)
-        .current_dir(root())
-        .args(["metadata", "--format-version", "1", "--locked", "--offline"])
-        .args(["--filter-platform", &host_triple()])
-        .output()
-        .expect("run cargo metadata");
+    let metadata = |offline: bool| {
+        let mut c = Command::new(&cargo);
+        c.current_dir(root())
+            .args(["metadata", "--format-version", "1", "--locked"])
+            .args(["--filter-platform", &host_triple()]);
+        if offline {
+            c.arg("--offline");
+        }
+        c.output().expect("run cargo metadata")
+    };
+    let mut out = metadata(true);
+    if !out.status.success() {
+        out = metadata(false);
+    }
     assert!(
         out.status.success(),
         "cargo metadata failed: {}",
