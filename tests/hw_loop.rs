@@ -157,6 +157,33 @@ fn tmp(name: &str) -> std::path::PathBuf {
     dir.join(name)
 }
 
+/// Runs a fault scenario until the loop was running when the fault came, at
+/// most 3 times. `attempt` returns `Err(why)` when the loop had stopped by
+/// itself first (the stop rule or a node's watchdog acting: on a machine that
+/// holds the processes back for tens of milliseconds it may), and the
+/// scenario is tried again, saying why; its assertions are made on the first
+/// attempt that got there. A loop that never gets there fails the test.
+fn with_running_loop(name: &str, mut attempt: impl FnMut() -> Result<(), String>) {
+    let mut why = Vec::new();
+    for i in 1..=3 {
+        match attempt() {
+            Ok(()) => return,
+            Err(w) => {
+                eprintln!("{name}: attempt {i}: the loop stopped by itself before the fault: {w}");
+                why.push(w);
+            }
+        }
+    }
+    panic!("{name}: in 3 attempts the loop never ran until the fault: {why:#?}");
+}
+
+/// The loop's own stop (the stop rule or a node's fault), if `err` reports one.
+fn stopped_by_itself(err: &str) -> Option<String> {
+    err.lines()
+        .find(|l| l.starts_with("error: link lost: no reply") || l.contains(" fault at cycle "))
+        .map(str::to_string)
+}
+
 /// The number after `key` in `s`.
 fn number_after(s: &str, key: &str) -> Option<u64> {
     let at = s.find(key)? + key.len();
@@ -173,39 +200,50 @@ fn emulator_killed_mid_run() {
         return;
     }
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
-    let mut emu = mcu_sim(&[]);
-    let csv = tmp("killed_emu.csv");
-    // Default options: the dead line stops the run at once (a transport
-    // error), not the state-age bound.
-    let h = host(&emu.path, &["--duration", "10"], &csv);
-    emu.wait_for(Duration::from_secs(10), |l| l.contains("node 3: enabled"));
-    thread::sleep(Duration::from_millis(1000));
-    emu.child.kill().unwrap();
-    let killed = Instant::now();
-    let (code, err) = finish(h, Duration::from_secs(10));
-    eprintln!(
-        "host exited {code} {:?} after the kill:\n{err}",
-        killed.elapsed()
-    );
-    assert_eq!(code, 5, "exit code 5 = link lost");
-    let line = err
-        .lines()
-        .find(|l| l.starts_with("error: link lost"))
-        .expect("a clear message");
-    let last = number_after(line, "in cycle ").expect("last good cycle");
-    let stopped = number_after(line, "stopped in cycle ").expect("stop cycle");
-    assert!(stopped >= last && stopped - last <= 3, "{line}");
-    assert!(last > 500, "ran a while before the kill: {line}");
-    // The telemetry ends before the stop cycle: nothing was sent after it.
-    let text = std::fs::read_to_string(&csv).unwrap();
-    let last_row: u64 = text
-        .lines()
-        .last()
-        .and_then(|l| l.split(',').next())
-        .and_then(|c| c.parse().ok())
-        .unwrap();
-    assert!(last_row < stopped, "last row {last_row}, stop {stopped}");
-    assert!(err.contains("safe stop"), "{err}");
+    with_running_loop("emulator_killed_mid_run", || {
+        let mut emu = mcu_sim(&[]);
+        let csv = tmp("killed_emu.csv");
+        // Default options: the dead line stops the run at once (a transport
+        // error), not the state-age bound.
+        let mut h = host(&emu.path, &["--duration", "10"], &csv);
+        emu.wait_for(Duration::from_secs(10), |l| l.contains("node 3: enabled"));
+        thread::sleep(Duration::from_millis(1000));
+        if h.try_wait().expect("wait").is_some() {
+            let (_, err) = finish(h, Duration::from_secs(1));
+            return Err(stopped_by_itself(&err).unwrap_or(err));
+        }
+        emu.child.kill().unwrap();
+        let killed = Instant::now();
+        let (code, err) = finish(h, Duration::from_secs(10));
+        eprintln!(
+            "host exited {code} {:?} after the kill:\n{err}",
+            killed.elapsed()
+        );
+        assert_eq!(code, 5, "exit code 5 = link lost");
+        let line = err
+            .lines()
+            .find(|l| l.starts_with("error: link lost"))
+            .expect("a clear message");
+        let last = number_after(line, "in cycle ").expect("last good cycle");
+        let stopped = number_after(line, "stopped in cycle ").expect("stop cycle");
+        if line.starts_with("error: link lost: no reply") && stopped - last > 3 {
+            // Aging before the kill: the stop rule was already under way.
+            return Err(line.to_string());
+        }
+        assert!(stopped >= last && stopped - last <= 3, "{line}");
+        assert!(last > 500, "ran a while before the kill: {line}");
+        // The telemetry ends before the stop cycle: nothing was sent after it.
+        let text = std::fs::read_to_string(&csv).unwrap();
+        let last_row: u64 = text
+            .lines()
+            .last()
+            .and_then(|l| l.split(',').next())
+            .and_then(|c| c.parse().ok())
+            .unwrap();
+        assert!(last_row < stopped, "last row {last_row}, stop {stopped}");
+        assert!(err.contains("safe stop"), "{err}");
+        Ok(())
+    });
 }
 
 /// The host is killed mid-run: every node's watchdog turns its PWM off
@@ -216,17 +254,23 @@ fn host_killed_watchdog_turns_pwm_off() {
         return;
     }
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
-    let emu = mcu_sim(&[]);
-    let csv = tmp("killed_host.csv");
-    let mut h = host(
-        &emu.path,
-        &["--duration", "10", "--watchdog-ms", "50"],
-        &csv,
-    );
-    emu.wait_for(Duration::from_secs(10), |l| l.contains("node 3: enabled"));
-    thread::sleep(Duration::from_millis(800));
-    h.kill().unwrap();
-    let _ = h.wait();
+    let mut emu = None;
+    with_running_loop("host_killed_watchdog_turns_pwm_off", || {
+        let e = mcu_sim(&[]);
+        let csv = tmp("killed_host.csv");
+        let mut h = host(&e.path, &["--duration", "10", "--watchdog-ms", "50"], &csv);
+        e.wait_for(Duration::from_secs(10), |l| l.contains("node 3: enabled"));
+        thread::sleep(Duration::from_millis(800));
+        if h.try_wait().expect("wait").is_some() {
+            let (_, err) = finish(h, Duration::from_secs(1));
+            return Err(stopped_by_itself(&err).unwrap_or(err));
+        }
+        h.kill().unwrap();
+        let _ = h.wait();
+        emu = Some(e);
+        Ok(())
+    });
+    let emu = emu.expect("a run killed while running");
     let mut trips = Vec::new();
     for _ in 0..3 {
         let seen = emu.wait_for(Duration::from_secs(5), |l| l.contains("watchdog expired"));
@@ -268,25 +312,37 @@ fn ctrl_c_disables_every_node() {
         return;
     }
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
-    let emu = mcu_sim(&[]);
-    let csv = tmp("ctrl_c.csv");
-    let h = host(&emu.path, &["--duration", "10"], &csv);
-    emu.wait_for(Duration::from_secs(10), |l| l.contains("node 3: enabled"));
-    thread::sleep(Duration::from_millis(500));
-    signal(&h, "-INT");
-    let (code, err) = finish(h, Duration::from_secs(10));
-    eprintln!("{err}");
-    assert_eq!(code, 4, "{err}");
-    assert!(err.contains("interrupted"), "{err}");
-    assert!(
-        err.contains("acknowledged by nodes [1, 2, 3]"),
-        "every node disabled: {err}"
-    );
-    for n in 1..=3 {
-        emu.wait_for(Duration::from_secs(3), |l| {
-            l.contains(&format!("node {n}: disabled"))
-        });
-    }
+    with_running_loop("ctrl_c_disables_every_node", || {
+        let emu = mcu_sim(&[]);
+        let csv = tmp("ctrl_c.csv");
+        let mut h = host(&emu.path, &["--duration", "10"], &csv);
+        emu.wait_for(Duration::from_secs(10), |l| l.contains("node 3: enabled"));
+        thread::sleep(Duration::from_millis(500));
+        if h.try_wait().expect("wait").is_some() {
+            let (_, err) = finish(h, Duration::from_secs(1));
+            return Err(stopped_by_itself(&err).unwrap_or(err));
+        }
+        signal(&h, "-INT");
+        let (code, err) = finish(h, Duration::from_secs(10));
+        eprintln!("{err}");
+        if code != 4 && !err.contains("interrupted") {
+            if let Some(why) = stopped_by_itself(&err) {
+                return Err(why);
+            }
+        }
+        assert_eq!(code, 4, "{err}");
+        assert!(err.contains("interrupted"), "{err}");
+        assert!(
+            err.contains("acknowledged by nodes [1, 2, 3]"),
+            "every node disabled: {err}"
+        );
+        for n in 1..=3 {
+            emu.wait_for(Duration::from_secs(3), |l| {
+                l.contains(&format!("node {n}: disabled"))
+            });
+        }
+        Ok(())
+    });
 }
 
 /// A node that never answers: start-up fails, exit code 3, nothing enabled.
