@@ -184,6 +184,15 @@ fn stopped_by_itself(err: &str) -> Option<String> {
         .map(str::to_string)
 }
 
+/// `h` if it still runs; else why it stopped by itself (for [`with_running_loop`]).
+fn still_running(mut h: Child) -> Result<Child, String> {
+    if h.try_wait().expect("wait").is_none() {
+        return Ok(h);
+    }
+    let (_, err) = finish(h, Duration::from_secs(1));
+    Err(stopped_by_itself(&err).unwrap_or(err))
+}
+
 /// The number after `key` in `s`.
 fn number_after(s: &str, key: &str) -> Option<u64> {
     let at = s.find(key)? + key.len();
@@ -205,13 +214,10 @@ fn emulator_killed_mid_run() {
         let csv = tmp("killed_emu.csv");
         // Default options: the dead line stops the run at once (a transport
         // error), not the state-age bound.
-        let mut h = host(&emu.path, &["--duration", "10"], &csv);
+        let h = host(&emu.path, &["--duration", "10"], &csv);
         emu.wait_for(Duration::from_secs(10), |l| l.contains("node 3: enabled"));
         thread::sleep(Duration::from_millis(1000));
-        if h.try_wait().expect("wait").is_some() {
-            let (_, err) = finish(h, Duration::from_secs(1));
-            return Err(stopped_by_itself(&err).unwrap_or(err));
-        }
+        let h = still_running(h)?;
         emu.child.kill().unwrap();
         let killed = Instant::now();
         let (code, err) = finish(h, Duration::from_secs(10));
@@ -258,13 +264,10 @@ fn host_killed_watchdog_turns_pwm_off() {
     with_running_loop("host_killed_watchdog_turns_pwm_off", || {
         let e = mcu_sim(&[]);
         let csv = tmp("killed_host.csv");
-        let mut h = host(&e.path, &["--duration", "10", "--watchdog-ms", "50"], &csv);
+        let h = host(&e.path, &["--duration", "10", "--watchdog-ms", "50"], &csv);
         e.wait_for(Duration::from_secs(10), |l| l.contains("node 3: enabled"));
         thread::sleep(Duration::from_millis(800));
-        if h.try_wait().expect("wait").is_some() {
-            let (_, err) = finish(h, Duration::from_secs(1));
-            return Err(stopped_by_itself(&err).unwrap_or(err));
-        }
+        let mut h = still_running(h)?;
         h.kill().unwrap();
         let _ = h.wait();
         emu = Some(e);
@@ -315,13 +318,10 @@ fn ctrl_c_disables_every_node() {
     with_running_loop("ctrl_c_disables_every_node", || {
         let emu = mcu_sim(&[]);
         let csv = tmp("ctrl_c.csv");
-        let mut h = host(&emu.path, &["--duration", "10"], &csv);
+        let h = host(&emu.path, &["--duration", "10"], &csv);
         emu.wait_for(Duration::from_secs(10), |l| l.contains("node 3: enabled"));
         thread::sleep(Duration::from_millis(500));
-        if h.try_wait().expect("wait").is_some() {
-            let (_, err) = finish(h, Duration::from_secs(1));
-            return Err(stopped_by_itself(&err).unwrap_or(err));
-        }
+        let h = still_running(h)?;
         signal(&h, "-INT");
         let (code, err) = finish(h, Duration::from_secs(10));
         eprintln!("{err}");
