@@ -65,6 +65,8 @@ for i in $(seq 1 "$N"); do
   rc=$?
   kill "$EMU" 2>/dev/null; wait "$EMU" 2>/dev/null; EMU=
   stats=$(grep -E '^(cycles|state age|timeouts)' "$WORK/run.err" | tr '\n' ' ')
+  # One line per run: state age p99 and max (us), deadline misses, bridged node-cycles.
+  echo "$stats" | sed -nE 's/.*deadline misses ([0-9]+).*state age p50 [0-9]+ us  p99 ([0-9]+) us  max ([0-9]+) us.* lost ([0-9]+) .*/\2 \3 \1 \4/p' >> "$WORK/ranges"
   if [ "$rc" = 0 ]; then
     ok=$((ok + 1))
     echo "run $i: completed; $stats"
@@ -73,5 +75,11 @@ for i in $(seq 1 "$N"); do
     grep -E '^event:' "$WORK/emu.out" | grep -v -E 'enabled|disabled|configured' | sed 's/^/    emulator /'
   fi
 done
+if [ -s "$WORK/ranges" ]; then
+  awk 'NR == 1 { for (i = 1; i <= 4; i++) lo[i] = hi[i] = $i }
+       { for (i = 1; i <= 4; i++) { if ($i < lo[i]) lo[i] = $i; if ($i > hi[i]) hi[i] = $i } }
+       END { printf "soak: per run (%d runs with a report): state age p99 %.1f-%.1f ms, max %.1f-%.1f ms; deadline misses %d-%d; bridged node-cycles %d-%d\n",
+             NR, lo[1] / 1e3, hi[1] / 1e3, lo[2] / 1e3, hi[2] / 1e3, lo[3], hi[3], lo[4], hi[4] }' "$WORK/ranges"
+fi
 echo "soak: $ok/$N runs completed ($(uptime | sed 's/.*load/load/'))"
 [ "$ok" = "$N" ]
