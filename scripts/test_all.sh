@@ -6,7 +6,14 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
 export CARGO_TERM_COLOR=${CARGO_TERM_COLOR:-never}
-step() { printf '\n==== %s ====\n' "$*"; }
+# Each step's wall time, so that a slow one shows in CI's log.
+step_name=
+step() {
+  [ -n "$step_name" ] && printf '(%s: %d s)\n' "$step_name" $((SECONDS - step_t))
+  step_name=$*
+  step_t=$SECONDS
+  printf '\n==== %s ====\n' "$*"
+}
 t0=$SECONDS
 
 step "format and lints"
@@ -35,5 +42,6 @@ bash crates/anat-py/run_tests.sh
 step "firmware: host codec test, simulated ATmega16"
 make -C firmware check
 
+printf '(%s: %d s)\n' "$step_name" $((SECONDS - step_t))
 echo
 echo "all tests passed in $((SECONDS - t0)) s"
